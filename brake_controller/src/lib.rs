@@ -1,0 +1,18 @@
+//! Hydromechanical brake-torque controller of the railway disc brake.
+//!
+//! * [`valve`]: the main-valve spool force balance (eq. 3, spring term corrected), the set
+//!   force `F_S,set = p_set A_valve`, the bidirectional capture of F_S (figs. 11, 12) and
+//!   the open-loop baseline (a conventional pressure-controlled brake).
+//! * [`closed_loop`]: plant + valve as one coupled model, stepped with RK4, and the
+//!   scenario runner that records time series.
+//! * [`linear`]: operating points, numerical linearisation, the corrected third-order
+//!   transfer function (DESIGN.md 3.2), Routh-Hurwitz, Bode, margins and delay margin.
+//!
+//! Pure and deterministic: no I/O, no clock; time enters as `t` and `dt`.
+
+pub mod closed_loop;
+pub mod linear;
+pub mod valve;
+
+pub use closed_loop::{BrakeLoop, LoopState, SimError, Trace};
+pub use valve::{ControlMode, ControllerParams, SpoolParams, SpoolState, ValveController};

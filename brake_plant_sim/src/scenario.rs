@@ -1,0 +1,128 @@
+//! Scenario files: the demand, the disturbances and the rig drive over a run, in YAML.
+//!
+//! ```yaml
+//! name: mu_ramp_50bar
+//! duration: 7.0                     # [s]
+//! demand: {constant: {value: 1570.8}}          # F_S,set [N]
+//! friction: {ramp: {start_time: 1.0, duration: 5.0, from: 0.38, to: 0.28}}
+//! suspension_travel: {constant: {value: 0.0}}  # dy [m]
+//! arm_length_change: {constant: {value: 0.0}}  # dx [m]
+//! ```
+
+use crate::config::Validate;
+use crate::disturbance::Profile;
+use crate::params::{check, ParamError, Rule};
+use serde::{Deserialize, Serialize};
+
+/// Largest supporting-force demand a scenario may ask for [N] (far above any real brake).
+pub const MAX_DEMAND: f64 = 1e6;
+
+/// Rig motor on the disc (inertia mode).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Drive {
+    /// No drive torque: the disc coasts (or the speed is imposed).
+    #[default]
+    None,
+    /// Drive torque profile [N m].
+    Torque { torque: Profile },
+    /// Proportional speed control to `target_speed` [rad/s] with `gain` [N m s/rad],
+    /// torque limited to `max_torque` [N m] (only drives, never brakes).
+    SpeedControl {
+        target_speed: Profile,
+        gain: f64,
+        max_torque: f64,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Simulated duration [s].
+    pub duration: f64,
+    /// Supporting-force demand F_S,set [N].
+    pub demand: Profile,
+    /// Friction coefficient mu [1].
+    pub friction: Profile,
+    /// Suspension travel dy [m].
+    #[serde(default)]
+    pub suspension_travel: Profile,
+    /// Support-arm length change dx [m].
+    #[serde(default)]
+    pub arm_length_change: Profile,
+    /// Rig drive (inertia mode only).
+    #[serde(default)]
+    pub drive: Drive,
+    /// Period at which the run's time series are recorded [s].
+    #[serde(default = "default_record_period")]
+    pub record_period: f64,
+}
+
+fn default_record_period() -> f64 {
+    1e-3
+}
+
+impl Validate for Scenario {
+    fn validate(&self) -> Result<(), ParamError> {
+        if self.name.trim().is_empty() {
+            return Err(ParamError::Inconsistent {
+                field: "name".into(),
+                message: "must not be empty".into(),
+            });
+        }
+        check("duration", self.duration, Rule::Within(1e-6, 1e6))?;
+        check(
+            "record_period",
+            self.record_period,
+            Rule::Within(1e-7, 10.0),
+        )?;
+        self.demand.validate_within("demand", 0.0, MAX_DEMAND)?;
+        self.friction.validate_within("friction", 0.0, 1.0)?;
+        self.suspension_travel
+            .validate_within("suspension_travel", -0.1, 0.1)?;
+        self.arm_length_change
+            .validate_within("arm_length_change", -0.05, 0.05)?;
+        match &self.drive {
+            Drive::None => Ok(()),
+            Drive::Torque { torque } => torque.validate("drive.torque.torque"),
+            Drive::SpeedControl {
+                target_speed,
+                gain,
+                max_torque,
+            } => {
+                target_speed.validate("drive.speed_control.target_speed")?;
+                check("drive.speed_control.gain", *gain, Rule::Positive)?;
+                check(
+                    "drive.speed_control.max_torque",
+                    *max_torque,
+                    Rule::Positive,
+                )
+            }
+        }
+    }
+}
+
+impl Scenario {
+    /// Parses and validates a scenario from YAML text.
+    pub fn from_yaml(text: &str, source_name: &str) -> Result<Self, crate::ConfigError> {
+        crate::config::load_yaml(text, source_name)
+    }
+
+    /// A constant-mu, constant-geometry scenario with the given demand profile.
+    pub fn with_demand(name: &str, duration: f64, demand: Profile, mu: f64) -> Self {
+        Self {
+            name: name.into(),
+            description: String::new(),
+            duration,
+            demand,
+            friction: Profile::Constant { value: mu },
+            suspension_travel: Profile::default(),
+            arm_length_change: Profile::default(),
+            drive: Drive::None,
+            record_period: default_record_period(),
+        }
+    }
+}
