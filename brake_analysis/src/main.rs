@@ -1,122 +1,197 @@
+//! `brake_analysis`: reproduce the paper (`paper --out DIR`), run a scenario file
+//! (`simulate`), or print the linear analysis at an operating point (`linear`).
+
+use anyhow::Context;
+use brake_analysis::experiments::Setup;
+use brake_analysis::paper;
 use brake_controller::closed_loop::{run_scenario, LoopInputs};
 use brake_controller::linear::analyse;
-use brake_controller::{BrakeLoop, ControllerParams};
-use brake_plant_sim::disturbance::Profile;
+use brake_controller::ControllerParams;
+use brake_plant_sim::config::{load_ros_parameters, read_file};
 use brake_plant_sim::scenario::Scenario;
 use brake_plant_sim::PlantParams;
-fn main() {
-    let area = std::f64::consts::PI * 0.01f64.powi(2);
-    let mut lp = BrakeLoop::new(PlantParams::default(), ControllerParams::default()).unwrap();
-    for (dy, dx) in [(-0.012, 0.0), (0.02, 0.0), (0.0, -0.01), (0.0, 0.01)] {
-        let a0 = lp.plant().pose(0.0, 0.0).unwrap().alpha;
-        let a = lp.plant().pose(dy, dx).unwrap().alpha;
-        println!(
-            "alpha0 {a0:.5} dy {dy} dx {dx}: {:.2} %",
-            (a / a0 - 1.0) * 100.0
-        );
-    }
-    for bar in [10.0, 50.0, 100.0] {
-        let demand = bar * 1e5 * area;
-        let r = analyse(&mut lp, &LoopInputs::constant(demand, 0.38)).unwrap();
-        let op = r.operating_point;
-        println!(
-            "p_set {bar} bar: demand {demand:.1} N  p {:.2} bar y {:.2} um F_S {:.2} N err {:.3} %",
-            op.pressure / 1e5,
-            op.spool_position * 1e6,
-            op.supporting_force,
-            (op.supporting_force / demand - 1.0) * 100.0
-        );
-        println!(
-            "  a3 {:.3e} a2 {:.3e} a1 {:.3e} a0 {:.3e} stable {} full {}",
-            r.reduced.a3, r.reduced.a2, r.reduced.a1, r.reduced.a0, r.reduced_stable, r.full_stable
-        );
-        println!("  reduced poles {:?}", r.reduced_poles);
-        println!("  full poles {:?}", r.full_poles);
-        println!("  reduced margins {:?}", r.reduced_margins);
-        println!("  full margins {:?}", r.full_margins);
-    }
-    {
-        let mut s = lp.initial_state();
-        let inp = LoopInputs::constant(1570.8, 0.38);
-        let n = 500_000;
-        let t0 = std::time::Instant::now();
-        for _ in 0..n {
-            s = lp.step(&s, &inp).unwrap();
-        }
-        let el = t0.elapsed().as_secs_f64();
-        println!(
-            "raw step: {:.1} ns/step -> {:.0}x real time at 20 us; F_S end {:.2}",
-            el / n as f64 * 1e9,
-            20e-6 * n as f64 / el,
-            s.plant.pressure
-        );
-    }
-    for (h, n) in [(20e-6, 4u32), (50e-6, 4), (100e-6, 4), (160e-6, 4)] {
-        let steps = Profile::Steps {
-            points: vec![
-                [0.0, 0.0],
-                [0.05, 314.16],
-                [0.25, 1570.8],
-                [0.45, 3141.6],
-                [0.65, 1570.8],
-                [0.85, 314.16],
-                [1.05, 0.0],
-            ],
-        };
-        let sc = Scenario::with_demand("steps", 1.2, steps, 0.38);
-        let run = |h: f64, sub: u32| {
-            let mut p = PlantParams::default();
-            p.integration.step = h;
-            p.integration.substeps = sub;
-            let mut lp = BrakeLoop::new(p, ControllerParams::default()).unwrap();
-            let s0 = lp.initial_state();
-            run_scenario(&mut lp, &sc, s0).unwrap().0
-        };
-        let a = run(h, 1);
-        let b = run(h, n);
-        let mut worst: f64 = 0.0;
-        let mut worst_rel: f64 = 0.0;
-        for i in 0..a.len() {
-            let d = (a.supporting_force[i] - b.supporting_force[i]).abs();
-            worst = worst.max(d);
-            if b.demand[i] > 100.0 {
-                worst_rel = worst_rel.max(d / b.demand[i]);
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(
+    name = "brake_analysis",
+    version,
+    about = "Offline analysis of the hydromechanically controlled railway disc brake"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(clap::Args)]
+struct ParamFiles {
+    /// ROS 2 parameter file with a `brake_plant_sim:` entry (defaults: DESIGN.md 3.3).
+    #[arg(long)]
+    plant_params: Option<PathBuf>,
+    /// ROS 2 parameter file with a `brake_controller:` entry.
+    #[arg(long)]
+    controller_params: Option<PathBuf>,
+}
+
+impl ParamFiles {
+    fn load(&self) -> anyhow::Result<(PlantParams, ControllerParams)> {
+        let plant = match &self.plant_params {
+            Some(p) => {
+                load_ros_parameters(&read_file(p)?, "brake_plant_sim", &p.display().to_string())?
             }
-        }
-        println!(
-            "h {h}: max |dF_S| {worst:.3} N, max rel to demand {:.4} %",
-            worst_rel * 100.0
-        );
-    }
-    let steps = Profile::Steps {
-        points: vec![
-            [0.0, 0.0],
-            [0.05, 314.16],
-            [0.25, 1570.8],
-            [0.45, 3141.6],
-            [0.65, 1570.8],
-            [0.85, 314.16],
-            [1.05, 0.0],
-        ],
-    };
-    let sc = Scenario::with_demand("steps", 1.25, steps, 0.38);
-    let t0 = std::time::Instant::now();
-    let s0 = lp.initial_state();
-    let (tr, _) = run_scenario(&mut lp, &sc, s0).unwrap();
-    let el = t0.elapsed().as_secs_f64();
-    println!("sim 1.25 s in {el:.3} s: {:.0}x real time", 1.25 / el);
-    for t in [
-        0.049, 0.06, 0.07, 0.1, 0.24, 0.26, 0.3, 0.44, 0.5, 0.64, 0.84, 1.04, 1.1, 1.24,
-    ] {
-        let i = (t / 1e-3) as usize;
-        println!(
-            "t {t}: F_S {:.2} p {:.2} bar y {:.2} um x {:.3} mm",
-            tr.supporting_force[i],
-            tr.pressure[i] / 1e5,
-            tr.spool_position[i] * 1e6,
-            tr.piston_position[i] * 1e3
-        );
+            None => PlantParams::default(),
+        };
+        let controller = match &self.controller_params {
+            Some(p) => {
+                load_ros_parameters(&read_file(p)?, "brake_controller", &p.display().to_string())?
+            }
+            None => ControllerParams::default(),
+        };
+        Ok((plant, controller))
     }
 }
-#[allow(dead_code)]
-fn bench_steps() {}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Runs every experiment of the paper and writes figures, CSV, report.md and results.json.
+    Paper {
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        #[command(flatten)]
+        params: ParamFiles,
+    },
+    /// Runs one scenario file on the in-process loop and writes its time series as CSV.
+    Simulate {
+        /// Scenario YAML (see launch_scripts/scenarios/).
+        #[arg(long)]
+        scenario: PathBuf,
+        /// Output CSV file.
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        params: ParamFiles,
+    },
+    /// Prints the linear analysis (operating point, eq. 7 coefficients, margins) as JSON.
+    Linear {
+        /// Set pressure p_set [bar].
+        #[arg(long)]
+        p_set_bar: f64,
+        /// Friction coefficient [1].
+        #[arg(long, default_value_t = 0.38)]
+        mu: f64,
+        #[command(flatten)]
+        params: ParamFiles,
+    },
+}
+
+fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+fn main() -> std::process::ExitCode {
+    init_tracing();
+    match run(Cli::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Paper { out, jobs, params } => {
+            if let Some(n) = jobs {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n)
+                    .build_global()
+                    .context("configuring worker threads")?;
+            }
+            let (plant, controller) = params.load()?;
+            let setup = Setup {
+                plant,
+                controller,
+                ..Setup::default()
+            };
+            let started = Instant::now();
+            let bar = indicatif::ProgressBar::new(0);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{elapsed:>4} [{bar:40}] {pos}/{len} experiments",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            let (results, artifacts) =
+                paper::compute(&setup, |n| bar.set_length(n), || bar.inc(1))?;
+            bar.finish_and_clear();
+            let computed = started.elapsed();
+            paper::write_outputs(&out, &results, &artifacts)?;
+            tracing::info!(
+                out = %out.display(),
+                compute_s = computed.as_secs_f64(),
+                total_s = started.elapsed().as_secs_f64(),
+                threads = rayon::current_num_threads(),
+                "paper reproduction written"
+            );
+            println!(
+                "wrote {}/report.md, results.json, *.png and csv/ in {:.1} s",
+                out.display(),
+                started.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+        Command::Simulate {
+            scenario,
+            out,
+            params,
+        } => {
+            let (plant, controller) = params.load()?;
+            let text = read_file(&scenario)?;
+            let sc = Scenario::from_yaml(&text, &scenario.display().to_string())?;
+            let mut lp = brake_controller::BrakeLoop::new(plant, controller)?;
+            let start = lp.initial_state();
+            let (trace, end) = run_scenario(&mut lp, &sc, start)
+                .with_context(|| format!("running scenario {}", sc.name))?;
+            paper::write_trace(&out, &trace)?;
+            println!(
+                "{}: {} samples to {}; final F_S {:.3} N, p {:.4} bar",
+                sc.name,
+                trace.len(),
+                out.display(),
+                trace.supporting_force.last().copied().unwrap_or(0.0),
+                end.plant.pressure / 1e5
+            );
+            Ok(())
+        }
+        Command::Linear {
+            p_set_bar,
+            mu,
+            params,
+        } => {
+            let (plant, controller) = params.load()?;
+            anyhow::ensure!(
+                p_set_bar.is_finite() && p_set_bar >= 0.0,
+                "--p-set-bar {p_set_bar} must be a finite number >= 0"
+            );
+            anyhow::ensure!((0.0..=1.0).contains(&mu), "--mu {mu} must lie in [0, 1]");
+            let demand = p_set_bar * 1e5 * controller.spool.set_area();
+            let mut lp = brake_controller::BrakeLoop::new(plant, controller)?;
+            let report = analyse(&mut lp, &LoopInputs::constant(demand, mu))?;
+            println!("{}", serde_json::to_string_pretty(&report)?);
+            Ok(())
+        }
+    }
+}

@@ -208,14 +208,14 @@ impl BrakeLoop {
         };
         let mut z = to_vector(state);
         let held = if self.delay_steps > 0 {
-            self.delay_line
-                .push_back(self.feedback_of(&z, inputs.friction_coefficient, &pose));
-            let fb = if self.delay_line.len() > self.delay_steps {
-                self.delay_line.pop_front().unwrap_or_default()
-            } else {
-                // Before the line fills, the delayed signal is the released state's.
-                Feedback::default()
-            };
+            let now = self.feedback_of(&z, inputs.friction_coefficient, &pose);
+            if self.delay_line.is_empty() {
+                // The line starts at rest: it has carried the first value forever.
+                self.delay_line
+                    .extend(std::iter::repeat_n(now, self.delay_steps));
+            }
+            self.delay_line.push_back(now);
+            let fb = self.delay_line.pop_front().unwrap_or(now);
             Some(self.law.feedback_force(&fb))
         } else {
             None

@@ -4,14 +4,12 @@
 use brake_msgs::*;
 use serde::Serialize;
 
+/// Field names of `T` in serialisation order (the order CDR writes them).
 fn serde_fields<T: Serialize + Default>() -> Vec<String> {
-    // serde_json keeps struct field order when the map is not sorted: use a tiny
-    // hand-rolled key extraction over the JSON text to avoid depending on map ordering.
-    let json = serde_json_order::to_keys(&T::default());
-    json
+    field_order::to_keys(&T::default())
 }
 
-mod serde_json_order {
+mod field_order {
     use serde::ser::{self, Serialize};
 
     /// Collects the top-level field names of a struct in serialisation order.

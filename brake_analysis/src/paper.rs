@@ -1,0 +1,822 @@
+//! `brake_analysis paper`: runs every experiment of DESIGN.md section 6 in parallel and
+//! writes PNG figures, CSV time series, `report.md` and `results.json` into one directory.
+//! Outputs hold no timings, so two runs give byte-identical files.
+
+use crate::experiments::*;
+use crate::metrics::StepMetrics;
+use crate::plot::{draw, Figure, Panel, Series, PALETTE};
+use anyhow::Context;
+use brake_controller::valve::ControlMode;
+use brake_controller::Trace;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Set pressures of figs. 9b and 10 [bar].
+pub const PRESSURES_BAR: [f64; 3] = [10.0, 50.0, 100.0];
+/// Demand amplitude of the small-signal sweeps [N]. It must stay inside the linear range:
+/// at 100 bar the spool sits 6.5 um (3.4 N of spring force) from opening the tank edge.
+pub const SMALL_AMPLITUDE_N: f64 = 0.5;
+/// Demand amplitude of the large-signal sweeps, as a share of the mean demand [1].
+pub const LARGE_AMPLITUDE_SHARE: f64 = 0.25;
+/// Delays tried against each delay margin [1].
+pub const DELAY_RATIOS: [f64; 2] = [0.7, 1.3];
+
+enum Job {
+    Alpha,
+    Steps,
+    Rig,
+    MuRamp(f64, ControlMode),
+    Bode {
+        sweep: usize,
+        p_set_bar: f64,
+        amplitude: f64,
+        f: f64,
+    },
+    Delay {
+        p_set_bar: f64,
+        delay: f64,
+        margin: f64,
+    },
+}
+
+enum Done {
+    Alpha(AlphaMap),
+    Steps(StepsResult),
+    Rig(RigRun),
+    MuRamp(MuRampRun),
+    Bode(usize, BodePoint),
+    Delay(DelayCheck),
+}
+
+fn run_job(setup: &Setup, job: &Job) -> anyhow::Result<Done> {
+    Ok(match *job {
+        Job::Alpha => Done::Alpha(alpha_map(setup)?),
+        Job::Steps => Done::Steps(steps(setup)?),
+        Job::Rig => Done::Rig(rig(setup)?),
+        Job::MuRamp(p, mode) => Done::MuRamp(
+            mu_ramp(setup, p, mode).with_context(|| format!("mu ramp at {p} bar, {mode:?}"))?,
+        ),
+        Job::Bode {
+            sweep,
+            p_set_bar,
+            amplitude,
+            f,
+        } => Done::Bode(
+            sweep,
+            bode_point(setup, p_set_bar, amplitude, f)
+                .with_context(|| format!("Bode point {f} Hz at {p_set_bar} bar"))?,
+        ),
+        Job::Delay {
+            p_set_bar,
+            delay,
+            margin,
+        } => Done::Delay(delay_check(setup, p_set_bar, delay, margin)?),
+    })
+}
+
+#[derive(Debug, Serialize)]
+pub struct AlphaSummary {
+    pub alpha0: f64,
+    pub pct_dy_minus_12mm: f64,
+    pub pct_dy_plus_20mm: f64,
+    pub pct_dx_minus_10mm: f64,
+    pub pct_dx_plus_10mm: f64,
+    pub nonlinearity_dy_pct: f64,
+    pub nonlinearity_dx_pct: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct MuRampSummary {
+    pub p_set_bar: f64,
+    pub closed_loop_max_dev_pct: f64,
+    pub closed_loop_pressure_rise_bar: f64,
+    pub open_loop_dev_pct: f64,
+    pub open_loop_pressure_rise_bar: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct BodeSummary {
+    pub p_set_bar: f64,
+    pub amplitude_n: f64,
+    pub peak_hz: f64,
+    pub peak_db: f64,
+    pub bandwidth_hz: f64,
+    /// Peak of the full linearisation on the same grid [Hz].
+    pub linear_peak_hz: f64,
+    /// Largest |nonlinear gain / linear gain - 1| over the sweep [%].
+    pub max_linear_mismatch_pct: f64,
+}
+
+#[derive(Debug, Serialize)]
+pub struct RigSummary {
+    pub fs_over_torque_cv_pct: f64,
+    pub fn_over_torque_cv_pct: f64,
+    pub fs_over_fn_pct: f64,
+    pub mu_min: f64,
+    pub mu_max: f64,
+}
+
+/// Everything `results.json` holds.
+#[derive(Debug, Serialize)]
+pub struct Results {
+    pub alpha: AlphaSummary,
+    pub steps: Vec<StepMetrics>,
+    pub mu_ramp: Vec<MuRampSummary>,
+    pub bode: Vec<BodeSummary>,
+    pub bode_large_amplitude: Vec<BodeSummary>,
+    pub linear: Vec<LinearRow>,
+    pub delay_checks: Vec<DelayCheck>,
+    pub test_rig: RigSummary,
+    pub setup: Setup,
+}
+
+/// Computes every experiment. `tick` is called once per finished job; returns the job count
+/// through `on_total` first so a progress bar can be sized.
+pub fn compute(
+    setup: &Setup,
+    on_total: impl FnOnce(u64),
+    tick: impl Fn() + Sync,
+) -> anyhow::Result<(Results, Artifacts)> {
+    let linear: Vec<LinearRow> = PRESSURES_BAR
+        .iter()
+        .map(|&p| linear_row(setup, p))
+        .collect::<Result<_, _>>()?;
+    let mut jobs = vec![Job::Alpha, Job::Steps, Job::Rig];
+    for &p in &PRESSURES_BAR {
+        jobs.push(Job::MuRamp(p, ControlMode::Hydromechanical));
+        jobs.push(Job::MuRamp(p, ControlMode::OpenLoop));
+    }
+    let freqs = bode_frequencies();
+    let mut sweeps = Vec::new();
+    for &p in &PRESSURES_BAR {
+        for amplitude in [
+            SMALL_AMPLITUDE_N,
+            LARGE_AMPLITUDE_SHARE * setup.demand_for_bar(p),
+        ] {
+            let sweep = sweeps.len();
+            sweeps.push((p, amplitude));
+            jobs.extend(freqs.iter().map(|&f| Job::Bode {
+                sweep,
+                p_set_bar: p,
+                amplitude,
+                f,
+            }));
+        }
+    }
+    for row in &linear {
+        for r in DELAY_RATIOS {
+            let margin = row.delay_margin_ms * 1e-3;
+            jobs.push(Job::Delay {
+                p_set_bar: row.p_set_bar,
+                delay: r * margin,
+                margin,
+            });
+        }
+    }
+    on_total(jobs.len() as u64);
+    let done: Vec<Done> = jobs
+        .par_iter()
+        .map(|j| {
+            let r = run_job(setup, j);
+            tick();
+            r
+        })
+        .collect::<anyhow::Result<_>>()?;
+
+    let mut alpha = None;
+    let mut step_result = None;
+    let mut rig_run = None;
+    let mut ramps = Vec::new();
+    let mut points: Vec<Vec<BodePoint>> = vec![Vec::new(); sweeps.len()];
+    let mut delay_checks = Vec::new();
+    for d in done {
+        match d {
+            Done::Alpha(a) => alpha = Some(a),
+            Done::Steps(s) => step_result = Some(s),
+            Done::Rig(r) => rig_run = Some(r),
+            Done::MuRamp(m) => ramps.push(m),
+            Done::Bode(i, p) => points[i].push(p),
+            Done::Delay(c) => delay_checks.push(c),
+        }
+    }
+    let alpha = alpha.context("alpha map missing")?;
+    let step_result = step_result.context("step responses missing")?;
+    let rig_run = rig_run.context("test rig run missing")?;
+    let sweeps: Vec<BodeSweep> = sweeps
+        .iter()
+        .zip(points)
+        .map(|(&(p, a), pts)| bode_summary(p, a, pts))
+        .collect();
+    let bode_row = |s: &BodeSweep| {
+        let f: Vec<f64> = s.points.iter().map(|p| p.frequency_hz).collect();
+        let db: Vec<f64> = s.points.iter().map(|p| p.full_db).collect();
+        let (linear_peak_hz, _, _) = peak_and_bandwidth(&f, &db);
+        let max_linear_mismatch_pct = s
+            .points
+            .iter()
+            .map(|p| (10f64.powf((p.nonlinear_db - p.full_db) / 20.0) - 1.0).abs() * 100.0)
+            .fold(0.0, f64::max);
+        BodeSummary {
+            p_set_bar: s.p_set_bar,
+            amplitude_n: s.amplitude_n,
+            peak_hz: s.peak_hz,
+            peak_db: s.peak_db,
+            bandwidth_hz: s.bandwidth_hz,
+            linear_peak_hz,
+            max_linear_mismatch_pct,
+        }
+    };
+    let small: Vec<&BodeSweep> = sweeps
+        .iter()
+        .filter(|s| s.amplitude_n == SMALL_AMPLITUDE_N)
+        .collect();
+    let large: Vec<&BodeSweep> = sweeps
+        .iter()
+        .filter(|s| s.amplitude_n != SMALL_AMPLITUDE_N)
+        .collect();
+    let ramp_of =
+        |p: f64, mode: ControlMode| ramps.iter().find(|r| r.p_set_bar == p && r.mode == mode);
+    let mu_ramp = PRESSURES_BAR
+        .iter()
+        .filter_map(|&p| {
+            let (c, o) = (
+                ramp_of(p, ControlMode::Hydromechanical)?,
+                ramp_of(p, ControlMode::OpenLoop)?,
+            );
+            Some(MuRampSummary {
+                p_set_bar: p,
+                closed_loop_max_dev_pct: c.max_dev_pct,
+                closed_loop_pressure_rise_bar: c.pressure_rise_bar,
+                open_loop_dev_pct: o.end_dev_pct,
+                open_loop_pressure_rise_bar: o.pressure_rise_bar,
+            })
+        })
+        .collect();
+    delay_checks.sort_by(|a, b| {
+        (a.p_set_bar, a.delay_ratio)
+            .partial_cmp(&(b.p_set_bar, b.delay_ratio))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    ramps.sort_by(|a, b| {
+        (a.p_set_bar, a.mode == ControlMode::OpenLoop)
+            .partial_cmp(&(b.p_set_bar, b.mode == ControlMode::OpenLoop))
+            .unwrap_or(std::cmp::Ordering::Equal)
+    });
+    let results = Results {
+        alpha: AlphaSummary {
+            alpha0: alpha.alpha0,
+            pct_dy_minus_12mm: alpha.pct_dy_minus_12mm,
+            pct_dy_plus_20mm: alpha.pct_dy_plus_20mm,
+            pct_dx_minus_10mm: alpha.pct_dx_minus_10mm,
+            pct_dx_plus_10mm: alpha.pct_dx_plus_10mm,
+            nonlinearity_dy_pct: alpha.nonlinearity_dy_pct,
+            nonlinearity_dx_pct: alpha.nonlinearity_dx_pct,
+        },
+        steps: step_result.steps.clone(),
+        mu_ramp,
+        bode: small.iter().map(|s| bode_row(s)).collect(),
+        bode_large_amplitude: large.iter().map(|s| bode_row(s)).collect(),
+        linear,
+        delay_checks,
+        test_rig: RigSummary {
+            fs_over_torque_cv_pct: rig_run.fs_over_torque_cv_pct,
+            fn_over_torque_cv_pct: rig_run.fn_over_torque_cv_pct,
+            fs_over_fn_pct: rig_run.fs_over_fn_pct,
+            mu_min: rig_run.mu_min,
+            mu_max: rig_run.mu_max,
+        },
+        setup: setup.clone(),
+    };
+    Ok((
+        results,
+        Artifacts {
+            alpha,
+            steps: step_result,
+            rig: rig_run,
+            ramps,
+            sweeps,
+        },
+    ))
+}
+
+/// The time series and curves behind the results, for plots and CSV.
+pub struct Artifacts {
+    pub alpha: AlphaMap,
+    pub steps: StepsResult,
+    pub rig: RigRun,
+    pub ramps: Vec<MuRampRun>,
+    pub sweeps: Vec<BodeSweep>,
+}
+
+/// Writes columns as CSV; `{}` prints the shortest representation that round-trips.
+pub fn write_csv(path: &Path, header: &[&str], columns: &[&[f64]]) -> anyhow::Result<()> {
+    let mut s = header.join(",");
+    s.push('\n');
+    let n = columns.iter().map(|c| c.len()).min().unwrap_or(0);
+    for i in 0..n {
+        for (j, c) in columns.iter().enumerate() {
+            if j > 0 {
+                s.push(',');
+            }
+            write!(s, "{}", c[i])?;
+        }
+        s.push('\n');
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}
+
+pub fn write_trace(path: &Path, t: &Trace) -> anyhow::Result<()> {
+    let cols: Vec<&[f64]> = t.columns().iter().map(|c| c.as_slice()).collect();
+    write_csv(path, &Trace::COLUMNS, &cols)
+}
+
+fn scaled(v: &[f64], k: f64) -> Vec<f64> {
+    v.iter().map(|x| x * k).collect()
+}
+
+fn mode_name(m: ControlMode) -> &'static str {
+    match m {
+        ControlMode::Hydromechanical => "closed loop",
+        ControlMode::OpenLoop => "open loop",
+    }
+}
+
+/// Writes every output file into `out`.
+pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let csv = out.join("csv");
+    std::fs::create_dir_all(&csv)?;
+
+    // fig. 4
+    let mm = |v: &[f64]| scaled(v, 1e3);
+    let mut cols: Vec<Vec<f64>> = vec![mm(&a.alpha.dy)];
+    cols.extend(a.alpha.alpha_vs_dy.iter().cloned());
+    let refs: Vec<&[f64]> = cols.iter().map(|c| c.as_slice()).collect();
+    write_csv(
+        &csv.join("fig04_alpha_vs_dy.csv"),
+        &[
+            "dy_mm",
+            "alpha_dx_minus10mm",
+            "alpha_dx_0",
+            "alpha_dx_plus10mm",
+        ],
+        &refs,
+    )?;
+    let mut cols: Vec<Vec<f64>> = vec![mm(&a.alpha.dx)];
+    cols.extend(a.alpha.alpha_vs_dx.iter().cloned());
+    let refs: Vec<&[f64]> = cols.iter().map(|c| c.as_slice()).collect();
+    write_csv(
+        &csv.join("fig04_alpha_vs_dx.csv"),
+        &[
+            "dx_mm",
+            "alpha_dy_minus12mm",
+            "alpha_dy_0",
+            "alpha_dy_plus20mm",
+        ],
+        &refs,
+    )?;
+    draw(
+        &out.join("fig04_alpha.png"),
+        &Figure {
+            title: "Fig. 4: force ratio alpha = F_S / F_R over suspension travel and arm length"
+                .into(),
+            x_label: "dy or dx [mm]".into(),
+            log_x: false,
+            panels: vec![
+                Panel {
+                    y_label: "alpha over dy [1]".into(),
+                    series: a
+                        .alpha
+                        .curve_dx
+                        .iter()
+                        .zip(&a.alpha.alpha_vs_dy)
+                        .enumerate()
+                        .map(|(i, (dx, c))| {
+                            Series::new(
+                                format!("dx = {} mm", dx * 1e3),
+                                mm(&a.alpha.dy),
+                                c.clone(),
+                                PALETTE[i],
+                            )
+                        })
+                        .collect(),
+                },
+                Panel {
+                    y_label: "alpha over dx [1]".into(),
+                    series: a
+                        .alpha
+                        .curve_dy
+                        .iter()
+                        .zip(&a.alpha.alpha_vs_dx)
+                        .enumerate()
+                        .map(|(i, (dy, c))| {
+                            Series::new(
+                                format!("dy = {} mm", dy * 1e3),
+                                mm(&a.alpha.dx),
+                                c.clone(),
+                                PALETTE[i],
+                            )
+                        })
+                        .collect(),
+                },
+            ],
+        },
+    )?;
+
+    // fig. 5b
+    write_trace(&csv.join("fig05b_test_rig.csv"), &a.rig.trace)?;
+    let t = &a.rig.trace;
+    let m_max = t
+        .brake_torque
+        .iter()
+        .fold(0.0f64, |acc, m| acc.max(m.abs()));
+    let ratio = |num: &Vec<f64>| {
+        // Only while braking, as in the metric: torque above 20 % of its maximum, disc turning.
+        num.iter()
+            .zip(&t.brake_torque)
+            .zip(&t.angular_velocity)
+            .map(|((n, m), w)| {
+                if m.abs() > 0.2 * m_max && *w > 2.0 {
+                    n / m
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect::<Vec<f64>>()
+    };
+    draw(
+        &out.join("fig05b_test_rig.png"),
+        &Figure {
+            title: "Fig. 5b: test rig, conventional brake: F_S / M_Br stays, F_N / M_Br follows mu"
+                .into(),
+            x_label: "time [s]".into(),
+            log_x: false,
+            panels: vec![
+                Panel {
+                    y_label: "F_S / M_Br [1/m]".into(),
+                    series: vec![Series::new(
+                        "F_S / M_Br",
+                        t.time.clone(),
+                        ratio(&t.supporting_force),
+                        PALETTE[0],
+                    )],
+                },
+                Panel {
+                    y_label: "F_N / M_Br [1/m]".into(),
+                    series: vec![Series::new(
+                        "F_N / M_Br",
+                        t.time.clone(),
+                        ratio(&t.normal_force),
+                        PALETTE[1],
+                    )],
+                },
+                Panel {
+                    y_label: "speed [m/s], mu x 100 [1]".into(),
+                    series: vec![
+                        Series::new(
+                            "vehicle speed",
+                            t.time.clone(),
+                            scaled(&t.angular_velocity, results.setup.plant.disc.wheel_radius),
+                            PALETTE[2],
+                        ),
+                        Series::new(
+                            "mu x 100",
+                            t.time.clone(),
+                            scaled(&t.friction_coefficient, 100.0),
+                            PALETTE[3],
+                        ),
+                    ],
+                },
+            ],
+        },
+    )?;
+
+    // fig. 9a
+    write_trace(&csv.join("fig09a_steps.csv"), &a.steps.trace)?;
+    let t = &a.steps.trace;
+    let every = |v: &Vec<f64>| v.iter().step_by(4).copied().collect::<Vec<f64>>();
+    draw(
+        &out.join("fig09a_steps.png"),
+        &Figure {
+            title: "Fig. 9a: step responses between released, 10, 50 and 100 bar set pressure"
+                .into(),
+            x_label: "time [s]".into(),
+            log_x: false,
+            panels: vec![
+                Panel {
+                    y_label: "force [kN]".into(),
+                    series: vec![
+                        Series::new(
+                            "F_S,set",
+                            every(&t.time),
+                            scaled(&every(&t.demand), 1e-3),
+                            PALETTE[5],
+                        )
+                        .dashed(),
+                        Series::new(
+                            "F_S",
+                            every(&t.time),
+                            scaled(&every(&t.supporting_force), 1e-3),
+                            PALETTE[0],
+                        ),
+                        Series::new(
+                            "F_R / 10",
+                            every(&t.time),
+                            scaled(&every(&t.friction_force), 1e-4),
+                            PALETTE[2],
+                        ),
+                    ],
+                },
+                Panel {
+                    y_label: "brake pressure p [bar]".into(),
+                    series: vec![Series::new(
+                        "p",
+                        every(&t.time),
+                        scaled(&every(&t.pressure), 1e-5),
+                        PALETTE[1],
+                    )],
+                },
+                Panel {
+                    y_label: "spool position y [um]".into(),
+                    series: vec![Series::new(
+                        "y",
+                        every(&t.time),
+                        scaled(&every(&t.spool_position), 1e6),
+                        PALETTE[3],
+                    )],
+                },
+            ],
+        },
+    )?;
+
+    // fig. 9b
+    for r in &a.ramps {
+        let name = format!(
+            "fig09b_mu_ramp_{}bar_{}.csv",
+            r.p_set_bar,
+            if r.mode == ControlMode::OpenLoop {
+                "open_loop"
+            } else {
+                "closed_loop"
+            }
+        );
+        write_trace(&csv.join(name), &r.trace)?;
+    }
+    let mut force = Vec::new();
+    let mut pressure = Vec::new();
+    for (i, r) in a.ramps.iter().enumerate() {
+        let label = format!("{} bar, {}", r.p_set_bar, mode_name(r.mode));
+        let mut s = Series::new(
+            label.clone(),
+            r.trace.time.clone(),
+            scaled(&r.trace.supporting_force, 1e-3),
+            PALETTE[i / 2],
+        );
+        let mut p = Series::new(
+            label,
+            r.trace.time.clone(),
+            scaled(&r.trace.pressure, 1e-5),
+            PALETTE[i / 2],
+        );
+        if r.mode == ControlMode::OpenLoop {
+            s = s.dashed();
+            p = p.dashed();
+        }
+        force.push(s);
+        pressure.push(p);
+    }
+    let mu = a.ramps.first().map(|r| {
+        Series::new(
+            "mu",
+            r.trace.time.clone(),
+            r.trace.friction_coefficient.clone(),
+            PALETTE[5],
+        )
+    });
+    draw(
+        &out.join("fig09b_mu_ramp.png"),
+        &Figure {
+            title: "Fig. 9b: mu falls 0.38 -> 0.28; closed loop holds F_S, open loop loses it"
+                .into(),
+            x_label: "time [s]".into(),
+            log_x: false,
+            panels: vec![
+                Panel {
+                    y_label: "supporting force F_S [kN]".into(),
+                    series: force,
+                },
+                Panel {
+                    y_label: "brake pressure p [bar]".into(),
+                    series: pressure,
+                },
+                Panel {
+                    y_label: "friction coefficient mu [1]".into(),
+                    series: mu.into_iter().collect(),
+                },
+            ],
+        },
+    )?;
+
+    // fig. 10
+    for s in &a.sweeps {
+        let f: Vec<f64> = s.points.iter().map(|p| p.frequency_hz).collect();
+        let col = |g: fn(&BodePoint) -> f64| s.points.iter().map(g).collect::<Vec<f64>>();
+        write_csv(
+            &csv.join(format!(
+                "fig10_bode_{}bar_{}N.csv",
+                s.p_set_bar,
+                s.amplitude_n.round()
+            )),
+            &[
+                "frequency_hz",
+                "nonlinear_db",
+                "nonlinear_deg",
+                "reduced_db",
+                "reduced_deg",
+                "full_db",
+                "full_deg",
+            ],
+            &[
+                &f,
+                &col(|p| p.nonlinear_db),
+                &col(|p| p.nonlinear_deg),
+                &col(|p| p.reduced_db),
+                &col(|p| p.reduced_deg),
+                &col(|p| p.full_db),
+                &col(|p| p.full_deg),
+            ],
+        )?;
+    }
+    let bode_fig = |title: &str, small_only: bool| {
+        let mut mag = Vec::new();
+        let mut phase = Vec::new();
+        let pressures: Vec<f64> = PRESSURES_BAR.to_vec();
+        for s in a
+            .sweeps
+            .iter()
+            .filter(|s| (s.amplitude_n == SMALL_AMPLITUDE_N) || !small_only)
+        {
+            let i = pressures
+                .iter()
+                .position(|p| *p == s.p_set_bar)
+                .unwrap_or(0);
+            let f: Vec<f64> = s.points.iter().map(|p| p.frequency_hz).collect();
+            let small = s.amplitude_n == SMALL_AMPLITUDE_N;
+            let label = format!("{} bar, nonlinear, {:.1} N", s.p_set_bar, s.amplitude_n);
+            let m = Series::new(
+                label.clone(),
+                f.clone(),
+                s.points.iter().map(|p| p.nonlinear_db).collect(),
+                PALETTE[i],
+            );
+            let ph = Series::new(
+                label,
+                f.clone(),
+                s.points.iter().map(|p| p.nonlinear_deg).collect(),
+                PALETTE[i],
+            );
+            if small_only {
+                mag.push(m);
+                phase.push(ph);
+                mag.push(
+                    Series::new(
+                        format!("{} bar, linear (eq. 7)", s.p_set_bar),
+                        f.clone(),
+                        s.points.iter().map(|p| p.reduced_db).collect(),
+                        PALETTE[i],
+                    )
+                    .dashed(),
+                );
+                phase.push(
+                    Series::new(
+                        format!("{} bar, linear (eq. 7)", s.p_set_bar),
+                        f,
+                        s.points.iter().map(|p| p.reduced_deg).collect(),
+                        PALETTE[i],
+                    )
+                    .dashed(),
+                );
+            } else {
+                mag.push(if small { m } else { m.dashed() });
+                phase.push(if small { ph } else { ph.dashed() });
+            }
+        }
+        Figure {
+            title: title.into(),
+            x_label: "frequency [Hz]".into(),
+            log_x: true,
+            panels: vec![
+                Panel {
+                    y_label: "|F_S / F_S,set| [dB]".into(),
+                    series: mag,
+                },
+                Panel {
+                    y_label: "phase [deg]".into(),
+                    series: phase,
+                },
+            ],
+        }
+    };
+    draw(&out.join("fig10_bode.png"), &bode_fig("Fig. 10: Bode of F_S / F_S,set at 10, 50, 100 bar: stepped sine (0.5 N) vs linear model", true))?;
+    draw(&out.join("fig10_bode_amplitude.png"), &bode_fig("Fig. 10 (amplitude): 0.5 N vs 25 % of the mean demand: larger sines give lower, flatter peaks", false))?;
+
+    let json = serde_json::to_string_pretty(results)?;
+    std::fs::write(out.join("results.json"), json + "\n")?;
+    std::fs::write(out.join("report.md"), report(results))?;
+    Ok(())
+}
+
+fn f2(v: f64) -> String {
+    format!("{v:.2}")
+}
+
+/// The Markdown report: what was run, the metric tables, the figures.
+pub fn report(r: &Results) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# Reproduction of the paper's results\n");
+    let _ = writeln!(s, "Nonlinear model (plant + hydromechanical valve, RK4 at {} us), parameters of DESIGN.md 3.3, mu0 = {}. Every number below is computed by `brake_analysis paper`; CSV files in `csv/` hold every time series.\n", r.setup.plant.integration.rk4_step() * 1e6, r.setup.mu0);
+    let a = &r.alpha;
+    let _ = writeln!(
+        s,
+        "## Fig. 4: force ratio alpha\n\n![alpha](fig04_alpha.png)\n"
+    );
+    let _ = writeln!(s, "alpha0 = {:.4}. Change of alpha: dy = -12 mm: {:.2} %, dy = +20 mm: {:.2} %, dx = -10 mm: {:.2} %, dx = +10 mm: {:.2} %. Largest deviation from a straight line: {:.2} % of alpha0 over dy, {:.2} % over dx (the paper: linear, 5-7.5 %).\n", a.alpha0, a.pct_dy_minus_12mm, a.pct_dy_plus_20mm, a.pct_dx_minus_10mm, a.pct_dx_plus_10mm, a.nonlinearity_dy_pct, a.nonlinearity_dx_pct);
+    let g = &r.test_rig;
+    let _ = writeln!(s, "## Fig. 5b: test rig\n\n![rig](fig05b_test_rig.png)\n");
+    let _ = writeln!(s, "Conventional brake on a driven disc with flywheel, mu from speed and disc temperature ({:.3}..{:.3} while braking). Coefficient of variation while braking: F_S / M_Br {:.2} %, F_N / M_Br {:.2} %. F_S is {:.2} % of F_N (the paper: about 10 %).\n", g.mu_min, g.mu_max, g.fs_over_torque_cv_pct, g.fn_over_torque_cv_pct, g.fs_over_fn_pct);
+    let _ = writeln!(
+        s,
+        "## Fig. 9a: step responses\n\n![steps](fig09a_steps.png)\n"
+    );
+    let _ = writeln!(s, "| from [bar] | to [bar] | rise 10-90 % [ms] | overshoot [%] | settling 2 % [ms] | steady-state error [%] |\n|---|---|---|---|---|---|");
+    for m in &r.steps {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} |",
+            f2(m.from_bar),
+            f2(m.to_bar),
+            f2(m.rise_ms),
+            f2(m.overshoot_pct),
+            f2(m.settling_ms),
+            f2(m.ss_error_pct)
+        );
+    }
+    let _ = writeln!(s, "\nSteady-state error is relative to the demand; for a step to released, relative to the step.\n");
+    let _ = writeln!(
+        s,
+        "## Fig. 9b: mu ramp 0.38 -> 0.28 over 5 s\n\n![mu ramp](fig09b_mu_ramp.png)\n"
+    );
+    let _ = writeln!(s, "| p_set [bar] | closed loop: max F_S deviation [%] | closed loop: pressure rise [bar] | open loop: F_S change [%] | open loop: pressure rise [bar] |\n|---|---|---|---|---|");
+    for m in &r.mu_ramp {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            m.p_set_bar,
+            f2(m.closed_loop_max_dev_pct),
+            f2(m.closed_loop_pressure_rise_bar),
+            f2(m.open_loop_dev_pct),
+            f2(m.open_loop_pressure_rise_bar)
+        );
+    }
+    let _ = writeln!(s, "\n## Fig. 10: Bode of F_S / F_S,set\n\n![bode](fig10_bode.png)\n\n![bode amplitude](fig10_bode_amplitude.png)\n");
+    let _ = writeln!(s, "| p_set [bar] | sine amplitude [N] | peak [Hz] | peak [dB] | -3 dB bandwidth [Hz] | linear peak [Hz] | max nonlinear/linear gain mismatch [%] |\n|---|---|---|---|---|---|---|");
+    for b in r.bode.iter().chain(&r.bode_large_amplitude) {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            b.p_set_bar,
+            f2(b.amplitude_n),
+            f2(b.peak_hz),
+            f2(b.peak_db),
+            f2(b.bandwidth_hz),
+            f2(b.linear_peak_hz),
+            f2(b.max_linear_mismatch_pct)
+        );
+    }
+    let _ = writeln!(s, "\n## Linear analysis and delay margin\n");
+    let _ = writeln!(s, "Reduced model G(s) = K_Q k_b / (a3 s^3 + a2 s^2 + a1 s + a0) (eqs. 7-11 with sums, DESIGN.md 3.2); margins from the full Jacobian linearisation.\n");
+    let _ = writeln!(s, "| p_set [bar] | p [bar] | y [um] | a3 | a2 | a1 | a0 | Routh-Hurwitz | resonance [Hz] | crossover [Hz] | phase margin [deg] | gain margin [dB] | delay margin [ms] | delay margin, reduced [ms] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for l in &r.linear {
+        let _ = writeln!(s, "| {} | {} | {} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {} | {} | {} | {} | {} | {:.3} | {:.3} |", l.p_set_bar, f2(l.operating_pressure_bar), f2(l.operating_spool_um), l.a3, l.a2, l.a1, l.a0, if l.stable { "stable" } else { "unstable" }, f2(l.resonance_hz), f2(l.crossover_hz), f2(l.phase_margin_deg), f2(l.gain_margin_db), l.delay_margin_ms, l.reduced_delay_margin_ms);
+    }
+    let _ = writeln!(s, "\nDelay margin checked on the nonlinear loop (transport delay in the F_S feedback, 1 N demand step, peak-to-peak F_S over the last 0.1 s of 0.6 s):\n");
+    let _ = writeln!(s, "| p_set [bar] | delay [ms] | delay / margin | late peak-to-peak F_S [N] | nonlinear loop |\n|---|---|---|---|---|");
+    for d in &r.delay_checks {
+        let _ = writeln!(
+            s,
+            "| {} | {:.3} | {} | {:.3} | {} |",
+            d.p_set_bar,
+            d.delay_ms,
+            f2(d.delay_ratio),
+            d.late_peak_to_peak_n,
+            if d.stable_in_simulation {
+                "settles"
+            } else {
+                "oscillates"
+            }
+        );
+    }
+    s
+}

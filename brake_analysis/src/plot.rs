@@ -1,0 +1,171 @@
+//! PNG line charts: one figure per file, stacked panels sharing the x axis, axes labelled
+//! with units. Text is drawn with the embedded DejaVu Sans font, so plotting needs no
+//! system fonts.
+
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use std::path::Path;
+use std::sync::Once;
+
+/// One curve.
+pub struct Series {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub color: RGBColor,
+    pub dashed: bool,
+}
+
+impl Series {
+    pub fn new(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>, color: RGBColor) -> Self {
+        Self {
+            label: label.into(),
+            x,
+            y,
+            color,
+            dashed: false,
+        }
+    }
+
+    pub fn dashed(mut self) -> Self {
+        self.dashed = true;
+        self
+    }
+}
+
+/// One panel of a figure.
+pub struct Panel {
+    pub y_label: String,
+    pub series: Vec<Series>,
+}
+
+pub struct Figure {
+    pub title: String,
+    pub x_label: String,
+    pub log_x: bool,
+    pub panels: Vec<Panel>,
+}
+
+pub const PALETTE: [RGBColor; 6] = [
+    RGBColor(0, 90, 181),
+    RGBColor(220, 50, 32),
+    RGBColor(0, 150, 60),
+    RGBColor(120, 60, 170),
+    RGBColor(230, 140, 0),
+    RGBColor(90, 90, 90),
+];
+
+static FONT: Once = Once::new();
+
+fn register_font() {
+    FONT.call_once(|| {
+        // The embedded font is a valid TTF; failure here would be a packaging bug.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
+    });
+}
+
+fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-12 * hi.abs().max(1.0));
+    (lo - pad, hi + pad)
+}
+
+/// Splits a series into runs of finite points.
+fn segments(s: &Series) -> Vec<Vec<(f64, f64)>> {
+    let mut out = vec![Vec::new()];
+    for (x, y) in s.x.iter().zip(&s.y) {
+        if x.is_finite() && y.is_finite() {
+            if let Some(v) = out.last_mut() {
+                v.push((*x, *y));
+            }
+        } else if out.last().is_some_and(|v| !v.is_empty()) {
+            out.push(Vec::new());
+        }
+    }
+    out.retain(|v| !v.is_empty());
+    out
+}
+
+/// Draws `fig` into a PNG at `path`.
+pub fn draw(path: &Path, fig: &Figure) -> anyhow::Result<()> {
+    register_font();
+    let height = 60 + 300 * fig.panels.len() as u32;
+    let root = BitMapBackend::new(path, (1100, height)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(&fig.title, ("sans-serif", 24).into_font())?;
+    let areas = root.split_evenly((fig.panels.len(), 1));
+    let x_all = || {
+        fig.panels
+            .iter()
+            .flat_map(|p| p.series.iter().flat_map(|s| s.x.iter().copied()))
+    };
+    let (x0, x1) = if fig.log_x {
+        let lo = x_all().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
+        let hi = x_all().fold(0.0f64, f64::max);
+        (lo, hi)
+    } else {
+        bounds(x_all())
+    };
+    for (panel, area) in fig.panels.iter().zip(areas.iter()) {
+        let (y0, y1) = bounds(panel.series.iter().flat_map(|s| s.y.iter().copied()));
+        let mut builder = ChartBuilder::on(area);
+        builder
+            .margin(12)
+            .x_label_area_size(45)
+            .y_label_area_size(90);
+        macro_rules! body {
+            ($chart:expr) => {{
+                let mut chart = $chart;
+                chart
+                    .configure_mesh()
+                    .x_desc(fig.x_label.as_str())
+                    .y_desc(panel.y_label.as_str())
+                    .label_style(("sans-serif", 15))
+                    .axis_desc_style(("sans-serif", 17))
+                    .draw()?;
+                for s in &panel.series {
+                    let style = s.color.stroke_width(2);
+                    // A non-finite sample breaks the curve instead of being bridged.
+                    for (k, seg) in segments(s).into_iter().enumerate() {
+                        let drawn = if s.dashed {
+                            chart.draw_series(DashedLineSeries::new(seg, 8, 5, style))?
+                        } else {
+                            chart.draw_series(LineSeries::new(seg, style))?
+                        };
+                        if k == 0 {
+                            drawn.label(s.label.as_str()).legend(move |(x, y)| {
+                                PathElement::new(vec![(x, y), (x + 20, y)], style)
+                            });
+                        }
+                    }
+                }
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(BLACK)
+                    .label_font(("sans-serif", 14))
+                    .position(SeriesLabelPosition::UpperRight)
+                    .draw()?;
+            }};
+        }
+        if fig.log_x {
+            body!(builder.build_cartesian_2d((x0..x1).log_scale(), y0..y1)?);
+        } else {
+            body!(builder.build_cartesian_2d(x0..x1, y0..y1)?);
+        }
+    }
+    root.present()?;
+    Ok(())
+}
