@@ -171,7 +171,11 @@ mod tests {
             (m.settling_ms - tau * 50f64.ln() * 1e3).abs() < 0.05,
             "{m:?}"
         );
-        assert!(m.overshoot_pct < 1e-9 && m.ss_error_pct.abs() < 1e-6);
+        // The final value is the mean of the last 10 %: exp(-18) short of 1, i.e. 1.5e-6 %.
+        assert!(
+            m.overshoot_pct < 1e-4 && m.ss_error_pct.abs() < 1e-4,
+            "{m:?}"
+        );
     }
 
     #[test]

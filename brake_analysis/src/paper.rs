@@ -625,9 +625,8 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
         let col = |g: fn(&BodePoint) -> f64| s.points.iter().map(g).collect::<Vec<f64>>();
         write_csv(
             &csv.join(format!(
-                "fig10_bode_{}bar_{}N.csv",
-                s.p_set_bar,
-                s.amplitude_n.round()
+                "fig10_bode_{}bar_{:.1}N.csv",
+                s.p_set_bar, s.amplitude_n
             )),
             &[
                 "frequency_hz",

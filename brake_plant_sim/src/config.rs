@@ -52,10 +52,10 @@ pub enum ConfigError {
         path: String,
         message: String,
     },
+    // The ParamError is shown inline, not as a source, so `{:#}` chains print it once.
     #[error("{source_name}: {error}")]
     Invalid {
         source_name: String,
-        #[source]
         error: ParamError,
     },
 }
@@ -67,20 +67,42 @@ fn parse_yaml(text: &str, source_name: &str) -> Result<Value, ConfigError> {
     })
 }
 
-/// Deserialises a YAML value into `T`, reporting the dotted path of a bad field.
+/// Deserialises YAML text into `T`, tracking the dotted path of a bad field. Enums are read
+/// as plain strings or single-key maps (`{ramp: {...}}`) rather than YAML `!tags`.
+fn deserialize_text<T: DeserializeOwned>(text: &str, source_name: &str) -> Result<T, ConfigError> {
+    let mut track = serde_path_to_error::Track::new();
+    let de = serde_yaml_ng::Deserializer::from_str(text);
+    let tracked = serde_path_to_error::Deserializer::new(de, &mut track);
+    serde_yaml_ng::with::singleton_map_recursive::deserialize(tracked).map_err(
+        |e: serde_yaml_ng::Error| {
+            let path = track.path().to_string();
+            let message = e.to_string();
+            // The YAML error repeats the path in front; keep just its own words.
+            let message = message
+                .strip_prefix(&format!("{path}: "))
+                .map(str::to_string)
+                .unwrap_or(message);
+            ConfigError::Field {
+                source_name: source_name.to_string(),
+                path: if path == "." {
+                    "(top level)".into()
+                } else {
+                    path
+                },
+                message,
+            }
+        },
+    )
+}
+
+/// Deserialises a YAML value into `T`, reporting the dotted path of a bad field. The value
+/// goes back through text so enums read the same way as in a plain file.
 pub fn from_value<T: DeserializeOwned>(value: Value, source_name: &str) -> Result<T, ConfigError> {
-    serde_path_to_error::deserialize(value).map_err(|e| {
-        let path = e.path().to_string();
-        ConfigError::Field {
-            source_name: source_name.to_string(),
-            path: if path == "." {
-                "(top level)".into()
-            } else {
-                path
-            },
-            message: e.into_inner().to_string(),
-        }
-    })
+    let text = serde_yaml_ng::to_string(&value).map_err(|e| ConfigError::Syntax {
+        source_name: source_name.to_string(),
+        message: e.to_string(),
+    })?;
+    deserialize_text(&text, source_name)
 }
 
 /// Parses and validates a plain YAML document (for example a scenario file).
@@ -88,8 +110,9 @@ pub fn load_yaml<T: DeserializeOwned + Validate>(
     text: &str,
     source_name: &str,
 ) -> Result<T, ConfigError> {
-    let value = parse_yaml(text, source_name)?;
-    let t: T = from_value(value, source_name)?;
+    // Syntax first, so a broken file is reported as such rather than as a field error.
+    parse_yaml(text, source_name)?;
+    let t: T = deserialize_text(text, source_name)?;
     t.validate().map_err(|error| ConfigError::Invalid {
         source_name: source_name.to_string(),
         error,

@@ -1,0 +1,45 @@
+//! Fig. 9b: with mu falling 0.38 -> 0.28 over 5 s the closed loop raises the pressure and
+//! holds F_S within 2 %, while the open-loop (conventional) brake loses F_S in proportion
+//! to mu, more than 20 % (0.28 / 0.38 - 1 = -26 %).
+
+use brake_analysis::experiments::mu_ramp;
+use brake_controller::valve::ControlMode;
+use brake_system_tests::setup;
+
+#[test]
+fn closed_loop_holds_supporting_force_open_loop_loses_it() {
+    let s = setup();
+    for bar in [10.0, 50.0, 100.0] {
+        let closed = mu_ramp(&s, bar, ControlMode::Hydromechanical).unwrap();
+        let open = mu_ramp(&s, bar, ControlMode::OpenLoop).unwrap();
+        assert!(
+            closed.max_dev_pct < 2.0,
+            "{bar} bar closed loop deviates {:.3} %",
+            closed.max_dev_pct
+        );
+        assert!(
+            open.end_dev_pct < -20.0,
+            "{bar} bar open loop only changed {:.3} %",
+            open.end_dev_pct
+        );
+        // Open loop tracks mu exactly: F_S ratio equals the mu ratio within 1 %.
+        assert!(
+            (open.end_dev_pct / 100.0 - (0.28 / 0.38 - 1.0)).abs() < 0.01,
+            "{:.3}",
+            open.end_dev_pct
+        );
+        // The closed loop compensates with pressure: p must rise by about 0.38/0.28 - 1 = 36 %.
+        let p0 = closed.trace.pressure[closed.trace.time.iter().position(|&t| t >= 0.5).unwrap()];
+        let rise = closed.pressure_rise_bar * 1e5 / p0;
+        assert!(
+            (rise - (0.38 / 0.28 - 1.0)).abs() < 0.03,
+            "{bar} bar pressure rose {:.3}",
+            rise
+        );
+        assert!(
+            open.pressure_rise_bar.abs() < 0.05,
+            "open loop pressure moved {} bar",
+            open.pressure_rise_bar
+        );
+    }
+}
