@@ -1,0 +1,48 @@
+//! The reproduction's numbers match the committed golden file `golden/paper_results.json`
+//! (regenerate with `scripts/regenerate_golden.sh` after a deliberate model change). The
+//! model is deterministic, so the tolerance only absorbs libm differences between machines.
+
+use brake_analysis::paper::compute;
+use brake_system_tests::setup;
+use serde_json::Value;
+
+fn compare(path: &str, golden: &Value, fresh: &Value, mismatches: &mut Vec<String>) {
+    match (golden, fresh) {
+        (Value::Number(a), Value::Number(b)) => {
+            let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+            if (a - b).abs() > 1e-9 * a.abs().max(b.abs()) + 1e-12 {
+                mismatches.push(format!("{path}: golden {a}, now {b}"));
+            }
+        }
+        (Value::Array(a), Value::Array(b)) if a.len() == b.len() => {
+            for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                compare(&format!("{path}[{i}]"), x, y, mismatches);
+            }
+        }
+        (Value::Object(a), Value::Object(b)) if a.len() == b.len() => {
+            for (k, x) in a {
+                match b.get(k) {
+                    Some(y) => compare(&format!("{path}.{k}"), x, y, mismatches),
+                    None => mismatches.push(format!("{path}.{k}: missing now")),
+                }
+            }
+        }
+        (a, b) if a == b => {}
+        (a, b) => mismatches.push(format!("{path}: golden {a}, now {b}")),
+    }
+}
+
+#[test]
+fn reproduction_matches_the_golden_results() {
+    let golden: Value = serde_json::from_str(include_str!("golden/paper_results.json")).unwrap();
+    let (results, _) = compute(&setup(), |_| {}, || {}).unwrap();
+    let fresh = serde_json::to_value(&results).unwrap();
+    let mut mismatches = Vec::new();
+    compare("results", &golden, &fresh, &mut mismatches);
+    assert!(
+        mismatches.is_empty(),
+        "{} values moved (run scripts/regenerate_golden.sh if intended):\n{}",
+        mismatches.len(),
+        mismatches.join("\n")
+    );
+}
