@@ -12,6 +12,7 @@
 
 pub mod closed_loop;
 pub mod linear;
+pub mod split_loop;
 pub mod valve;
 
 pub use closed_loop::{BrakeLoop, LoopState, SimError, Trace};

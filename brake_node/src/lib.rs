@@ -1,0 +1,8 @@
+//! Shared ROS 2 plumbing for every brake node. Pure parts (argument parsing, names,
+//! environment, input validation) are here; the DDS-facing parts build on `ros2-client`.
+
+pub mod env;
+pub mod input_guard;
+pub mod names;
+pub mod param_tree;
+pub mod ros_args;
