@@ -4,6 +4,8 @@
 //! fields in declaration order, so the order is part of the wire format). The `.msg` texts
 //! are embedded for MCAP schemas. SI units, as documented in the .msg files.
 
+pub mod standard;
+
 use serde::{Deserialize, Serialize};
 
 /// `builtin_interfaces/msg/Time`.

@@ -5,4 +5,5 @@ pub mod env;
 pub mod input_guard;
 pub mod names;
 pub mod param_tree;
+pub mod ros;
 pub mod ros_args;

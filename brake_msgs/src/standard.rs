@@ -1,0 +1,91 @@
+//! Standard ROS 2 messages the suite uses, mirrored field for field (CDR order):
+//! `sensor_msgs/msg/FluidPressure`, `rosgraph_msgs/msg/Clock`,
+//! `diagnostic_msgs/msg/{DiagnosticArray, DiagnosticStatus, KeyValue}`.
+
+use crate::{Header, Time};
+use serde::{Deserialize, Serialize};
+
+/// `sensor_msgs/msg/FluidPressure`: brake cylinder pressure.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct FluidPressure {
+    pub header: Header,
+    /// Absolute pressure [Pa] (here: chamber pressure; tank is 0 Pa by default).
+    pub fluid_pressure: f64,
+    /// 0 is interpreted as variance unknown [Pa^2].
+    pub variance: f64,
+}
+
+/// `rosgraph_msgs/msg/Clock`: simulated time published by the time master on `/clock`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Clock {
+    pub clock: Time,
+}
+
+/// `diagnostic_msgs/msg/KeyValue`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct KeyValue {
+    pub key: String,
+    pub value: String,
+}
+
+/// `diagnostic_msgs/msg/DiagnosticStatus`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct DiagnosticStatus {
+    /// OK = 0, WARN = 1, ERROR = 2, STALE = 3 (`byte`).
+    pub level: u8,
+    pub name: String,
+    pub message: String,
+    pub hardware_id: String,
+    pub values: Vec<KeyValue>,
+}
+
+impl DiagnosticStatus {
+    pub const OK: u8 = 0;
+    pub const WARN: u8 = 1;
+    pub const ERROR: u8 = 2;
+    pub const STALE: u8 = 3;
+}
+
+/// `diagnostic_msgs/msg/DiagnosticArray`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct DiagnosticArray {
+    pub header: Header,
+    pub status: Vec<DiagnosticStatus>,
+}
+
+impl Time {
+    /// Seconds as a float [s].
+    pub fn as_secs_f64(&self) -> f64 {
+        self.sec as f64 + self.nanosec as f64 * 1e-9
+    }
+
+    /// From seconds [s], rounded to the nanosecond; saturates outside the i32 range.
+    pub fn from_secs_f64(t: f64) -> Self {
+        if !t.is_finite() || t <= i32::MIN as f64 {
+            return Self { sec: i32::MIN, nanosec: 0 };
+        }
+        let total = (t * 1e9).round();
+        let sec = (total / 1e9).floor();
+        if sec >= i32::MAX as f64 {
+            return Self { sec: i32::MAX, nanosec: 999_999_999 };
+        }
+        let nanosec = (total - sec * 1e9) as u32;
+        Self { sec: sec as i32, nanosec: nanosec.min(999_999_999) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_round_trips_through_seconds() {
+        for t in [0.0, 0.00005, 1.5, 123.000_000_001, 2_000_000_000.25] {
+            let back = Time::from_secs_f64(t).as_secs_f64();
+            assert!((back - t).abs() < 1e-9 * t.max(1.0), "{t} -> {back}");
+        }
+        assert_eq!(Time::from_secs_f64(f64::NAN).sec, i32::MIN);
+        // Every 50 us step of a long lockstep run maps to a distinct, exact stamp.
+        assert_eq!(Time::from_secs_f64(12345.0 * 50e-6), Time { sec: 0, nanosec: 617_250_000 });
+    }
+}
