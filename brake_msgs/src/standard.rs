@@ -62,15 +62,24 @@ impl Time {
     /// From seconds [s], rounded to the nanosecond; saturates outside the i32 range.
     pub fn from_secs_f64(t: f64) -> Self {
         if !t.is_finite() || t <= i32::MIN as f64 {
-            return Self { sec: i32::MIN, nanosec: 0 };
+            return Self {
+                sec: i32::MIN,
+                nanosec: 0,
+            };
         }
         let total = (t * 1e9).round();
         let sec = (total / 1e9).floor();
         if sec >= i32::MAX as f64 {
-            return Self { sec: i32::MAX, nanosec: 999_999_999 };
+            return Self {
+                sec: i32::MAX,
+                nanosec: 999_999_999,
+            };
         }
         let nanosec = (total - sec * 1e9) as u32;
-        Self { sec: sec as i32, nanosec: nanosec.min(999_999_999) }
+        Self {
+            sec: sec as i32,
+            nanosec: nanosec.min(999_999_999),
+        }
     }
 }
 
@@ -86,6 +95,12 @@ mod tests {
         }
         assert_eq!(Time::from_secs_f64(f64::NAN).sec, i32::MIN);
         // Every 50 us step of a long lockstep run maps to a distinct, exact stamp.
-        assert_eq!(Time::from_secs_f64(12345.0 * 50e-6), Time { sec: 0, nanosec: 617_250_000 });
+        assert_eq!(
+            Time::from_secs_f64(12345.0 * 50e-6),
+            Time {
+                sec: 0,
+                nanosec: 617_250_000
+            }
+        );
     }
 }

@@ -4,6 +4,7 @@
 pub mod env;
 pub mod input_guard;
 pub mod names;
+pub mod netns;
 pub mod param_tree;
 pub mod ros;
 pub mod ros_args;

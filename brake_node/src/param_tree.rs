@@ -59,6 +59,8 @@ pub struct ParamTree<T> {
     tree: Value,
     config: T,
     validate: fn(&T) -> Result<(), String>,
+    /// Why sets that change a value are refused (parameters fixed while running).
+    frozen: Option<String>,
 }
 
 fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, ParamValue)>) {
@@ -105,7 +107,15 @@ impl<T: Serialize + DeserializeOwned + Clone> ParamTree<T> {
             tree,
             config,
             validate,
+            frozen: None,
         })
+    }
+
+    /// Refuses every set that changes a value, with `reason`; re-setting the current value
+    /// (as a node does when it declares its parameters) still succeeds.
+    pub fn frozen(mut self, reason: &str) -> Self {
+        self.frozen = Some(reason.to_string());
+        self
     }
 
     pub fn config(&self) -> &T {
@@ -132,6 +142,15 @@ impl<T: Serialize + DeserializeOwned + Clone> ParamTree<T> {
         let mut tree = self.tree.clone();
         let target =
             slot(&mut tree, name).ok_or_else(|| ParamSetError::Unknown(name.to_string()))?;
+        if let Some(reason) = &self.frozen {
+            if ParamValue::from_yaml(target).as_ref() != Some(value) {
+                return Err(ParamSetError::Rejected {
+                    name: name.into(),
+                    message: reason.clone(),
+                });
+            }
+            return Ok(());
+        }
         let new = match (&*target, value) {
             (Value::Number(n), ParamValue::Integer(i)) if n.is_f64() => {
                 Value::Number((*i as f64).into())
@@ -261,5 +280,11 @@ mod tests {
             t.get("point"),
             Some(ParamValue::DoubleArray(vec![0.1, 0.2]))
         );
+        let mut f = t.frozen("fixed while running");
+        assert!(f.set("spool.damping", &ParamValue::Double(1500.0)).is_ok());
+        assert!(matches!(
+            f.set("spool.damping", &ParamValue::Double(1.0)),
+            Err(ParamSetError::Rejected { .. })
+        ));
     }
 }

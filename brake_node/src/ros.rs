@@ -11,7 +11,10 @@ use brake_msgs::standard::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use brake_msgs::Header;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::{Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, Publisher, QosProfile, Subscription};
+use ros2_client::{
+    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
+    Publisher, QosProfile, Subscription,
+};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
 use std::sync::{Arc, Mutex};
@@ -21,7 +24,9 @@ use std::time::Duration;
 /// what every publisher here offers (a reliable writer also serves best-effort readers).
 pub fn reliable_qos() -> QosProfile {
     QosProfile::publisher_default()
-        .reliability(Reliability::Reliable { when_full: WhenFull::Wait(Duration::from_millis(100)) })
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::Wait(Duration::from_millis(100)),
+        })
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth: 10 })
 }
@@ -29,7 +34,9 @@ pub fn reliable_qos() -> QosProfile {
 /// Best-effort, keep-last 1: for readers of fast loop signals in real-time mode, where only
 /// the newest sample matters and a best-effort rig driver must still match.
 pub fn latest_qos() -> QosProfile {
-    QosProfile::subscription_default().reliability_best_effort().history(History::KeepLast { depth: 1 })
+    QosProfile::subscription_default()
+        .reliability_best_effort()
+        .history(History::KeepLast { depth: 1 })
 }
 
 /// One-time process set-up: logging and the standard arguments.
@@ -46,14 +53,23 @@ pub fn startup() -> anyhow::Result<Startup> {
     let (own_args, ros_args) = split_args(std::env::args()).context("parsing --ros-args")?;
     init_tracing(ros_args.log_level.as_deref());
     let discovery = DiscoveryConfig::from_env().context("reading the ROS 2 environment")?;
-    Ok(Startup { own_args, ros_args, discovery })
+    Ok(Startup {
+        own_args,
+        ros_args,
+        discovery,
+    })
 }
 
 /// The one tracing set-up every binary uses: `RUST_LOG` (EnvFilter syntax) or a level.
 pub fn init_tracing(level: Option<&str>) {
     use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(level.unwrap_or("info")));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).try_init();
+    let filter = EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| EnvFilter::new(format!("{},rustdds=error", level.unwrap_or("info"))));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
 }
 
 /// A DDS context honouring `ROS_DOMAIN_ID` and `ROS_AUTOMATIC_DISCOVERY_RANGE`.
@@ -69,11 +85,19 @@ pub fn make_context(d: &DiscoveryConfig) -> anyhow::Result<Context> {
             let dp = DomainParticipantBuilder::new(d.domain_id)
                 .with_only_networks([std::net::Ipv4Addr::LOCALHOST])
                 .build()
-                .map_err(|e| anyhow!("creating the DDS participant on domain {}: {e:?}", d.domain_id))?;
-            Context::from_domain_participant(dp).map_err(|e| anyhow!("creating the ROS context: {e:?}"))?
+                .map_err(|e| {
+                    anyhow!(
+                        "creating the DDS participant on domain {}: {e:?}",
+                        d.domain_id
+                    )
+                })?;
+            Context::from_domain_participant(dp)
+                .map_err(|e| anyhow!("creating the ROS context: {e:?}"))?
         }
-        DiscoveryRange::Subnet | DiscoveryRange::SystemDefault => Context::with_options(ContextOptions::new().domain_id(d.domain_id))
-            .map_err(|e| anyhow!("creating the ROS context on domain {}: {e:?}", d.domain_id))?,
+        DiscoveryRange::Subnet | DiscoveryRange::SystemDefault => {
+            Context::with_options(ContextOptions::new().domain_id(d.domain_id))
+                .map_err(|e| anyhow!("creating the ROS context on domain {}: {e:?}", d.domain_id))?
+        }
     };
     Ok(ctx)
 }
@@ -114,15 +138,31 @@ impl RosNode {
     /// Creates the node `default_name` (renamed by `__node`, placed by `__ns`, default
     /// namespace `/brake`) with the parameters of `params`, served for `ros2 param`. Every
     /// accepted `ros2 param set` is sent on `updates` as the whole new config.
-    pub fn new<T>(start: &Startup, default_name: &str, params: Arc<Mutex<ParamTree<T>>>, updates: tokio::sync::watch::Sender<T>) -> anyhow::Result<Self>
+    pub fn new<T>(
+        start: &Startup,
+        default_name: &str,
+        params: Arc<Mutex<ParamTree<T>>>,
+        updates: tokio::sync::watch::Sender<T>,
+    ) -> anyhow::Result<Self>
     where
         T: Serialize + DeserializeOwned + Clone + Send + Sync + 'static,
     {
-        let name = start.ros_args.node_name.clone().unwrap_or_else(|| default_name.to_string());
-        let namespace = start.ros_args.namespace.clone().unwrap_or_else(|| names::DEFAULT_NAMESPACE.to_string());
+        let name = start
+            .ros_args
+            .node_name
+            .clone()
+            .unwrap_or_else(|| default_name.to_string());
+        let namespace = start
+            .ros_args
+            .namespace
+            .clone()
+            .unwrap_or_else(|| names::DEFAULT_NAMESPACE.to_string());
         let ctx = make_context(&start.discovery)?;
         let mut opts = NodeOptions::new().enable_rosout(true);
-        let list = params.lock().map_err(|_| anyhow!("parameter lock poisoned"))?.list();
+        let list = params
+            .lock()
+            .map_err(|_| anyhow!("parameter lock poisoned"))?
+            .list();
         for (n, v) in &list {
             opts = opts.declare_parameter(n, to_ros(v));
         }
@@ -131,8 +171,12 @@ impl RosNode {
             if name == "use_sim_time" {
                 return Ok(());
             }
-            let v = from_ros(value).ok_or_else(|| format!("parameter `{name}`: unsupported type"))?;
-            let mut trial = check.lock().map_err(|_| "parameter lock poisoned".to_string())?.clone();
+            let v =
+                from_ros(value).ok_or_else(|| format!("parameter `{name}`: unsupported type"))?;
+            let mut trial = check
+                .lock()
+                .map_err(|_| "parameter lock poisoned".to_string())?
+                .clone();
             trial.set(name, &v).map_err(|e| e.to_string())
         }));
         let apply = params.clone();
@@ -140,27 +184,49 @@ impl RosNode {
             if name == "use_sim_time" {
                 return Ok(());
             }
-            let v = from_ros(value).ok_or_else(|| format!("parameter `{name}`: unsupported type"))?;
-            let mut tree = apply.lock().map_err(|_| "parameter lock poisoned".to_string())?;
+            let v =
+                from_ros(value).ok_or_else(|| format!("parameter `{name}`: unsupported type"))?;
+            let mut tree = apply
+                .lock()
+                .map_err(|_| "parameter lock poisoned".to_string())?;
             tree.set(name, &v).map_err(|e| e.to_string())?;
             let _ = updates.send(tree.config().clone());
-            tracing::info!(parameter = name, value = ?v, "parameter set");
+            tracing::debug!(parameter = name, value = ?v, "parameter set");
             Ok(())
         }));
-        let node_name = NodeName::new(&namespace, &name).map_err(|e| anyhow!("node name {namespace}/{name}: {e:?}"))?;
-        let mut node = ctx.new_node(node_name, opts).map_err(|e| anyhow!("creating node {namespace}/{name}: {e:?}"))?;
-        let spinner = node.spinner().map_err(|e| anyhow!("starting the spinner: {e:?}"))?;
+        let node_name = NodeName::new(&namespace, &name)
+            .map_err(|e| anyhow!("node name {namespace}/{name}: {e:?}"))?;
+        let mut node = ctx
+            .new_node(node_name, opts)
+            .map_err(|e| anyhow!("creating node {namespace}/{name}: {e:?}"))?;
+        let spinner = node
+            .spinner()
+            .map_err(|e| anyhow!("starting the spinner: {e:?}"))?;
         let spinner = tokio::spawn(async move {
             if let Err(e) = spinner.spin().await {
                 tracing::error!(error = ?e, "spinner stopped");
             }
         });
         let diag_topic = node
-            .create_topic(&Name::new("/", "diagnostics").map_err(|e| anyhow!("{e:?}"))?, MessageTypeName::new("diagnostic_msgs", "DiagnosticArray"), &reliable_qos())
+            .create_topic(
+                &Name::new("/", "diagnostics").map_err(|e| anyhow!("{e:?}"))?,
+                MessageTypeName::new("diagnostic_msgs", "DiagnosticArray"),
+                &reliable_qos(),
+            )
             .map_err(|e| anyhow!("creating /diagnostics: {e:?}"))?;
-        let diagnostics = node.create_publisher(&diag_topic, None).map_err(|e| anyhow!("creating /diagnostics publisher: {e:?}"))?;
+        let diagnostics = node
+            .create_publisher(&diag_topic, None)
+            .map_err(|e| anyhow!("creating /diagnostics publisher: {e:?}"))?;
         tracing::info!(node = %format!("{}/{}", namespace.trim_end_matches('/'), name), domain = start.discovery.domain_id, range = ?start.discovery.range, "node up");
-        Ok(Self { name, namespace, remaps: start.ros_args.remaps.clone(), node, _ctx: ctx, spinner: Some(spinner), diagnostics })
+        Ok(Self {
+            name,
+            namespace,
+            remaps: start.ros_args.remaps.clone(),
+            node,
+            _ctx: ctx,
+            spinner: Some(spinner),
+            diagnostics,
+        })
     }
 
     /// The absolute name a relative or absolute topic name resolves to (with remaps).
@@ -168,33 +234,75 @@ impl RosNode {
         names::resolve_with_remaps(&self.namespace, &self.name, topic, &self.remaps)
     }
 
-    fn topic(&mut self, topic: &str, pkg: &str, ty: &str, qos: &QosProfile) -> anyhow::Result<ros2_client::dds::rustdds::Topic> {
+    fn topic(
+        &mut self,
+        topic: &str,
+        pkg: &str,
+        ty: &str,
+        qos: &QosProfile,
+    ) -> anyhow::Result<ros2_client::dds::rustdds::Topic> {
         let abs = self.resolve(topic);
         let (ns, base) = names::split(&abs);
         let name = Name::new(&ns, &base).map_err(|e| anyhow!("topic name {abs}: {e:?}"))?;
-        self.node.create_topic(&name, MessageTypeName::new(pkg, ty), qos).map_err(|e| anyhow!("creating topic {abs}: {e:?}"))
+        self.node
+            .create_topic(&name, MessageTypeName::new(pkg, ty), qos)
+            .map_err(|e| anyhow!("creating topic {abs}: {e:?}"))
     }
 
-    pub fn publisher<M: Serialize>(&mut self, topic: &str, pkg: &str, ty: &str, qos: &QosProfile) -> anyhow::Result<Publisher<M>> {
+    pub fn publisher<M: Serialize>(
+        &mut self,
+        topic: &str,
+        pkg: &str,
+        ty: &str,
+        qos: &QosProfile,
+    ) -> anyhow::Result<Publisher<M>> {
         let t = self.topic(topic, pkg, ty, qos)?;
-        self.node.create_publisher(&t, None).map_err(|e| anyhow!("publisher on {}: {e:?}", self.resolve(topic)))
+        self.node
+            .create_publisher(&t, None)
+            .map_err(|e| anyhow!("publisher on {}: {e:?}", self.resolve(topic)))
     }
 
-    pub fn subscription<M: DeserializeOwned + 'static>(&mut self, topic: &str, pkg: &str, ty: &str, qos: &QosProfile) -> anyhow::Result<Subscription<M>> {
+    pub fn subscription<M: DeserializeOwned + 'static>(
+        &mut self,
+        topic: &str,
+        pkg: &str,
+        ty: &str,
+        qos: &QosProfile,
+    ) -> anyhow::Result<Subscription<M>> {
         let t = self.topic(topic, pkg, ty, qos)?;
-        self.node.create_subscription(&t, None).map_err(|e| anyhow!("subscription on {}: {e:?}", self.resolve(topic)))
+        self.node
+            .create_subscription(&t, None)
+            .map_err(|e| anyhow!("subscription on {}: {e:?}", self.resolve(topic)))
     }
 
     /// Publishes one status on `/diagnostics`.
-    pub async fn diagnose(&self, level: u8, message: &str, values: &[(&str, String)], stamp: brake_msgs::Time) {
+    pub async fn diagnose(
+        &self,
+        level: u8,
+        message: &str,
+        values: &[(&str, String)],
+        stamp: brake_msgs::Time,
+    ) {
         let status = DiagnosticStatus {
             level,
             name: format!("{}/{}", self.namespace.trim_end_matches('/'), self.name),
             message: message.to_string(),
             hardware_id: self.namespace.clone(),
-            values: values.iter().map(|(k, v)| KeyValue { key: k.to_string(), value: v.clone() }).collect(),
+            values: values
+                .iter()
+                .map(|(k, v)| KeyValue {
+                    key: k.to_string(),
+                    value: v.clone(),
+                })
+                .collect(),
         };
-        let msg = DiagnosticArray { header: Header { stamp, frame_id: String::new() }, status: vec![status] };
+        let msg = DiagnosticArray {
+            header: Header {
+                stamp,
+                frame_id: String::new(),
+            },
+            status: vec![status],
+        };
         if let Err(e) = self.diagnostics.async_publish(msg).await {
             tracing::warn!(error = ?e, "publishing /diagnostics failed");
         }
@@ -228,6 +336,11 @@ pub async fn shutdown_signal() {
 
 /// Wall-clock time as a ROS stamp.
 pub fn wall_stamp() -> brake_msgs::Time {
-    let d = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
-    brake_msgs::Time { sec: d.as_secs().min(i32::MAX as u64) as i32, nanosec: d.subsec_nanos() }
+    let d = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    brake_msgs::Time {
+        sec: d.as_secs().min(i32::MAX as u64) as i32,
+        nanosec: d.subsec_nanos(),
+    }
 }

@@ -1,0 +1,352 @@
+//! The controller node's logic: the hydromechanical law (or the open-loop baseline) fed
+//! with `force_demand` and `supporting_force` / `pressure`, answering `valve_command`.
+//! Lockstep: one spool step per plant step, stamped with the plant's time. Real time: one
+//! step per timer tick with the newest feedback, whose age is measured.
+
+use brake_controller::valve::{
+    ControlMode, ControllerParams, Feedback, OpenLoopCalibration, SpoolParams, ValveController,
+};
+use brake_node::input_guard::{InputGuard, Rejection};
+use brake_plant_sim::params::{check, IntegrationParams, ParamError, Rule};
+pub use brake_plant_sim_node::plant::TimingMode;
+use serde::{Deserialize, Serialize};
+use tokio::sync::{mpsc, watch};
+
+/// Node settings beside the control law (`node.*` parameters).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerNodeSettings {
+    pub mode: TimingMode,
+    /// Lockstep: wait for a `force_demand` stamped at or after the plant's step.
+    pub wait_for_demand: bool,
+    /// Reject feedback and demands older than this in real-time mode [s].
+    pub max_input_age: f64,
+}
+
+impl Default for ControllerNodeSettings {
+    fn default() -> Self {
+        Self {
+            mode: TimingMode::Lockstep,
+            wait_for_demand: false,
+            max_input_age: 0.05,
+        }
+    }
+}
+
+/// The controller node's `ros__parameters`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControllerNodeConfig {
+    pub mode: ControlMode,
+    pub spool: SpoolParams,
+    pub open_loop: OpenLoopCalibration,
+    /// Exchange period and RK4 substeps; must equal the plant's for lockstep runs.
+    pub integration: IntegrationParams,
+    pub node: ControllerNodeSettings,
+}
+
+impl Default for ControllerNodeConfig {
+    fn default() -> Self {
+        let c = ControllerParams::default();
+        Self {
+            mode: c.mode,
+            spool: c.spool,
+            open_loop: c.open_loop,
+            integration: IntegrationParams::default(),
+            node: ControllerNodeSettings::default(),
+        }
+    }
+}
+
+impl ControllerNodeConfig {
+    pub fn law_params(&self) -> ControllerParams {
+        ControllerParams {
+            mode: self.mode,
+            spool: self.spool.clone(),
+            open_loop: self.open_loop.clone(),
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ParamError> {
+        self.law_params().validate()?;
+        self.integration.validate("integration")?;
+        check(
+            "node.max_input_age",
+            self.node.max_input_age,
+            Rule::Positive,
+        )
+    }
+}
+
+impl brake_plant_sim::config::Validate for ControllerNodeConfig {
+    fn validate(&self) -> Result<(), ParamError> {
+        ControllerNodeConfig::validate(self)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControllerInput {
+    Demand { stamp_ns: i64, force: f64 },
+    SupportingForce { stamp_ns: i64, force: f64 },
+    Pressure { stamp_ns: i64, pressure: f64 },
+    Malformed { topic: String, message: String },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ControllerOutput {
+    Command {
+        stamp_ns: i64,
+        spool_position: f64,
+        set_force: f64,
+        mode: u8,
+    },
+    Diagnostic {
+        level: u8,
+        message: String,
+        values: Vec<(String, String)>,
+    },
+}
+
+pub struct ControllerIo {
+    pub inputs: mpsc::Receiver<ControllerInput>,
+    pub outputs: mpsc::Sender<ControllerOutput>,
+    /// Accepted `ros2 param set`s arrive here as whole configs.
+    pub updates: watch::Receiver<ControllerNodeConfig>,
+    pub wall_clock: fn() -> i64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ControllerSummary {
+    pub steps: u64,
+    pub accepted: u64,
+    pub rejected: u64,
+}
+
+/// Largest supporting force or pressure accepted as plausible feedback [N] / [Pa].
+const MAX_FEEDBACK_FORCE: f64 = 1e6;
+const MAX_PRESSURE: f64 = 1e9;
+
+struct State {
+    valve: ValveController,
+    cfg: ControllerNodeConfig,
+    demand: InputGuard,
+    force: InputGuard,
+    pressure: InputGuard,
+    latest_demand: (i64, f64),
+    latest_force: (i64, f64),
+    latest_pressure: (i64, f64),
+    last_done: Option<i64>,
+    last_command: Option<ControllerOutput>,
+    steps: u64,
+}
+
+impl State {
+    fn new(cfg: ControllerNodeConfig) -> anyhow::Result<Self> {
+        let age = match cfg.node.mode {
+            TimingMode::Lockstep => None,
+            TimingMode::RealTime => Some(cfg.node.max_input_age),
+        };
+        Ok(Self {
+            valve: ValveController::new(cfg.law_params())?,
+            demand: InputGuard::new("force_demand", age),
+            force: InputGuard::new("supporting_force", age),
+            pressure: InputGuard::new("pressure", age),
+            cfg,
+            latest_demand: (i64::MIN, 0.0),
+            latest_force: (i64::MIN, 0.0),
+            latest_pressure: (i64::MIN, 0.0),
+            last_done: None,
+            last_command: None,
+            steps: 0,
+        })
+    }
+
+    fn accept(&mut self, input: ControllerInput, now_ns: i64) -> Result<(), Rejection> {
+        let now = now_ns as f64 * 1e-9;
+        match input {
+            ControllerInput::Demand { stamp_ns, force } => {
+                let s = stamp_ns as f64 * 1e-9;
+                let max = self.valve.law().params().max_demand();
+                let r = self
+                    .demand
+                    .stamp(s, now)
+                    .and_then(|_| self.demand.value("force", force, 0.0, max));
+                let f = self.demand.record(s, r)?;
+                self.latest_demand = (stamp_ns, f);
+            }
+            ControllerInput::SupportingForce { stamp_ns, force } => {
+                let s = stamp_ns as f64 * 1e-9;
+                // A repeated lockstep stamp is the plant asking again, not an out-of-order sample.
+                if self.cfg.node.mode == TimingMode::Lockstep && Some(stamp_ns) == self.last_done {
+                    self.latest_force = (stamp_ns, force);
+                    return Ok(());
+                }
+                let r = self.force.stamp(s, now).and_then(|_| {
+                    self.force
+                        .value("force", force, -MAX_FEEDBACK_FORCE, MAX_FEEDBACK_FORCE)
+                });
+                let f = self.force.record(s, r)?;
+                self.latest_force = (stamp_ns, f);
+            }
+            ControllerInput::Pressure { stamp_ns, pressure } => {
+                let s = stamp_ns as f64 * 1e-9;
+                if self.cfg.node.mode == TimingMode::Lockstep && Some(stamp_ns) == self.last_done {
+                    return Ok(());
+                }
+                let r = self.pressure.stamp(s, now).and_then(|_| {
+                    self.pressure
+                        .value("fluid_pressure", pressure, -1e5, MAX_PRESSURE)
+                });
+                let p = self.pressure.record(s, r)?;
+                self.latest_pressure = (stamp_ns, p);
+            }
+            ControllerInput::Malformed { topic, message } => {
+                let g = match topic.as_str() {
+                    "force_demand" => &mut self.demand,
+                    "pressure" => &mut self.pressure,
+                    _ => &mut self.force,
+                };
+                g.record::<()>(0.0, Err(Rejection::Malformed { topic, message }))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The stamp the lockstep loop can answer now, if any.
+    fn ready(&self) -> Option<i64> {
+        let trigger = match self.cfg.mode {
+            ControlMode::Hydromechanical => self.latest_force.0,
+            ControlMode::OpenLoop => self.latest_pressure.0,
+        };
+        if trigger == i64::MIN || Some(trigger) <= self.last_done {
+            return None;
+        }
+        if self.cfg.node.wait_for_demand && self.latest_demand.0 < trigger {
+            return None;
+        }
+        Some(trigger)
+    }
+
+    fn step(&mut self, stamp_ns: i64) -> ControllerOutput {
+        let fb = Feedback {
+            supporting_force: self.latest_force.1,
+            pressure: self.latest_pressure.1,
+        };
+        let demand = self.latest_demand.1;
+        let s = self.valve.step(
+            demand,
+            &fb,
+            self.cfg.integration.step,
+            self.cfg.integration.substeps,
+        );
+        self.steps += 1;
+        self.last_done = Some(stamp_ns);
+        let mode = match self.cfg.mode {
+            ControlMode::Hydromechanical => brake_msgs::ValveCommand::MODE_HYDROMECHANICAL,
+            ControlMode::OpenLoop => brake_msgs::ValveCommand::MODE_OPEN_LOOP,
+        };
+        let c = ControllerOutput::Command {
+            stamp_ns,
+            spool_position: s.position,
+            set_force: self.valve.law().set_force(demand),
+            mode,
+        };
+        self.last_command = Some(c.clone());
+        c
+    }
+
+    /// Applies a new config from `ros2 param set`, keeping the spool where it is.
+    fn reconfigure(&mut self, cfg: ControllerNodeConfig) -> anyhow::Result<()> {
+        let spool = self.valve.state();
+        self.valve = ValveController::new(cfg.law_params())?;
+        self.valve.set_state(spool);
+        self.cfg = cfg;
+        Ok(())
+    }
+
+    fn summary(&self) -> ControllerSummary {
+        let g = [&self.demand, &self.force, &self.pressure];
+        ControllerSummary {
+            steps: self.steps,
+            accepted: g.iter().map(|g| g.accepted).sum(),
+            rejected: g.iter().map(|g| g.rejected_total()).sum(),
+        }
+    }
+}
+
+async fn emit(io: &ControllerIo, o: ControllerOutput) -> anyhow::Result<()> {
+    io.outputs
+        .send(o)
+        .await
+        .map_err(|_| anyhow::anyhow!("output channel closed"))
+}
+
+/// Runs the controller until its input channel closes.
+pub async fn run(
+    cfg: ControllerNodeConfig,
+    mut io: ControllerIo,
+) -> anyhow::Result<ControllerSummary> {
+    let mut st = State::new(cfg.clone())?;
+    let mut ticker =
+        tokio::time::interval(std::time::Duration::from_secs_f64(cfg.integration.step));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    loop {
+        if io.updates.has_changed().unwrap_or(false) {
+            let new = io.updates.borrow_and_update().clone();
+            if let Err(e) = st.reconfigure(new) {
+                tracing::error!("reconfiguration failed, keeping the old law: {e:#}");
+            }
+        }
+        match st.cfg.node.mode {
+            TimingMode::Lockstep => {
+                let Some(input) = io.inputs.recv().await else {
+                    break;
+                };
+                let repeat = matches!(input, ControllerInput::SupportingForce { stamp_ns, .. } | ControllerInput::Pressure { stamp_ns, .. } if Some(stamp_ns) == st.last_done);
+                if let Err(e) = st.accept(input, (io.wall_clock)()) {
+                    tracing::warn!(reason = e.kind(), "rejected sample: {e}");
+                    let s = st.summary();
+                    emit(
+                        &io,
+                        ControllerOutput::Diagnostic {
+                            level: 1,
+                            message: e.to_string(),
+                            values: vec![
+                                ("accepted".into(), s.accepted.to_string()),
+                                ("rejected".into(), s.rejected.to_string()),
+                            ],
+                        },
+                    )
+                    .await?;
+                    continue;
+                }
+                if repeat {
+                    if let Some(c) = st.last_command.clone() {
+                        emit(&io, c).await?;
+                    }
+                    continue;
+                }
+                while let Some(stamp) = st.ready() {
+                    let c = st.step(stamp);
+                    emit(&io, c).await?;
+                }
+            }
+            TimingMode::RealTime => {
+                tokio::select! {
+                    _ = ticker.tick() => {
+                        let now = (io.wall_clock)();
+                        let c = st.step(now);
+                        emit(&io, c).await?;
+                    }
+                    input = io.inputs.recv() => {
+                        let Some(input) = input else { break };
+                        if let Err(e) = st.accept(input, (io.wall_clock)()) {
+                            tracing::warn!(reason = e.kind(), "rejected sample: {e}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(st.summary())
+}

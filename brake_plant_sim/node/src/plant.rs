@@ -1,0 +1,435 @@
+//! The plant node's logic: lockstep (time master: publishes `/clock`, steps only when the
+//! controller's command for the current step has arrived) or real time (steps on a timer
+//! with the latest inputs). Inputs are validated; rejected samples are counted, reported
+//! and leave the state untouched.
+
+use brake_node::input_guard::{InputGuard, Rejection};
+use brake_plant_sim::params::{check, ParamError, Rule};
+use brake_plant_sim::plant::{Plant, PlantInputs, PlantOutputs, PlantState};
+use brake_plant_sim::PlantParams;
+use serde::{Deserialize, Serialize};
+use tokio::sync::mpsc;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimingMode {
+    /// Sim time: time master, one step per controller command.
+    Lockstep,
+    /// Wall clock: one exchange period per timer tick.
+    RealTime,
+}
+
+/// Node settings beside the model parameters (`node.*` parameters).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantNodeSettings {
+    pub mode: TimingMode,
+    /// Wait for `friction` and `suspension` stamped with the current step (lockstep).
+    pub wait_for_disturbance: bool,
+    /// Friction coefficient until the first `friction` sample [1].
+    pub initial_friction_coefficient: f64,
+    /// Stop after this much simulated time [s]; 0 runs until shut down.
+    pub duration: f64,
+    /// Warn when a lockstep input is awaited longer than this [s].
+    pub input_timeout: f64,
+    /// Reject inputs older than this in real-time mode [s].
+    pub max_input_age: f64,
+    /// Before the first step, wait until this many readers take `supporting_force`
+    /// (lockstep: the controller, plus any recorder that must see step 0).
+    pub wait_for_subscribers: u32,
+}
+
+impl Default for PlantNodeSettings {
+    fn default() -> Self {
+        Self {
+            mode: TimingMode::Lockstep,
+            wait_for_disturbance: false,
+            initial_friction_coefficient: 0.38,
+            duration: 0.0,
+            input_timeout: 2.0,
+            max_input_age: 0.05,
+            wait_for_subscribers: 1,
+        }
+    }
+}
+
+/// Everything the plant node is configured with (its `ros__parameters`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantNodeConfig {
+    pub hydraulics: brake_plant_sim::params::HydraulicParams,
+    pub metering_edges: brake_plant_sim::params::MeteringEdgeParams,
+    pub caliper: brake_plant_sim::params::CaliperParams,
+    pub linkage: brake_plant_sim::params::LinkageParams,
+    pub disc: brake_plant_sim::params::DiscParams,
+    pub integration: brake_plant_sim::params::IntegrationParams,
+    pub node: PlantNodeSettings,
+}
+
+impl PlantNodeConfig {
+    pub fn plant_params(&self) -> PlantParams {
+        PlantParams {
+            hydraulics: self.hydraulics.clone(),
+            metering_edges: self.metering_edges.clone(),
+            caliper: self.caliper.clone(),
+            linkage: self.linkage.clone(),
+            disc: self.disc.clone(),
+            integration: self.integration.clone(),
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ParamError> {
+        self.plant_params().validate()?;
+        check(
+            "node.initial_friction_coefficient",
+            self.node.initial_friction_coefficient,
+            Rule::Within(0.0, 1.0),
+        )?;
+        check("node.duration", self.node.duration, Rule::NonNegative)?;
+        check(
+            "node.input_timeout",
+            self.node.input_timeout,
+            Rule::Positive,
+        )?;
+        check(
+            "node.max_input_age",
+            self.node.max_input_age,
+            Rule::Positive,
+        )
+    }
+}
+
+impl brake_plant_sim::config::Validate for PlantNodeConfig {
+    fn validate(&self) -> Result<(), ParamError> {
+        PlantNodeConfig::validate(self)
+    }
+}
+
+/// A sample from the network, as decoded (not yet validated).
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlantInput {
+    /// `valve_command`: spool position y [m].
+    Valve { stamp_ns: i64, spool_position: f64 },
+    /// `friction`: mu [1].
+    Friction {
+        stamp_ns: i64,
+        friction_coefficient: f64,
+    },
+    /// `suspension`: dy, dx [m].
+    Suspension {
+        stamp_ns: i64,
+        suspension_travel: f64,
+        arm_length_change: f64,
+    },
+    /// A sample that could not be decoded.
+    Malformed { topic: String, message: String },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlantOutput {
+    /// `/clock` (lockstep).
+    Clock { stamp_ns: i64 },
+    /// Plant outputs at one instant: `supporting_force`, `pressure`, `brake_state`.
+    State {
+        stamp_ns: i64,
+        outputs: PlantOutputs,
+        inputs: PlantInputs,
+        state: PlantState,
+    },
+    /// A status for `/diagnostics`: level (0 OK, 1 WARN, 2 ERROR) and message.
+    Diagnostic {
+        level: u8,
+        message: String,
+        values: Vec<(String, String)>,
+    },
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PlantSummary {
+    pub steps: u64,
+    pub accepted: u64,
+    pub rejected: u64,
+}
+
+/// How long a lockstep wait lasts before the last output is sent again.
+const RESEND: std::time::Duration = std::time::Duration::from_millis(200);
+
+/// Limits on inputs [m], matching the spool stroke and linkage ranges with margin.
+const MAX_SPOOL: f64 = 0.05;
+const MAX_TRAVEL: f64 = 0.1;
+const MAX_ARM: f64 = 0.05;
+
+struct Inputs {
+    valve: InputGuard,
+    friction: InputGuard,
+    suspension: InputGuard,
+    y: (i64, f64),
+    mu: (i64, f64),
+    geometry: (i64, f64, f64),
+}
+
+impl Inputs {
+    fn new(cfg: &PlantNodeConfig) -> Self {
+        let age = match cfg.node.mode {
+            TimingMode::Lockstep => None,
+            TimingMode::RealTime => Some(cfg.node.max_input_age),
+        };
+        Self {
+            valve: InputGuard::new("valve_command", age),
+            friction: InputGuard::new("friction", age),
+            suspension: InputGuard::new("suspension", age),
+            y: (i64::MIN, 0.0),
+            mu: (i64::MIN, cfg.node.initial_friction_coefficient),
+            geometry: (i64::MIN, 0.0, 0.0),
+        }
+    }
+
+    /// Validates and stores one sample; `now_ns` is the node's current time.
+    fn accept(&mut self, input: PlantInput, now_ns: i64) -> Result<(), Rejection> {
+        let now = now_ns as f64 * 1e-9;
+        match input {
+            PlantInput::Valve {
+                stamp_ns,
+                spool_position,
+            } => {
+                let s = stamp_ns as f64 * 1e-9;
+                let r = self.valve.stamp(s, now).and_then(|_| {
+                    self.valve
+                        .value("spool_position", spool_position, -MAX_SPOOL, MAX_SPOOL)
+                });
+                let y = self.valve.record(s, r)?;
+                self.y = (stamp_ns, y);
+            }
+            PlantInput::Friction {
+                stamp_ns,
+                friction_coefficient,
+            } => {
+                let s = stamp_ns as f64 * 1e-9;
+                let r = self.friction.stamp(s, now).and_then(|_| {
+                    self.friction
+                        .value("friction_coefficient", friction_coefficient, 0.0, 1.0)
+                });
+                let mu = self.friction.record(s, r)?;
+                self.mu = (stamp_ns, mu);
+            }
+            PlantInput::Suspension {
+                stamp_ns,
+                suspension_travel,
+                arm_length_change,
+            } => {
+                let s = stamp_ns as f64 * 1e-9;
+                let g = &self.suspension;
+                let r = g
+                    .stamp(s, now)
+                    .and_then(|_| {
+                        g.value(
+                            "suspension_travel",
+                            suspension_travel,
+                            -MAX_TRAVEL,
+                            MAX_TRAVEL,
+                        )
+                    })
+                    .and_then(|dy| {
+                        g.value("arm_length_change", arm_length_change, -MAX_ARM, MAX_ARM)
+                            .map(|dx| (dy, dx))
+                    });
+                let (dy, dx) = self.suspension.record(s, r)?;
+                self.geometry = (stamp_ns, dy, dx);
+            }
+            PlantInput::Malformed { topic, message } => {
+                let guard = match topic.as_str() {
+                    "friction" => &mut self.friction,
+                    "suspension" => &mut self.suspension,
+                    _ => &mut self.valve,
+                };
+                guard.record::<()>(0.0, Err(Rejection::Malformed { topic, message }))?;
+            }
+        }
+        Ok(())
+    }
+
+    fn totals(&self) -> (u64, u64) {
+        let g = [&self.valve, &self.friction, &self.suspension];
+        (
+            g.iter().map(|g| g.accepted).sum(),
+            g.iter().map(|g| g.rejected_total()).sum(),
+        )
+    }
+}
+
+/// The channels a plant node runs on.
+pub struct PlantIo {
+    pub inputs: mpsc::Receiver<PlantInput>,
+    pub outputs: mpsc::Sender<PlantOutput>,
+    /// Wall-clock time source [ns] (real-time mode and input ages).
+    pub wall_clock: fn() -> i64,
+}
+
+async fn emit(io: &PlantIo, o: PlantOutput) -> anyhow::Result<()> {
+    io.outputs
+        .send(o)
+        .await
+        .map_err(|_| anyhow::anyhow!("output channel closed"))
+}
+
+async fn reject(io: &PlantIo, e: &Rejection, inputs: &Inputs) -> anyhow::Result<()> {
+    tracing::warn!(reason = e.kind(), "rejected sample: {e}");
+    let (a, r) = inputs.totals();
+    emit(
+        io,
+        PlantOutput::Diagnostic {
+            level: 1,
+            message: e.to_string(),
+            values: vec![
+                ("accepted".into(), a.to_string()),
+                ("rejected".into(), r.to_string()),
+            ],
+        },
+    )
+    .await
+}
+
+/// Runs the plant until `duration` is reached or the input channel closes.
+pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantSummary> {
+    let plant = Plant::new(cfg.plant_params())?;
+    let dt = cfg.integration.step;
+    let dt_ns = super::nanos(dt);
+    let mut state = plant.initial_state();
+    let mut inputs = Inputs::new(&cfg);
+    let mut k: u64 = 0;
+    let end_ns = if cfg.node.duration > 0.0 {
+        Some(super::nanos(cfg.node.duration))
+    } else {
+        None
+    };
+    let timeout = std::time::Duration::from_secs_f64(cfg.node.input_timeout);
+    let mut ticker = tokio::time::interval(std::time::Duration::from_secs_f64(dt));
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let t0_wall = (io.wall_clock)();
+    loop {
+        let t_ns = match cfg.node.mode {
+            TimingMode::Lockstep => k as i64 * dt_ns,
+            TimingMode::RealTime => (io.wall_clock)(),
+        };
+        if end_ns.is_some_and(|e| {
+            (t_ns
+                - if cfg.node.mode == TimingMode::RealTime {
+                    t0_wall
+                } else {
+                    0
+                })
+                >= e
+        }) {
+            break;
+        }
+        if cfg.node.mode == TimingMode::Lockstep {
+            emit(&io, PlantOutput::Clock { stamp_ns: t_ns }).await?;
+            if cfg.node.wait_for_disturbance {
+                let mut waited = std::time::Duration::ZERO;
+                while inputs.mu.0 < t_ns || inputs.geometry.0 < t_ns {
+                    match tokio::time::timeout(RESEND, io.inputs.recv()).await {
+                        Ok(Some(i)) => {
+                            if let Err(e) = inputs.accept(i, t_ns) {
+                                reject(&io, &e, &inputs).await?;
+                            }
+                        }
+                        Ok(None) => return Ok(summary(k, &inputs)),
+                        Err(_) => {
+                            // Volatile topics drop samples sent before a reader matched: say it again.
+                            emit(&io, PlantOutput::Clock { stamp_ns: t_ns }).await?;
+                            waited += RESEND;
+                            if waited >= timeout {
+                                waited = std::time::Duration::ZERO;
+                                tracing::warn!(
+                                    t = t_ns as f64 * 1e-9,
+                                    "waiting for friction and suspension of this step"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        } else {
+            ticker.tick().await;
+            while let Ok(i) = io.inputs.try_recv() {
+                if let Err(e) = inputs.accept(i, t_ns) {
+                    reject(&io, &e, &inputs).await?;
+                }
+            }
+        }
+        let pose = match plant.pose(inputs.geometry.1, inputs.geometry.2) {
+            Ok(p) => p,
+            Err(e) => {
+                tracing::error!("linkage: {e}");
+                plant.pose(0.0, 0.0)?
+            }
+        };
+        let mut u = PlantInputs {
+            spool_position: inputs.y.1,
+            friction_coefficient: inputs.mu.1,
+            suspension_travel: inputs.geometry.1,
+            arm_length_change: inputs.geometry.2,
+            drive_torque: 0.0,
+        };
+        let outputs = plant.outputs(&state, &u, &pose);
+        emit(
+            &io,
+            PlantOutput::State {
+                stamp_ns: t_ns,
+                outputs,
+                inputs: u,
+                state,
+            },
+        )
+        .await?;
+        if cfg.node.mode == TimingMode::Lockstep {
+            // The controller answers with the command stamped with this step's time.
+            let mut waited = std::time::Duration::ZERO;
+            while inputs.y.0 != t_ns {
+                match tokio::time::timeout(RESEND, io.inputs.recv()).await {
+                    Ok(Some(i)) => {
+                        if let Err(e) = inputs.accept(i, t_ns) {
+                            reject(&io, &e, &inputs).await?;
+                        }
+                    }
+                    Ok(None) => return Ok(summary(k, &inputs)),
+                    Err(_) => {
+                        // The controller ignores a repeated stamp except to repeat its answer.
+                        emit(
+                            &io,
+                            PlantOutput::State {
+                                stamp_ns: t_ns,
+                                outputs,
+                                inputs: u,
+                                state,
+                            },
+                        )
+                        .await?;
+                        waited += RESEND;
+                        if waited >= timeout {
+                            waited = std::time::Duration::ZERO;
+                            tracing::warn!(
+                                t = t_ns as f64 * 1e-9,
+                                "waiting for valve_command of this step"
+                            );
+                        }
+                    }
+                }
+            }
+            u.spool_position = inputs.y.1;
+        }
+        state = plant.step(&state, &u, &pose);
+        k += 1;
+    }
+    Ok(summary(k, &inputs))
+}
+
+fn summary(steps: u64, inputs: &Inputs) -> PlantSummary {
+    let (accepted, rejected) = inputs.totals();
+    PlantSummary {
+        steps,
+        accepted,
+        rejected,
+    }
+}
