@@ -19,7 +19,11 @@ pub fn rerun_test_in_netns(test_name: &str) -> bool {
         return true;
     }
     let exe = std::env::current_exe().expect("test executable path");
-    let script = format!("ip link set lo up && exec \"{}\" --exact {} --nocapture --test-threads 1", exe.display(), test_name);
+    let script = format!(
+        "ip link set lo up && exec \"{}\" --exact {} --nocapture --test-threads 1",
+        exe.display(),
+        test_name
+    );
     let out = Command::new("unshare")
         .args(["-n", "sh", "-c", &script])
         .env(IN_NETNS, "1")
@@ -28,7 +32,10 @@ pub fn rerun_test_in_netns(test_name: &str) -> bool {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{test_name} inside the private namespace failed\n--- stdout\n{stdout}\n--- stderr (last 6000 bytes)\n{}", &stderr[stderr.len().saturating_sub(6000)..]);
-    assert!(stdout.contains("1 passed"), "{test_name}: the inner run did not run the test\n{stdout}");
+    assert!(
+        stdout.contains("1 passed"),
+        "{test_name}: the inner run did not run the test\n{stdout}"
+    );
     // Measurements the inner run printed reach the outer test's output.
     print!("{stdout}");
     false
@@ -37,8 +44,15 @@ pub fn rerun_test_in_netns(test_name: &str) -> bool {
 /// Path of a workspace binary next to the running test (target/<profile>/<name>).
 pub fn sibling_binary(name: &str) -> std::path::PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
-    let dir = exe.parent().and_then(|d| d.parent()).expect("target directory");
+    let dir = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("target directory");
     let p = dir.join(name);
-    assert!(p.exists(), "{} is missing: build the workspace binaries (cargo test --workspace builds them)", p.display());
+    assert!(
+        p.exists(),
+        "{} is missing: build the workspace binaries (cargo test --workspace builds them)",
+        p.display()
+    );
     p
 }

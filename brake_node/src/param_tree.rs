@@ -51,6 +51,8 @@ pub enum ParamSetError {
     Unknown(String),
     #[error("parameter `{name}`: {message}")]
     Rejected { name: String, message: String },
+    #[error("{message}")]
+    Invalid { name: String, message: String },
 }
 
 /// The live parameter set of a node, as a YAML tree mirroring its config struct.
@@ -169,7 +171,8 @@ impl<T: Serialize + DeserializeOwned + Clone> ParamTree<T> {
             name: name.into(),
             message: e.to_string(),
         })?;
-        (self.validate)(&config).map_err(|message| ParamSetError::Rejected {
+        // Validation messages already name the offending field; keep them as they are.
+        (self.validate)(&config).map_err(|message| ParamSetError::Invalid {
             name: name.into(),
             message,
         })?;
@@ -256,15 +259,15 @@ mod tests {
         // Rejected values leave the old configuration.
         assert!(matches!(
             t.set("spool.damping", &ParamValue::Double(-1.0)),
-            Err(ParamSetError::Rejected { .. })
+            Err(ParamSetError::Rejected { .. } | ParamSetError::Invalid { .. })
         ));
         assert!(matches!(
             t.set("mode", &ParamValue::String("turbo".into())),
-            Err(ParamSetError::Rejected { .. })
+            Err(ParamSetError::Rejected { .. } | ParamSetError::Invalid { .. })
         ));
         assert!(matches!(
             t.set("spool.enabled", &ParamValue::Double(2.0)),
-            Err(ParamSetError::Rejected { .. })
+            Err(ParamSetError::Rejected { .. } | ParamSetError::Invalid { .. })
         ));
         assert!(matches!(
             t.set("spool", &ParamValue::Double(2.0)),
@@ -284,7 +287,7 @@ mod tests {
         assert!(f.set("spool.damping", &ParamValue::Double(1500.0)).is_ok());
         assert!(matches!(
             f.set("spool.damping", &ParamValue::Double(1.0)),
-            Err(ParamSetError::Rejected { .. })
+            Err(ParamSetError::Rejected { .. } | ParamSetError::Invalid { .. })
         ));
     }
 }

@@ -35,7 +35,12 @@ impl Drop for Procs {
 
 fn spawn(bin: &str, args: &[&str], log: &std::path::Path) -> Child {
     let f = std::fs::File::create(log).unwrap();
-    Command::new(sibling_binary(bin)).args(args).stdout(Stdio::null()).stderr(f).spawn().unwrap_or_else(|e| panic!("starting {bin}: {e}"))
+    Command::new(sibling_binary(bin))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {bin}: {e}"))
 }
 
 #[test]
@@ -48,24 +53,65 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
     let scenario_path = dir.join("scenario.yaml");
     std::fs::write(&scenario_path, SCENARIO).unwrap();
     let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
-    let reference = brake_controller::split_loop::split_trace(Default::default(), Default::default(), &scenario).unwrap();
+    let reference = brake_controller::split_loop::split_trace(
+        Default::default(),
+        Default::default(),
+        &scenario,
+    )
+    .unwrap();
     assert_eq!(reference.len(), 2000);
 
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     let got: BTreeMap<i64, f64> = rt.block_on(async {
-        let ctx = make_context(&DiscoveryConfig { domain_id: 0, range: DiscoveryRange::Subnet, static_peers: vec![] }).unwrap();
-        let mut node = ctx.new_node(NodeName::new("/brake", "lockstep_recorder").unwrap(), NodeOptions::new().enable_rosout(false)).unwrap();
-        let topic = node
-            .create_topic(&Name::new("/brake", "supporting_force").unwrap(), MessageTypeName::new("brake_msgs", "SupportingForce"), &reliable_qos())
+        let ctx = make_context(&DiscoveryConfig {
+            domain_id: 0,
+            range: DiscoveryRange::Subnet,
+            static_peers: vec![],
+        })
+        .unwrap();
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/brake", "lockstep_recorder").unwrap(),
+                NodeOptions::new().enable_rosout(false),
+            )
             .unwrap();
-        let sub = node.create_subscription::<SupportingForce>(&topic, None).unwrap();
+        let topic = node
+            .create_topic(
+                &Name::new("/brake", "supporting_force").unwrap(),
+                MessageTypeName::new("brake_msgs", "SupportingForce"),
+                &reliable_qos(),
+            )
+            .unwrap();
+        let sub = node
+            .create_subscription::<SupportingForce>(&topic, None)
+            .unwrap();
         let sc = scenario_path.to_str().unwrap();
         let _procs = Procs(vec![
-            spawn("brake_controller", &["--ros-args", "-p", "node.wait_for_demand:=true"], &dir.join("controller.log")),
-            spawn("brake_disturbance", &["--ros-args", "-p", &format!("scenario:={sc}")], &dir.join("disturbance.log")),
+            spawn(
+                "brake_controller",
+                &["--ros-args", "-p", "node.wait_for_demand:=true"],
+                &dir.join("controller.log"),
+            ),
+            spawn(
+                "brake_disturbance",
+                &["--ros-args", "-p", &format!("scenario:={sc}")],
+                &dir.join("disturbance.log"),
+            ),
             spawn(
                 "brake_plant_sim",
-                &["--ros-args", "-p", "node.wait_for_disturbance:=true", "-p", "node.duration:=0.1", "-p", "node.wait_for_subscribers:=2"],
+                &[
+                    "--ros-args",
+                    "-p",
+                    "node.wait_for_disturbance:=true",
+                    "-p",
+                    "node.duration:=0.1",
+                    "-p",
+                    "node.wait_for_subscribers:=2",
+                ],
                 &dir.join("plant.log"),
             ),
         ]);
@@ -75,7 +121,10 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
         while got.len() < reference.len() && Instant::now() < deadline {
             match tokio::time::timeout(Duration::from_secs(10), stream.next()).await {
                 Ok(Some(Ok((m, _)))) => {
-                    got.insert(m.header.stamp.sec as i64 * 1_000_000_000 + m.header.stamp.nanosec as i64, m.force);
+                    got.insert(
+                        m.header.stamp.sec as i64 * 1_000_000_000 + m.header.stamp.nanosec as i64,
+                        m.force,
+                    );
                 }
                 Ok(Some(Err(e))) => panic!("decoding supporting_force: {e:?}"),
                 _ => break,
@@ -86,21 +135,46 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
     let logs = || {
         ["plant", "controller", "disturbance"]
             .iter()
-            .map(|n| format!("--- {n}\n{}", std::fs::read_to_string(dir.join(format!("{n}.log"))).unwrap_or_default().lines().rev().take(15).collect::<Vec<_>>().join("\n")))
+            .map(|n| {
+                format!(
+                    "--- {n}\n{}",
+                    std::fs::read_to_string(dir.join(format!("{n}.log")))
+                        .unwrap_or_default()
+                        .lines()
+                        .rev()
+                        .take(15)
+                        .collect::<Vec<_>>()
+                        .join("\n")
+                )
+            })
             .collect::<Vec<_>>()
             .join("\n")
     };
-    assert_eq!(got.len(), reference.len(), "received {} of {} steps\n{}", got.len(), reference.len(), logs());
+    assert_eq!(
+        got.len(),
+        reference.len(),
+        "received {} of {} steps\n{}",
+        got.len(),
+        reference.len(),
+        logs()
+    );
     let mut worst = 0.0f64;
     for (k, (stamp, force)) in got.iter().enumerate() {
         assert_eq!(*stamp, k as i64 * 50_000, "step {k} stamp");
         let r = reference.supporting_force[k];
         let rel = (force - r).abs() / r.abs().max(1.0);
         worst = worst.max(rel);
-        assert!(rel <= 1e-9, "step {k}: DDS F_S {force} vs in-process {r}\n{}", logs());
+        assert!(
+            rel <= 1e-9,
+            "step {k}: DDS F_S {force} vs in-process {r}\n{}",
+            logs()
+        );
     }
     // The run went somewhere: the brake applied and F_S reached the ramped demand region.
     assert!(reference.supporting_force.last().unwrap() > &1000.0);
-    println!("lockstep: {} steps, worst relative difference {worst:e}", got.len());
+    println!(
+        "lockstep: {} steps, worst relative difference {worst:e}",
+        got.len()
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

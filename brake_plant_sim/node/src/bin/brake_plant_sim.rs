@@ -59,7 +59,8 @@ async fn main_inner() -> anyhow::Result<()> {
     let tree = load_config(&start)?;
     let cfg = tree.config().clone();
     // Model parameters are fixed while the plant runs: a set is refused, not half-applied.
-    let frozen = tree.frozen("plant parameters are fixed while the node runs; restart it with the new value");
+    let frozen = tree
+        .frozen("plant parameters are fixed while the node runs; restart it with the new value");
     let (tx, _rx) = tokio::sync::watch::channel(cfg.clone());
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
     let qos = reliable_qos();
@@ -85,7 +86,11 @@ async fn main_inner() -> anyhow::Result<()> {
         let mut polls = 0u32;
         while fs_pub.get_subscription_count(&node.node) < want {
             if polls % 40 == 0 {
-                tracing::info!(want, have = fs_pub.get_subscription_count(&node.node), "waiting for readers of supporting_force");
+                tracing::info!(
+                    want,
+                    have = fs_pub.get_subscription_count(&node.node),
+                    "waiting for readers of supporting_force"
+                );
             }
             polls += 1;
             tokio::select! {

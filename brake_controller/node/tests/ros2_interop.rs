@@ -1,0 +1,104 @@
+//! Interop with real ROS 2 peers (no mocks): rclpy on Fast DDS from PyPI's ROS 2 wheels
+//! (installed by `scripts/setup_ros2_env.sh`, with this repo's brake_msgs built for it)
+//! and the Cyclone DDS Python binding, against the Rust nodes, inside a private network
+//! namespace with only loopback. The Python scripts in `tests/interop/` hold the checks.
+
+use brake_node::netns::{rerun_test_in_netns, sibling_binary};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .unwrap()
+}
+
+/// Installs the Python ROS 2 environment (a fast no-op once done).
+fn ensure_ros2_env() {
+    let out = Command::new("bash")
+        .arg(repo().join("scripts/setup_ros2_env.sh"))
+        .output()
+        .expect("running setup_ros2_env.sh");
+    assert!(
+        out.status.success(),
+        "scripts/setup_ros2_env.sh failed\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+struct Nodes(Vec<Child>);
+impl Drop for Nodes {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn start(bin: &str, args: &[&str], log: &Path) -> Child {
+    Command::new(sibling_binary(bin))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(log).unwrap())
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {bin}: {e}"))
+}
+
+/// Runs a Python check with the ROS 2 environment sourced; returns its stdout.
+fn python(script: &str, logs: &[PathBuf]) -> String {
+    let cmd = format!(". ./.ros2_env/env.sh && exec timeout 120 python {script}");
+    let out = Command::new("sh")
+        .arg("-c")
+        .arg(cmd)
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    let tail = |p: &PathBuf| {
+        std::fs::read_to_string(p)
+            .unwrap_or_default()
+            .lines()
+            .rev()
+            .take(12)
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert!(
+        out.status.success() && stdout.contains("ALL OK"),
+        "{script} failed\n--- stdout\n{stdout}\n--- stderr\n{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        logs.iter()
+            .map(|l| format!("--- {}\n{}", l.display(), tail(l)))
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    println!("{stdout}");
+    stdout
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("brake_interop_{}_{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters() {
+    if !brake_node::netns::inside() {
+        ensure_ros2_env();
+    }
+    if !rerun_test_in_netns("rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters") {
+        return;
+    }
+    let d = tmp("rclpy");
+    let logs = vec![d.join("plant.log"), d.join("controller.log")];
+    let _nodes = Nodes(vec![
+        start("brake_plant_sim", &[], &logs[0]),
+        start("brake_controller", &[], &logs[1]),
+    ]);
+    let out = python("tests/interop/rclpy_closed_loop.py", &logs);
+    assert!(out.contains("graph:") && out.contains("loop:") && out.contains("params:"));
+}

@@ -1,0 +1,115 @@
+#!/usr/bin/env python3
+"""rclpy (Fast DDS) against the Rust brake nodes, as a ROS 2 user would meet them.
+
+Run inside a private network namespace with the plant and controller nodes up
+(brake_controller/node/tests/ros2_interop.rs does this). Checks, in order:
+1. the Rust nodes are in the ROS graph with their names and namespace;
+2. a ForceDemand published with default QoS (what `ros2 topic pub` uses) makes the
+   loop drive supporting_force to it, seen on brake_state (BrakeState) by rclpy;
+3. an rclpy parameter client gets and sets a controller parameter, and a rejected
+   value leaves the old one.
+Prints one line per check and exits non-zero on the first failure.
+"""
+import sys
+import time
+
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rcl_interfaces.msg import ParameterValue, ParameterType, Parameter as ParameterMsg
+
+from brake_msgs.msg import BrakeState, ForceDemand
+
+NS = "/brake"
+DEMAND_N = 1570.8  # 50 bar set pressure on A_valve = pi (10 mm)^2
+TIMEOUT_S = 30.0
+
+
+def fail(msg):
+    print(f"FAIL: {msg}", flush=True)
+    sys.exit(1)
+
+
+def spin_until(node, predicate, timeout, what):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if predicate():
+            return
+    fail(f"timed out after {timeout} s waiting for {what}")
+
+
+def main():
+    rclpy.init()
+    node = Node("interop_probe", namespace="/test")
+
+    # 1. Graph
+    want = {("brake_plant_sim", NS), ("brake_controller", NS)}
+    spin_until(node, lambda: want <= set(node.get_node_names_and_namespaces()), TIMEOUT_S, f"nodes {want} in the graph")
+    print(f"graph: {sorted(want)} present", flush=True)
+
+    # 2. Closed loop driven by an rclpy ForceDemand with default QoS (reliable, keep-last 10)
+    states = []
+    node.create_subscription(BrakeState, f"{NS}/brake_state", lambda m: states.append(m), 10)
+    pub = node.create_publisher(ForceDemand, f"{NS}/force_demand", 10)
+    spin_until(node, lambda: pub.get_subscription_count() >= 1, TIMEOUT_S, "the controller to match force_demand")
+    msg = ForceDemand()
+    msg.force = DEMAND_N
+
+    def settled():
+        pub.publish(msg)  # like `ros2 topic pub -r`: keep saying it
+        recent = states[-200:]
+        return len(recent) == 200 and all(abs(m.supporting_force - DEMAND_N) < 0.01 * DEMAND_N for m in recent)
+
+    spin_until(node, settled, TIMEOUT_S, f"supporting_force to settle within 1 % of {DEMAND_N} N")
+    s = states[-1]
+    print(f"loop: F_S = {s.supporting_force:.2f} N for demand {DEMAND_N} N, p = {s.pressure / 1e5:.2f} bar, "
+          f"mu = {s.friction_coefficient}, alpha = {s.alpha:.4f}", flush=True)
+    if not (0.0 < s.pressure < 1e7 and abs(s.friction_coefficient - 0.38) < 1e-12):
+        fail(f"implausible BrakeState: {s}")
+
+    # 3. Parameters of the controller
+    get = node.create_client(GetParameters, f"{NS}/brake_controller/get_parameters")
+    put = node.create_client(SetParameters, f"{NS}/brake_controller/set_parameters")
+    for c in (get, put):
+        if not c.wait_for_service(timeout_sec=TIMEOUT_S):
+            fail(f"service {c.srv_name} not available")
+
+    def call(client, req):
+        fut = client.call_async(req)
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=TIMEOUT_S)
+        if fut.result() is None:
+            fail(f"{client.srv_name}: no answer")
+        return fut.result()
+
+    def get_damping():
+        r = call(get, GetParameters.Request(names=["spool.damping"]))
+        return r.values[0].double_value
+
+    before = get_damping()
+    if abs(before - 1650.0) > 1e-9:
+        fail(f"spool.damping = {before}, expected the default 1650")
+
+    def set_damping(v):
+        p = ParameterMsg(name="spool.damping", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v))
+        return call(put, SetParameters.Request(parameters=[p])).results[0]
+
+    ok = set_damping(1600.0)
+    if not ok.successful:
+        fail(f"setting spool.damping = 1600 was refused: {ok.reason}")
+    bad = set_damping(-5.0)
+    if bad.successful:
+        fail("setting spool.damping = -5 was accepted")
+    after = get_damping()
+    if abs(after - 1600.0) > 1e-9:
+        fail(f"spool.damping = {after} after a rejected set, expected 1600")
+    print(f"params: get {before} -> set 1600 ok -> set -5 refused ({bad.reason!r}) -> get {after}", flush=True)
+
+    node.destroy_node()
+    rclpy.shutdown()
+    print("ALL OK", flush=True)
+
+
+if __name__ == "__main__":
+    main()
