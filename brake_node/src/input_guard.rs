@@ -58,6 +58,8 @@ pub struct InputGuard {
     pub topic: String,
     /// Largest accepted age of a stamp [s]; `None` disables the check (sim time, rigs without sync).
     pub max_age: Option<f64>,
+    /// A zero stamp means "no stamp" (`ros2 topic pub` without `--stamp`), not t = 0.
+    pub zero_stamp_unset: bool,
     #[serde(skip)]
     last_stamp: Option<f64>,
     pub accepted: u64,
@@ -69,10 +71,17 @@ impl InputGuard {
         Self {
             topic: topic.into(),
             max_age,
+            zero_stamp_unset: false,
             last_stamp: None,
             accepted: 0,
             rejected: BTreeMap::new(),
         }
+    }
+
+    /// Treats zero stamps as unset: they skip the order and age checks.
+    pub fn with_unset_zero_stamps(mut self) -> Self {
+        self.zero_stamp_unset = true;
+        self
     }
 
     /// Checks a value lies in [lo, hi] and is finite.
@@ -105,7 +114,7 @@ impl InputGuard {
     /// Checks a stamp [s] against the last accepted one and against `now` [s]. A zero stamp
     /// (as `ros2 topic pub` sends without `--stamp`) skips both checks: it carries no time.
     pub fn stamp(&self, stamp: f64, now: f64) -> Result<(), Rejection> {
-        if stamp == 0.0 {
+        if stamp == 0.0 && self.zero_stamp_unset {
             return Ok(());
         }
         if let Some(last) = self.last_stamp {
@@ -136,7 +145,7 @@ impl InputGuard {
         match &r {
             Ok(_) => {
                 self.accepted += 1;
-                if stamp != 0.0 {
+                if !(stamp == 0.0 && self.zero_stamp_unset) {
                     self.last_stamp = Some(stamp);
                 }
             }
@@ -156,7 +165,7 @@ mod tests {
 
     #[test]
     fn rejects_and_counts_without_moving_the_last_stamp() {
-        let mut g = InputGuard::new("/brake/force_demand", Some(0.5));
+        let mut g = InputGuard::new("/brake/force_demand", Some(0.5)).with_unset_zero_stamps();
         assert!(g
             .record(
                 10.0,

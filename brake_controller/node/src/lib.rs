@@ -148,7 +148,7 @@ impl State {
         };
         Ok(Self {
             valve: ValveController::new(cfg.law_params())?,
-            demand: InputGuard::new("force_demand", age),
+            demand: InputGuard::new("force_demand", age).with_unset_zero_stamps(),
             force: InputGuard::new("supporting_force", age),
             pressure: InputGuard::new("pressure", age),
             cfg,
@@ -281,6 +281,24 @@ async fn emit(io: &ControllerIo, o: ControllerOutput) -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("output channel closed"))
 }
 
+/// Logs a rejected sample and reports it on `/diagnostics` with the running counts.
+async fn report(io: &ControllerIo, st: &State, e: &Rejection) -> anyhow::Result<()> {
+    tracing::warn!(reason = e.kind(), "rejected sample: {e}");
+    let s = st.summary();
+    emit(
+        io,
+        ControllerOutput::Diagnostic {
+            level: 1,
+            message: e.to_string(),
+            values: vec![
+                ("accepted".into(), s.accepted.to_string()),
+                ("rejected".into(), s.rejected.to_string()),
+            ],
+        },
+    )
+    .await
+}
+
 /// Runs the controller until its input channel closes.
 pub async fn run(
     cfg: ControllerNodeConfig,
@@ -304,20 +322,7 @@ pub async fn run(
                 };
                 let repeat = matches!(input, ControllerInput::SupportingForce { stamp_ns, .. } | ControllerInput::Pressure { stamp_ns, .. } if Some(stamp_ns) == st.last_done);
                 if let Err(e) = st.accept(input, (io.wall_clock)()) {
-                    tracing::warn!(reason = e.kind(), "rejected sample: {e}");
-                    let s = st.summary();
-                    emit(
-                        &io,
-                        ControllerOutput::Diagnostic {
-                            level: 1,
-                            message: e.to_string(),
-                            values: vec![
-                                ("accepted".into(), s.accepted.to_string()),
-                                ("rejected".into(), s.rejected.to_string()),
-                            ],
-                        },
-                    )
-                    .await?;
+                    report(&io, &st, &e).await?;
                     continue;
                 }
                 if repeat {
@@ -341,7 +346,7 @@ pub async fn run(
                     input = io.inputs.recv() => {
                         let Some(input) = input else { break };
                         if let Err(e) = st.accept(input, (io.wall_clock)()) {
-                            tracing::warn!(reason = e.kind(), "rejected sample: {e}");
+                            report(&io, &st, &e).await?;
                         }
                     }
                 }
