@@ -182,15 +182,29 @@ impl<T: Serialize + DeserializeOwned + Clone> ParamTree<T> {
     }
 
     /// Applies `-p name:=value` overrides in order; the first failure stops with its error.
+    /// All overrides are applied before the config is validated once, so values that only
+    /// fit together (a step and its substeps) can be given in any order.
     pub fn apply_overrides(&mut self, overrides: &[(String, Value)]) -> Result<(), ParamSetError> {
-        for (name, v) in overrides {
+        let saved = (self.tree.clone(), self.config.clone());
+        let validate = std::mem::replace(&mut self.validate, |_| Ok(()));
+        let applied = overrides.iter().try_for_each(|(name, v)| {
             let p = ParamValue::from_yaml(v).ok_or_else(|| ParamSetError::Rejected {
                 name: name.clone(),
                 message: "not a scalar or number list".into(),
             })?;
-            self.set(name, &p)?;
+            self.set(name, &p)
+        });
+        self.validate = validate;
+        let checked = applied.and_then(|_| {
+            (self.validate)(&self.config).map_err(|message| ParamSetError::Invalid {
+                name: overrides.last().map(|o| o.0.clone()).unwrap_or_default(),
+                message,
+            })
+        });
+        if checked.is_err() {
+            (self.tree, self.config) = saved;
         }
-        Ok(())
+        checked
     }
 }
 
@@ -282,6 +296,19 @@ mod tests {
         assert_eq!(
             t.get("point"),
             Some(ParamValue::DoubleArray(vec![0.1, 0.2]))
+        );
+        // Overrides are validated together: here both must land before the check passes.
+        let mut o = tree();
+        let ov = |n: &str, v: f64| (n.to_string(), Value::Number(v.into()));
+        assert!(o
+            .apply_overrides(&[ov("spool.damping", -1.0), ov("spool.damping", 10.0)])
+            .is_ok());
+        assert_eq!(o.config().spool.damping, 10.0);
+        assert!(o.apply_overrides(&[ov("spool.damping", -1.0)]).is_err());
+        assert_eq!(
+            o.config().spool.damping,
+            10.0,
+            "a failed override set leaves the old config"
         );
         let mut f = t.frozen("fixed while running");
         assert!(f.set("spool.damping", &ParamValue::Double(1500.0)).is_ok());

@@ -50,7 +50,12 @@ pub struct Startup {
 /// Parses the process arguments and environment and starts logging (`RUST_LOG` wins over
 /// `--log-level`).
 pub fn startup() -> anyhow::Result<Startup> {
-    let (own_args, ros_args) = split_args(std::env::args()).context("parsing --ros-args")?;
+    startup_from(std::env::args().collect())
+}
+
+/// [`startup`] with the arguments given (program name first).
+pub fn startup_from(args: Vec<String>) -> anyhow::Result<Startup> {
+    let (own_args, ros_args) = split_args(args).context("parsing --ros-args")?;
     init_tracing(ros_args.log_level.as_deref());
     let discovery = DiscoveryConfig::from_env().context("reading the ROS 2 environment")?;
     Ok(Startup {
@@ -331,6 +336,41 @@ pub async fn shutdown_signal() {
     tokio::select! {
         _ = tokio::signal::ctrl_c() => tracing::info!("SIGINT: shutting down"),
         _ = term.recv() => tracing::info!("SIGTERM: shutting down"),
+    }
+}
+
+/// Wall-clock time since the Unix epoch [ns].
+pub fn wall_ns() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as i64)
+        .unwrap_or(0)
+}
+
+/// Runs a node's async main on its own two-thread runtime and maps errors to exit code 1
+/// with the whole error chain on stderr.
+pub fn run_node<F>(name: &str, fut: F) -> std::process::ExitCode
+where
+    F: std::future::Future<Output = anyhow::Result<()>>,
+{
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("{name}: error: cannot start the async runtime: {e}");
+            return std::process::ExitCode::FAILURE;
+        }
+    };
+    match rt.block_on(fut) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            tracing::error!("{e:#}");
+            eprintln!("{name}: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
     }
 }
 

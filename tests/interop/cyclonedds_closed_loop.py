@@ -6,8 +6,10 @@ wire with nothing but the ROS 2 DDS conventions: hand-written IDL mirrors of
 brake_msgs/msg/ForceDemand and SupportingForce (type names `brake_msgs::msg::dds_::X_`,
 topics `rt/brake/...`), QoS reliable / volatile / keep-last 10, and XCDR1 (PLAIN_CDR,
 little endian) data, which is what RustDDS speaks. Checks, in order:
-1. the types serialize as XCDR1 and the writer is pinned to XCDR1 (for this message
-   the XCDR2 bytes differ, so a wrong choice would corrupt `force` on the Rust side);
+1. the types serialize as XCDR1 and the writer is pinned to XCDR1. The binding would
+   pick XCDR1 for these final, keyless types anyway; the policy keeps it so. An
+   XCDR2-only writer does not match the RustDDS reader at all (tried), and for this
+   message the XCDR2 bytes differ (`force` at offset 20, not 24);
 2. the Cyclone writer matches the controller's force_demand reader and the Cyclone
    reader matches the plant's supporting_force writer;
 3. supporting_force arrives as XCDR1 (encapsulation CDR_LE) and decodes;
@@ -17,9 +19,9 @@ Prints one line per check, "ALL OK" on success, exits 1 on the first failure.
 
 Run inside a loopback-only network namespace with the plant and controller up:
   unshare -n sh -c 'ip link set lo up; cd /work/main; B=target/debug;
-    $B/brake_plant_sim > /tmp/p.log 2>&1 & $B/brake_controller > /tmp/c.log 2>&1 &
-    . ./.ros2_env/env.sh; timeout 60 python tests/interop/cyclonedds_closed_loop.py;
-    kill -INT %1 %2; wait'
+    $B/brake_plant_sim > /tmp/p.log 2>&1 & P=$!; $B/brake_controller > /tmp/c.log 2>&1 & C=$!;
+    . ./.ros2_env/env.sh; timeout 60 python tests/interop/cyclonedds_closed_loop.py; r=$?;
+    kill -INT $P $C; wait; exit $r'
 """
 import struct
 import sys

@@ -3,6 +3,8 @@
 //! Lockstep: one spool step per plant step, stamped with the plant's time. Real time: one
 //! step per timer tick with the newest feedback, whose age is measured.
 
+pub mod shell;
+
 use brake_controller::valve::{
     ControlMode, ControllerParams, Feedback, OpenLoopCalibration, SpoolParams, ValveController,
 };
@@ -320,7 +322,17 @@ pub async fn run(
                 let Some(input) = io.inputs.recv().await else {
                     break;
                 };
-                let repeat = matches!(input, ControllerInput::SupportingForce { stamp_ns, .. } | ControllerInput::Pressure { stamp_ns, .. } if Some(stamp_ns) == st.last_done);
+                // Only the signal that triggers a step may ask for the answer again.
+                let repeat = match (&input, st.cfg.mode) {
+                    (
+                        ControllerInput::SupportingForce { stamp_ns, .. },
+                        ControlMode::Hydromechanical,
+                    )
+                    | (ControllerInput::Pressure { stamp_ns, .. }, ControlMode::OpenLoop) => {
+                        Some(*stamp_ns) == st.last_done
+                    }
+                    _ => false,
+                };
                 if let Err(e) = st.accept(input, (io.wall_clock)()) {
                     report(&io, &st, &e).await?;
                     continue;

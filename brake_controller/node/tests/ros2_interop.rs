@@ -102,3 +102,34 @@ fn rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters() {
     let out = python("tests/interop/rclpy_closed_loop.py", &logs);
     assert!(out.contains("graph:") && out.contains("loop:") && out.contains("params:"));
 }
+
+#[test]
+fn cyclone_dds_as_an_independent_vendor_drives_the_rust_loop() {
+    if !brake_node::netns::inside() {
+        ensure_ros2_env();
+    }
+    if !rerun_test_in_netns("cyclone_dds_as_an_independent_vendor_drives_the_rust_loop") {
+        return;
+    }
+    let d = tmp("cyclone");
+    let logs = vec![d.join("plant.log"), d.join("controller.log")];
+    let _nodes = Nodes(vec![start("brake_plant_sim", &[], &logs[0]), start("brake_controller", &[], &logs[1])]);
+    let out = python("tests/interop/cyclonedds_closed_loop.py", &logs);
+    assert!(out.contains("xcdr:") && out.contains("loop:"));
+}
+
+#[test]
+fn rclpy_rig_driver_closes_the_loop_through_the_rust_controller() {
+    if !brake_node::netns::inside() {
+        ensure_ros2_env();
+    }
+    if !rerun_test_in_netns("rclpy_rig_driver_closes_the_loop_through_the_rust_controller") {
+        return;
+    }
+    let d = tmp("rig");
+    let logs = vec![d.join("controller.log")];
+    // The rig steps every 5 ms: the controller's exchange period must match it.
+    let _nodes = Nodes(vec![start("brake_controller", &["--ros-args", "-p", "integration.step:=0.005", "-p", "integration.substeps:=50"], &logs[0])]);
+    let out = python("tests/interop/rclpy_rig_driver.py", &logs);
+    assert!(out.contains("loop:") && out.contains("rtt:"));
+}

@@ -3,7 +3,9 @@
 //! exercise the node logic without DDS, and a thin DDS shell in its binary.
 
 pub mod disturbance;
+pub mod disturbance_shell;
 pub mod plant;
+pub mod plant_shell;
 
 /// Integer nanoseconds of a time in seconds: lockstep matches stamps exactly on these.
 pub fn nanos(t: f64) -> i64 {

@@ -1,0 +1,144 @@
+//! `brake_disturbance`: plays a scenario file's friction coefficient (`friction`),
+//! suspension travel and arm length change (`suspension`) and optionally its demand
+//! (`force_demand`). In lockstep it answers every `/clock` tick of the plant.
+
+use crate::disturbance::{
+    run, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceSample,
+};
+use crate::{stamp_nanos, stamp_of_nanos};
+use anyhow::Context as _;
+use brake_msgs::standard::Clock;
+use brake_msgs::{BrakeState, ForceDemand, Friction, Header, Suspension};
+use brake_node::param_tree::ParamTree;
+use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode};
+use brake_plant_sim::config::{load_ros_parameters, read_file, Validate};
+use brake_plant_sim::scenario::Scenario;
+use futures::StreamExt;
+use std::sync::{Arc, Mutex};
+
+const NODE: &str = "brake_disturbance";
+
+/// Runs the node with the process arguments `args` (program name first).
+pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
+    brake_node::ros::run_node(NODE, main_inner(args))
+}
+
+async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
+    let start = brake_node::ros::startup_from(args)?;
+    let name = start
+        .ros_args
+        .node_name
+        .clone()
+        .unwrap_or_else(|| NODE.to_string());
+    let mut cfg = DisturbanceNodeConfig::default();
+    for f in &start.ros_args.params_files {
+        cfg = load_ros_parameters(&read_file(std::path::Path::new(f))?, &name, f)?;
+    }
+    let mut tree = ParamTree::new(cfg, |_| Ok(())).map_err(anyhow::Error::msg)?;
+    tree.apply_overrides(&start.ros_args.params)
+        .context("applying -p parameters")?;
+    let cfg = tree.config().clone();
+    cfg.validate().context("brake_disturbance parameters")?;
+    let path = std::path::Path::new(&cfg.scenario);
+    let scenario = Scenario::from_yaml(&read_file(path)?, &cfg.scenario)?;
+    let frozen = tree.frozen("restart the node to play another scenario");
+    let (tx, _rx) = tokio::sync::watch::channel(cfg.clone());
+    let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
+    let qos = reliable_qos();
+    let mu_pub = node.publisher::<Friction>("friction", "brake_msgs", "Friction", &qos)?;
+    let geo_pub = node.publisher::<Suspension>("suspension", "brake_msgs", "Suspension", &qos)?;
+    let demand_pub =
+        node.publisher::<ForceDemand>("force_demand", "brake_msgs", "ForceDemand", &qos)?;
+    let clock_sub = node.subscription::<Clock>("/clock", "rosgraph_msgs", "Clock", &qos)?;
+    let state_sub =
+        node.subscription::<BrakeState>("brake_state", "brake_msgs", "BrakeState", &qos)?;
+    let (in_tx, in_rx) = tokio::sync::mpsc::channel(1024);
+    {
+        let tx = in_tx.clone();
+        tokio::spawn(async move {
+            let mut s = Box::pin(clock_sub.async_stream());
+            while let Some(r) = s.next().await {
+                match r {
+                    Ok((m, _)) => {
+                        if tx
+                            .send(DisturbanceInput::Clock {
+                                stamp_ns: stamp_nanos(&m.clock),
+                            })
+                            .await
+                            .is_err()
+                        {
+                            break;
+                        }
+                    }
+                    Err(e) => tracing::warn!("rejected /clock sample: {e:?}"),
+                }
+            }
+        });
+    }
+    let wheel_radius = brake_plant_sim::params::DiscParams::default().wheel_radius;
+    tokio::spawn(async move {
+        let mut s = Box::pin(state_sub.async_stream());
+        while let Some(r) = s.next().await {
+            if let Ok((m, _)) = r {
+                if m.angular_velocity.is_finite() && m.disc_temperature.is_finite() {
+                    let i = DisturbanceInput::PlantState {
+                        speed: m.angular_velocity.abs() * wheel_radius,
+                        temperature: m.disc_temperature,
+                    };
+                    if in_tx.send(i).await.is_err() {
+                        break;
+                    }
+                }
+            }
+        }
+    });
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<DisturbanceSample>(1024);
+    let frame = node.namespace.trim_start_matches('/').to_string();
+    let publisher = tokio::spawn(async move {
+        while let Some(x) = out_rx.recv().await {
+            let header = Header {
+                stamp: stamp_of_nanos(x.stamp_ns),
+                frame_id: frame.clone(),
+            };
+            if let Some(d) = x.demand {
+                let _ = demand_pub
+                    .async_publish(ForceDemand {
+                        header: header.clone(),
+                        force: d,
+                    })
+                    .await;
+            }
+            let _ = geo_pub
+                .async_publish(Suspension {
+                    header: header.clone(),
+                    suspension_travel: x.suspension_travel,
+                    arm_length_change: x.arm_length_change,
+                })
+                .await;
+            let _ = mu_pub
+                .async_publish(Friction {
+                    header,
+                    friction_coefficient: x.friction_coefficient,
+                })
+                .await;
+        }
+    });
+    tracing::info!(scenario = %scenario.name, timing = ?cfg.mode, "disturbance generator running");
+    let io = DisturbanceIo {
+        inputs: in_rx,
+        outputs: out_tx,
+        wall_clock: wall_ns,
+    };
+    let result = tokio::select! {
+        r = run(cfg, scenario, io) => Some(r),
+        _ = shutdown_signal() => None,
+    };
+    let _ = tokio::time::timeout(std::time::Duration::from_secs(1), publisher).await;
+    match result {
+        Some(Ok(n)) => tracing::info!(samples = n, "disturbance generator finished"),
+        Some(Err(e)) => return Err(e),
+        None => tracing::info!("disturbance generator stopped by signal"),
+    }
+    node.shutdown().await;
+    Ok(())
+}

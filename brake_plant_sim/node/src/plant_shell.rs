@@ -1,0 +1,249 @@
+//! `brake_plant_sim`: the brake plant as a ROS 2 node. Publishes `supporting_force`,
+//! `pressure` (sensor_msgs/FluidPressure), `brake_state` and, in lockstep, `/clock`;
+//! subscribes `valve_command`, `friction`, `suspension`. Default namespace `/brake`.
+
+use crate::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode};
+use crate::{stamp_nanos, stamp_of_nanos};
+use anyhow::Context as _;
+use brake_msgs::standard::{Clock, FluidPressure};
+use brake_msgs::{BrakeState, Friction, Header, SupportingForce, Suspension, ValveCommand};
+use brake_node::param_tree::ParamTree;
+use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode};
+use brake_plant_sim::config::{load_ros_parameters, read_file};
+use futures::StreamExt;
+use std::sync::{Arc, Mutex};
+
+const NODE: &str = "brake_plant_sim";
+
+fn load_config(start: &brake_node::ros::Startup) -> anyhow::Result<ParamTree<PlantNodeConfig>> {
+    let name = start
+        .ros_args
+        .node_name
+        .clone()
+        .unwrap_or_else(|| NODE.to_string());
+    let mut cfg = PlantNodeConfig::default();
+    for f in &start.ros_args.params_files {
+        let path = std::path::Path::new(f);
+        cfg = load_ros_parameters(&read_file(path)?, &name, f)?;
+    }
+    let mut tree = ParamTree::new(cfg, |c| c.validate().map_err(|e| e.to_string()))
+        .map_err(anyhow::Error::msg)?;
+    tree.apply_overrides(&start.ros_args.params)
+        .context("applying -p parameters")?;
+    Ok(tree)
+}
+
+/// Runs the node with the process arguments `args` (program name first).
+pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
+    brake_node::ros::run_node(NODE, main_inner(args))
+}
+
+async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
+    let start = brake_node::ros::startup_from(args)?;
+    let tree = load_config(&start)?;
+    let cfg = tree.config().clone();
+    // Model parameters are fixed while the plant runs: a set is refused, not half-applied.
+    let frozen = tree
+        .frozen("plant parameters are fixed while the node runs; restart it with the new value");
+    let (tx, _rx) = tokio::sync::watch::channel(cfg.clone());
+    let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
+    let qos = reliable_qos();
+    let clock_pub = node.publisher::<Clock>("/clock", "rosgraph_msgs", "Clock", &qos)?;
+    let fs_pub = node.publisher::<SupportingForce>(
+        "supporting_force",
+        "brake_msgs",
+        "SupportingForce",
+        &qos,
+    )?;
+    let p_pub =
+        node.publisher::<FluidPressure>("pressure", "sensor_msgs", "FluidPressure", &qos)?;
+    let state_pub =
+        node.publisher::<BrakeState>("brake_state", "brake_msgs", "BrakeState", &qos)?;
+    let valve_sub =
+        node.subscription::<ValveCommand>("valve_command", "brake_msgs", "ValveCommand", &qos)?;
+    let mu_sub = node.subscription::<Friction>("friction", "brake_msgs", "Friction", &qos)?;
+    let geo_sub =
+        node.subscription::<Suspension>("suspension", "brake_msgs", "Suspension", &qos)?;
+
+    if cfg.node.wait_for_subscribers > 0 {
+        let want = cfg.node.wait_for_subscribers as usize;
+        let mut polls = 0u32;
+        while fs_pub.get_subscription_count(&node.node) < want {
+            if polls % 40 == 0 {
+                tracing::info!(
+                    want,
+                    have = fs_pub.get_subscription_count(&node.node),
+                    "waiting for readers of supporting_force"
+                );
+            }
+            polls += 1;
+            tokio::select! {
+                _ = tokio::time::sleep(std::time::Duration::from_millis(50)) => {}
+                _ = shutdown_signal() => return Ok(()),
+            }
+        }
+    }
+    let (in_tx, in_rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<PlantOutput>(1024);
+    {
+        let tx = in_tx.clone();
+        tokio::spawn(async move {
+            let mut s = Box::pin(valve_sub.async_stream());
+            while let Some(r) = s.next().await {
+                let i = match r {
+                    Ok((m, _)) => PlantInput::Valve {
+                        stamp_ns: stamp_nanos(&m.header.stamp),
+                        spool_position: m.spool_position,
+                    },
+                    Err(e) => PlantInput::Malformed {
+                        topic: "valve_command".into(),
+                        message: format!("{e:?}"),
+                    },
+                };
+                if tx.send(i).await.is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    {
+        let tx = in_tx.clone();
+        tokio::spawn(async move {
+            let mut s = Box::pin(mu_sub.async_stream());
+            while let Some(r) = s.next().await {
+                let i = match r {
+                    Ok((m, _)) => PlantInput::Friction {
+                        stamp_ns: stamp_nanos(&m.header.stamp),
+                        friction_coefficient: m.friction_coefficient,
+                    },
+                    Err(e) => PlantInput::Malformed {
+                        topic: "friction".into(),
+                        message: format!("{e:?}"),
+                    },
+                };
+                if tx.send(i).await.is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    {
+        let tx = in_tx;
+        tokio::spawn(async move {
+            let mut s = Box::pin(geo_sub.async_stream());
+            while let Some(r) = s.next().await {
+                let i = match r {
+                    Ok((m, _)) => PlantInput::Suspension {
+                        stamp_ns: stamp_nanos(&m.header.stamp),
+                        suspension_travel: m.suspension_travel,
+                        arm_length_change: m.arm_length_change,
+                    },
+                    Err(e) => PlantInput::Malformed {
+                        topic: "suspension".into(),
+                        message: format!("{e:?}"),
+                    },
+                };
+                if tx.send(i).await.is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    let frame = node.namespace.trim_start_matches('/').to_string();
+    let node = Arc::new(node);
+    let publisher_node = node.clone();
+    let publisher = tokio::spawn(async move {
+        while let Some(o) = out_rx.recv().await {
+            match o {
+                PlantOutput::Clock { stamp_ns } => {
+                    let _ = clock_pub
+                        .async_publish(Clock {
+                            clock: stamp_of_nanos(stamp_ns),
+                        })
+                        .await;
+                }
+                PlantOutput::State {
+                    stamp_ns,
+                    outputs,
+                    inputs,
+                    state,
+                } => {
+                    let header = Header {
+                        stamp: stamp_of_nanos(stamp_ns),
+                        frame_id: frame.clone(),
+                    };
+                    let _ = fs_pub
+                        .async_publish(SupportingForce {
+                            header: header.clone(),
+                            force: outputs.supporting_force,
+                        })
+                        .await;
+                    let _ = p_pub
+                        .async_publish(FluidPressure {
+                            header: header.clone(),
+                            fluid_pressure: outputs.pressure,
+                            variance: 0.0,
+                        })
+                        .await;
+                    let msg = BrakeState {
+                        header,
+                        pressure: outputs.pressure,
+                        normal_force: outputs.normal_force,
+                        friction_force: outputs.friction_force,
+                        supporting_force: outputs.supporting_force,
+                        brake_torque: outputs.brake_torque,
+                        friction_coefficient: inputs.friction_coefficient,
+                        alpha: outputs.alpha,
+                        spool_position: inputs.spool_position,
+                        piston_position: state.piston_position,
+                        piston_velocity: state.piston_velocity,
+                        angular_velocity: state.angular_velocity,
+                        disc_temperature: state.disc_temperature,
+                        suspension_travel: inputs.suspension_travel,
+                        arm_length_change: inputs.arm_length_change,
+                    };
+                    let _ = state_pub.async_publish(msg).await;
+                }
+                PlantOutput::Diagnostic {
+                    level,
+                    message,
+                    values,
+                } => {
+                    let v: Vec<(&str, String)> = values
+                        .iter()
+                        .map(|(k, v)| (k.as_str(), v.clone()))
+                        .collect();
+                    publisher_node
+                        .diagnose(level, &message, &v, brake_node::ros::wall_stamp())
+                        .await;
+                }
+            }
+        }
+    });
+    let io = PlantIo {
+        inputs: in_rx,
+        outputs: out_tx,
+        wall_clock: wall_ns,
+    };
+    tracing::info!(mode = ?cfg.node.mode, step = cfg.integration.step, substeps = cfg.integration.substeps, "plant running");
+    let result = tokio::select! {
+        r = run(cfg.clone(), io) => Some(r),
+        _ = shutdown_signal() => None,
+    };
+    let _ = tokio::time::timeout(std::time::Duration::from_secs(1), publisher).await;
+    match result {
+        Some(Ok(s)) => tracing::info!(
+            steps = s.steps,
+            accepted = s.accepted,
+            rejected = s.rejected,
+            lockstep = cfg.node.mode == TimingMode::Lockstep,
+            "plant finished"
+        ),
+        Some(Err(e)) => return Err(e),
+        None => tracing::info!("plant stopped by signal"),
+    }
+    if let Ok(n) = Arc::try_unwrap(node) {
+        n.shutdown().await;
+    }
+    Ok(())
+}

@@ -1,0 +1,16 @@
+<!--
+  One brake unit (plant, controller, disturbance generator) for people with ROS 2 installed:
+    BRAKE_BIN=/path/to/target/release ros2 launch launch_scripts/launch/brake_unit.launch.xml \
+        ns:=/brake scenario:=$PWD/launch_scripts/scenarios/paper_steps.yaml
+  The same binaries, arguments and parameter files as `brake_launch --units 1`. The nodes
+  are plain executables (not an ament package), so they are started with <executable>.
+-->
+<launch>
+  <arg name="ns" default="/brake"/>
+  <arg name="scenario" default="$(dirname)/../scenarios/paper_steps.yaml"/>
+  <arg name="duration" default="2.05"/>
+  <arg name="params" default="$(dirname)/../params"/>
+  <executable cmd="$(env BRAKE_BIN)/brake_controller --ros-args -r __ns:=$(var ns) --params-file $(var params)/brake_controller.yaml -p node.wait_for_demand:=true" output="screen"/>
+  <executable cmd="$(env BRAKE_BIN)/brake_disturbance --ros-args -r __ns:=$(var ns) -p scenario:=$(var scenario)" output="screen"/>
+  <executable cmd="$(env BRAKE_BIN)/brake_plant_sim --ros-args -r __ns:=$(var ns) --params-file $(var params)/brake_plant_sim.yaml -p node.wait_for_disturbance:=true -p node.duration:=$(var duration)" output="screen"/>
+</launch>
