@@ -96,6 +96,7 @@ fn resolve_scenario(s: &str) -> anyhow::Result<PathBuf> {
 
 struct Proc {
     label: String,
+    log: PathBuf,
     child: Child,
     is_plant: bool,
     done: bool,
@@ -222,6 +223,7 @@ fn launch(args: Args) -> anyhow::Result<()> {
                 .with_context(|| format!("starting {label}"))?;
             procs.push(Proc {
                 label,
+                log,
                 child,
                 is_plant,
                 done: false,
@@ -249,6 +251,21 @@ fn launch(args: Args) -> anyhow::Result<()> {
                     p.label,
                     started.elapsed().as_secs_f64()
                 );
+                let summary = std::fs::read_to_string(&p.log).ok().and_then(|t| {
+                    t.lines()
+                        .rev()
+                        .find(|l| l.contains("plant finished"))
+                        .map(|l| {
+                            l.split("plant finished")
+                                .nth(1)
+                                .unwrap_or("")
+                                .trim()
+                                .to_string()
+                        })
+                });
+                if let Some(s) = summary {
+                    println!("  {s}");
+                }
             }
         }
         if let Some(f) = failed {

@@ -113,7 +113,10 @@ fn cyclone_dds_as_an_independent_vendor_drives_the_rust_loop() {
     }
     let d = tmp("cyclone");
     let logs = vec![d.join("plant.log"), d.join("controller.log")];
-    let _nodes = Nodes(vec![start("brake_plant_sim", &[], &logs[0]), start("brake_controller", &[], &logs[1])]);
+    let _nodes = Nodes(vec![
+        start("brake_plant_sim", &[], &logs[0]),
+        start("brake_controller", &[], &logs[1]),
+    ]);
     let out = python("tests/interop/cyclonedds_closed_loop.py", &logs);
     assert!(out.contains("xcdr:") && out.contains("loop:"));
 }
@@ -129,7 +132,17 @@ fn rclpy_rig_driver_closes_the_loop_through_the_rust_controller() {
     let d = tmp("rig");
     let logs = vec![d.join("controller.log")];
     // The rig steps every 5 ms: the controller's exchange period must match it.
-    let _nodes = Nodes(vec![start("brake_controller", &["--ros-args", "-p", "integration.step:=0.005", "-p", "integration.substeps:=50"], &logs[0])]);
+    let _nodes = Nodes(vec![start(
+        "brake_controller",
+        &[
+            "--ros-args",
+            "-p",
+            "integration.step:=0.005",
+            "-p",
+            "integration.substeps:=50",
+        ],
+        &logs[0],
+    )]);
     let out = python("tests/interop/rclpy_rig_driver.py", &logs);
     assert!(out.contains("loop:") && out.contains("rtt:"));
 }

@@ -150,6 +150,8 @@ pub struct PlantSummary {
     pub steps: u64,
     pub accepted: u64,
     pub rejected: u64,
+    /// Outputs of the last step taken.
+    pub last: PlantOutputs,
 }
 
 /// How long a lockstep wait lasts before the last output is sent again.
@@ -307,6 +309,7 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
     let mut ticker = tokio::time::interval(std::time::Duration::from_secs_f64(dt));
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let t0_wall = (io.wall_clock)();
+    let mut last = PlantOutputs::default();
     loop {
         let t_ns = match cfg.node.mode {
             TimingMode::Lockstep => k as i64 * dt_ns,
@@ -334,7 +337,7 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
                                 reject(&io, &e, &inputs).await?;
                             }
                         }
-                        Ok(None) => return Ok(summary(k, &inputs)),
+                        Ok(None) => return Ok(summary(k, &inputs, last)),
                         Err(_) => {
                             // Volatile topics drop samples sent before a reader matched: say it again.
                             emit(&io, PlantOutput::Clock { stamp_ns: t_ns }).await?;
@@ -373,6 +376,7 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
             drive_torque: 0.0,
         };
         let outputs = plant.outputs(&state, &u, &pose);
+        last = outputs;
         emit(
             &io,
             PlantOutput::State {
@@ -393,7 +397,7 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
                             reject(&io, &e, &inputs).await?;
                         }
                     }
-                    Ok(None) => return Ok(summary(k, &inputs)),
+                    Ok(None) => return Ok(summary(k, &inputs, last)),
                     Err(_) => {
                         // The controller ignores a repeated stamp except to repeat its answer.
                         emit(
@@ -422,14 +426,15 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
         state = plant.step(&state, &u, &pose);
         k += 1;
     }
-    Ok(summary(k, &inputs))
+    Ok(summary(k, &inputs, last))
 }
 
-fn summary(steps: u64, inputs: &Inputs) -> PlantSummary {
+fn summary(steps: u64, inputs: &Inputs, last: PlantOutputs) -> PlantSummary {
     let (accepted, rejected) = inputs.totals();
     PlantSummary {
         steps,
         accepted,
         rejected,
+        last,
     }
 }

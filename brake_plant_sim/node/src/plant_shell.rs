@@ -237,6 +237,8 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             accepted = s.accepted,
             rejected = s.rejected,
             lockstep = cfg.node.mode == TimingMode::Lockstep,
+            supporting_force_n = s.last.supporting_force,
+            pressure_bar = s.last.pressure / 1e5,
             "plant finished"
         ),
         Some(Err(e)) => return Err(e),
