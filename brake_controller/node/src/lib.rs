@@ -3,6 +3,7 @@
 //! Lockstep: one spool step per plant step, stamped with the plant's time. Real time: one
 //! step per timer tick with the newest feedback, whose age is measured.
 
+pub mod latency;
 pub mod shell;
 
 use brake_controller::valve::{
@@ -23,6 +24,14 @@ pub struct ControllerNodeSettings {
     pub wait_for_demand: bool,
     /// Reject feedback and demands older than this in real-time mode [s].
     pub max_input_age: f64,
+    /// Real time: warn when the peak feedback delay exceeds this share of the delay margin.
+    pub latency_warn_fraction: f64,
+    /// Real time: hold the feedforward spool position above this share (see `latency`).
+    pub latency_fallback_fraction: f64,
+    /// Real time: close the loop again after one second below this share.
+    pub latency_recover_fraction: f64,
+    /// Friction coefficient of the nominal plant the delay margin is computed for [1].
+    pub nominal_friction_coefficient: f64,
 }
 
 impl Default for ControllerNodeSettings {
@@ -31,6 +40,10 @@ impl Default for ControllerNodeSettings {
             mode: TimingMode::Lockstep,
             wait_for_demand: false,
             max_input_age: 0.05,
+            latency_warn_fraction: 0.3,
+            latency_fallback_fraction: 0.6,
+            latency_recover_fraction: 0.2,
+            nominal_friction_coefficient: 0.38,
         }
     }
 }
@@ -76,7 +89,36 @@ impl ControllerNodeConfig {
             "node.max_input_age",
             self.node.max_input_age,
             Rule::Positive,
+        )?;
+        let n = &self.node;
+        check(
+            "node.nominal_friction_coefficient",
+            n.nominal_friction_coefficient,
+            Rule::Within(0.01, 1.0),
+        )?;
+        check(
+            "node.latency_recover_fraction",
+            n.latency_recover_fraction,
+            Rule::Within(0.0, 1.0),
+        )?;
+        check(
+            "node.latency_warn_fraction",
+            n.latency_warn_fraction,
+            Rule::Within(n.latency_recover_fraction, 1.0),
+        )?;
+        check(
+            "node.latency_fallback_fraction",
+            n.latency_fallback_fraction,
+            Rule::Within(n.latency_warn_fraction, 1.0),
         )
+    }
+
+    fn latency_limits(&self) -> latency::LatencyLimits {
+        latency::LatencyLimits {
+            warn: self.node.latency_warn_fraction,
+            fallback: self.node.latency_fallback_fraction,
+            recover: self.node.latency_recover_fraction,
+        }
     }
 }
 
@@ -129,6 +171,8 @@ const MAX_FEEDBACK_FORCE: f64 = 1e6;
 const MAX_PRESSURE: f64 = 1e9;
 
 struct State {
+    supervisor: latency::LatencySupervisor,
+    last_report_ns: i64,
     valve: ValveController,
     cfg: ControllerNodeConfig,
     demand: InputGuard,
@@ -149,6 +193,12 @@ impl State {
             TimingMode::RealTime => Some(cfg.node.max_input_age),
         };
         Ok(Self {
+            supervisor: latency::LatencySupervisor::new(
+                cfg.law_params(),
+                cfg.latency_limits(),
+                cfg.node.nominal_friction_coefficient,
+            ),
+            last_report_ns: i64::MIN,
             valve: ValveController::new(cfg.law_params())?,
             demand: InputGuard::new("force_demand", age).with_unset_zero_stamps(),
             force: InputGuard::new("supporting_force", age),
@@ -257,11 +307,83 @@ impl State {
         c
     }
 
+    /// Real-time step: the law, unless the feedback delay has come too close to the delay
+    /// margin, in which case the spool is held at the model's feedforward position.
+    fn step_supervised(&mut self, now_ns: i64) -> ControllerOutput {
+        let trigger = match self.cfg.mode {
+            ControlMode::Hydromechanical => self.latest_force.0,
+            ControlMode::OpenLoop => self.latest_pressure.0,
+        };
+        // Age of the feedback acted on, plus the hold of one exchange period.
+        let age = if trigger == i64::MIN {
+            0.0
+        } else {
+            (now_ns - trigger).max(0) as f64 * 1e-9
+        };
+        let delay = age + self.cfg.integration.step;
+        let demand = self.latest_demand.1;
+        let state = self.supervisor.observe(delay, now_ns, demand);
+        let normal = self.step(now_ns);
+        match (state, self.supervisor.estimate_for(demand)) {
+            (latency::LatencyState::Fallback, Some(e)) => {
+                let y = if demand > 0.0 {
+                    e.feedforward_spool
+                } else {
+                    normal_spool(&normal)
+                };
+                self.valve.set_state(brake_controller::valve::SpoolState {
+                    position: y,
+                    velocity: 0.0,
+                });
+                let c = ControllerOutput::Command {
+                    stamp_ns: now_ns,
+                    spool_position: y,
+                    set_force: self.valve.law().set_force(demand),
+                    mode: brake_msgs::ValveCommand::MODE_SAFE_FALLBACK,
+                };
+                self.last_command = Some(c.clone());
+                c
+            }
+            _ => normal,
+        }
+    }
+
+    /// The `/diagnostics` status of the latency supervision.
+    fn latency_report(&mut self) -> ControllerOutput {
+        let s = &self.supervisor;
+        let margin = self
+            .supervisor
+            .estimate
+            .map_or(f64::NAN, |e| e.delay_margin);
+        let (level, message) = match s.state {
+            latency::LatencyState::Normal => (0, "feedback delay within limits".to_string()),
+            latency::LatencyState::Warning => (1, "feedback delay approaching the delay margin".to_string()),
+            latency::LatencyState::Fallback => (2, "feedback delay too close to the delay margin: holding the feedforward spool position".to_string()),
+        };
+        ControllerOutput::Diagnostic {
+            level,
+            message,
+            values: vec![
+                (
+                    "feedback_delay_ms".into(),
+                    format!("{:.3}", s.last_delay * 1e3),
+                ),
+                ("peak_delay_ms".into(), format!("{:.3}", s.peak() * 1e3)),
+                ("delay_margin_ms".into(), format!("{:.3}", margin * 1e3)),
+            ],
+        }
+    }
+
     /// Applies a new config from `ros2 param set`, keeping the spool where it is.
     fn reconfigure(&mut self, cfg: ControllerNodeConfig) -> anyhow::Result<()> {
         let spool = self.valve.state();
         self.valve = ValveController::new(cfg.law_params())?;
         self.valve.set_state(spool);
+        self.supervisor = latency::LatencySupervisor::new(
+            cfg.law_params(),
+            cfg.latency_limits(),
+            cfg.node.nominal_friction_coefficient,
+        );
         self.cfg = cfg;
         Ok(())
     }
@@ -273,6 +395,13 @@ impl State {
             accepted: g.iter().map(|g| g.accepted).sum(),
             rejected: g.iter().map(|g| g.rejected_total()).sum(),
         }
+    }
+}
+
+fn normal_spool(c: &ControllerOutput) -> f64 {
+    match c {
+        ControllerOutput::Command { spool_position, .. } => *spool_position,
+        ControllerOutput::Diagnostic { .. } => 0.0,
     }
 }
 
@@ -352,8 +481,13 @@ pub async fn run(
                 tokio::select! {
                     _ = ticker.tick() => {
                         let now = (io.wall_clock)();
-                        let c = st.step(now);
+                        let before = st.supervisor.state;
+                        let c = st.step_supervised(now);
                         emit(&io, c).await?;
+                        if st.supervisor.state != before || now.saturating_sub(st.last_report_ns) >= 1_000_000_000 {
+                            st.last_report_ns = now;
+                            emit(&io, st.latency_report()).await?;
+                        }
                     }
                     input = io.inputs.recv() => {
                         let Some(input) = input else { break };
