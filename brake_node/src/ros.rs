@@ -65,6 +65,31 @@ pub fn startup_from(args: Vec<String>) -> anyhow::Result<Startup> {
     })
 }
 
+/// A node's parameters: defaults, then every `--params-file` (its entry for this node's
+/// name), then the `-p` overrides, validated once by `validate`.
+pub fn load_params<T>(start: &Startup, default_name: &str) -> anyhow::Result<ParamTree<T>>
+where
+    T: Serialize + DeserializeOwned + Clone + Default + brake_plant_sim::config::Validate,
+{
+    let name = start
+        .ros_args
+        .node_name
+        .clone()
+        .unwrap_or_else(|| default_name.to_string());
+    let mut cfg = T::default();
+    for f in &start.ros_args.params_files {
+        let text = brake_plant_sim::config::read_file(std::path::Path::new(f))?;
+        cfg = brake_plant_sim::config::load_ros_parameters(&text, &name, f)?;
+    }
+    let mut tree = ParamTree::new(cfg, |c: &T| {
+        brake_plant_sim::config::Validate::validate(c).map_err(|e| e.to_string())
+    })
+    .map_err(anyhow::Error::msg)?;
+    tree.apply_overrides(&start.ros_args.params)
+        .context("applying -p parameters")?;
+    Ok(tree)
+}
+
 /// The one tracing set-up every binary uses: `RUST_LOG` (EnvFilter syntax) or a level.
 pub fn init_tracing(level: Option<&str>) {
     use tracing_subscriber::EnvFilter;
@@ -286,7 +311,7 @@ impl RosNode {
         &self,
         level: u8,
         message: &str,
-        values: &[(&str, String)],
+        values: &[(String, String)],
         stamp: brake_msgs::Time,
     ) {
         let status = DiagnosticStatus {
@@ -297,7 +322,7 @@ impl RosNode {
             values: values
                 .iter()
                 .map(|(k, v)| KeyValue {
-                    key: k.to_string(),
+                    key: k.clone(),
                     value: v.clone(),
                 })
                 .collect(),

@@ -59,18 +59,32 @@ fn main() {
     if !brake_node::netns::inside() {
         let exe = std::env::current_exe().unwrap();
         let st = Command::new("unshare")
-            .args(["-n", "sh", "-c", &format!("ip link set lo up && exec \"{}\" --bench", exe.display())])
+            .args([
+                "-n",
+                "sh",
+                "-c",
+                &format!("ip link set lo up && exec \"{}\" --bench", exe.display()),
+            ])
             .env(brake_node::netns::IN_NETNS, "1")
             .status()
             .expect("unshare -n");
         std::process::exit(st.code().unwrap_or(1));
     }
-    let seconds: f64 = std::env::var("BRAKE_BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(10.0);
+    let seconds: f64 = std::env::var("BRAKE_BENCH_SECONDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(10.0);
     let mut udp = udp_floor(20_000);
     let (u50, u99, umax) = (pct(&mut udp, 0.5), pct(&mut udp, 0.99), pct(&mut udp, 1.0));
 
     let controller = Command::new(env!("CARGO_BIN_EXE_brake_controller"))
-        .args(["--ros-args", "-p", "integration.step:=0.0005", "-p", "integration.substeps:=10"])
+        .args([
+            "--ros-args",
+            "-p",
+            "integration.step:=0.0005",
+            "-p",
+            "integration.substeps:=10",
+        ])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -84,24 +98,56 @@ fn main() {
     }
     let _controller = Kill(controller);
 
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     let (mut rtt, missed, sent, answered) = rt.block_on(async {
-        let ctx = make_context(&DiscoveryConfig { domain_id: 0, range: DiscoveryRange::Subnet, static_peers: vec![] }).unwrap();
-        let mut node = ctx.new_node(NodeName::new("/brake", "bench_rig").unwrap(), NodeOptions::new().enable_rosout(false)).unwrap();
+        let ctx = make_context(&DiscoveryConfig {
+            domain_id: 0,
+            range: DiscoveryRange::Subnet,
+            static_peers: vec![],
+        })
+        .unwrap();
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/brake", "bench_rig").unwrap(),
+                NodeOptions::new().enable_rosout(false),
+            )
+            .unwrap();
         let q = reliable_qos();
-        let t = |node: &mut ros2_client::Node, n: &str, ty: &str| node.create_topic(&Name::new("/brake", n).unwrap(), MessageTypeName::new("brake_msgs", ty), &q).unwrap();
+        let t = |node: &mut ros2_client::Node, n: &str, ty: &str| {
+            node.create_topic(
+                &Name::new("/brake", n).unwrap(),
+                MessageTypeName::new("brake_msgs", ty),
+                &q,
+            )
+            .unwrap()
+        };
         let fs_t = t(&mut node, "supporting_force", "SupportingForce");
         let fd_t = t(&mut node, "force_demand", "ForceDemand");
         let vc_t = t(&mut node, "valve_command", "ValveCommand");
-        let fs_pub = node.create_publisher::<SupportingForce>(&fs_t, None).unwrap();
+        let fs_pub = node
+            .create_publisher::<SupportingForce>(&fs_t, None)
+            .unwrap();
         let fd_pub = node.create_publisher::<ForceDemand>(&fd_t, None).unwrap();
-        let vc_sub = node.create_subscription::<ValveCommand>(&vc_t, None).unwrap();
+        let vc_sub = node
+            .create_subscription::<ValveCommand>(&vc_t, None)
+            .unwrap();
         // Wait for the controller to match both directions.
         let start = Instant::now();
-        while fs_pub.get_subscription_count(&node) == 0 && start.elapsed() < Duration::from_secs(20) {
+        while fs_pub.get_subscription_count(&node) == 0 && start.elapsed() < Duration::from_secs(20)
+        {
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
-        fd_pub.async_publish(ForceDemand { header: Header::default(), force: 1570.8 }).await.unwrap();
+        fd_pub
+            .async_publish(ForceDemand {
+                header: Header::default(),
+                force: 1570.8,
+            })
+            .await
+            .unwrap();
         let sent_at: std::sync::Arc<std::sync::Mutex<HashMap<i64, Instant>>> = Default::default();
         let rtts: std::sync::Arc<std::sync::Mutex<Vec<f64>>> = Default::default();
         let (s2, r2) = (sent_at.clone(), rtts.clone());
@@ -137,7 +183,16 @@ fn main() {
             }
             // A crude rig so the controller sees a closing loop: F_S follows the spool.
             fs += 0.0005 * 5.2e6 * 1e-3 * (1570.8 - fs) / 520.0;
-            let msg = SupportingForce { header: Header { stamp: Time { sec: (stamp / 1_000_000_000) as i32, nanosec: (stamp % 1_000_000_000) as u32 }, frame_id: String::new() }, force: fs };
+            let msg = SupportingForce {
+                header: Header {
+                    stamp: Time {
+                        sec: (stamp / 1_000_000_000) as i32,
+                        nanosec: (stamp % 1_000_000_000) as u32,
+                    },
+                    frame_id: String::new(),
+                },
+                force: fs,
+            };
             let _ = fs_pub.async_publish(msg).await;
         }
         tokio::time::sleep(Duration::from_millis(200)).await;
@@ -150,5 +205,8 @@ fn main() {
     println!("|---|---|---|---|");
     println!("| raw UDP ping-pong, loopback (20000) | {u50:.4} | {u99:.4} | {umax:.4} |");
     println!("| supporting_force -> valve_command over DDS ({answered}/{sent} answered) | {d50:.4} | {d99:.4} | {dmax:.4} |");
-    println!("\nratio p99 DDS / p99 UDP: {:.1}; missed 2 kHz periods of the rig: {missed}", d99 / u99);
+    println!(
+        "\nratio p99 DDS / p99 UDP: {:.1}; missed 2 kHz periods of the rig: {missed}",
+        d99 / u99
+    );
 }

@@ -4,12 +4,9 @@
 //! switched with `ros2 param set` while running.
 
 use crate::{run, ControllerInput, ControllerIo, ControllerNodeConfig, ControllerOutput};
-use anyhow::Context as _;
 use brake_msgs::standard::FluidPressure;
 use brake_msgs::{ForceDemand, Header, SupportingForce, ValveCommand};
-use brake_node::param_tree::ParamTree;
 use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode};
-use brake_plant_sim::config::{load_ros_parameters, read_file};
 use brake_plant_sim_node::{stamp_nanos, stamp_of_nanos};
 use futures::StreamExt;
 use serde::de::DeserializeOwned;
@@ -48,19 +45,7 @@ pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;
-    let name = start
-        .ros_args
-        .node_name
-        .clone()
-        .unwrap_or_else(|| NODE.to_string());
-    let mut cfg = ControllerNodeConfig::default();
-    for f in &start.ros_args.params_files {
-        cfg = load_ros_parameters(&read_file(std::path::Path::new(f))?, &name, f)?;
-    }
-    let mut tree = ParamTree::new(cfg, |c| c.validate().map_err(|e| e.to_string()))
-        .map_err(anyhow::Error::msg)?;
-    tree.apply_overrides(&start.ros_args.params)
-        .context("applying -p parameters")?;
+    let tree = brake_node::ros::load_params::<ControllerNodeConfig>(&start, NODE)?;
     let cfg = tree.config().clone();
     let (tx, updates) = tokio::sync::watch::channel(cfg.clone());
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(tree)), tx)?;
@@ -129,12 +114,8 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
                     message,
                     values,
                 } => {
-                    let v: Vec<(&str, String)> = values
-                        .iter()
-                        .map(|(k, v)| (k.as_str(), v.clone()))
-                        .collect();
                     diag_node
-                        .diagnose(level, &message, &v, brake_node::ros::wall_stamp())
+                        .diagnose(level, &message, &values, brake_node::ros::wall_stamp())
                         .await;
                 }
             }

@@ -9,9 +9,8 @@ use crate::{stamp_nanos, stamp_of_nanos};
 use anyhow::Context as _;
 use brake_msgs::standard::Clock;
 use brake_msgs::{BrakeState, ForceDemand, Friction, Header, Suspension};
-use brake_node::param_tree::ParamTree;
 use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode};
-use brake_plant_sim::config::{load_ros_parameters, read_file, Validate};
+use brake_plant_sim::config::{read_file, Validate};
 use brake_plant_sim::scenario::Scenario;
 use futures::StreamExt;
 use std::sync::{Arc, Mutex};
@@ -25,18 +24,7 @@ pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;
-    let name = start
-        .ros_args
-        .node_name
-        .clone()
-        .unwrap_or_else(|| NODE.to_string());
-    let mut cfg = DisturbanceNodeConfig::default();
-    for f in &start.ros_args.params_files {
-        cfg = load_ros_parameters(&read_file(std::path::Path::new(f))?, &name, f)?;
-    }
-    let mut tree = ParamTree::new(cfg, |_| Ok(())).map_err(anyhow::Error::msg)?;
-    tree.apply_overrides(&start.ros_args.params)
-        .context("applying -p parameters")?;
+    let tree = brake_node::ros::load_params::<DisturbanceNodeConfig>(&start, NODE)?;
     let cfg = tree.config().clone();
     cfg.validate().context("brake_disturbance parameters")?;
     let path = std::path::Path::new(&cfg.scenario);

@@ -4,34 +4,13 @@
 
 use crate::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode};
 use crate::{stamp_nanos, stamp_of_nanos};
-use anyhow::Context as _;
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{BrakeState, Friction, Header, SupportingForce, Suspension, ValveCommand};
-use brake_node::param_tree::ParamTree;
 use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode};
-use brake_plant_sim::config::{load_ros_parameters, read_file};
 use futures::StreamExt;
 use std::sync::{Arc, Mutex};
 
 const NODE: &str = "brake_plant_sim";
-
-fn load_config(start: &brake_node::ros::Startup) -> anyhow::Result<ParamTree<PlantNodeConfig>> {
-    let name = start
-        .ros_args
-        .node_name
-        .clone()
-        .unwrap_or_else(|| NODE.to_string());
-    let mut cfg = PlantNodeConfig::default();
-    for f in &start.ros_args.params_files {
-        let path = std::path::Path::new(f);
-        cfg = load_ros_parameters(&read_file(path)?, &name, f)?;
-    }
-    let mut tree = ParamTree::new(cfg, |c| c.validate().map_err(|e| e.to_string()))
-        .map_err(anyhow::Error::msg)?;
-    tree.apply_overrides(&start.ros_args.params)
-        .context("applying -p parameters")?;
-    Ok(tree)
-}
 
 /// Runs the node with the process arguments `args` (program name first).
 pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
@@ -40,7 +19,7 @@ pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;
-    let tree = load_config(&start)?;
+    let tree = brake_node::ros::load_params::<PlantNodeConfig>(&start, NODE)?;
     let cfg = tree.config().clone();
     // Model parameters are fixed while the plant runs: a set is refused, not half-applied.
     let frozen = tree
@@ -209,12 +188,8 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
                     message,
                     values,
                 } => {
-                    let v: Vec<(&str, String)> = values
-                        .iter()
-                        .map(|(k, v)| (k.as_str(), v.clone()))
-                        .collect();
                     publisher_node
-                        .diagnose(level, &message, &v, brake_node::ros::wall_stamp())
+                        .diagnose(level, &message, &values, brake_node::ros::wall_stamp())
                         .await;
                 }
             }
