@@ -160,41 +160,50 @@ fn main() {
                 }
             }
         });
-        // Warm-up second, then the measured run.
-        let period = Duration::from_micros(500);
-        let mut tick = tokio::time::interval(period);
-        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        // Warm-up second, then the measured run. The rig runs on its own thread with
+        // absolute deadlines (tokio's timer has 1 ms granularity, too coarse for 2 kHz).
         let total = ((seconds + 1.0) / 0.0005) as u64;
         let warm = (1.0 / 0.0005) as u64;
-        let (mut missed, mut sent) = (0u64, 0u64);
-        let mut last = Instant::now();
-        let mut fs = 0.0;
-        for k in 0..total {
-            tick.tick().await;
-            let now = Instant::now();
-            if k > warm && now.duration_since(last) > period * 2 {
-                missed += 1;
-            }
-            last = now;
-            let stamp = 1_000_000_000 + k as i64 * 500_000;
-            if k >= warm {
-                sent_at.lock().unwrap().insert(stamp, now);
-                sent += 1;
-            }
-            // A crude rig so the controller sees a closing loop: F_S follows the spool.
-            fs += 0.0005 * 5.2e6 * 1e-3 * (1570.8 - fs) / 520.0;
-            let msg = SupportingForce {
-                header: Header {
-                    stamp: Time {
-                        sec: (stamp / 1_000_000_000) as i32,
-                        nanosec: (stamp % 1_000_000_000) as u32,
+        let sent_at_rig = sent_at.clone();
+        let rig = std::thread::spawn(move || {
+            let period = Duration::from_micros(500);
+            let (mut missed, mut sent) = (0u64, 0u64);
+            let mut fs = 0.0;
+            let t0 = Instant::now();
+            for k in 0..total {
+                let deadline = t0 + period * k as u32;
+                let now = Instant::now();
+                if now < deadline {
+                    // Sleep, do not spin: on two cores a spinning rig starves the controller.
+                    std::thread::sleep(deadline - now);
+                } else if k > warm && now - deadline > period {
+                    missed += 1;
+                }
+                let stamp = 1_000_000_000 + k as i64 * 500_000;
+                let now = Instant::now();
+                if k >= warm {
+                    sent_at_rig.lock().unwrap().insert(stamp, now);
+                    sent += 1;
+                }
+                // A crude rig so the controller sees a closing loop: F_S follows the demand.
+                fs += 0.0005 * 5.2e6 * 1e-3 * (1570.8 - fs) / 520.0;
+                let msg = SupportingForce {
+                    header: Header {
+                        stamp: Time {
+                            sec: (stamp / 1_000_000_000) as i32,
+                            nanosec: (stamp % 1_000_000_000) as u32,
+                        },
+                        frame_id: String::new(),
                     },
-                    frame_id: String::new(),
-                },
-                force: fs,
-            };
-            let _ = fs_pub.async_publish(msg).await;
-        }
+                    force: fs,
+                };
+                let _ = fs_pub.publish(msg);
+            }
+            (missed, sent)
+        });
+        let (missed, sent) = tokio::task::spawn_blocking(move || rig.join().unwrap())
+            .await
+            .unwrap();
         tokio::time::sleep(Duration::from_millis(200)).await;
         let answered = rtts.lock().unwrap().len() as u64;
         let v = rtts.lock().unwrap().clone();
