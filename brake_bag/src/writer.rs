@@ -138,6 +138,11 @@ impl BagWriter {
         Ok(())
     }
 
+    /// Closes the open chunk and flushes it to disk, so a crash loses only what came after.
+    pub fn flush(&mut self) -> Result<(), BagError> {
+        self.mcap.flush().map_err(|e| BagError::Mcap(e.to_string()))
+    }
+
     /// Closes the MCAP file (summary, footer) and writes `metadata.yaml`.
     pub fn finish(mut self) -> Result<BagSummary, BagError> {
         let (start, end) = self.bounds.unwrap_or((0, 0));
