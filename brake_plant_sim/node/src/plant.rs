@@ -292,6 +292,39 @@ async fn reject(io: &PlantIo, e: &Rejection, inputs: &Inputs) -> anyhow::Result<
     .await
 }
 
+/// Lockstep wait: takes inputs until `ready`, sending `again` every [`RESEND`] and
+/// warning every `timeout`. Returns `false` when the input channel closed.
+async fn wait_for(
+    io: &mut PlantIo,
+    inputs: &mut Inputs,
+    t_ns: i64,
+    ready: impl Fn(&Inputs) -> bool,
+    again: PlantOutput,
+    timeout: std::time::Duration,
+    what: &str,
+) -> anyhow::Result<bool> {
+    let mut waited = std::time::Duration::ZERO;
+    while !ready(inputs) {
+        match tokio::time::timeout(RESEND, io.inputs.recv()).await {
+            Ok(Some(i)) => {
+                if let Err(e) = inputs.accept(i, t_ns) {
+                    reject(io, &e, inputs).await?;
+                }
+            }
+            Ok(None) => return Ok(false),
+            Err(_) => {
+                emit(io, again.clone()).await?;
+                waited += RESEND;
+                if waited >= timeout {
+                    waited = std::time::Duration::ZERO;
+                    tracing::warn!(t = t_ns as f64 * 1e-9, "waiting for {what} of this step");
+                }
+            }
+        }
+    }
+    Ok(true)
+}
+
 /// Runs the plant until `duration` is reached or the input channel closes.
 pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantSummary> {
     let plant = Plant::new(cfg.plant_params())?;
@@ -328,30 +361,21 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
         }
         if cfg.node.mode == TimingMode::Lockstep {
             emit(&io, PlantOutput::Clock { stamp_ns: t_ns }).await?;
-            if cfg.node.wait_for_disturbance {
-                let mut waited = std::time::Duration::ZERO;
-                while inputs.mu.0 < t_ns || inputs.geometry.0 < t_ns {
-                    match tokio::time::timeout(RESEND, io.inputs.recv()).await {
-                        Ok(Some(i)) => {
-                            if let Err(e) = inputs.accept(i, t_ns) {
-                                reject(&io, &e, &inputs).await?;
-                            }
-                        }
-                        Ok(None) => return Ok(summary(k, &inputs, last)),
-                        Err(_) => {
-                            // Volatile topics drop samples sent before a reader matched: say it again.
-                            emit(&io, PlantOutput::Clock { stamp_ns: t_ns }).await?;
-                            waited += RESEND;
-                            if waited >= timeout {
-                                waited = std::time::Duration::ZERO;
-                                tracing::warn!(
-                                    t = t_ns as f64 * 1e-9,
-                                    "waiting for friction and suspension of this step"
-                                );
-                            }
-                        }
-                    }
-                }
+            // Volatile topics drop samples sent before a reader matched: say it again.
+            let ready = |i: &Inputs| i.mu.0 >= t_ns && i.geometry.0 >= t_ns;
+            if cfg.node.wait_for_disturbance
+                && !wait_for(
+                    &mut io,
+                    &mut inputs,
+                    t_ns,
+                    ready,
+                    PlantOutput::Clock { stamp_ns: t_ns },
+                    timeout,
+                    "friction and suspension",
+                )
+                .await?
+            {
+                return Ok(summary(k, &inputs, last));
             }
         } else {
             ticker.tick().await;
@@ -388,38 +412,26 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
         )
         .await?;
         if cfg.node.mode == TimingMode::Lockstep {
-            // The controller answers with the command stamped with this step's time.
-            let mut waited = std::time::Duration::ZERO;
-            while inputs.y.0 != t_ns {
-                match tokio::time::timeout(RESEND, io.inputs.recv()).await {
-                    Ok(Some(i)) => {
-                        if let Err(e) = inputs.accept(i, t_ns) {
-                            reject(&io, &e, &inputs).await?;
-                        }
-                    }
-                    Ok(None) => return Ok(summary(k, &inputs, last)),
-                    Err(_) => {
-                        // The controller ignores a repeated stamp except to repeat its answer.
-                        emit(
-                            &io,
-                            PlantOutput::State {
-                                stamp_ns: t_ns,
-                                outputs,
-                                inputs: u,
-                                state,
-                            },
-                        )
-                        .await?;
-                        waited += RESEND;
-                        if waited >= timeout {
-                            waited = std::time::Duration::ZERO;
-                            tracing::warn!(
-                                t = t_ns as f64 * 1e-9,
-                                "waiting for valve_command of this step"
-                            );
-                        }
-                    }
-                }
+            // The controller answers with the command stamped with this step's time; it
+            // ignores a repeated stamp except to repeat its answer.
+            let again = PlantOutput::State {
+                stamp_ns: t_ns,
+                outputs,
+                inputs: u,
+                state,
+            };
+            if !wait_for(
+                &mut io,
+                &mut inputs,
+                t_ns,
+                |i: &Inputs| i.y.0 == t_ns,
+                again,
+                timeout,
+                "valve_command",
+            )
+            .await?
+            {
+                return Ok(summary(k, &inputs, last));
             }
             u.spool_position = inputs.y.1;
         }
