@@ -6,27 +6,10 @@ use brake_bag::writer::RELIABLE_VOLATILE_10;
 use brake_bag::{encode_cdr, BagWriter};
 use brake_msgs::standard::{Clock, DiagnosticArray, DiagnosticStatus, FluidPressure, KeyValue};
 use brake_msgs::*;
-use std::path::Path;
-use std::process::Command;
-
-fn repo() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .canonicalize()
-        .unwrap()
-}
 
 #[test]
 fn rosbags_and_mcap_ros2_decode_every_message() {
-    let setup = Command::new("bash")
-        .arg(repo().join("scripts/setup_ros2_env.sh"))
-        .output()
-        .unwrap();
-    assert!(
-        setup.status.success(),
-        "setup_ros2_env.sh failed: {}",
-        String::from_utf8_lossy(&setup.stderr)
-    );
+    brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
     let dir = std::env::temp_dir()
         .join(format!("brake_bag_readers_{}", std::process::id()))
         .join("run1");
@@ -153,15 +136,9 @@ fn rosbags_and_mcap_ros2_decode_every_message() {
         3
     );
     let summary = w.finish().unwrap();
-    let out = Command::new("sh")
-        .arg("-c")
-        .arg(format!(
-            ". ./.ros2_env/env.sh && exec python tests/interop/read_bag.py '{}'",
-            dir.display()
-        ))
-        .current_dir(repo())
-        .output()
-        .unwrap();
+    let out =
+        brake_node::ros2_env::python(&format!("tests/interop/read_bag.py \'{}\'", dir.display()))
+            .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),

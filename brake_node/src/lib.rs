@@ -7,4 +7,5 @@ pub mod names;
 pub mod netns;
 pub mod param_tree;
 pub mod ros;
+pub mod ros2_env;
 pub mod ros_args;

@@ -348,6 +348,33 @@ impl RosNode {
     }
 }
 
+/// Runs a node's core until it returns or SIGINT/SIGTERM arrives, lets the task that
+/// publishes its outputs drain (at most 1 s), logs the outcome with `report`, and stops
+/// the node. A core error is returned; a signal is a clean stop.
+pub async fn run_until_signal<S>(
+    name: &str,
+    node: Arc<RosNode>,
+    publisher: tokio::task::JoinHandle<()>,
+    core: impl std::future::Future<Output = anyhow::Result<S>>,
+    report: impl FnOnce(&S),
+) -> anyhow::Result<()> {
+    let result = tokio::select! {
+        r = core => Some(r),
+        _ = shutdown_signal() => None,
+    };
+    let _ = tokio::time::timeout(Duration::from_secs(1), publisher).await;
+    match result {
+        Some(Ok(s)) => report(&s),
+        Some(Err(e)) => return Err(e),
+        None => tracing::info!("{name} stopped by signal"),
+    }
+    // The publisher task held the other reference; once it has ended the node is ours.
+    if let Ok(n) = Arc::try_unwrap(node) {
+        n.shutdown().await;
+    }
+    Ok(())
+}
+
 /// Resolves when SIGINT or SIGTERM arrives.
 pub async fn shutdown_signal() {
     use tokio::signal::unix::{signal, SignalKind};

@@ -3,7 +3,6 @@
 //! decode every message with counts equal to the recorder's summary.
 
 use brake_node::netns::{rerun_test_in_netns, sibling_binary};
-use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -14,25 +13,10 @@ demand: {constant: {value: 1570.8}}
 friction: {ramp: {start_time: 0.0, duration: 0.05, from: 0.38, to: 0.36}}
 ";
 
-fn repo() -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("..")
-        .canonicalize()
-        .unwrap()
-}
-
 #[test]
 fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
     if !brake_node::netns::inside() {
-        let setup = Command::new("bash")
-            .arg(repo().join("scripts/setup_ros2_env.sh"))
-            .output()
-            .unwrap();
-        assert!(
-            setup.status.success(),
-            "setup_ros2_env.sh failed: {}",
-            String::from_utf8_lossy(&setup.stderr)
-        );
+        brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
     }
     if !rerun_test_in_netns("recorder_bags_a_lockstep_run_that_third_party_readers_decode") {
         return;
@@ -125,15 +109,9 @@ fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
         topics["/brake/brake_state"]["written"].as_u64().unwrap() >= 1000,
         "{summary}"
     );
-    let read = Command::new("sh")
-        .arg("-c")
-        .arg(format!(
-            ". ./.ros2_env/env.sh && exec python tests/interop/read_bag.py '{}'",
-            bag.display()
-        ))
-        .current_dir(repo())
-        .output()
-        .unwrap();
+    let read =
+        brake_node::ros2_env::python(&format!("tests/interop/read_bag.py \'{}\'", bag.display()))
+            .unwrap();
     let stdout = String::from_utf8_lossy(&read.stdout);
     assert!(
         read.status.success(),

@@ -6,7 +6,7 @@
 use crate::{run, ControllerInput, ControllerIo, ControllerNodeConfig, ControllerOutput};
 use brake_msgs::standard::FluidPressure;
 use brake_msgs::{ForceDemand, Header, SupportingForce, ValveCommand};
-use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode};
+use brake_node::ros::{reliable_qos, wall_ns, RosNode};
 use brake_plant_sim_node::{stamp_nanos, stamp_of_nanos};
 use futures::StreamExt;
 use serde::de::DeserializeOwned;
@@ -128,23 +128,13 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         wall_clock: wall_ns,
     };
     tracing::info!(law = ?cfg.mode, timing = ?cfg.node.mode, "controller running");
-    let result = tokio::select! {
-        r = run(cfg, io) => Some(r),
-        _ = shutdown_signal() => None,
-    };
-    let _ = tokio::time::timeout(std::time::Duration::from_secs(1), publisher).await;
-    match result {
-        Some(Ok(s)) => tracing::info!(
+    brake_node::ros::run_until_signal(NODE, node, publisher, run(cfg, io), |s| {
+        tracing::info!(
             steps = s.steps,
             accepted = s.accepted,
             rejected = s.rejected,
             "controller finished"
-        ),
-        Some(Err(e)) => return Err(e),
-        None => tracing::info!("controller stopped by signal"),
-    }
-    if let Ok(n) = Arc::try_unwrap(node) {
-        n.shutdown().await;
-    }
-    Ok(())
+        )
+    })
+    .await
 }

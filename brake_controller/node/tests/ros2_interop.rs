@@ -7,25 +7,9 @@ use brake_node::netns::{rerun_test_in_netns, sibling_binary};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../..")
-        .canonicalize()
-        .unwrap()
-}
-
 /// Installs the Python ROS 2 environment (a fast no-op once done).
 fn ensure_ros2_env() {
-    let out = Command::new("bash")
-        .arg(repo().join("scripts/setup_ros2_env.sh"))
-        .output()
-        .expect("running setup_ros2_env.sh");
-    assert!(
-        out.status.success(),
-        "scripts/setup_ros2_env.sh failed\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
 }
 
 struct Nodes(Vec<Child>);
@@ -49,13 +33,7 @@ fn start(bin: &str, args: &[&str], log: &Path) -> Child {
 
 /// Runs a Python check with the ROS 2 environment sourced; returns its stdout.
 fn python(script: &str, logs: &[PathBuf]) -> String {
-    let cmd = format!(". ./.ros2_env/env.sh && exec timeout 120 python {script}");
-    let out = Command::new("sh")
-        .arg("-c")
-        .arg(cmd)
-        .current_dir(repo())
-        .output()
-        .unwrap();
+    let out = brake_node::ros2_env::python(script).unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
     let tail = |p: &PathBuf| {
         std::fs::read_to_string(p)

@@ -9,7 +9,7 @@ use crate::{stamp_nanos, stamp_of_nanos};
 use anyhow::Context as _;
 use brake_msgs::standard::Clock;
 use brake_msgs::{BrakeState, ForceDemand, Friction, Header, Suspension};
-use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode};
+use brake_node::ros::{reliable_qos, wall_ns, RosNode};
 use brake_plant_sim::config::{read_file, Validate};
 use brake_plant_sim::scenario::Scenario;
 use futures::StreamExt;
@@ -117,16 +117,12 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         outputs: out_tx,
         wall_clock: wall_ns,
     };
-    let result = tokio::select! {
-        r = run(cfg, scenario, io) => Some(r),
-        _ = shutdown_signal() => None,
-    };
-    let _ = tokio::time::timeout(std::time::Duration::from_secs(1), publisher).await;
-    match result {
-        Some(Ok(n)) => tracing::info!(samples = n, "disturbance generator finished"),
-        Some(Err(e)) => return Err(e),
-        None => tracing::info!("disturbance generator stopped by signal"),
-    }
-    node.shutdown().await;
-    Ok(())
+    brake_node::ros::run_until_signal(
+        NODE,
+        Arc::new(node),
+        publisher,
+        run(cfg, scenario, io),
+        |n| tracing::info!(samples = n, "disturbance generator finished"),
+    )
+    .await
 }

@@ -201,26 +201,17 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         wall_clock: wall_ns,
     };
     tracing::info!(mode = ?cfg.node.mode, step = cfg.integration.step, substeps = cfg.integration.substeps, "plant running");
-    let result = tokio::select! {
-        r = run(cfg.clone(), io) => Some(r),
-        _ = shutdown_signal() => None,
-    };
-    let _ = tokio::time::timeout(std::time::Duration::from_secs(1), publisher).await;
-    match result {
-        Some(Ok(s)) => tracing::info!(
+    let lockstep = cfg.node.mode == TimingMode::Lockstep;
+    brake_node::ros::run_until_signal(NODE, node, publisher, run(cfg, io), |s| {
+        tracing::info!(
             steps = s.steps,
             accepted = s.accepted,
             rejected = s.rejected,
-            lockstep = cfg.node.mode == TimingMode::Lockstep,
+            lockstep,
             supporting_force_n = s.last.supporting_force,
             pressure_bar = s.last.pressure / 1e5,
             "plant finished"
-        ),
-        Some(Err(e)) => return Err(e),
-        None => tracing::info!("plant stopped by signal"),
-    }
-    if let Ok(n) = Arc::try_unwrap(node) {
-        n.shutdown().await;
-    }
-    Ok(())
+        )
+    })
+    .await
 }
