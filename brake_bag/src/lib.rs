@@ -4,10 +4,16 @@
 //! encapsulation header, `offered_qos_profiles` and `topic_type_hash` channel metadata, a
 //! `rosbag2` metadata record, and `metadata.yaml` beside it (rosbag2 version 8 layout).
 
+pub mod error;
+pub mod reader;
+pub mod recover;
 pub mod schema;
 pub mod writer;
 
-pub use writer::{BagError, BagSummary, BagWriter};
+pub use error::BagError;
+pub use reader::{BagInfo, BagMessage, BagReader, TopicInfo};
+pub use recover::{recover, RecoverReport};
+pub use writer::{BagSummary, BagWriter};
 
 /// CDR-encodes a message the way DDS sends it: the 4-byte encapsulation header
 /// (CDR little endian) followed by the plain CDR body.

@@ -5,21 +5,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-#[derive(Debug, thiserror::Error)]
-pub enum BagError {
-    #[error("{path}: {message}")]
-    Io { path: PathBuf, message: String },
-    #[error("MCAP: {0}")]
-    Mcap(String),
-    #[error("no schema for message type `{0}`")]
-    UnknownType(String),
-    #[error("topic `{0}` was not added to the bag")]
-    UnknownTopic(String),
-    #[error("encoding a message: {0}")]
-    Encode(String),
-    #[error("decoding a message: {0}")]
-    Decode(String),
-}
+pub use crate::error::BagError;
 
 /// Per-topic counts of a finished bag.
 #[derive(Debug, Clone, Default, PartialEq)]
