@@ -1,9 +1,25 @@
-//! Writing a bag directory: `<name>_0.mcap` plus `metadata.yaml`.
+//! Writing a bag directory: `<name>_0.mcap`, `<name>_1.mcap`, ... plus `metadata.yaml`.
+//!
+//! Chunks are compressed with zstd (default), lz4 or not at all — MCAP's internal chunk
+//! compression, which rosbag2 treats as a storage option: `metadata.yaml` keeps
+//! `compression_format: ""` and `compression_mode: ""` (its own file/message compression is
+//! not used). The writer closes a chunk itself once it holds `chunk_size` bytes and hands it
+//! to the operating system at once, so a killed process leaves every complete chunk on disk.
+//! Split options start the next file, a complete MCAP with every schema and channel declared
+//! again, once the current one reaches a size or spans a duration.
+//!
+//! A storage error (ENOSPC, EACCES, EIO...) is returned as [`BagError::Io`] naming the file;
+//! after it the writer refuses further messages, and [`BagWriter::close`] cuts the broken
+//! file back to its last complete chunk and gives it a footer, so the file stays readable
+//! with everything that reached the disk before the error.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
 
 pub use crate::error::BagError;
 
@@ -20,14 +36,244 @@ pub struct BagSummary {
 /// The QoS a brake topic is published with, in rosbag2's `offered_qos_profiles` YAML.
 pub const RELIABLE_VOLATILE_10: &str = "- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: automatic\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
 
+/// MCAP chunk compression.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, Hash,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Compression {
+    None,
+    #[default]
+    Zstd,
+    Lz4,
+}
+
+impl Compression {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Zstd => "zstd",
+            Self::Lz4 => "lz4",
+        }
+    }
+
+    fn to_mcap(self) -> Option<mcap::Compression> {
+        match self {
+            Self::None => None,
+            Self::Zstd => Some(mcap::Compression::Zstd),
+            Self::Lz4 => Some(mcap::Compression::Lz4),
+        }
+    }
+}
+
+impl std::str::FromStr for Compression {
+    type Err = InvalidOption;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "none" | "" => Ok(Self::None),
+            "zstd" => Ok(Self::Zstd),
+            "lz4" => Ok(Self::Lz4),
+            _ => Err(InvalidOption {
+                name: "compression",
+                value: s.to_string(),
+                message: "must be none, zstd or lz4".into(),
+            }),
+        }
+    }
+}
+
+/// A writer option outside its valid range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("writer option `{name}` = {value}: {message}")]
+pub struct InvalidOption {
+    pub name: &'static str,
+    pub value: String,
+    pub message: String,
+}
+
+/// How a bag is written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WriterOptions {
+    pub compression: Compression,
+    /// Uncompressed bytes a chunk collects before it is compressed and written [B].
+    pub chunk_size: u64,
+    /// Start the next file once the current one holds this many bytes [B]; `None`: never.
+    /// A file can exceed it by one chunk (its size is checked before each message).
+    pub max_file_size: Option<u64>,
+    /// Start the next file once its messages span this long in log time; `None`: never.
+    pub max_file_duration: Option<Duration>,
+}
+
+impl Default for WriterOptions {
+    fn default() -> Self {
+        Self {
+            compression: Compression::Zstd,
+            chunk_size: Self::DEFAULT_CHUNK_SIZE,
+            max_file_size: None,
+            max_file_duration: None,
+        }
+    }
+}
+
+impl WriterOptions {
+    /// 1 MiB, as the mcap library and rosbag2's MCAP plugin default to.
+    pub const DEFAULT_CHUNK_SIZE: u64 = 1 << 20;
+    pub const MIN_CHUNK_SIZE: u64 = 1 << 10;
+    pub const MAX_CHUNK_SIZE: u64 = 1 << 30;
+    /// Smallest split size: a file must hold its header, schemas and channels [B].
+    pub const MIN_FILE_SIZE: u64 = 16 << 10;
+
+    pub fn validate(&self) -> Result<(), InvalidOption> {
+        if !(Self::MIN_CHUNK_SIZE..=Self::MAX_CHUNK_SIZE).contains(&self.chunk_size) {
+            return Err(InvalidOption {
+                name: "chunk_size",
+                value: format!("{} B", self.chunk_size),
+                message: format!(
+                    "must be within [{}, {}] B",
+                    Self::MIN_CHUNK_SIZE,
+                    Self::MAX_CHUNK_SIZE
+                ),
+            });
+        }
+        if let Some(s) = self.max_file_size {
+            if s < Self::MIN_FILE_SIZE {
+                return Err(InvalidOption {
+                    name: "max_file_size",
+                    value: format!("{s} B"),
+                    message: format!("must be at least {} B", Self::MIN_FILE_SIZE),
+                });
+            }
+        }
+        if let Some(d) = self.max_file_duration {
+            if d.is_zero() {
+                return Err(InvalidOption {
+                    name: "max_file_duration",
+                    value: format!("{} s", d.as_secs_f64()),
+                    message: "must be > 0 s".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One file of a bag as `metadata.yaml` lists it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BagFile {
+    /// File name relative to the bag directory.
+    pub path: String,
+    /// Earliest log time [ns since the epoch] (0 with no messages).
+    pub start_ns: u64,
+    /// Latest minus earliest log time [ns].
+    pub duration_ns: u64,
+    pub message_count: u64,
+}
+
+/// What [`BagWriter::close`] leaves behind.
+#[derive(Debug)]
+pub struct Closed {
+    pub summary: BagSummary,
+    pub files: Vec<BagFile>,
+    /// The storage error that stopped writing, if any; `summary` then counts only the
+    /// messages that are in the files (those in complete chunks before the error).
+    pub error: Option<BagError>,
+}
+
+/// A topic added with [`BagWriter::add_topic_id`]; writing through it skips the name lookup.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct TopicId(pub usize);
+
+/// The file as written so far; the position is shared so the writer can see it while the
+/// mcap writer owns the file.
+struct CountingFile {
+    file: File,
+    pos: Arc<AtomicU64>,
+}
+
+impl Write for CountingFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.pos.fetch_add(n as u64, Ordering::Relaxed);
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl Seek for CountingFile {
+    fn seek(&mut self, to: SeekFrom) -> std::io::Result<u64> {
+        let p = self.file.seek(to)?;
+        self.pos.store(p, Ordering::Relaxed);
+        Ok(p)
+    }
+}
+
+type Mcap = mcap::Writer<BufWriter<CountingFile>>;
+
+struct Topic {
+    name: String,
+    ty: String,
+    qos: String,
+    schema: String,
+    /// Channel id in the open file.
+    channel: u16,
+    /// Messages accepted (including those in the open chunk).
+    written: u64,
+    /// Messages in complete chunks on disk.
+    durable: u64,
+}
+
+struct OpenFile {
+    mcap: Mcap,
+    path: PathBuf,
+    pos: Arc<AtomicU64>,
+    /// File offset just after the last complete chunk (or the header).
+    good_end: u64,
+    /// Uncompressed bytes in the open chunk.
+    pending: u64,
+    stats: BagFile,
+    /// `stats` as of the last complete chunk.
+    durable: BagFile,
+}
+
+impl OpenFile {
+    fn size_estimate(&self) -> u64 {
+        self.pos.load(Ordering::Relaxed) + self.pending
+    }
+}
+
+/// Bytes of a Message record besides its data: opcode, length, channel, sequence, times.
+const MESSAGE_RECORD_OVERHEAD: u64 = 1 + 8 + 2 + 4 + 8 + 8;
+
+/// DataEnd (CRC 0 = not computed), Footer without summary section, closing magic.
+fn bare_footer() -> Vec<u8> {
+    let mut b = Vec::with_capacity(9 + 4 + 9 + 20 + 8);
+    b.push(0x0F);
+    b.extend_from_slice(&4u64.to_le_bytes());
+    b.extend_from_slice(&0u32.to_le_bytes());
+    b.push(0x02);
+    b.extend_from_slice(&20u64.to_le_bytes());
+    b.extend_from_slice(&0u64.to_le_bytes());
+    b.extend_from_slice(&0u64.to_le_bytes());
+    b.extend_from_slice(&0u32.to_le_bytes());
+    b.extend_from_slice(mcap::MAGIC);
+    b
+}
+
 pub struct BagWriter {
     dir: PathBuf,
-    file_name: String,
-    mcap: mcap::Writer<BufWriter<File>>,
-    channels: BTreeMap<String, (u16, String)>,
-    counts: BTreeMap<String, u64>,
+    base: String,
+    opts: WriterOptions,
+    topics: Vec<Topic>,
+    index: HashMap<String, usize>,
+    open: Option<OpenFile>,
+    files: Vec<BagFile>,
     sequence: u32,
     bounds: Option<(u64, u64)>,
+    /// The storage error that stopped writing: (file, message).
+    failed: Option<(PathBuf, String)>,
+    closed: bool,
 }
 
 fn io(path: &Path, e: impl std::fmt::Display) -> BagError {
@@ -37,60 +283,186 @@ fn io(path: &Path, e: impl std::fmt::Display) -> BagError {
     }
 }
 
+/// An mcap error on `path`: I/O failures become [`BagError::Io`] naming the file.
+fn mcap_err(path: &Path, e: mcap::McapError) -> BagError {
+    match e {
+        mcap::McapError::Io(e) => io(path, e),
+        other => BagError::Mcap(format!("{}: {other}", path.display())),
+    }
+}
+
 impl BagWriter {
-    /// Creates the bag directory `dir` (must not exist yet) and its first MCAP file.
+    /// Creates the bag directory `dir` (must not exist yet) and its first MCAP file, with
+    /// the default options (zstd chunks of 1 MiB, no split).
     pub fn create(dir: &Path) -> Result<Self, BagError> {
+        Self::create_with(dir, &WriterOptions::default())
+    }
+
+    /// Creates the bag directory `dir` (must not exist yet) and its first MCAP file.
+    pub fn create_with(dir: &Path, opts: &WriterOptions) -> Result<Self, BagError> {
+        opts.validate().map_err(|e| io(dir, e))?;
         if dir.exists() {
             return Err(io(dir, "already exists; choose a new bag directory"));
         }
         std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
-        let name = dir
+        let base = dir
             .file_name()
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_else(|| "bag".into());
-        let file_name = format!("{name}_0.mcap");
-        let path = dir.join(&file_name);
-        let file = File::create(&path).map_err(|e| io(&path, e))?;
-        let opts = mcap::WriteOptions::new()
-            .profile("ros2")
-            .compression(Some(mcap::Compression::Zstd))
-            .chunk_size(Some(1 << 20));
-        let mcap = opts
-            .create(BufWriter::new(file))
-            .map_err(|e| BagError::Mcap(e.to_string()))?;
-        Ok(Self {
+        let mut w = Self {
             dir: dir.to_path_buf(),
-            file_name,
-            mcap,
-            channels: BTreeMap::new(),
-            counts: BTreeMap::new(),
+            base,
+            opts: opts.clone(),
+            topics: Vec::new(),
+            index: HashMap::new(),
+            open: None,
+            files: Vec::new(),
             sequence: 0,
             bounds: None,
-        })
+            failed: None,
+            closed: false,
+        };
+        w.open_next()?;
+        Ok(w)
+    }
+
+    /// The bag directory.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Files finished so far (the open one is not listed yet).
+    pub fn files(&self) -> &[BagFile] {
+        &self.files
+    }
+
+    /// Path of the file being written.
+    pub fn current_file(&self) -> Option<&Path> {
+        self.open.as_ref().map(|o| o.path.as_path())
+    }
+
+    /// The storage error that stopped this writer, if any.
+    pub fn failure(&self) -> Option<BagError> {
+        self.failed.as_ref().map(|(p, m)| io(p, m))
+    }
+
+    fn check_failed(&self) -> Result<(), BagError> {
+        match &self.failed {
+            Some((p, m)) => Err(io(
+                p,
+                format!("the bag stopped after an earlier error: {m}"),
+            )),
+            None => Ok(()),
+        }
+    }
+
+    fn fail(&mut self, e: BagError) -> BagError {
+        if self.failed.is_none() {
+            let (p, m) = match &e {
+                BagError::Io { path, message } => (path.clone(), message.clone()),
+                other => (
+                    self.current_file()
+                        .map(Path::to_path_buf)
+                        .unwrap_or_else(|| self.dir.clone()),
+                    other.to_string(),
+                ),
+            };
+            self.failed = Some((p, m));
+        }
+        e
+    }
+
+    /// Opens `<name>_<k>.mcap` and declares every topic added so far in it.
+    fn open_next(&mut self) -> Result<(), BagError> {
+        let name = format!("{}_{}.mcap", self.base, self.files.len());
+        let path = self.dir.join(&name);
+        let file = File::create(&path).map_err(|e| io(&path, e))?;
+        let pos = Arc::new(AtomicU64::new(0));
+        let sink = BufWriter::with_capacity(
+            64 << 10,
+            CountingFile {
+                file,
+                pos: pos.clone(),
+            },
+        );
+        let mcap = mcap::WriteOptions::new()
+            .profile("ros2")
+            .library(concat!("brake_bag ", env!("CARGO_PKG_VERSION")))
+            .compression(self.opts.compression.to_mcap())
+            // The writer closes chunks itself (see `write`), so it knows when one is on disk.
+            .chunk_size(None)
+            .compression_threads(0)
+            .create(sink)
+            .map_err(|e| mcap_err(&path, e))?;
+        let mut open = OpenFile {
+            mcap,
+            path: path.clone(),
+            pos,
+            good_end: 0,
+            pending: 0,
+            stats: BagFile {
+                path: name.clone(),
+                ..Default::default()
+            },
+            durable: BagFile {
+                path: name,
+                ..Default::default()
+            },
+        };
+        open.mcap.flush().map_err(|e| mcap_err(&path, e))?;
+        open.good_end = open.pos.load(Ordering::Relaxed);
+        for t in &mut self.topics {
+            t.channel = declare(&mut open.mcap, &path, t)?;
+        }
+        self.open = Some(open);
+        Ok(())
     }
 
     /// Adds a topic of ROS type `ty` (`pkg/msg/Type`) with the given offered QoS YAML.
+    /// Adding a topic again is a no-op.
     pub fn add_topic(&mut self, topic: &str, ty: &str, qos_yaml: &str) -> Result<(), BagError> {
-        if self.channels.contains_key(topic) {
-            return Ok(());
+        self.add_topic_id(topic, ty, qos_yaml).map(|_| ())
+    }
+
+    /// [`add_topic`](Self::add_topic), returning the handle [`write_id`](Self::write_id) takes.
+    pub fn add_topic_id(
+        &mut self,
+        topic: &str,
+        ty: &str,
+        qos_yaml: &str,
+    ) -> Result<TopicId, BagError> {
+        if let Some(&i) = self.index.get(topic) {
+            return Ok(TopicId(i));
         }
+        self.check_failed()?;
         let schema =
             crate::schema::ros2msg(ty).ok_or_else(|| BagError::UnknownType(ty.to_string()))?;
-        let sid = self
-            .mcap
-            .add_schema(ty, "ros2msg", schema.as_bytes())
-            .map_err(|e| BagError::Mcap(e.to_string()))?;
-        let mut meta = BTreeMap::new();
-        meta.insert("offered_qos_profiles".to_string(), qos_yaml.to_string());
-        meta.insert("topic_type_hash".to_string(), String::new());
-        let cid = self
-            .mcap
-            .add_channel(sid, topic, "cdr", &meta)
-            .map_err(|e| BagError::Mcap(e.to_string()))?;
-        self.channels
-            .insert(topic.to_string(), (cid, ty.to_string()));
-        self.counts.insert(topic.to_string(), 0);
-        Ok(())
+        let mut t = Topic {
+            name: topic.to_string(),
+            ty: ty.to_string(),
+            qos: qos_yaml.to_string(),
+            schema,
+            channel: 0,
+            written: 0,
+            durable: 0,
+        };
+        let Some(open) = self.open.as_mut() else {
+            return Err(io(&self.dir, "the bag is closed"));
+        };
+        let path = open.path.clone();
+        match declare(&mut open.mcap, &path, &t) {
+            Ok(c) => t.channel = c,
+            Err(e) => return Err(self.fail(e)),
+        }
+        let i = self.topics.len();
+        self.topics.push(t);
+        self.index.insert(topic.to_string(), i);
+        Ok(TopicId(i))
+    }
+
+    /// The handle of a topic added before.
+    pub fn topic_id(&self, topic: &str) -> Option<TopicId> {
+        self.index.get(topic).copied().map(TopicId)
     }
 
     /// Writes one CDR message. `log_time` is the receive time, `publish_time` the source
@@ -102,93 +474,349 @@ impl BagWriter {
         publish_time: u64,
         cdr: &[u8],
     ) -> Result<(), BagError> {
-        let cid = self
-            .channels
-            .get(topic)
-            .ok_or_else(|| BagError::UnknownTopic(topic.to_string()))?
-            .0;
+        let id = self
+            .topic_id(topic)
+            .ok_or_else(|| BagError::UnknownTopic(topic.to_string()))?;
+        self.write_id(id, log_time, publish_time, cdr)
+    }
+
+    /// [`write`](Self::write) by topic handle.
+    pub fn write_id(
+        &mut self,
+        id: TopicId,
+        log_time: u64,
+        publish_time: u64,
+        cdr: &[u8],
+    ) -> Result<(), BagError> {
+        self.check_failed()?;
+        if id.0 >= self.topics.len() {
+            return Err(BagError::UnknownTopic(format!("#{}", id.0)));
+        }
+        if self.split_due(log_time) {
+            if let Err(e) = self.rotate() {
+                return Err(self.fail(e));
+            }
+        }
+        let Some(open) = self.open.as_mut() else {
+            return Err(io(&self.dir, "the bag is closed"));
+        };
+        let t = &mut self.topics[id.0];
         self.sequence = self.sequence.wrapping_add(1);
         let header = mcap::records::MessageHeader {
-            channel_id: cid,
+            channel_id: t.channel,
             sequence: self.sequence,
             log_time,
             publish_time,
         };
-        self.mcap
-            .write_to_known_channel(&header, cdr)
-            .map_err(|e| BagError::Mcap(e.to_string()))?;
-        *self.counts.entry(topic.to_string()).or_default() += 1;
+        if let Err(e) = open.mcap.write_to_known_channel(&header, cdr) {
+            let e = mcap_err(&open.path, e);
+            return Err(self.fail(e));
+        }
+        t.written += 1;
+        let s = &mut open.stats;
+        if s.message_count == 0 {
+            s.start_ns = log_time;
+            s.duration_ns = 0;
+        } else {
+            let end = (s.start_ns + s.duration_ns).max(log_time);
+            s.start_ns = s.start_ns.min(log_time);
+            s.duration_ns = end - s.start_ns;
+        }
+        s.message_count += 1;
         self.bounds = Some(self.bounds.map_or((log_time, log_time), |(a, b)| {
             (a.min(log_time), b.max(log_time))
         }));
+        open.pending += MESSAGE_RECORD_OVERHEAD + cdr.len() as u64;
+        if open.pending >= self.opts.chunk_size {
+            self.flush()?;
+        }
         Ok(())
     }
 
-    /// Closes the open chunk and flushes it to disk, so a crash loses only what came after.
-    pub fn flush(&mut self) -> Result<(), BagError> {
-        self.mcap.flush().map_err(|e| BagError::Mcap(e.to_string()))
+    fn split_due(&self, log_time: u64) -> bool {
+        let Some(open) = &self.open else { return false };
+        if open.stats.message_count == 0 {
+            return false;
+        }
+        let by_size = self
+            .opts
+            .max_file_size
+            .is_some_and(|max| open.size_estimate() >= max);
+        let by_time = self.opts.max_file_duration.is_some_and(|d| {
+            log_time.saturating_sub(open.stats.start_ns)
+                >= d.as_nanos().min(u64::MAX as u128) as u64
+        });
+        by_size || by_time
     }
 
-    /// Closes the MCAP file (summary, footer) and writes `metadata.yaml`.
-    pub fn finish(mut self) -> Result<BagSummary, BagError> {
-        let (start, end) = self.bounds.unwrap_or((0, 0));
-        let topics: BTreeMap<String, (String, u64)> = self
-            .channels
+    /// Finishes the open file and starts the next one.
+    fn rotate(&mut self) -> Result<(), BagError> {
+        self.finish_open()?;
+        self.open_next()
+    }
+
+    /// Writes the open file's `rosbag2` metadata record, summary and footer, and syncs it.
+    fn finish_open(&mut self) -> Result<(), BagError> {
+        let Some(mut open) = self.open.take() else {
+            return Ok(());
+        };
+        let mut files = self.files.clone();
+        files.push(open.stats.clone());
+        let yaml = self.yaml(&files, |t| t.written);
+        let path = open.path.clone();
+        let done = (|| {
+            let mut meta = BTreeMap::new();
+            meta.insert("serialized_metadata".to_string(), yaml);
+            open.mcap
+                .write_metadata(&mcap::records::Metadata {
+                    name: "rosbag2".into(),
+                    metadata: meta,
+                })
+                .map_err(|e| mcap_err(&path, e))?;
+            open.mcap.finish().map_err(|e| mcap_err(&path, e))?;
+            Ok::<(), BagError>(())
+        })();
+        if let Err(e) = done {
+            self.open = Some(open);
+            return Err(e);
+        }
+        let stats = open.stats.clone();
+        let file = open
+            .mcap
+            .into_inner()
+            .into_inner()
+            .map_err(|e| io(&path, e.error()))?;
+        file.file.sync_data().map_err(|e| io(&path, e))?;
+        for t in &mut self.topics {
+            t.durable = t.written;
+        }
+        self.files.push(stats);
+        Ok(())
+    }
+
+    /// Closes the open chunk and hands it to the operating system, so a crash loses only
+    /// what came after.
+    pub fn flush(&mut self) -> Result<(), BagError> {
+        self.check_failed()?;
+        let Some(open) = self.open.as_mut() else {
+            return Ok(());
+        };
+        if let Err(e) = open.mcap.flush() {
+            let e = mcap_err(&open.path, e);
+            return Err(self.fail(e));
+        }
+        open.pending = 0;
+        open.good_end = open.pos.load(Ordering::Relaxed);
+        open.durable = open.stats.clone();
+        for t in &mut self.topics {
+            t.durable = t.written;
+        }
+        Ok(())
+    }
+
+    /// After a storage error: cuts the open file back to its last complete chunk and ends
+    /// it with a footer (no summary section; readers scan it), so what reached the disk
+    /// stays readable. Returns how it went.
+    fn salvage(&mut self) -> Result<(), String> {
+        let Some(open) = self.open.take() else {
+            return Ok(());
+        };
+        let OpenFile {
+            mcap,
+            path,
+            good_end,
+            durable,
+            ..
+        } = open;
+        // Take the file back without letting the mcap writer or the buffer write more.
+        let (counting, _unwritten) = mcap.into_inner().into_parts();
+        let mut file = counting.file;
+        let r = (|| {
+            file.set_len(good_end)?;
+            file.seek(SeekFrom::Start(good_end))?;
+            file.write_all(&bare_footer())?;
+            file.sync_data()
+        })();
+        self.files.push(durable);
+        for t in &mut self.topics {
+            t.written = t.durable;
+        }
+        r.map_err(|e| {
+            format!(
+                "{}: closing it after the error failed too: {e}",
+                path.display()
+            )
+        })
+    }
+
+    fn yaml(&self, files: &[BagFile], count: impl Fn(&Topic) -> u64) -> String {
+        let topics: Vec<(&str, &str, &str, u64)> = self
+            .topics
             .iter()
-            .map(|(t, (_, ty))| {
-                (
-                    t.clone(),
-                    (ty.clone(), self.counts.get(t).copied().unwrap_or(0)),
-                )
-            })
+            .map(|t| (t.name.as_str(), t.ty.as_str(), t.qos.as_str(), count(t)))
             .collect();
-        let yaml = metadata_yaml(&self.file_name, &topics, start, end);
-        let mut meta = BTreeMap::new();
-        meta.insert("serialized_metadata".to_string(), yaml.clone());
-        self.mcap
-            .write_metadata(&mcap::records::Metadata {
-                name: "rosbag2".into(),
-                metadata: meta,
+        bag_metadata_yaml(files, &topics)
+    }
+
+    /// Finishes the bag: closes the open file (summary, footer) and writes
+    /// `metadata.yaml`. After a storage error the files keep what reached the disk and the
+    /// error is returned (see [`close`](Self::close) for the counts in that case).
+    pub fn finish(self) -> Result<BagSummary, BagError> {
+        let c = self.close();
+        match c.error {
+            Some(e) => Err(e),
+            None => Ok(c.summary),
+        }
+    }
+
+    /// Like [`finish`](Self::finish), but always reports what the bag holds.
+    pub fn close(mut self) -> Closed {
+        self.close_inner()
+    }
+
+    fn close_inner(&mut self) -> Closed {
+        self.closed = true;
+        let mut error = None;
+        if self.failed.is_none() {
+            if let Err(e) = self.finish_open() {
+                self.fail(e);
+            }
+        }
+        if let Some((path, message)) = self.failed.clone() {
+            let mut message = message;
+            if let Err(more) = self.salvage() {
+                message = format!("{message}; {more}");
+            }
+            let kept: u64 = self.topics.iter().map(|t| t.durable).sum();
+            error = Some(io(
+                &path,
+                format!("{message} (the bag keeps the {kept} messages written before)"),
+            ));
+        }
+        let files = self.files.clone();
+        let yaml = self.yaml(&files, |t| t.durable);
+        let meta = self.dir.join("metadata.yaml");
+        if let Err(e) = std::fs::write(&meta, yaml) {
+            error.get_or_insert(io(&meta, e));
+        }
+        let (start, end) = files
+            .iter()
+            .filter(|f| f.message_count > 0)
+            .fold(None, |acc: Option<(u64, u64)>, f| {
+                let (a, b) = (f.start_ns, f.start_ns + f.duration_ns);
+                Some(acc.map_or((a, b), |(x, y)| (x.min(a), y.max(b))))
             })
-            .map_err(|e| BagError::Mcap(e.to_string()))?;
-        self.mcap
-            .finish()
-            .map_err(|e| BagError::Mcap(e.to_string()))?;
-        let path = self.dir.join("metadata.yaml");
-        std::fs::write(&path, yaml).map_err(|e| io(&path, e))?;
-        Ok(BagSummary {
+            .unwrap_or((0, 0));
+        let summary = BagSummary {
             path: self.dir.clone(),
-            topics,
+            topics: self
+                .topics
+                .iter()
+                .map(|t| (t.name.clone(), (t.ty.clone(), t.durable)))
+                .collect(),
             start_ns: start,
             end_ns: end,
-        })
+        };
+        Closed {
+            summary,
+            files,
+            error,
+        }
     }
 }
 
-/// rosbag2 `metadata.yaml`, version 8 (QoS as a YAML string), as Humble..Rolling read it.
+impl Drop for BagWriter {
+    /// A writer dropped without `finish` still leaves complete files and `metadata.yaml`.
+    fn drop(&mut self) {
+        if !self.closed {
+            let _ = self.close_inner();
+        }
+    }
+}
+
+/// Declares `t`'s schema and channel in `mcap`; returns the channel id.
+fn declare(mcap: &mut Mcap, path: &Path, t: &Topic) -> Result<u16, BagError> {
+    let sid = mcap
+        .add_schema(&t.ty, "ros2msg", t.schema.as_bytes())
+        .map_err(|e| mcap_err(path, e))?;
+    let mut meta = BTreeMap::new();
+    meta.insert("offered_qos_profiles".to_string(), t.qos.clone());
+    meta.insert("topic_type_hash".to_string(), String::new());
+    mcap.add_channel(sid, &t.name, "cdr", &meta)
+        .map_err(|e| mcap_err(path, e))
+}
+
+fn yaml_string(s: &str) -> String {
+    format!(
+        "\"{}\"",
+        s.replace('\\', "\\\\")
+            .replace('"', "\\\"")
+            .replace('\n', "\\n")
+    )
+}
+
+/// rosbag2 `metadata.yaml`, version 8 (QoS as a YAML string), as Humble..Rolling read it,
+/// for a bag of one file.
 pub fn metadata_yaml(
     file_name: &str,
     topics: &BTreeMap<String, (String, u64)>,
     start_ns: u64,
     end_ns: u64,
 ) -> String {
-    let total: u64 = topics.values().map(|(_, n)| n).sum();
+    let total = topics.values().map(|(_, n)| n).sum();
+    let files = [BagFile {
+        path: file_name.to_string(),
+        start_ns,
+        duration_ns: end_ns.saturating_sub(start_ns),
+        message_count: total,
+    }];
+    let topics: Vec<(&str, &str, &str, u64)> = topics
+        .iter()
+        .map(|(t, (ty, n))| (t.as_str(), ty.as_str(), RELIABLE_VOLATILE_10, *n))
+        .collect();
+    bag_metadata_yaml(&files, &topics)
+}
+
+/// rosbag2 `metadata.yaml`, version 8, for `files` and `topics` (name, type, offered QoS
+/// YAML, message count). Chunk compression is MCAP-internal, a storage option to rosbag2,
+/// so `compression_format` and `compression_mode` stay empty.
+pub fn bag_metadata_yaml(files: &[BagFile], topics: &[(&str, &str, &str, u64)]) -> String {
+    let total: u64 = files.iter().map(|f| f.message_count).sum();
+    let with_msgs = files.iter().filter(|f| f.message_count > 0);
+    let start = with_msgs.clone().map(|f| f.start_ns).min().unwrap_or(0);
+    let end = with_msgs
+        .map(|f| f.start_ns + f.duration_ns)
+        .max()
+        .unwrap_or(0);
     let mut s =
         String::from("rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: mcap\n");
     s += &format!(
         "  duration:\n    nanoseconds: {}\n  starting_time:\n    nanoseconds_since_epoch: {}\n",
-        end_ns.saturating_sub(start_ns),
-        start_ns
+        end.saturating_sub(start),
+        start
     );
     s += &format!("  message_count: {total}\n  topics_with_message_count:\n");
-    for (topic, (ty, n)) in topics {
-        let qos = RELIABLE_VOLATILE_10
-            .replace('\n', "\\n")
-            .replace('"', "\\\"");
-        s += &format!("    - topic_metadata:\n        name: {topic}\n        type: {ty}\n        serialization_format: cdr\n        offered_qos_profiles: \"{qos}\"\n        type_description_hash: \"\"\n      message_count: {n}\n");
+    if topics.is_empty() {
+        s.truncate(s.len() - 1);
+        s += " []\n";
+    }
+    for (topic, ty, qos, n) in topics {
+        s += &format!(
+            "    - topic_metadata:\n        name: {topic}\n        type: {ty}\n        serialization_format: cdr\n        offered_qos_profiles: {}\n        type_description_hash: \"\"\n      message_count: {n}\n",
+            yaml_string(qos)
+        );
     }
     s += "  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n";
-    s += &format!("    - {file_name}\n  files:\n    - path: {file_name}\n      starting_time:\n        nanoseconds_since_epoch: {start_ns}\n      duration:\n        nanoseconds: {}\n      message_count: {total}\n", end_ns.saturating_sub(start_ns));
+    for f in files {
+        s += &format!("    - {}\n", f.path);
+    }
+    s += "  files:\n";
+    for f in files {
+        s += &format!(
+            "    - path: {}\n      starting_time:\n        nanoseconds_since_epoch: {}\n      duration:\n        nanoseconds: {}\n      message_count: {}\n",
+            f.path, f.start_ns, f.duration_ns, f.message_count
+        );
+    }
     s += "  custom_data: ~\n  ros_distro: jazzy\n";
     s
 }
@@ -198,10 +826,42 @@ mod tests {
     use super::*;
     use brake_msgs::{BrakeState, Header, Time};
 
+    fn tmp(tag: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("brake_bag_unit_{tag}_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    fn state(k: u32) -> BrakeState {
+        BrakeState {
+            header: Header {
+                stamp: Time { sec: 1, nanosec: k },
+                frame_id: "brake".into(),
+            },
+            supporting_force: 1570.8,
+            ..Default::default()
+        }
+    }
+
+    fn read_all(path: &Path) -> Vec<(String, u64, BrakeState)> {
+        let bytes = std::fs::read(path).unwrap();
+        mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .map(|m| {
+                let m = m.unwrap();
+                assert_eq!(m.channel.schema.as_ref().unwrap().encoding, "ros2msg");
+                (
+                    m.channel.topic.clone(),
+                    m.log_time,
+                    crate::decode_cdr(&m.data).unwrap(),
+                )
+            })
+            .collect()
+    }
+
     #[test]
     fn writes_a_bag_that_reads_back() {
-        let dir = std::env::temp_dir().join(format!("brake_bag_unit_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = tmp("basic");
         let mut w = BagWriter::create(&dir).unwrap();
         w.add_topic(
             "/brake/brake_state",
@@ -209,14 +869,7 @@ mod tests {
             RELIABLE_VOLATILE_10,
         )
         .unwrap();
-        let m = BrakeState {
-            header: Header {
-                stamp: Time { sec: 1, nanosec: 5 },
-                frame_id: "brake".into(),
-            },
-            supporting_force: 1570.8,
-            ..Default::default()
-        };
+        let m = state(5);
         for k in 0..10u64 {
             w.write(
                 "/brake/brake_state",
@@ -232,23 +885,197 @@ mod tests {
         ));
         let s = w.finish().unwrap();
         assert_eq!(s.topics["/brake/brake_state"].1, 10);
-        let bytes = std::fs::read(dir.join(format!(
+        let msgs = read_all(&dir.join(format!(
             "{}_0.mcap",
             dir.file_name().unwrap().to_string_lossy()
-        )))
-        .unwrap();
-        let mut n = 0;
-        for msg in mcap::MessageStream::new(&bytes).unwrap() {
-            let msg = msg.unwrap();
-            let back: BrakeState = crate::decode_cdr(&msg.data).unwrap();
-            assert_eq!(back, m);
-            assert_eq!(msg.channel.schema.as_ref().unwrap().encoding, "ros2msg");
-            n += 1;
-        }
-        assert_eq!(n, 10);
+        )));
+        assert_eq!(msgs.len(), 10);
+        assert!(msgs.iter().all(|(_, _, b)| *b == m));
         assert!(std::fs::read_to_string(dir.join("metadata.yaml"))
             .unwrap()
             .contains("message_count: 10"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn every_compression_reads_back_and_names_itself_in_the_chunks() {
+        for c in [Compression::None, Compression::Zstd, Compression::Lz4] {
+            let dir = tmp(c.name());
+            let opts = WriterOptions {
+                compression: c,
+                chunk_size: 4096,
+                ..Default::default()
+            };
+            let mut w = BagWriter::create_with(&dir, &opts).unwrap();
+            let id = w
+                .add_topic_id("/b", "brake_msgs/msg/BrakeState", RELIABLE_VOLATILE_10)
+                .unwrap();
+            for k in 0..500u32 {
+                w.write_id(id, k as u64, 0, &crate::encode_cdr(&state(k)).unwrap())
+                    .unwrap();
+            }
+            w.finish().unwrap();
+            let file = dir.join(format!(
+                "{}_0.mcap",
+                dir.file_name().unwrap().to_string_lossy()
+            ));
+            let msgs = read_all(&file);
+            assert_eq!(msgs.len(), 500, "{c:?}");
+            assert!(msgs.iter().enumerate().all(|(k, m)| m.2 == state(k as u32)));
+            let bytes = std::fs::read(&file).unwrap();
+            let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+            assert!(summary.chunk_indexes.len() > 5, "{c:?}: small chunks");
+            let want = match c {
+                Compression::None => "",
+                other => other.name(),
+            };
+            assert!(summary.chunk_indexes.iter().all(|i| i.compression == want));
+            let yaml = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
+            assert!(yaml.contains("compression_format: \"\"\n  compression_mode: \"\""));
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+
+    #[test]
+    fn splits_by_size_and_by_duration_into_complete_files() {
+        for (tag, opts) in [
+            (
+                "size",
+                WriterOptions {
+                    compression: Compression::None,
+                    chunk_size: 4096,
+                    max_file_size: Some(32 << 10),
+                    ..Default::default()
+                },
+            ),
+            (
+                "duration",
+                WriterOptions {
+                    max_file_duration: Some(Duration::from_millis(250)),
+                    ..Default::default()
+                },
+            ),
+        ] {
+            let dir = tmp(tag);
+            let mut w = BagWriter::create_with(&dir, &opts).unwrap();
+            w.add_topic("/a", "brake_msgs/msg/BrakeState", RELIABLE_VOLATILE_10)
+                .unwrap();
+            w.add_topic("/b", "brake_msgs/msg/BrakeState", RELIABLE_VOLATILE_10)
+                .unwrap();
+            let n = 2000u32;
+            for k in 0..n {
+                let t = if k % 2 == 0 { "/a" } else { "/b" };
+                // 1 ms apart: 2 s in all
+                w.write(
+                    t,
+                    1_000_000_000 + k as u64 * 1_000_000,
+                    0,
+                    &crate::encode_cdr(&state(k)).unwrap(),
+                )
+                .unwrap();
+            }
+            let c = w.close();
+            assert!(c.error.is_none());
+            assert!(c.files.len() >= 4, "{tag}: {} files", c.files.len());
+            let mut all = Vec::new();
+            for (i, f) in c.files.iter().enumerate() {
+                assert_eq!(
+                    f.path,
+                    format!("{}_{i}.mcap", dir.file_name().unwrap().to_string_lossy())
+                );
+                let path = dir.join(&f.path);
+                let bytes = std::fs::read(&path).unwrap();
+                // complete: summary with both channels declared again
+                let s = mcap::Summary::read(&bytes).unwrap().unwrap();
+                assert_eq!(s.channels.len(), 2, "{tag} file {i}");
+                let msgs = read_all(&path);
+                assert_eq!(msgs.len() as u64, f.message_count);
+                assert_eq!(msgs[0].1, f.start_ns);
+                assert_eq!(msgs.last().unwrap().1 - msgs[0].1, f.duration_ns);
+                if tag == "size" && i + 1 < c.files.len() {
+                    // may pass the limit by one chunk plus the summary (schemas again, metadata record)
+                    assert!(
+                        bytes.len() as u64 <= (32 << 10) + 4096 + (12 << 10),
+                        "{}",
+                        bytes.len()
+                    );
+                }
+                if tag == "duration" {
+                    assert!(f.duration_ns < 250_000_000);
+                }
+                all.extend(msgs);
+            }
+            assert_eq!(all.len() as u32, n);
+            assert!(all.iter().enumerate().all(|(k, m)| m.2 == state(k as u32)));
+            let yaml = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
+            for f in &c.files {
+                assert!(yaml.contains(&format!("    - path: {}\n", f.path)));
+                assert!(yaml.contains(&format!("      message_count: {}\n", f.message_count)));
+            }
+            assert!(yaml.contains(&format!("  message_count: {n}\n")));
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+
+    #[test]
+    fn bad_options_are_refused_with_their_values() {
+        let dir = tmp("badopts");
+        for (opts, needle) in [
+            (
+                WriterOptions {
+                    chunk_size: 10,
+                    ..Default::default()
+                },
+                "chunk_size` = 10 B",
+            ),
+            (
+                WriterOptions {
+                    max_file_size: Some(100),
+                    ..Default::default()
+                },
+                "max_file_size` = 100 B",
+            ),
+            (
+                WriterOptions {
+                    max_file_duration: Some(Duration::ZERO),
+                    ..Default::default()
+                },
+                "max_file_duration` = 0 s",
+            ),
+        ] {
+            let e = BagWriter::create_with(&dir, &opts)
+                .err()
+                .unwrap()
+                .to_string();
+            assert!(e.contains(needle), "{e}");
+            assert!(!dir.exists());
+        }
+        assert!("gzip".parse::<Compression>().is_err());
+        assert_eq!("LZ4".parse::<Compression>().unwrap(), Compression::Lz4);
+    }
+
+    #[test]
+    fn a_dropped_writer_leaves_a_complete_bag() {
+        let dir = tmp("drop");
+        {
+            let mut w = BagWriter::create(&dir).unwrap();
+            w.add_topic("/a", "brake_msgs/msg/BrakeState", RELIABLE_VOLATILE_10)
+                .unwrap();
+            for k in 0..20u32 {
+                w.write("/a", k as u64, 0, &crate::encode_cdr(&state(k)).unwrap())
+                    .unwrap();
+            }
+        }
+        let file = dir.join(format!(
+            "{}_0.mcap",
+            dir.file_name().unwrap().to_string_lossy()
+        ));
+        assert_eq!(read_all(&file).len(), 20);
+        let bytes = std::fs::read(&file).unwrap();
+        assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+        assert!(std::fs::read_to_string(dir.join("metadata.yaml"))
+            .unwrap()
+            .contains("message_count: 20"));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
