@@ -1,0 +1,126 @@
+//! `brake_recorder`: records brake units' topics (one or many namespaces, an explicit list,
+//! include / exclude regexes) into a rosbag2-compatible MCAP bag directory
+//! (`<output>/<name>_0.mcap`, `_1.mcap`, ... + `metadata.yaml`).
+//!
+//! [`run`] is the core: it starts the [`pipeline::Pipeline`] (bounded queue + writer
+//! thread), connects the sources to its [`pipeline::Feed`], applies `paused` parameter
+//! changes, and stops on the stop signal or when the bag cannot be written any more. The
+//! DDS shell ([`shell`]) feeds it from ROS 2 subscriptions; tests and benchmarks feed it
+//! directly.
+
+pub mod config;
+pub mod pipeline;
+pub mod shell;
+
+pub use config::{select_topics, RecorderConfig, Selected};
+pub use pipeline::{
+    Feed, Offered, Pipeline, PipelineOptions, RecordSummary, TopicCounts, TopicSpec,
+};
+
+use std::future::Future;
+use std::pin::Pin;
+use std::time::Duration;
+
+/// Why recording stopped with an error.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordError {
+    /// The bag could not be created (existing or unwritable directory, full disk).
+    #[error("cannot create the bag: {0}")]
+    Create(#[from] brake_bag::BagError),
+    /// Writing stopped: the summary says what the bag keeps.
+    #[error("recording stopped: {message}")]
+    Storage {
+        message: String,
+        summary: Box<RecordSummary>,
+    },
+    #[error("connecting the sources: {0}")]
+    Connect(String),
+}
+
+/// The channels a recorder core runs on.
+pub struct RecorderIo {
+    /// Topics to record, in the order the sources offer them by index.
+    pub topics: Vec<TopicSpec>,
+    /// Starts the sources with the pipeline's feed (the DDS shell spawns a pump per topic).
+    pub connect: Box<dyn FnOnce(Feed) -> anyhow::Result<()> + Send>,
+    /// Accepted parameter sets; only `paused` is applied while running.
+    pub updates: tokio::sync::watch::Receiver<RecorderConfig>,
+    /// Resolves when recording should end (SIGINT / SIGTERM in the node).
+    pub stop: Pin<Box<dyn Future<Output = ()> + Send>>,
+    /// Log time from the latest `/clock` (`use_sim_time`).
+    pub sim_time: bool,
+    /// Wall-clock time [ns since the epoch].
+    pub wall_clock: fn() -> u64,
+}
+
+/// The pipeline options `cfg` gives.
+pub fn pipeline_options(
+    cfg: &RecorderConfig,
+    sim_time: bool,
+    wall_clock: fn() -> u64,
+) -> PipelineOptions {
+    PipelineOptions {
+        writer: cfg.writer_options(),
+        flush_period: Duration::from_secs_f64(cfg.flush_period),
+        queue_depth: cfg.queue_depth as usize,
+        max_cache_size: cfg.max_cache_size,
+        sim_time,
+        start_paused: cfg.start_paused || cfg.paused,
+        wall_clock,
+    }
+}
+
+/// Records until `io.stop` resolves or the bag cannot be written; returns the per-topic
+/// counts. A storage error ends recording with [`RecordError::Storage`], whose summary
+/// counts what the bag kept.
+pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummary, RecordError> {
+    let opts = pipeline_options(&cfg, io.sim_time, io.wall_clock);
+    let pipeline = Pipeline::start(std::path::Path::new(&cfg.output), &io.topics, &opts)?;
+    let feed = pipeline.feed();
+    tracing::info!(output = %cfg.output, topics = io.topics.len(), compression = cfg.compression.name(), paused = feed.paused(), sim_time = io.sim_time, "recording");
+    let connected = (io.connect)(feed.clone());
+    if let Err(e) = connected {
+        let _ = tokio::task::spawn_blocking(move || pipeline.finish()).await;
+        return Err(RecordError::Connect(format!("{e:#}")));
+    }
+    let mut dropped_seen = 0;
+    let mut report = tokio::time::interval(Duration::from_secs(5));
+    loop {
+        tokio::select! {
+            _ = &mut io.stop => break,
+            _ = pipeline.writer_stopped_wait() => break,
+            r = io.updates.changed() => {
+                if r.is_err() {
+                    // The parameter service is gone; keep recording until stopped.
+                    io.updates = tokio::sync::watch::channel(cfg.clone()).1;
+                    continue;
+                }
+                let p = io.updates.borrow_and_update().paused;
+                if p != feed.paused() {
+                    feed.set_paused(p);
+                    tracing::info!("recording {}", if p { "paused" } else { "resumed" });
+                }
+            }
+            _ = report.tick() => {
+                let d = feed.dropped();
+                if d > dropped_seen {
+                    tracing::warn!(dropped = d - dropped_seen, "samples dropped in the last 5 s (queue full: raise max_cache_size / queue_depth)");
+                    dropped_seen = d;
+                }
+            }
+        }
+    }
+    let summary = tokio::task::spawn_blocking(move || pipeline.finish())
+        .await
+        .map_err(|e| RecordError::Storage {
+            message: format!("the writer task failed: {e}"),
+            summary: Box::default(),
+        })?;
+    match &summary.error {
+        Some(e) => Err(RecordError::Storage {
+            message: e.clone(),
+            summary: Box::new(summary),
+        }),
+        None => Ok(summary),
+    }
+}

@@ -1,0 +1,446 @@
+//! The path from a received sample to the bag: DDS pumps (or a benchmark's producer
+//! thread) [`Feed::offer`] CDR bytes into one bounded queue; a writer thread takes them in
+//! batches, writes them with [`BagWriter`], and closes a chunk every `flush_period` so a
+//! crash loses at most about that much. A full queue drops the sample and counts it; the
+//! producer never blocks.
+
+use brake_bag::writer::{BagFile, BagWriter, TopicId, WriterOptions};
+use brake_bag::BagError;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// A topic to record: resolved name, `pkg/msg/Type`, offered QoS (rosbag2 YAML).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TopicSpec {
+    pub name: String,
+    pub ros_type: String,
+    pub qos: String,
+}
+
+/// One sample on its way to the bag.
+pub struct Record {
+    pub topic: u32,
+    pub log_time: u64,
+    pub publish_time: u64,
+    pub data: Vec<u8>,
+}
+
+enum Msg {
+    Rec(Record),
+    Stop,
+}
+
+/// Live counters of one topic (own cache line: pumps of different topics run on
+/// different threads).
+#[derive(Default)]
+#[repr(align(64))]
+struct Counters {
+    received: AtomicU64,
+    paused: AtomicU64,
+    /// Queue full or writer gone.
+    dropped: AtomicU64,
+}
+
+struct Shared {
+    counters: Vec<Counters>,
+    paused: AtomicBool,
+    sim_time: bool,
+    /// Latest `/clock` [ns]; 0 before the first.
+    clock_ns: AtomicU64,
+    queued_bytes: AtomicU64,
+    max_queued_bytes: u64,
+    wall_clock: fn() -> u64,
+}
+
+/// What became of an offered sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Offered {
+    Queued,
+    /// Recording is paused: received, not written.
+    Paused,
+    /// The queue was full (or the writer stopped).
+    Dropped,
+}
+
+/// The producer side of the pipeline; cheap to clone, one per pump.
+#[derive(Clone)]
+pub struct Feed {
+    shared: Arc<Shared>,
+    tx: SyncSender<Msg>,
+}
+
+impl Feed {
+    /// Offers one received sample of topic `topic` (index into the pipeline's topics) with
+    /// its source stamp [ns]; its log time is the receive time now (wall clock, or the
+    /// latest `/clock` with sim time; before the first `/clock` the source stamp).
+    pub fn offer(&self, topic: usize, publish_time: u64, data: Vec<u8>) -> Offered {
+        let s = &*self.shared;
+        let Some(c) = s.counters.get(topic) else {
+            return Offered::Dropped;
+        };
+        c.received.fetch_add(1, Ordering::Relaxed);
+        if s.paused.load(Ordering::Relaxed) {
+            c.paused.fetch_add(1, Ordering::Relaxed);
+            return Offered::Paused;
+        }
+        let log_time = if s.sim_time {
+            match s.clock_ns.load(Ordering::Relaxed) {
+                0 => publish_time,
+                t => t,
+            }
+        } else {
+            (s.wall_clock)()
+        };
+        let len = data.len() as u64;
+        if s.queued_bytes.fetch_add(len, Ordering::Relaxed) + len > s.max_queued_bytes {
+            s.queued_bytes.fetch_sub(len, Ordering::Relaxed);
+            c.dropped.fetch_add(1, Ordering::Relaxed);
+            return Offered::Dropped;
+        }
+        let rec = Record {
+            topic: topic as u32,
+            log_time,
+            publish_time,
+            data,
+        };
+        match self.tx.try_send(Msg::Rec(rec)) {
+            Ok(()) => Offered::Queued,
+            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
+                s.queued_bytes.fetch_sub(len, Ordering::Relaxed);
+                c.dropped.fetch_add(1, Ordering::Relaxed);
+                Offered::Dropped
+            }
+        }
+    }
+
+    /// Counts a sample that arrived but could not be used (undecodable).
+    pub fn lost(&self, topic: usize) {
+        if let Some(c) = self.shared.counters.get(topic) {
+            c.received.fetch_add(1, Ordering::Relaxed);
+            c.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The latest simulated time from `/clock` [ns].
+    pub fn set_clock(&self, ns: u64) {
+        self.shared.clock_ns.store(ns, Ordering::Relaxed);
+    }
+
+    pub fn set_paused(&self, paused: bool) {
+        self.shared.paused.store(paused, Ordering::Relaxed);
+    }
+
+    pub fn paused(&self) -> bool {
+        self.shared.paused.load(Ordering::Relaxed)
+    }
+
+    /// Samples dropped so far on all topics.
+    pub fn dropped(&self) -> u64 {
+        self.shared
+            .counters
+            .iter()
+            .map(|c| c.dropped.load(Ordering::Relaxed))
+            .sum()
+    }
+}
+
+/// How the pipeline runs.
+#[derive(Debug, Clone)]
+pub struct PipelineOptions {
+    pub writer: WriterOptions,
+    /// Longest time a message waits in an open chunk.
+    pub flush_period: Duration,
+    /// Samples the queue holds.
+    pub queue_depth: usize,
+    /// Bytes the queue holds [B].
+    pub max_cache_size: u64,
+    /// Log time from the latest `/clock` instead of the wall clock.
+    pub sim_time: bool,
+    pub start_paused: bool,
+    /// Wall-clock time [ns since the epoch].
+    pub wall_clock: fn() -> u64,
+}
+
+impl Default for PipelineOptions {
+    fn default() -> Self {
+        Self {
+            writer: WriterOptions::default(),
+            flush_period: Duration::from_secs(1),
+            queue_depth: 1 << 16,
+            max_cache_size: 100 << 20,
+            sim_time: false,
+            start_paused: false,
+            wall_clock: wall_ns,
+        }
+    }
+}
+
+/// Wall-clock time since the Unix epoch [ns].
+pub fn wall_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// Final counts of one topic: `received = written + paused + dropped`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct TopicCounts {
+    pub received: u64,
+    pub written: u64,
+    pub dropped: u64,
+    pub paused: u64,
+}
+
+/// What a recording left behind.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecordSummary {
+    pub bag: PathBuf,
+    pub files: Vec<BagFile>,
+    /// In the pipeline's topic order.
+    pub topics: Vec<(String, TopicCounts)>,
+    /// The storage error that stopped recording.
+    pub error: Option<String>,
+}
+
+impl RecordSummary {
+    /// The JSON line the recorder prints:
+    /// `{"bag", "topics": {name: {received, written, dropped, paused}}, "files", "error"}`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let topics: serde_json::Map<String, serde_json::Value> = self
+            .topics
+            .iter()
+            .map(|(n, c)| (n.clone(), serde_json::json!(c)))
+            .collect();
+        let files: Vec<serde_json::Value> = self
+            .files
+            .iter()
+            .map(|f| {
+                serde_json::json!({"path": f.path, "start_ns": f.start_ns,
+                    "duration_ns": f.duration_ns, "message_count": f.message_count})
+            })
+            .collect();
+        serde_json::json!({"bag": self.bag, "topics": topics, "files": files, "error": self.error})
+    }
+
+    pub fn total(&self) -> TopicCounts {
+        self.topics
+            .iter()
+            .fold(TopicCounts::default(), |a, (_, c)| TopicCounts {
+                received: a.received + c.received,
+                written: a.written + c.written,
+                dropped: a.dropped + c.dropped,
+                paused: a.paused + c.paused,
+            })
+    }
+}
+
+/// The running pipeline: the queue and its writer thread.
+pub struct Pipeline {
+    feed: Feed,
+    topics: Vec<TopicSpec>,
+    writer: Option<std::thread::JoinHandle<WriterEnd>>,
+    done: Arc<tokio::sync::Notify>,
+    finished: Arc<AtomicBool>,
+}
+
+struct WriterEnd {
+    /// The bag's counts are what is in its files: after a storage error only the
+    /// messages of complete chunks.
+    closed: brake_bag::writer::Closed,
+}
+
+impl Pipeline {
+    /// Creates the bag at `dir` with `topics` and starts the writer thread. Errors creating
+    /// the bag (existing directory, unwritable path, full disk) come back here.
+    pub fn start(
+        dir: &Path,
+        topics: &[TopicSpec],
+        opts: &PipelineOptions,
+    ) -> Result<Self, BagError> {
+        let mut bag = BagWriter::create_with(dir, &opts.writer)?;
+        let mut ids = Vec::with_capacity(topics.len());
+        for t in topics {
+            ids.push(bag.add_topic_id(&t.name, &t.ros_type, &t.qos)?);
+        }
+        // Schemas and channels reach the disk before the first sample.
+        bag.flush()?;
+        let shared = Arc::new(Shared {
+            counters: topics.iter().map(|_| Counters::default()).collect(),
+            paused: AtomicBool::new(opts.start_paused),
+            sim_time: opts.sim_time,
+            clock_ns: AtomicU64::new(0),
+            queued_bytes: AtomicU64::new(0),
+            max_queued_bytes: opts.max_cache_size,
+            wall_clock: opts.wall_clock,
+        });
+        let (tx, rx) = std::sync::mpsc::sync_channel(opts.queue_depth.max(1));
+        let done = Arc::new(tokio::sync::Notify::new());
+        let finished = Arc::new(AtomicBool::new(false));
+        let (d, f, sh, period) = (
+            done.clone(),
+            finished.clone(),
+            shared.clone(),
+            opts.flush_period,
+        );
+        let writer = std::thread::Builder::new()
+            .name("bag-writer".into())
+            .spawn(move || {
+                let end = write_loop(bag, ids, rx, sh, period);
+                f.store(true, Ordering::SeqCst);
+                d.notify_one();
+                end
+            })
+            .map_err(|e| BagError::Io {
+                path: dir.to_path_buf(),
+                message: format!("starting the writer thread: {e}"),
+            })?;
+        Ok(Self {
+            feed: Feed { shared, tx },
+            topics: topics.to_vec(),
+            writer: Some(writer),
+            done,
+            finished,
+        })
+    }
+
+    pub fn feed(&self) -> Feed {
+        self.feed.clone()
+    }
+
+    pub fn topics(&self) -> &[TopicSpec] {
+        &self.topics
+    }
+
+    /// True once the writer thread ended on its own (a storage error).
+    pub fn writer_stopped(&self) -> bool {
+        self.finished.load(Ordering::SeqCst)
+    }
+
+    /// Resolves when the writer thread ended on its own.
+    pub async fn writer_stopped_wait(&self) {
+        if !self.writer_stopped() {
+            self.done.notified().await;
+        }
+    }
+
+    /// Writes what is queued, finishes the bag and returns the counts. Blocks until the
+    /// writer thread is done.
+    pub fn finish(mut self) -> RecordSummary {
+        // A full queue makes this wait for the writer to take one: it always does, or has
+        // stopped (then send fails at once).
+        let _ = self.feed.tx.send(Msg::Stop);
+        let end = self.writer.take().map(|h| h.join());
+        let shared = &self.feed.shared;
+        let closed = match end {
+            Some(Ok(e)) => Some(e.closed),
+            _ => None,
+        };
+        let topics = self
+            .topics
+            .iter()
+            .zip(&shared.counters)
+            .map(|(t, c)| {
+                let w = closed
+                    .as_ref()
+                    .and_then(|c| c.summary.topics.get(&t.name))
+                    .map_or(0, |x| x.1);
+                let received = c.received.load(Ordering::SeqCst);
+                let paused = c.paused.load(Ordering::SeqCst);
+                // Everything received that is neither in the bag nor paused was lost: a
+                // full queue, a storage error, or still queued when the writer stopped.
+                let dropped = received.saturating_sub(w + paused);
+                (
+                    t.name.clone(),
+                    TopicCounts {
+                        received,
+                        written: w,
+                        dropped,
+                        paused,
+                    },
+                )
+            })
+            .collect();
+        match closed {
+            Some(c) => RecordSummary {
+                bag: c.summary.path,
+                files: c.files,
+                topics,
+                error: c.error.map(|e| e.to_string()),
+            },
+            None => RecordSummary {
+                bag: PathBuf::new(),
+                files: Vec::new(),
+                topics,
+                error: Some("the bag writer thread panicked".into()),
+            },
+        }
+    }
+}
+
+/// Largest number of samples written between two looks at the flush clock.
+const BATCH: usize = 4096;
+
+fn write_loop(
+    mut bag: BagWriter,
+    ids: Vec<TopicId>,
+    rx: Receiver<Msg>,
+    shared: Arc<Shared>,
+    period: Duration,
+) -> WriterEnd {
+    let mut next_flush = Instant::now() + period;
+    let mut failed = false;
+    'run: loop {
+        let wait = next_flush.saturating_duration_since(Instant::now());
+        let first = match rx.recv_timeout(wait) {
+            Ok(m) => Some(m),
+            Err(RecvTimeoutError::Timeout) => None,
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        let mut bytes = 0u64;
+        let mut msg = first;
+        let mut n = 0;
+        while let Some(m) = msg.take() {
+            match m {
+                Msg::Stop => {
+                    shared.queued_bytes.fetch_sub(bytes, Ordering::Relaxed);
+                    break 'run;
+                }
+                Msg::Rec(r) => {
+                    bytes += r.data.len() as u64;
+                    let i = r.topic as usize;
+                    match bag.write_id(ids[i], r.log_time, r.publish_time, &r.data) {
+                        Ok(()) => {}
+                        Err(e) => {
+                            tracing::error!("writing the bag: {e}");
+                            failed = true;
+                            break;
+                        }
+                    }
+                }
+            }
+            n += 1;
+            if n < BATCH {
+                msg = rx.try_recv().ok();
+            }
+        }
+        shared.queued_bytes.fetch_sub(bytes, Ordering::Relaxed);
+        if failed {
+            break;
+        }
+        if Instant::now() >= next_flush {
+            if let Err(e) = bag.flush() {
+                tracing::error!("flushing the bag: {e}");
+                break;
+            }
+            next_flush = Instant::now() + period;
+        }
+    }
+    drop(rx);
+    WriterEnd {
+        closed: bag.close(),
+    }
+}

@@ -1,0 +1,158 @@
+//! The DDS shell of the recorder: parameters, one subscription per selected topic, a pump
+//! task per subscription that CDR-encodes each sample into the pipeline, `/clock` for sim
+//! time, SIGINT/SIGTERM to finish, and the summary JSON line on stdout.
+
+use crate::config::{select_topics, set_running, RecorderConfig, Selected};
+use crate::pipeline::{Feed, TopicSpec};
+use crate::{run, RecordError, RecorderIo};
+use brake_bag::encode_cdr;
+use brake_bag::writer::RELIABLE_VOLATILE_10;
+use brake_msgs::standard::{Clock, DiagnosticArray, FluidPressure};
+use brake_msgs::*;
+use brake_node::param_tree::ParamTree;
+use brake_node::ros::{reliable_qos, shutdown_signal, RosNode};
+use futures::StreamExt;
+use serde::Serialize;
+use std::sync::{Arc, Mutex};
+
+pub const NODE: &str = "brake_recorder";
+
+fn stamp_ns(t: &Time) -> u64 {
+    (t.sec.max(0) as u64) * 1_000_000_000 + t.nanosec as u64
+}
+
+/// A subscription waiting for the pipeline's feed.
+type Starter = Box<dyn FnOnce(Feed) + Send>;
+
+/// Forwards one topic's samples, CDR-encoded, to the feed. `record` is the topic's index
+/// in the pipeline, `None` for a `/clock` read only for sim time.
+fn pump<M>(
+    sub: ros2_client::Subscription<M>,
+    record: Option<usize>,
+    stamp: fn(&M) -> u64,
+    is_clock: bool,
+) -> Starter
+where
+    M: serde::de::DeserializeOwned + Serialize + Send + Sync + 'static,
+{
+    Box::new(move |feed: Feed| {
+        tokio::spawn(async move {
+            let mut s = Box::pin(sub.async_stream());
+            while let Some(r) = s.next().await {
+                match r {
+                    Ok((m, _)) => {
+                        let t = stamp(&m);
+                        if is_clock {
+                            feed.set_clock(t);
+                        }
+                        let Some(i) = record else { continue };
+                        match encode_cdr(&m) {
+                            Ok(data) => {
+                                feed.offer(i, t, data);
+                            }
+                            Err(e) => {
+                                tracing::warn!("cannot encode a sample of topic {i}: {e}");
+                                feed.lost(i);
+                            }
+                        }
+                    }
+                    Err(e) => {
+                        tracing::warn!("undecodable sample: {e:?}");
+                        if let Some(i) = record {
+                            feed.lost(i);
+                        }
+                    }
+                }
+            }
+        });
+    })
+}
+
+/// Creates the subscription for `sel` (typed by its ROS type).
+fn subscribe(node: &mut RosNode, sel: &Selected, record: Option<usize>) -> anyhow::Result<Starter> {
+    let qos = reliable_qos();
+    macro_rules! typed {
+        ($m:ty, $stamp:expr) => {{
+            let sub = node.subscription::<$m>(&sel.name, sel.package, sel.type_name, &qos)?;
+            pump::<$m>(sub, record, $stamp, false)
+        }};
+    }
+    Ok(match sel.type_name {
+        "BrakeState" => typed!(BrakeState, |m| stamp_ns(&m.header.stamp)),
+        "SupportingForce" => typed!(SupportingForce, |m| stamp_ns(&m.header.stamp)),
+        "FluidPressure" => typed!(FluidPressure, |m| stamp_ns(&m.header.stamp)),
+        "ValveCommand" => typed!(ValveCommand, |m| stamp_ns(&m.header.stamp)),
+        "ForceDemand" => typed!(ForceDemand, |m| stamp_ns(&m.header.stamp)),
+        "Friction" => typed!(Friction, |m| stamp_ns(&m.header.stamp)),
+        "Suspension" => typed!(Suspension, |m| stamp_ns(&m.header.stamp)),
+        "DiagnosticArray" => typed!(DiagnosticArray, |m| stamp_ns(&m.header.stamp)),
+        "Clock" => {
+            let sub = node.subscription::<Clock>(&sel.name, sel.package, sel.type_name, &qos)?;
+            pump::<Clock>(sub, record, |m| stamp_ns(&m.clock), true)
+        }
+        other => anyhow::bail!("topic {}: no subscriber for type {other}", sel.name),
+    })
+}
+
+/// The recorder process: exit code 0 after a clean stop, 1 on any error (the summary JSON
+/// is printed in both cases once recording started).
+pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
+    brake_node::ros::run_node(NODE, main_inner(args))
+}
+
+async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
+    let start = brake_node::ros::startup_from(args)?;
+    let tree: ParamTree<RecorderConfig> = brake_node::ros::load_params(&start, NODE)?;
+    let cfg = tree.config().clone();
+    let sim_time = brake_node::ros::use_sim_time(&start, NODE)?;
+    // From here on a parameter set may change only `paused`.
+    set_running(Some(cfg.clone()));
+    let (utx, urx) = tokio::sync::watch::channel(cfg.clone());
+    let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(tree)), utx)?;
+    let selected = select_topics(&cfg, &node.namespace, |t| node.resolve(t))?;
+    let mut starters = Vec::new();
+    for (i, s) in selected.iter().enumerate() {
+        starters.push(subscribe(&mut node, s, Some(i))?);
+    }
+    if sim_time && !selected.iter().any(|s| s.name == node.resolve("/clock")) {
+        let clock = Selected {
+            name: node.resolve("/clock"),
+            package: "rosgraph_msgs",
+            type_name: "Clock",
+        };
+        starters.push(subscribe(&mut node, &clock, None)?);
+    }
+    let topics: Vec<TopicSpec> = selected
+        .iter()
+        .map(|s| TopicSpec {
+            name: s.name.clone(),
+            ros_type: s.ros_type(),
+            qos: RELIABLE_VOLATILE_10.to_string(),
+        })
+        .collect();
+    let io = RecorderIo {
+        topics,
+        connect: Box::new(move |feed| {
+            for s in starters {
+                s(feed.clone());
+            }
+            Ok(())
+        }),
+        updates: urx,
+        stop: Box::pin(shutdown_signal()),
+        sim_time,
+        wall_clock: crate::pipeline::wall_ns,
+    };
+    let result = run(cfg, io).await;
+    let printed = match &result {
+        Ok(s) => Some(s.clone()),
+        Err(RecordError::Storage { summary, .. }) => Some((**summary).clone()),
+        Err(_) => None,
+    };
+    if let Some(s) = printed {
+        println!("{}", s.to_json());
+    }
+    node.shutdown().await;
+    set_running(None);
+    result.map(|_| ()).map_err(anyhow::Error::from)
+}
