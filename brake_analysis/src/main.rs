@@ -1,5 +1,6 @@
 //! `brake_analysis`: reproduce the paper (`paper --out DIR`), run a scenario file
-//! (`simulate`), or print the linear analysis at an operating point (`linear`).
+//! (`simulate`), print the linear analysis at an operating point (`linear`), or analyse a
+//! recorded bag next to the model (`bag BAG --out DIR [--scenario YAML]`).
 
 use anyhow::Context;
 use brake_analysis::experiments::Setup;
@@ -74,6 +75,25 @@ enum Command {
         /// Output CSV file.
         #[arg(long)]
         out: PathBuf,
+        #[command(flatten)]
+        params: ParamFiles,
+    },
+    /// Analyses a recorded bag (steps, error response, Bode of sine segments) and, with
+    /// --scenario, the model running the same scenario; writes report.md, analysis.json, PNGs.
+    Bag {
+        /// Bag directory (metadata.yaml and *.mcap) or a .mcap file.
+        bag: PathBuf,
+        /// Output directory (created if missing).
+        #[arg(long)]
+        out: PathBuf,
+        /// Scenario YAML the recorded run used (see launch_scripts/scenarios/): the model
+        /// runs it and is analysed alongside.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Namespace of the brake unit, e.g. /brake or /car1/bogie1/disc1 (default: the only
+        /// unit in the bag, or the first in sorted order).
+        #[arg(long)]
+        namespace: Option<String>,
         #[command(flatten)]
         params: ParamFiles,
     },
@@ -174,6 +194,72 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 out.display(),
                 trace.supporting_force.last().copied().unwrap_or(0.0),
                 end.plant.pressure / 1e5
+            );
+            Ok(())
+        }
+        Command::Bag {
+            bag,
+            out,
+            scenario,
+            namespace,
+            params,
+        } => {
+            use brake_analysis::recorded::{
+                analyze_with, compare_with_model, write_report, AnalysisOptions, BagReport,
+                RecordedRun,
+            };
+            let (plant, controller) = params.load()?;
+            let setup = Setup {
+                plant,
+                controller,
+                ..Setup::default()
+            };
+            // Read the scenario first: a bad file fails before the bag is decoded.
+            let scenario = match &scenario {
+                Some(p) => Some(Scenario::from_yaml(
+                    &read_file(p)?,
+                    &p.display().to_string(),
+                )?),
+                None => None,
+            };
+            let run = RecordedRun::from_bag(&bag, namespace.as_deref())?;
+            let options = AnalysisOptions::default();
+            let recorded = analyze_with(&run, &setup, &options)?;
+            let (model, model_run) = match &scenario {
+                Some(sc) => {
+                    let (c, m) = compare_with_model(&run, sc, &setup, &options)
+                        .with_context(|| format!("comparing with scenario {}", sc.name))?;
+                    (Some(c), Some(m))
+                }
+                None => (None, None),
+            };
+            let report = BagReport {
+                source: bag.display().to_string(),
+                recorded,
+                model,
+                setup,
+            };
+            write_report(&out, &report, &run, model_run.as_ref())?;
+            let a = &report.recorded;
+            println!(
+                "{} ({}): {} samples over {:.3} s; {} steps, {} steady periods, {} sine segments",
+                report.source,
+                a.namespace,
+                a.samples,
+                a.duration,
+                a.steps.len(),
+                a.error_windows.len(),
+                a.sweeps.iter().map(|s| s.points.len()).sum::<usize>()
+            );
+            if let Some(c) = &report.model {
+                println!(
+                    "model {}: max |F_S recorded - F_S model| {:.4} N at {:.4} s",
+                    c.scenario, c.max_abs_fs_difference, c.max_abs_fs_difference_time
+                );
+            }
+            println!(
+                "wrote {}/report.md, analysis.json and figures",
+                out.display()
             );
             Ok(())
         }
