@@ -204,10 +204,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             namespace,
             params,
         } => {
-            use brake_analysis::recorded::{
-                analyze_with, compare_with_model, write_report, AnalysisOptions, BagReport,
-                RecordedRun,
-            };
             let (plant, controller) = params.load()?;
             let setup = Setup {
                 plant,
@@ -222,24 +218,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 )?),
                 None => None,
             };
-            let run = RecordedRun::from_bag(&bag, namespace.as_deref())?;
-            let options = AnalysisOptions::default();
-            let recorded = analyze_with(&run, &setup, &options)?;
-            let (model, model_run) = match &scenario {
-                Some(sc) => {
-                    let (c, m) = compare_with_model(&run, sc, &setup, &options)
-                        .with_context(|| format!("comparing with scenario {}", sc.name))?;
-                    (Some(c), Some(m))
-                }
-                None => (None, None),
-            };
-            let report = BagReport {
-                source: bag.display().to_string(),
-                recorded,
-                model,
-                setup,
-            };
-            write_report(&out, &report, &run, model_run.as_ref())?;
+            let report = brake_analysis::recorded::analyse_bag(
+                &bag,
+                namespace.as_deref(),
+                scenario.as_ref(),
+                &setup,
+                &out,
+            )?;
             let a = &report.recorded;
             println!(
                 "{} ({}): {} samples over {:.3} s; {} steps, {} steady periods, {} sine segments",

@@ -10,7 +10,8 @@
 //!   [`peak_and_bandwidth`](crate::experiments::peak_and_bandwidth);
 //! - [`compare_with_model`]: runs the scenario the recording used on the in-process model
 //!   and analyses both the same way;
-//! - [`write_report`]: PNG figures, `analysis.json` and `report.md`.
+//! - [`write_report`]: PNG figures, `analysis.json` and `report.md`;
+//! - [`analyse_bag`]: all of it for one unit of a bag (the `brake_analysis bag` command).
 //!
 //! Everything here is pure and deterministic: no clock reads, time comes from the samples.
 
@@ -311,4 +312,35 @@ pub fn compare_with_model(
         },
         model,
     ))
+}
+
+/// `brake_analysis bag`: reads unit `namespace` of the bag at `bag` (see
+/// [`RecordedRun::from_bag`]), analyses it with the default [`AnalysisOptions`], with a
+/// scenario also the model next to it, and writes the report into `out`.
+pub fn analyse_bag(
+    bag: &std::path::Path,
+    namespace: Option<&str>,
+    scenario: Option<&Scenario>,
+    setup: &Setup,
+    out: &std::path::Path,
+) -> anyhow::Result<BagReport> {
+    let run = RecordedRun::from_bag(bag, namespace)?;
+    let options = AnalysisOptions::default();
+    let recorded = analyze_with(&run, setup, &options)?;
+    let (model, model_run) = match scenario {
+        Some(sc) => {
+            let (c, m) = compare_with_model(&run, sc, setup, &options)
+                .map_err(|e| anyhow::anyhow!("comparing with scenario {}: {e}", sc.name))?;
+            (Some(c), Some(m))
+        }
+        None => (None, None),
+    };
+    let report = BagReport {
+        source: bag.display().to_string(),
+        recorded,
+        model,
+        setup: setup.clone(),
+    };
+    write_report(out, &report, &run, model_run.as_ref())?;
+    Ok(report)
 }
