@@ -274,6 +274,10 @@ pub struct BagWriter {
     /// The storage error that stopped writing: (file, message).
     failed: Option<(PathBuf, String)>,
     closed: bool,
+    /// Bytes `metadata.yaml` occupies on disk, held so the final one fits on a full disk.
+    meta_reserved: u64,
+    /// (topics, files) when the reservation was last checked.
+    meta_key: (usize, usize),
 }
 
 fn io(path: &Path, e: impl std::fmt::Display) -> BagError {
@@ -321,8 +325,11 @@ impl BagWriter {
             bounds: None,
             failed: None,
             closed: false,
+            meta_reserved: 0,
+            meta_key: (usize::MAX, 0),
         };
         w.open_next()?;
+        w.reserve_metadata()?;
         Ok(w)
     }
 
@@ -552,7 +559,8 @@ impl BagWriter {
     /// Finishes the open file and starts the next one.
     fn rotate(&mut self) -> Result<(), BagError> {
         self.finish_open()?;
-        self.open_next()
+        self.open_next()?;
+        self.reserve_metadata()
     }
 
     /// Writes the open file's `rosbag2` metadata record, summary and footer, and syncs it.
@@ -611,7 +619,56 @@ impl BagWriter {
         for t in &mut self.topics {
             t.durable = t.written;
         }
+        if let Err(e) = self.reserve_metadata() {
+            return Err(self.fail(e));
+        }
         Ok(())
+    }
+
+    /// Keeps `metadata.yaml` on disk at twice the size the final one needs (a comment pads
+    /// it), so writing the final one over it needs no new space even when the disk is full.
+    fn reserve_metadata(&mut self) -> Result<(), BagError> {
+        let key = (self.topics.len(), self.files.len());
+        if key == self.meta_key {
+            return Ok(());
+        }
+        let mut files = self.files.clone();
+        files.extend(self.open.as_ref().map(|o| o.durable.clone()));
+        let yaml = self.yaml(&files, |t| t.durable);
+        let need = 2 * yaml.len() as u64 + 4096;
+        if need > self.meta_reserved {
+            let mut text = yaml;
+            text.push_str("# space held for the final metadata ");
+            text.push_str(&" ".repeat((need as usize).saturating_sub(text.len() + 1)));
+            text.push('\n');
+            let path = self.dir.join("metadata.yaml");
+            std::fs::write(&path, &text).map_err(|e| io(&path, e))?;
+            self.meta_reserved = text.len() as u64;
+        }
+        self.meta_key = key;
+        Ok(())
+    }
+
+    /// Writes the final `metadata.yaml`: over the reserved file when it fits (no new disk
+    /// space needed), else to a temporary file renamed over it, so it is never left half
+    /// written.
+    fn write_metadata(&self, yaml: &str) -> Result<(), BagError> {
+        let path = self.dir.join("metadata.yaml");
+        if (yaml.len() as u64) <= self.meta_reserved {
+            let r = (|| {
+                let mut f = std::fs::OpenOptions::new().write(true).open(&path)?;
+                f.write_all(yaml.as_bytes())?;
+                f.set_len(yaml.len() as u64)?;
+                f.sync_data()
+            })();
+            return r.map_err(|e| io(&path, e));
+        }
+        let tmp = self.dir.join(".metadata.yaml.tmp");
+        let r = std::fs::write(&tmp, yaml).and_then(|_| std::fs::rename(&tmp, &path));
+        if r.is_err() {
+            let _ = std::fs::remove_file(&tmp);
+        }
+        r.map_err(|e| io(&path, e))
     }
 
     /// After a storage error: cuts the open file back to its last complete chunk and ends
@@ -695,9 +752,8 @@ impl BagWriter {
         }
         let files = self.files.clone();
         let yaml = self.yaml(&files, |t| t.durable);
-        let meta = self.dir.join("metadata.yaml");
-        if let Err(e) = std::fs::write(&meta, yaml) {
-            error.get_or_insert(io(&meta, e));
+        if let Err(e) = self.write_metadata(&yaml) {
+            error.get_or_insert(e);
         }
         let (start, end) = files
             .iter()
