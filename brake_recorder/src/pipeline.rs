@@ -8,8 +8,7 @@ use brake_bag::writer::{BagFile, BagWriter, TopicId, WriterOptions};
 use brake_bag::BagError;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
-use std::sync::Arc;
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 /// A topic to record: resolved name, `pkg/msg/Type`, offered QoS (rosbag2 YAML).
@@ -28,10 +27,33 @@ pub struct Record {
     pub data: Vec<u8>,
 }
 
-enum Msg {
-    Rec(Record),
-    Stop,
+/// The bounded queue: producers push under a short lock; the writer takes everything
+/// queued in one swap, so it pays one lock per batch, not per sample.
+struct Queue {
+    state: Mutex<QueueState>,
+    wake: Condvar,
+    depth: usize,
+    max_bytes: u64,
 }
+
+#[derive(Default)]
+struct QueueState {
+    records: Vec<Record>,
+    bytes: u64,
+    /// The writer sleeps and wants a wake-up.
+    waiting: bool,
+    /// Finish: write what is queued, then close the bag.
+    stop: bool,
+    /// The writer is gone; everything offered is dropped.
+    closed: bool,
+    /// Emptied sample buffers for producers to reuse (saves an allocation per sample and
+    /// the cross-thread free).
+    spare: Vec<Vec<u8>>,
+}
+
+/// Spare buffers kept at most, and their capacity in all [B].
+const SPARE: usize = 8192;
+const SPARE_BYTES: usize = 8 << 20;
 
 /// Live counters of one topic (own cache line: pumps of different topics run on
 /// different threads).
@@ -50,9 +72,8 @@ struct Shared {
     sim_time: bool,
     /// Latest `/clock` [ns]; 0 before the first.
     clock_ns: AtomicU64,
-    queued_bytes: AtomicU64,
-    max_queued_bytes: u64,
     wall_clock: fn() -> u64,
+    queue: Queue,
 }
 
 /// What became of an offered sample.
@@ -69,7 +90,6 @@ pub enum Offered {
 #[derive(Clone)]
 pub struct Feed {
     shared: Arc<Shared>,
-    tx: SyncSender<Msg>,
 }
 
 impl Feed {
@@ -95,25 +115,41 @@ impl Feed {
             (s.wall_clock)()
         };
         let len = data.len() as u64;
-        if s.queued_bytes.fetch_add(len, Ordering::Relaxed) + len > s.max_queued_bytes {
-            s.queued_bytes.fetch_sub(len, Ordering::Relaxed);
-            c.dropped.fetch_add(1, Ordering::Relaxed);
-            return Offered::Dropped;
-        }
         let rec = Record {
             topic: topic as u32,
             log_time,
             publish_time,
             data,
         };
-        match self.tx.try_send(Msg::Rec(rec)) {
-            Ok(()) => Offered::Queued,
-            Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) => {
-                s.queued_bytes.fetch_sub(len, Ordering::Relaxed);
-                c.dropped.fetch_add(1, Ordering::Relaxed);
-                Offered::Dropped
-            }
+        let q = &s.queue;
+        let Ok(mut g) = q.state.lock() else {
+            c.dropped.fetch_add(1, Ordering::Relaxed);
+            return Offered::Dropped;
+        };
+        if g.closed || g.records.len() >= q.depth || g.bytes + len > q.max_bytes {
+            drop(g);
+            c.dropped.fetch_add(1, Ordering::Relaxed);
+            return Offered::Dropped;
         }
+        g.records.push(rec);
+        g.bytes += len;
+        if g.waiting {
+            g.waiting = false;
+            drop(g);
+            q.wake.notify_one();
+        }
+        Offered::Queued
+    }
+
+    /// An empty buffer for the next sample (a reused one when the writer has spares).
+    pub fn buffer(&self) -> Vec<u8> {
+        self.shared
+            .queue
+            .state
+            .lock()
+            .ok()
+            .and_then(|mut g| g.spare.pop())
+            .unwrap_or_default()
     }
 
     /// Counts a sample that arrived but could not be used (undecodable).
@@ -273,11 +309,17 @@ impl Pipeline {
             paused: AtomicBool::new(opts.start_paused),
             sim_time: opts.sim_time,
             clock_ns: AtomicU64::new(0),
-            queued_bytes: AtomicU64::new(0),
-            max_queued_bytes: opts.max_cache_size,
             wall_clock: opts.wall_clock,
+            queue: Queue {
+                state: Mutex::new(QueueState {
+                    records: Vec::with_capacity(opts.queue_depth.clamp(1, 1 << 16)),
+                    ..Default::default()
+                }),
+                wake: Condvar::new(),
+                depth: opts.queue_depth.max(1),
+                max_bytes: opts.max_cache_size,
+            },
         });
-        let (tx, rx) = std::sync::mpsc::sync_channel(opts.queue_depth.max(1));
         let done = Arc::new(tokio::sync::Notify::new());
         let finished = Arc::new(AtomicBool::new(false));
         let (d, f, sh, period) = (
@@ -289,7 +331,7 @@ impl Pipeline {
         let writer = std::thread::Builder::new()
             .name("bag-writer".into())
             .spawn(move || {
-                let end = write_loop(bag, ids, rx, sh, period);
+                let end = write_loop(bag, ids, &sh, period);
                 f.store(true, Ordering::SeqCst);
                 d.notify_one();
                 end
@@ -299,7 +341,7 @@ impl Pipeline {
                 message: format!("starting the writer thread: {e}"),
             })?;
         Ok(Self {
-            feed: Feed { shared, tx },
+            feed: Feed { shared },
             topics: topics.to_vec(),
             writer: Some(writer),
             done,
@@ -330,9 +372,10 @@ impl Pipeline {
     /// Writes what is queued, finishes the bag and returns the counts. Blocks until the
     /// writer thread is done.
     pub fn finish(mut self) -> RecordSummary {
-        // A full queue makes this wait for the writer to take one: it always does, or has
-        // stopped (then send fails at once).
-        let _ = self.feed.tx.send(Msg::Stop);
+        if let Ok(mut g) = self.feed.shared.queue.state.lock() {
+            g.stop = true;
+        }
+        self.feed.shared.queue.wake.notify_one();
         let end = self.writer.take().map(|h| h.join());
         let shared = &self.feed.shared;
         let closed = match end {
@@ -381,54 +424,55 @@ impl Pipeline {
     }
 }
 
-/// Largest number of samples written between two looks at the flush clock.
-const BATCH: usize = 4096;
-
 fn write_loop(
     mut bag: BagWriter,
     ids: Vec<TopicId>,
-    rx: Receiver<Msg>,
-    shared: Arc<Shared>,
+    shared: &Shared,
     period: Duration,
 ) -> WriterEnd {
+    let q = &shared.queue;
+    let mut batch: Vec<Record> = Vec::with_capacity(q.depth.min(1 << 16));
+    let mut spare: Vec<Vec<u8>> = Vec::with_capacity(SPARE);
     let mut next_flush = Instant::now() + period;
-    let mut failed = false;
     'run: loop {
-        let wait = next_flush.saturating_duration_since(Instant::now());
-        let first = match rx.recv_timeout(wait) {
-            Ok(m) => Some(m),
-            Err(RecvTimeoutError::Timeout) => None,
-            Err(RecvTimeoutError::Disconnected) => break,
-        };
-        let mut bytes = 0u64;
-        let mut msg = first;
-        let mut n = 0;
-        while let Some(m) = msg.take() {
-            match m {
-                Msg::Stop => {
-                    shared.queued_bytes.fetch_sub(bytes, Ordering::Relaxed);
-                    break 'run;
+        let stop = {
+            let Ok(mut g) = q.state.lock() else { break };
+            while g.records.is_empty() && !g.stop {
+                let wait = next_flush.saturating_duration_since(Instant::now());
+                if wait.is_zero() {
+                    break;
                 }
-                Msg::Rec(r) => {
-                    bytes += r.data.len() as u64;
-                    let i = r.topic as usize;
-                    match bag.write_id(ids[i], r.log_time, r.publish_time, &r.data) {
-                        Ok(()) => {}
-                        Err(e) => {
-                            tracing::error!("writing the bag: {e}");
-                            failed = true;
-                            break;
-                        }
-                    }
-                }
+                g.waiting = true;
+                g = match q.wake.wait_timeout(g, wait) {
+                    Ok((g, _)) => g,
+                    Err(_) => break 'run,
+                };
+                g.waiting = false;
             }
-            n += 1;
-            if n < BATCH {
-                msg = rx.try_recv().ok();
+            std::mem::swap(&mut g.records, &mut batch);
+            g.bytes = 0;
+            // Hand back the buffers emptied in the previous round.
+            let room = SPARE.saturating_sub(g.spare.len());
+            let give = spare.len().min(room);
+            g.spare.extend(spare.drain(..give));
+            g.stop
+        };
+        spare.clear();
+        let mut spare_bytes = 0usize;
+        for r in batch.drain(..) {
+            let i = r.topic as usize;
+            if let Err(e) = bag.write_id(ids[i], r.log_time, r.publish_time, &r.data) {
+                tracing::error!("writing the bag: {e}");
+                break 'run;
+            }
+            if spare.len() < SPARE && spare_bytes < SPARE_BYTES {
+                let mut d = r.data;
+                spare_bytes += d.capacity();
+                d.clear();
+                spare.push(d);
             }
         }
-        shared.queued_bytes.fetch_sub(bytes, Ordering::Relaxed);
-        if failed {
+        if stop {
             break;
         }
         if Instant::now() >= next_flush {
@@ -439,7 +483,11 @@ fn write_loop(
             next_flush = Instant::now() + period;
         }
     }
-    drop(rx);
+    if let Ok(mut g) = q.state.lock() {
+        g.closed = true;
+        g.records.clear();
+        g.spare.clear();
+    }
     WriterEnd {
         closed: bag.close(),
     }

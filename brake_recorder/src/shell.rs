@@ -5,7 +5,6 @@
 use crate::config::{select_topics, set_running, RecorderConfig, Selected};
 use crate::pipeline::{Feed, TopicSpec};
 use crate::{run, RecordError, RecorderIo};
-use brake_bag::encode_cdr;
 use brake_bag::writer::RELIABLE_VOLATILE_10;
 use brake_msgs::standard::{Clock, DiagnosticArray, FluidPressure};
 use brake_msgs::*;
@@ -46,8 +45,12 @@ where
                             feed.set_clock(t);
                         }
                         let Some(i) = record else { continue };
-                        match encode_cdr(&m) {
-                            Ok(data) => {
+                        let mut data = feed.buffer();
+                        data.extend_from_slice(&[0x00, 0x01, 0x00, 0x00]);
+                        match cdr_encoding::to_writer::<M, byteorder::LittleEndian, _>(
+                            &mut data, &m,
+                        ) {
+                            Ok(()) => {
                                 feed.offer(i, t, data);
                             }
                             Err(e) => {
@@ -102,7 +105,12 @@ pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;
-    let tree: ParamTree<RecorderConfig> = brake_node::ros::load_params(&start, NODE)?;
+    let mut tree: ParamTree<RecorderConfig> = brake_node::ros::load_params(&start, NODE)?;
+    if tree.config().start_paused {
+        // `ros2 param get paused` tells the truth from the start.
+        tree.set("paused", &brake_node::param_tree::ParamValue::Bool(true))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
     let cfg = tree.config().clone();
     let sim_time = brake_node::ros::use_sim_time(&start, NODE)?;
     // From here on a parameter set may change only `paused`.
