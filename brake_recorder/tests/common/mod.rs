@@ -1,0 +1,197 @@
+//! Shared pieces of the recorder's process tests: the lockstep loop (plant, controller,
+//! disturbance generator as processes), the recorder process, namespaces with a private
+//! mount table for disk tests, and the third-party readers.
+
+#![allow(dead_code)]
+
+use brake_node::netns::sibling_binary;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A scratch directory for one test.
+pub fn scratch(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("brake_rec_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+pub fn log(dir: &Path, name: &str) -> std::fs::File {
+    std::fs::File::create(dir.join(name)).unwrap()
+}
+
+pub fn read_log(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(name)).unwrap_or_default()
+}
+
+/// The lockstep loop for `duration` simulated seconds (scenario: constant 50 bar demand,
+/// mu ramp), started after the recorder so it sees every sample.
+pub struct Loop {
+    pub plant: Child,
+    pub others: Vec<Child>,
+}
+
+pub fn start_loop(dir: &Path, duration: f64) -> Loop {
+    let scenario = dir.join("scenario.yaml");
+    std::fs::write(
+        &scenario,
+        format!(
+            "name: rec_check\nduration: {duration}\ndemand: {{constant: {{value: 1570.8}}}}\nfriction: {{ramp: {{start_time: 0.0, duration: {duration}, from: 0.38, to: 0.36}}}}\n"
+        ),
+    )
+    .unwrap();
+    let others = vec![
+        Command::new(sibling_binary("brake_controller"))
+            .args(["--ros-args", "-p", "node.wait_for_demand:=true"])
+            .stderr(log(dir, "controller.log"))
+            .spawn()
+            .unwrap(),
+        Command::new(sibling_binary("brake_disturbance"))
+            .args([
+                "--ros-args",
+                "-p",
+                &format!("scenario:={}", scenario.display()),
+            ])
+            .stderr(log(dir, "disturbance.log"))
+            .spawn()
+            .unwrap(),
+    ];
+    let plant = Command::new(sibling_binary("brake_plant_sim"))
+        .args([
+            "--ros-args",
+            "-p",
+            "node.wait_for_disturbance:=true",
+            "-p",
+            &format!("node.duration:={duration}"),
+            "-p",
+            "node.wait_for_subscribers:=2",
+        ])
+        .stderr(log(dir, "plant.log"))
+        .spawn()
+        .unwrap();
+    Loop { plant, others }
+}
+
+impl Loop {
+    /// Waits for the plant to finish (true) or `limit` to pass (false, plant killed).
+    pub fn wait(&mut self, limit: Duration) -> bool {
+        let end = Instant::now() + limit;
+        loop {
+            if let Some(s) = self.plant.try_wait().unwrap() {
+                return s.success();
+            }
+            if Instant::now() > end {
+                let _ = self.plant.kill();
+                let _ = self.plant.wait();
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    pub fn running(&mut self) -> bool {
+        self.plant.try_wait().unwrap().is_none()
+    }
+
+    pub fn stop(mut self) {
+        let _ = self.plant.kill();
+        let _ = self.plant.wait();
+        for c in &mut self.others {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Starts the recorder with `-p` parameters `params` (`name:=value`).
+pub fn start_recorder(dir: &Path, params: &[String]) -> Child {
+    let mut args = vec!["--ros-args".to_string()];
+    for p in params {
+        args.push("-p".into());
+        args.push(p.clone());
+    }
+    Command::new(env!("CARGO_BIN_EXE_brake_recorder"))
+        .args(&args)
+        .stdout(Stdio::piped())
+        .stderr(log(dir, "recorder.log"))
+        .spawn()
+        .unwrap()
+}
+
+/// Waits up to `limit` for `child` to exit on its own.
+pub fn wait_exit(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    let end = Instant::now() + limit;
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return Some(s);
+        }
+        if Instant::now() > end {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Reads a bag directory with rosbags and mcap-ros2-support (every file), decoding every
+/// message; returns the JSON `{"rosbags": {topic: n}, "mcap_ros2": {topic: n}, ...}`.
+pub fn third_party_read(bag: &Path) -> serde_json::Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/read_bag_files.py");
+    let out = brake_node::ros2_env::python(&format!("'{}' '{}'", script.display(), bag.display()))
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "third-party readers failed on {}: {stdout}\n{}",
+        bag.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(stdout.trim()).unwrap()
+}
+
+/// Marks a process re-run inside [`rerun_in_private_mounts`].
+const IN_MOUNT_NS: &str = "BRAKE_IN_PRIVATE_MOUNT_NS";
+
+/// Like `brake_node::netns::rerun_test_in_netns`, with a private mount table too
+/// (`unshare -m -n`), running `setup` (shell commands, e.g. a small tmpfs mount) before
+/// the test. Returns true in the inner run.
+pub fn rerun_in_private_mounts(test_name: &str, setup: &str) -> bool {
+    if std::env::var_os(IN_MOUNT_NS).is_some() {
+        return true;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let script = format!(
+        "set -e; ip link set lo up; {setup}; exec \"{}\" --exact {test_name} --nocapture --test-threads 1",
+        exe.display()
+    );
+    let out = Command::new("unshare")
+        .args(["-m", "-n", "sh", "-c", &script])
+        .env(IN_MOUNT_NS, "1")
+        .env(brake_node::netns::IN_NETNS, "1")
+        .output()
+        .expect("running unshare -m -n (needs root)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "{test_name} inside its namespaces failed\n--- stdout\n{stdout}\n--- stderr (last 6000 bytes)\n{}",
+        &stderr[stderr.len().saturating_sub(6000)..]
+    );
+    assert!(
+        stdout.contains("1 passed"),
+        "{test_name}: the inner run did not run\n{stdout}"
+    );
+    print!("{stdout}");
+    false
+}
+
+/// The summary JSON line the recorder printed.
+pub fn summary(stdout: &[u8], log: &str) -> serde_json::Value {
+    let text = String::from_utf8_lossy(stdout);
+    let line = text
+        .lines()
+        .rev()
+        .find(|l| l.starts_with('{'))
+        .unwrap_or("");
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("summary `{text}`: {e}\n{log}"))
+}
