@@ -1,0 +1,83 @@
+//! Start paused, then `paused` toggled at runtime through the parameter service (what
+//! `ros2 param set /brake/brake_recorder paused false` sends), from rclpy inside a private
+//! network namespace: samples that arrive while paused are counted as received, neither
+//! written nor dropped; other parameters are refused while recording.
+
+mod common;
+
+use brake_node::netns::rerun_test_in_netns;
+use common::*;
+use std::time::Duration;
+
+#[test]
+fn paused_parameter_toggles_recording_and_paused_samples_are_received_not_written() {
+    if !brake_node::netns::inside() {
+        brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
+    }
+    if !rerun_test_in_netns(
+        "paused_parameter_toggles_recording_and_paused_samples_are_received_not_written",
+    ) {
+        return;
+    }
+    let dir = scratch("pause");
+    let bag = dir.join("paused");
+    let rec = start_recorder(
+        &dir,
+        &[
+            format!("output:={}", bag.display()),
+            "topics:=force_demand".into(),
+            "start_paused:=true".into(),
+        ],
+    );
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/pause_by_param_set.py");
+    let driver = brake_node::ros2_env::python(&format!("'{}'", script.display())).unwrap();
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &rec.id().to_string()])
+        .status();
+    let mut rec = rec;
+    let status = wait_exit(&mut rec, Duration::from_secs(20));
+    let out = rec.wait_with_output().unwrap();
+    let log = read_log(&dir, "recorder.log");
+    let d_out = String::from_utf8_lossy(&driver.stdout);
+    assert!(
+        driver.status.success(),
+        "driver failed: {d_out}\n{}\n{log}",
+        String::from_utf8_lossy(&driver.stderr)
+    );
+    assert!(status.is_some_and(|s| s.success()), "{log}");
+    let d: serde_json::Value = serde_json::from_str(d_out.trim()).unwrap();
+    println!("driver: {d}");
+    assert_eq!(d["paused_at_start"], true, "{d}");
+    assert_eq!(d["resume"], true, "{d}");
+    assert_eq!(d["pause"], true, "{d}");
+    assert_eq!(d["paused_after_set"], true, "{d}");
+    assert_eq!(d["resume_again"], true, "{d}");
+    assert_eq!(d["compression_refused"], true, "{d}");
+    assert!(
+        d["compression_reason"]
+            .as_str()
+            .unwrap()
+            .contains("fixed while recording"),
+        "{d}"
+    );
+    let s = summary(&out.stdout, &log);
+    let t = &s["topics"]["/brake/force_demand"];
+    println!("summary: {t}");
+    assert_eq!(t["received"].as_u64(), Some(70), "{s}");
+    assert_eq!(t["paused"].as_u64(), Some(40), "{s}");
+    assert_eq!(t["written"].as_u64(), Some(30), "{s}");
+    assert_eq!(t["dropped"].as_u64(), Some(0), "{s}");
+    let v = third_party_read(&bag);
+    assert_eq!(
+        v["rosbags"]["/brake/force_demand"].as_u64(),
+        Some(30),
+        "{v}"
+    );
+    assert_eq!(
+        v["mcap_ros2"]["/brake/force_demand"].as_u64(),
+        Some(30),
+        "{v}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
