@@ -146,6 +146,11 @@ pub struct RecordedAnalysis {
     pub sweeps: Vec<SweepEstimate>,
     /// Stretches where the demand moves but is neither a step nor a sine (ramps, noise).
     pub unclassified: Vec<TimeSpan>,
+    /// Holes in the recording: consecutive samples more than 1.5 median periods apart,
+    /// from the last sample before to the first after [s].
+    pub gaps: Vec<TimeSpan>,
+    /// Samples missing in the gaps at the median period [1].
+    pub missing_samples: u64,
 }
 
 /// [`analyze_with`] with the default options.
@@ -284,19 +289,34 @@ pub fn analyze_with(
 
     let mut dts: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
     dts.sort_by(f64::total_cmp);
+    let median = dts[dts.len() / 2];
+    let mut gaps = Vec::new();
+    let mut missing_samples = 0;
+    for w in t.windows(2) {
+        let dt = w[1] - w[0];
+        if dt > 1.5 * median {
+            gaps.push(TimeSpan {
+                start: w[0],
+                end: w[1],
+            });
+            missing_samples += ((dt / median).round() as u64).saturating_sub(1);
+        }
+    }
     Ok(RecordedAnalysis {
         label: run.label.clone(),
         namespace: run.namespace.clone(),
         demand_source: run.demand_source,
         samples: n,
         duration: t[n - 1] - t[0],
-        sample_period: dts[dts.len() / 2],
+        sample_period: median,
         bar_per_newton,
         options: options.clone(),
         steps,
         error_windows,
         sweeps: group_sweeps(points),
         unclassified,
+        gaps,
+        missing_samples,
     })
 }
 

@@ -102,9 +102,30 @@ pub fn write_report(
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let a = &report.recorded;
-    let name = Path::new(&report.source)
-        .file_name()
-        .map_or(report.source.clone(), |n| n.to_string_lossy().to_string());
+    // The last two path components (a launcher's bag is `<run>/bag`) and the unit.
+    let path = Path::new(&report.source);
+    let tail: Vec<String> = path
+        .components()
+        .rev()
+        .take(2)
+        .map(|c| c.as_os_str().to_string_lossy().to_string())
+        .collect();
+    let mut name = tail.into_iter().rev().collect::<Vec<_>>().join("/");
+    if !a.namespace.is_empty() {
+        name = format!("{name} {}", a.namespace);
+    }
+    let mu_range = run
+        .friction_coefficient
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &m| {
+            (lo.min(m), hi.max(m))
+        });
+    let mu_constant = mu_range.1 - mu_range.0 <= a.options.mu_tolerance;
+    let mu_note = if mu_constant {
+        format!(", mu = {:.3}", mu_range.0)
+    } else {
+        String::new()
+    };
     let model_series = |label: &str, col: fn(&RecordedRun) -> &Vec<f64>, k: f64, c: usize| {
         model_run.map(|m| series(label, &m.t, col(m), k, PALETTE[c]).dashed())
     };
@@ -127,33 +148,39 @@ pub fn write_report(
         PALETTE[0],
     )];
     pressure.extend(model_series("p model", |m| &m.pressure, 1e-5, 1));
-    let mu = || Panel {
-        y_label: "friction coefficient mu [1]".into(),
-        series: vec![series(
-            "mu recorded",
-            &run.t,
-            &run.friction_coefficient,
-            1.0,
-            PALETTE[3],
-        )],
+    // A constant mu goes into the title: a flat panel only shows axis rounding.
+    let mu = || {
+        (!mu_constant).then(|| Panel {
+            y_label: "friction coefficient mu [1]".into(),
+            series: vec![series(
+                "mu recorded",
+                &run.t,
+                &run.friction_coefficient,
+                1.0,
+                PALETTE[3],
+            )],
+        })
     };
     draw(
         &out.join("response.png"),
         &Figure {
-            title: format!("{name}: F_S follows F_S,set"),
+            title: format!("{name}: F_S follows F_S,set{mu_note}"),
             x_label: "time [s]".into(),
             log_x: false,
-            panels: vec![
-                Panel {
+            panels: [
+                Some(Panel {
                     y_label: "force [kN]".into(),
                     series: force,
-                },
-                Panel {
+                }),
+                Some(Panel {
                     y_label: "brake pressure p [bar]".into(),
                     series: pressure,
-                },
+                }),
                 mu(),
-            ],
+            ]
+            .into_iter()
+            .flatten()
+            .collect(),
         },
     )?;
 
@@ -190,7 +217,7 @@ pub fn write_report(
         series: err,
     });
     panels.extend(diff_panel);
-    panels.push(mu());
+    panels.extend(mu());
     draw(
         &out.join("error.png"),
         &Figure {
@@ -305,6 +332,9 @@ pub fn markdown(r: &BagReport) -> String {
                 "valve_command.set_force, release bias taken out",
         }
     );
+    if !a.gaps.is_empty() {
+        let _ = writeln!(s, "**Gaps:** {} sample(s) missing at the median period, in {} hole(s) of the recording: {}. Metrics whose windows include a hole use the samples around it.\n", a.missing_samples, a.gaps.len(), a.gaps.iter().take(10).map(|g| format!("{:.5}..{:.5} s", g.start, g.end)).collect::<Vec<_>>().join(", "));
+    }
     match m {
         Some(c) => {
             let _ = writeln!(s, "Model: scenario `{}` on the in-process coupled model (plant + hydromechanical valve, RK4 at {} us, parameters in `analysis.json`), analysed by the same code; t = 0 of the recording is t = 0 of the scenario. Over the {:.4} s both cover: largest |F_S recorded - F_S model| = **{:.4} N** at t = {:.4} s, RMS {:.4} N; largest demand difference {:.4} N.\n", c.scenario, r.setup.plant.integration.rk4_step() * 1e6, c.compared_span, c.max_abs_fs_difference, c.max_abs_fs_difference_time, c.rms_fs_difference, c.max_abs_demand_difference);
