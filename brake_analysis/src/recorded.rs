@@ -251,8 +251,10 @@ pub struct ModelComparison {
     pub scenario: String,
     /// The model run analysed exactly like the recording.
     pub model: RecordedAnalysis,
-    /// Time span both runs cover, from t = 0 [s].
-    pub compared_span: f64,
+    /// Shift of the model's time axis onto the recording's [s] (see [`compare_with_model`]).
+    pub time_offset: f64,
+    /// Time span both runs cover, on the recording's time axis [s].
+    pub compared_span: TimeSpan,
     /// Largest |F_S recorded - F_S model| over the compared span [N] (the model
     /// interpolated linearly at the recorded sample times) ...
     pub max_abs_fs_difference: f64,
@@ -265,8 +267,22 @@ pub struct ModelComparison {
     pub max_abs_demand_difference: f64,
 }
 
-/// Runs `scenario` on the model and compares it with `run` (t = 0 of the recording is
-/// t = 0 of the scenario). Returns the comparison and the model run (for plots).
+/// Time of the first sample whose demand differs from the first sample's (beyond
+/// rounding) [s], if the demand ever changes.
+fn first_demand_change(run: &RecordedRun) -> Option<f64> {
+    let scale = run.demand.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+    let d0 = run.demand[0];
+    run.demand
+        .iter()
+        .position(|d| (d - d0).abs() > 1e-9 * scale)
+        .map(|i| run.t[i])
+}
+
+/// Runs `scenario` on the model and compares it with `run`. The model's time axis is
+/// shifted so that its first change of the demand falls on the recording's (a lockstep run
+/// needs no shift; a real-time run starts its scenario clock when its nodes start); without
+/// a change of the demand, t = 0 of the recording is t = 0 of the scenario. Returns the
+/// comparison and the shifted model run (for plots).
 pub fn compare_with_model(
     run: &RecordedRun,
     scenario: &Scenario,
@@ -274,14 +290,28 @@ pub fn compare_with_model(
     options: &AnalysisOptions,
 ) -> Result<(ModelComparison, RecordedRun), RecordedError> {
     run.validate()?;
-    let model = run_model(scenario, setup)?;
-    let model_analysis = analyze_with(&model, setup, options)?;
-    let span = run.t[run.len() - 1].min(model.t[model.len() - 1]);
+    let mut model = run_model(scenario, setup)?;
     let model_dt = setup.plant.integration.step;
+    let recorded_dt = (run.t[run.len() - 1] - run.t[0]) / (run.len() - 1) as f64;
+    let offset = match (first_demand_change(run), first_demand_change(&model)) {
+        (Some(a), Some(b)) if (a - b).abs() > 0.5 * model_dt.max(recorded_dt) => a - b,
+        _ => 0.0,
+    };
+    for t in &mut model.t {
+        *t += offset;
+    }
+    let model_analysis = analyze_with(&model, setup, options)?;
+    let (from, to) = (
+        run.t[0].max(model.t[0]),
+        run.t[run.len() - 1].min(model.t[model.len() - 1]),
+    );
     let (mut worst, mut worst_t, mut sq, mut n, mut worst_d) = (0.0f64, 0.0, 0.0, 0usize, 0.0f64);
     for i in 0..run.len() {
         let t = run.t[i];
-        if t > span {
+        if t < from {
+            continue;
+        }
+        if t > to {
             break;
         }
         let fs = RecordedRun::interpolate(&model.t, &model.supporting_force, t);
@@ -304,7 +334,11 @@ pub fn compare_with_model(
         ModelComparison {
             scenario: scenario.name.clone(),
             model: model_analysis,
-            compared_span: span,
+            time_offset: offset,
+            compared_span: TimeSpan {
+                start: from,
+                end: to,
+            },
             max_abs_fs_difference: worst,
             max_abs_fs_difference_time: worst_t,
             rms_fs_difference: (sq / n.max(1) as f64).sqrt(),

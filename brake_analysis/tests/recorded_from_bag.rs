@@ -68,7 +68,9 @@ fn bag_round_trips_and_compares_with_the_model() {
     assert_eq!(c.model.steps.len(), 2);
     assert!(c.max_abs_demand_difference == 0.0, "{c:?}");
     // The split loop records periods 0..n-1, the model 0..=n.
-    assert!((c.compared_span - run.t[run.len() - 1]).abs() < 1e-12 && model.len() == run.len() + 1);
+    assert!(c.time_offset == 0.0 && c.compared_span.start == 0.0);
+    assert!((c.compared_span.end - run.t[run.len() - 1]).abs() < 1e-12);
+    assert_eq!(model.len(), run.len() + 1);
     for (r, m) in a.steps.iter().zip(&c.model.steps) {
         let (r, m) = (&r.metrics, &m.metrics);
         // Measured: rise 11.85 vs 11.80 ms, the rest equal to the sample.

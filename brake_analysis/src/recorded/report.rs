@@ -200,7 +200,7 @@ pub fn write_report(
             .iter()
             .zip(&run.supporting_force)
             .map(|(&t, &f)| {
-                if t <= c.compared_span {
+                if t >= c.compared_span.start && t <= c.compared_span.end {
                     f - RecordedRun::interpolate(&m.t, &m.supporting_force, t)
                 } else {
                     f64::NAN
@@ -337,14 +337,19 @@ pub fn markdown(r: &BagReport) -> String {
     }
     match m {
         Some(c) => {
-            let _ = writeln!(s, "Model: scenario `{}` on the in-process coupled model (plant + hydromechanical valve, RK4 at {} us, parameters in `analysis.json`), analysed by the same code; t = 0 of the recording is t = 0 of the scenario. Over the {:.4} s both cover: largest |F_S recorded - F_S model| = **{:.4} N** at t = {:.4} s, RMS {:.4} N; largest demand difference {:.4} N.\n", c.scenario, r.setup.plant.integration.rk4_step() * 1e6, c.compared_span, c.max_abs_fs_difference, c.max_abs_fs_difference_time, c.rms_fs_difference, c.max_abs_demand_difference);
+            let shift = if c.time_offset == 0.0 {
+                "t = 0 of the recording is t = 0 of the scenario".to_string()
+            } else {
+                format!("the model is shifted by {:+.6} s so that its first change of the demand falls on the recording's", c.time_offset)
+            };
+            let _ = writeln!(s, "Model: scenario `{}` on the in-process coupled model (plant + hydromechanical valve, RK4 at {} us, parameters in `analysis.json`), analysed by the same code; {shift}. Over {:.4}..{:.4} s, which both cover: largest |F_S recorded - F_S model| = **{:.4} N** at t = {:.4} s, RMS {:.4} N; largest demand difference {:.4} N.\n", c.scenario, r.setup.plant.integration.rk4_step() * 1e6, c.compared_span.start, c.compared_span.end, c.max_abs_fs_difference, c.max_abs_fs_difference_time, c.rms_fs_difference, c.max_abs_demand_difference);
             let peak = a
                 .steps
                 .iter()
                 .map(|st| st.to.abs().max(st.from.abs()))
                 .fold(a.options.step_threshold, f64::max);
             if c.max_abs_demand_difference > (0.01 * peak).max(a.options.step_threshold) {
-                let _ = writeln!(s, "**Warning:** the recorded demand differs from the scenario's by up to {:.3} N: the recording did not run this scenario on the same time base (real-time run, other scenario, recorder started late), so the trace difference mixes timing with dynamics.\n", c.max_abs_demand_difference);
+                let _ = writeln!(s, "**Warning:** the recorded demand differs from the scenario's by up to {:.3} N: the recording did not run this scenario on the same time base (other scenario, real-time timing, lost samples), so the trace difference mixes timing with dynamics.\n", c.max_abs_demand_difference);
             }
         }
         None => {
