@@ -1,6 +1,10 @@
 //! Error response while mu varies (fig. 9b) measured by bag analysis on the reproduction's
 //! mu-ramp runs: the closed loop's F_S drift and pressure rise come out as the
-//! reproduction's numbers, and the open loop's loss of force shows as a large error.
+//! reproduction's numbers, and the open loop's loss of force shows as a large error; on the
+//! shipped random-friction scenario the closed loop's error is a twentieth of the open
+//! loop's.
+
+mod common;
 
 use brake_analysis::experiments::{mu_ramp, Setup, MU_END, RAMP_START};
 use brake_analysis::recorded::{analyze, RecordedRun};
@@ -66,5 +70,39 @@ fn open_loop_loses_force_in_proportion_to_mu() {
     assert!(
         w.max_error_pct > 25.0 && w.pressure_change.abs() < 100.0,
         "{w:?}"
+    );
+}
+
+#[test]
+fn wet_rail_random_friction_is_held_after_the_ramp() {
+    // The shipped scenario: demand ramps to 60 bar over 0.3 s (neither step nor sine), then
+    // holds while mu wanders (0.25..0.42) and the suspension and support arm move.
+    let setup = Setup::default();
+    let sc = common::scenario("wet_rail_random_friction.yaml");
+    let run = common::model_run(&setup, &sc, sc.record_period);
+    let a = analyze(&run, &setup).unwrap();
+    assert!(a.steps.is_empty(), "{:?}", a.steps);
+    assert_eq!(a.unclassified.len(), 1);
+    assert!(
+        a.unclassified[0].end > 0.29 && a.unclassified[0].end < 0.31,
+        "{:?}",
+        a.unclassified
+    );
+    assert_eq!(a.error_windows.len(), 1);
+    let w = &a.error_windows[0];
+    assert!(w.mu_varies && w.mu_max - w.mu_min > 0.05, "{w:?}");
+    let mut open = setup.clone();
+    open.controller.mode = ControlMode::OpenLoop;
+    let o = analyze(&common::model_run(&open, &sc, sc.record_period), &open).unwrap();
+    let wo = &o.error_windows[0];
+    // The paper's claim on a rougher road: the hydromechanical loop holds F_S (measured: rms
+    // 0.52 %, the 0.36 % steady-state error plus the lag behind the fast random walk, peaks
+    // of 2.3 %) by moving the pressure with 1/mu; the conventional brake keeps its pressure
+    // and its F_S follows mu (rms 10.5 %, up to 24 %).
+    assert!(w.rms_error_pct < 1.0 && w.max_error_pct < 3.0, "{w:?}");
+    assert!(wo.rms_error_pct > 10.0 * w.rms_error_pct, "{wo:?}");
+    assert!(
+        w.pressure_change.abs() > 1e5 && wo.pressure_change.abs() < 100.0,
+        "{w:?} {wo:?}"
     );
 }
