@@ -245,13 +245,17 @@ fn pipeline(dir: &Path, payloads: &[Vec<u8>], n: usize, c: Compression, rate: Op
     let offered = std::thread::scope(|s| {
         let h = s.spawn(|| {
             let start = Instant::now();
+            // Paced: release the samples due in each millisecond at once and sleep in
+            // between, as DDS hands a pump a burst per wake-up (a spinning producer would
+            // take the writer's core on a 2-core machine).
+            let burst = rate.map_or(usize::MAX, |r| ((r * 1e-3) as usize).max(1));
             for k in 0..n {
                 if let Some(r) = rate {
-                    // Release in bursts of 64, as DDS delivers samples in batches.
-                    if k % 64 == 0 {
+                    if k % burst == 0 {
                         let due = start + Duration::from_secs_f64(k as f64 / r);
-                        while Instant::now() < due {
-                            std::hint::spin_loop();
+                        let now = Instant::now();
+                        if due > now {
+                            std::thread::sleep(due - now);
                         }
                     }
                 }
@@ -350,7 +354,7 @@ fn main() {
             format!("{:.0}", flat.offered),
             &flat,
         );
-        let mut rates: Vec<f64> = [0.8, 0.9, 1.0, 1.1].iter().map(|f| f * b).collect();
+        let mut rates: Vec<f64> = [0.8, 0.9, 1.0].iter().map(|f| f * b).collect();
         if size < 1024 {
             rates.insert(0, 200_000.0);
         }

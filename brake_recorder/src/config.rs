@@ -43,7 +43,8 @@ pub struct RecorderConfig {
     /// Bytes the queue between DDS and the writer holds before it drops samples [B]
     /// (`--max-cache-size`).
     pub max_cache_size: u64,
-    /// Samples the queue holds before it drops.
+    /// Samples the queue holds before it drops (with `max_cache_size`, whichever is
+    /// reached first; 1 Mi samples of ~140 B fit in the 100 MiB default).
     pub queue_depth: u64,
 }
 
@@ -63,7 +64,7 @@ impl Default for RecorderConfig {
             paused: false,
             flush_period: 1.0,
             max_cache_size: 100 << 20,
-            queue_depth: 1 << 16,
+            queue_depth: 1 << 20,
         }
     }
 }

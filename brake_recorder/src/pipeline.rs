@@ -205,7 +205,7 @@ impl Default for PipelineOptions {
         Self {
             writer: WriterOptions::default(),
             flush_period: Duration::from_secs(1),
-            queue_depth: 1 << 16,
+            queue_depth: 1 << 20,
             max_cache_size: 100 << 20,
             sim_time: false,
             start_paused: false,
