@@ -94,6 +94,13 @@ enum Command {
         /// unit in the bag, or the first in sorted order).
         #[arg(long)]
         namespace: Option<String>,
+        /// Smallest jump of a held demand counted as a step [N].
+        #[arg(long, default_value_t = 0.5)]
+        step_threshold: f64,
+        /// Largest deviation between samples of one held demand [N] (0: held exactly; for a
+        /// measured demand about twice its noise).
+        #[arg(long, default_value_t = 0.0)]
+        demand_tolerance: f64,
         #[command(flatten)]
         params: ParamFiles,
     },
@@ -202,8 +209,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             scenario,
             namespace,
+            step_threshold,
+            demand_tolerance,
             params,
         } => {
+            anyhow::ensure!(
+                step_threshold.is_finite() && step_threshold > 0.0,
+                "--step-threshold {step_threshold} must be a finite number > 0"
+            );
+            anyhow::ensure!(
+                demand_tolerance.is_finite() && demand_tolerance >= 0.0,
+                "--demand-tolerance {demand_tolerance} must be a finite number >= 0"
+            );
+            let options = brake_analysis::recorded::AnalysisOptions {
+                step_threshold,
+                demand_tolerance,
+                ..Default::default()
+            };
             let (plant, controller) = params.load()?;
             let setup = Setup {
                 plant,
@@ -218,11 +240,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 )?),
                 None => None,
             };
-            let report = brake_analysis::recorded::analyse_bag(
+            let report = brake_analysis::recorded::analyse_bag_with(
                 &bag,
                 namespace.as_deref(),
                 scenario.as_ref(),
                 &setup,
+                &options,
                 &out,
             )?;
             let a = &report.recorded;

@@ -358,12 +358,30 @@ pub fn analyse_bag(
     setup: &Setup,
     out: &std::path::Path,
 ) -> anyhow::Result<BagReport> {
+    analyse_bag_with(
+        bag,
+        namespace,
+        scenario,
+        setup,
+        &AnalysisOptions::default(),
+        out,
+    )
+}
+
+/// [`analyse_bag`] with explicit detection options.
+pub fn analyse_bag_with(
+    bag: &std::path::Path,
+    namespace: Option<&str>,
+    scenario: Option<&Scenario>,
+    setup: &Setup,
+    options: &AnalysisOptions,
+    out: &std::path::Path,
+) -> anyhow::Result<BagReport> {
     let run = RecordedRun::from_bag(bag, namespace)?;
-    let options = AnalysisOptions::default();
-    let recorded = analyze_with(&run, setup, &options)?;
+    let recorded = analyze_with(&run, setup, options)?;
     let (model, model_run) = match scenario {
         Some(sc) => {
-            let (c, m) = compare_with_model(&run, sc, setup, &options)
+            let (c, m) = compare_with_model(&run, sc, setup, options)
                 .map_err(|e| anyhow::anyhow!("comparing with scenario {}: {e}", sc.name))?;
             (Some(c), Some(m))
         }

@@ -152,6 +152,15 @@ fn bad_input_exits_with_a_message() {
         ]),
         "cmd_bad.yaml",
     );
+    assert_clean_failure(
+        &bag_cmd(&[
+            bag.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+            "--demand-tolerance=-1".as_ref(),
+        ]),
+        "--demand-tolerance",
+    );
     assert!(!out.exists(), "a failed run must not leave a report");
     let _ = std::fs::remove_dir_all(&bag);
     let _ = std::fs::remove_file(&junk);

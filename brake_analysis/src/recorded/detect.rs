@@ -24,6 +24,11 @@ pub struct AnalysisOptions {
     /// Relative change of the half period between zero crossings that starts a new sine
     /// segment [1].
     pub frequency_change: f64,
+    /// Largest deviation between samples of one held demand [N]: 0 for a commanded demand
+    /// (held exactly; rounding is allowed for), about twice the noise amplitude for a
+    /// measured one. A hold's level is the mean of its samples.
+    #[serde(default)]
+    pub demand_tolerance: f64,
 }
 
 impl Default for AnalysisOptions {
@@ -34,6 +39,7 @@ impl Default for AnalysisOptions {
             settle_guard: 0.05,
             mu_tolerance: 1e-6,
             frequency_change: 0.1,
+            demand_tolerance: 0.0,
         }
     }
 }
@@ -182,8 +188,9 @@ pub fn analyze_with(
     let y = &run.supporting_force;
     let bar_per_newton = setup.bar_per_newton();
     let scale = d.iter().fold(1.0f64, |a, v| a.max(v.abs()));
-    // Demands are held values: "constant" means equal up to rounding.
-    let tol = 1e-9 * scale;
+    // Demands are held values: "constant" means equal up to rounding, or up to the
+    // tolerance given for a noisy demand signal.
+    let tol = (1e-9 * scale).max(options.demand_tolerance);
 
     let mut holds = Vec::new();
     let mut i = 0;
@@ -193,10 +200,13 @@ pub fn analyze_with(
             j += 1;
         }
         if j - i >= 10 && t[j - 1] - t[i] >= options.min_hold {
+            let mean = d[i..j].iter().sum::<f64>() / (j - i) as f64;
+            // Within the tolerance of zero is released (step metrics treat 0 specially).
+            let level = if mean.abs() <= tol { 0.0 } else { mean };
             holds.push(Hold {
                 start: i,
                 end: j,
-                level: d[i],
+                level,
             });
         }
         i = j;
