@@ -33,6 +33,20 @@ pub struct Loop {
 }
 
 pub fn start_loop(dir: &Path, duration: f64) -> Loop {
+    start_loop_in(dir, duration, None)
+}
+
+/// [`start_loop`] with every node in namespace `ns` (`-r __ns:=ns`).
+pub fn start_loop_in(dir: &Path, duration: f64, ns: Option<&str>) -> Loop {
+    let ros = |extra: &[String]| {
+        let mut a = vec!["--ros-args".to_string()];
+        if let Some(ns) = ns {
+            a.push("-r".into());
+            a.push(format!("__ns:={ns}"));
+        }
+        a.extend(extra.iter().cloned());
+        a
+    };
     let scenario = dir.join("scenario.yaml");
     std::fs::write(
         &scenario,
@@ -43,30 +57,28 @@ pub fn start_loop(dir: &Path, duration: f64) -> Loop {
     .unwrap();
     let others = vec![
         Command::new(sibling_binary("brake_controller"))
-            .args(["--ros-args", "-p", "node.wait_for_demand:=true"])
+            .args(ros(&["-p".into(), "node.wait_for_demand:=true".into()]))
             .stderr(log(dir, "controller.log"))
             .spawn()
             .unwrap(),
         Command::new(sibling_binary("brake_disturbance"))
-            .args([
-                "--ros-args",
-                "-p",
-                &format!("scenario:={}", scenario.display()),
-            ])
+            .args(ros(&[
+                "-p".into(),
+                format!("scenario:={}", scenario.display()),
+            ]))
             .stderr(log(dir, "disturbance.log"))
             .spawn()
             .unwrap(),
     ];
     let plant = Command::new(sibling_binary("brake_plant_sim"))
-        .args([
-            "--ros-args",
-            "-p",
-            "node.wait_for_disturbance:=true",
-            "-p",
-            &format!("node.duration:={duration}"),
-            "-p",
-            "node.wait_for_subscribers:=2",
-        ])
+        .args(ros(&[
+            "-p".into(),
+            "node.wait_for_disturbance:=true".into(),
+            "-p".into(),
+            format!("node.duration:={duration}"),
+            "-p".into(),
+            "node.wait_for_subscribers:=2".into(),
+        ]))
         .stderr(log(dir, "plant.log"))
         .spawn()
         .unwrap();
