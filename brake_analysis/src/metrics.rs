@@ -3,7 +3,13 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Step-response metrics of one step in a recorded signal.
+/// serde_json writes a non-finite f64 as `null`; this reads `null` back as NaN, so a
+/// metric that could not be measured survives a round trip through JSON.
+pub fn nan_from_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+/// Step-response metrics of one step in a recorded signal (NaN where not measurable).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StepMetrics {
     /// Demand before the step, as set pressure [bar].
@@ -11,12 +17,16 @@ pub struct StepMetrics {
     /// Demand after the step, as set pressure [bar].
     pub to_bar: f64,
     /// 10 %-90 % rise time of the step [ms].
+    #[serde(deserialize_with = "nan_from_null")]
     pub rise_ms: f64,
     /// Peak beyond the final value in % of the step size.
+    #[serde(deserialize_with = "nan_from_null")]
     pub overshoot_pct: f64,
     /// Time from the step until the signal stays within 2 % of the step size of its final value [ms].
+    #[serde(deserialize_with = "nan_from_null")]
     pub settling_ms: f64,
     /// Steady-state error: (final - demand) / demand in %; for a step to zero, in % of the step size.
+    #[serde(deserialize_with = "nan_from_null")]
     pub ss_error_pct: f64,
 }
 
@@ -176,6 +186,17 @@ mod tests {
             m.overshoot_pct < 1e-4 && m.ss_error_pct.abs() < 1e-4,
             "{m:?}"
         );
+    }
+
+    #[test]
+    fn unmeasurable_step_metrics_round_trip_through_json() {
+        // Too few samples in the window: everything but the demands is NaN.
+        let m = step_metrics(&[0.0, 1.0], &[0.0, 1.0], 0.0, 1.0, 0.0, 1.0, 1.0);
+        assert!(m.rise_ms.is_nan());
+        let json = serde_json::to_string(&m).unwrap();
+        assert!(json.contains("\"rise_ms\":null"), "{json}");
+        let back: StepMetrics = serde_json::from_str(&json).unwrap();
+        assert!(back.rise_ms.is_nan() && back.ss_error_pct.is_nan() && back.to_bar == 1.0);
     }
 
     #[test]

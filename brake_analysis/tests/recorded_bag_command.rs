@@ -50,6 +50,11 @@ fn sweep_bag_report_has_recorded_and_model_columns() {
     }
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("analysis.json")).unwrap()).unwrap();
+    // analysis.json reads back into the report types.
+    let back: brake_analysis::recorded::BagReport =
+        serde_json::from_str(&std::fs::read_to_string(out.join("analysis.json")).unwrap()).unwrap();
+    assert_eq!(back.recorded.sweeps.len(), 1);
+    assert!(back.model.is_some());
     let rec = &j["recorded"]["sweeps"][0];
     let model = &j["model"]["model"]["sweeps"][0];
     assert_eq!(rec["points"].as_array().unwrap().len(), 16);

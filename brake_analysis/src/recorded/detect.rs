@@ -116,7 +116,9 @@ pub struct SweepPoint {
     pub demand_amplitude: f64,
     pub response_amplitude: f64,
     /// |F_S / F_S,set| [dB] and phase [deg] (unwrapped along frequency).
+    #[serde(deserialize_with = "crate::metrics::nan_from_null")]
     pub gain_db: f64,
+    #[serde(deserialize_with = "crate::metrics::nan_from_null")]
     pub phase_deg: f64,
 }
 
@@ -127,7 +129,9 @@ pub struct SweepEstimate {
     pub offset: f64,
     pub points: Vec<SweepPoint>,
     /// Resonance (parabolic interpolation in log f) [Hz] and its height [dB].
+    #[serde(deserialize_with = "crate::metrics::nan_from_null")]
     pub peak_hz: f64,
+    #[serde(deserialize_with = "crate::metrics::nan_from_null")]
     pub peak_db: f64,
     /// First frequency above the peak 3 dB below the lowest frequency's gain [Hz]; None
     /// when the sweep does not reach it.
