@@ -1134,4 +1134,60 @@ mod tests {
             .contains("message_count: 20"));
         let _ = std::fs::remove_dir_all(&dir);
     }
+
+    #[test]
+    fn a_storage_error_at_a_split_names_the_file_and_keeps_the_finished_ones() {
+        let dir = tmp("split_enospc");
+        let opts = WriterOptions {
+            compression: Compression::None,
+            chunk_size: 4096,
+            max_file_size: Some(16 << 10),
+            ..Default::default()
+        };
+        let mut w = BagWriter::create_with(&dir, &opts).unwrap();
+        let id = w
+            .add_topic_id("/a", "brake_msgs/msg/BrakeState", RELIABLE_VOLATILE_10)
+            .unwrap();
+        // The next file is /dev/full: every write to it fails with ENOSPC.
+        let base = dir.file_name().unwrap().to_string_lossy().to_string();
+        let next = dir.join(format!("{base}_1.mcap"));
+        std::os::unix::fs::symlink("/dev/full", &next).unwrap();
+        let mut err = None;
+        let mut ok = 0u64;
+        for k in 0..1000u32 {
+            match w.write_id(
+                id,
+                k as u64 * 1000,
+                0,
+                &crate::encode_cdr(&state(k)).unwrap(),
+            ) {
+                Ok(()) => ok += 1,
+                Err(e) => {
+                    err = Some(e);
+                    break;
+                }
+            }
+        }
+        let e = err.expect("writing into /dev/full must fail").to_string();
+        assert!(
+            e.contains("No space left on device") && e.contains(&format!("{base}_1.mcap")),
+            "{e}"
+        );
+        // refused from now on, naming the same cause
+        let again = w.write_id(id, 0, 0, &[0, 1, 0, 0]).unwrap_err().to_string();
+        assert!(again.contains("No space left on device"), "{again}");
+        let c = w.close();
+        let closed = c.error.expect("close reports the error").to_string();
+        assert!(
+            closed.contains(&format!("the bag keeps the {ok} messages")),
+            "{closed}"
+        );
+        assert_eq!(c.files.len(), 1);
+        assert_eq!(c.files[0].message_count, ok);
+        assert_eq!(read_all(&dir.join(&c.files[0].path)).len() as u64, ok);
+        let yaml = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
+        assert!(yaml.contains(&format!("  message_count: {ok}\n")), "{yaml}");
+        assert!(!yaml.contains("_1.mcap"), "{yaml}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
