@@ -109,7 +109,8 @@ fn valid_name(s: &str) -> bool {
 }
 
 impl RecorderConfig {
-    fn check(&self) -> Result<(), ParamError> {
+    /// Checks every value (ranges, names, regexes) without the running-recorder rule.
+    pub fn check(&self) -> Result<(), ParamError> {
         use brake_plant_sim::params::{check, Rule};
         if self.output.trim().is_empty() {
             return Err(bad("output", "needs a bag directory"));
@@ -177,8 +178,10 @@ impl RecorderConfig {
             compression: self.compression,
             chunk_size: self.chunk_size,
             max_file_size: (self.max_bag_size > 0).then_some(self.max_bag_size),
+            // (a NaN or negative duration is refused by validation; never a panic here)
             max_file_duration: (self.max_bag_duration > 0.0)
-                .then(|| Duration::from_secs_f64(self.max_bag_duration)),
+                .then(|| Duration::try_from_secs_f64(self.max_bag_duration).ok())
+                .flatten(),
         }
     }
 }

@@ -35,6 +35,9 @@ pub enum RecordError {
     },
     #[error("connecting the sources: {0}")]
     Connect(String),
+    /// A parameter outside its range (the message names it and its value).
+    #[error("{0}")]
+    Config(String),
 }
 
 /// The channels a recorder core runs on.
@@ -61,7 +64,8 @@ pub fn pipeline_options(
 ) -> PipelineOptions {
     PipelineOptions {
         writer: cfg.writer_options(),
-        flush_period: Duration::from_secs_f64(cfg.flush_period),
+        flush_period: Duration::try_from_secs_f64(cfg.flush_period)
+            .unwrap_or(Duration::from_secs(1)),
         queue_depth: cfg.queue_depth as usize,
         max_cache_size: cfg.max_cache_size,
         sim_time,
@@ -74,6 +78,8 @@ pub fn pipeline_options(
 /// counts. A storage error ends recording with [`RecordError::Storage`], whose summary
 /// counts what the bag kept.
 pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummary, RecordError> {
+    cfg.check()
+        .map_err(|e| RecordError::Config(e.to_string()))?;
     let opts = pipeline_options(&cfg, io.sim_time, io.wall_clock);
     let pipeline = Pipeline::start(std::path::Path::new(&cfg.output), &io.topics, &opts)?;
     let feed = pipeline.feed();
@@ -122,5 +128,47 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
             summary: Box::new(summary),
         }),
         None => Ok(summary),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn run_refuses_a_bad_config_without_touching_the_disk() {
+        let dir = std::env::temp_dir().join(format!("brake_rec_badcfg_{}", std::process::id()));
+        for (cfg, needle) in [
+            (
+                RecorderConfig {
+                    output: dir.display().to_string(),
+                    flush_period: f64::NAN,
+                    ..Default::default()
+                },
+                "flush_period",
+            ),
+            (
+                RecorderConfig {
+                    output: dir.display().to_string(),
+                    max_bag_duration: -3.0,
+                    ..Default::default()
+                },
+                "max_bag_duration",
+            ),
+        ] {
+            let io = RecorderIo {
+                topics: vec![],
+                connect: Box::new(|_| Ok(())),
+                updates: tokio::sync::watch::channel(cfg.clone()).1,
+                stop: Box::pin(async {}),
+                sim_time: false,
+                wall_clock: pipeline::wall_ns,
+            };
+            match run(cfg, io).await {
+                Err(RecordError::Config(m)) => assert!(m.contains(needle), "{m}"),
+                other => panic!("expected a config error, got {other:?}"),
+            }
+            assert!(!dir.exists());
+        }
     }
 }
