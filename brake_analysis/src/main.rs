@@ -101,6 +101,10 @@ enum Command {
         /// measured demand about twice its noise).
         #[arg(long, default_value_t = 0.0)]
         demand_tolerance: f64,
+        /// Model for --scenario: `coupled` (the paper's model) or `split` (the loop split as
+        /// the nodes run it; a lockstep recording matches it exactly).
+        #[arg(long, default_value = "coupled", value_parser = ["coupled", "split"])]
+        model: String,
         #[command(flatten)]
         params: ParamFiles,
     },
@@ -211,6 +215,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             namespace,
             step_threshold,
             demand_tolerance,
+            model,
             params,
         } => {
             anyhow::ensure!(
@@ -224,6 +229,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let options = brake_analysis::recorded::AnalysisOptions {
                 step_threshold,
                 demand_tolerance,
+                model: if model == "split" {
+                    brake_analysis::recorded::ModelKind::Split
+                } else {
+                    brake_analysis::recorded::ModelKind::Coupled
+                },
                 ..Default::default()
             };
             let (plant, controller) = params.load()?;
@@ -260,9 +270,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 a.sweeps.iter().map(|s| s.points.len()).sum::<usize>()
             );
             if let Some(c) = &report.model {
+                let d = c.max_abs_fs_difference;
+                let shown = if d != 0.0 && d < 1e-3 {
+                    format!("{d:.3e}")
+                } else {
+                    format!("{d:.4}")
+                };
                 println!(
-                    "model {}: max |F_S recorded - F_S model| {:.4} N at {:.4} s",
-                    c.scenario, c.max_abs_fs_difference, c.max_abs_fs_difference_time
+                    "model {}: max |F_S recorded - F_S model| {shown} N at {:.4} s",
+                    c.scenario, c.max_abs_fs_difference_time
                 );
             }
             println!(

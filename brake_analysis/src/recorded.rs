@@ -229,16 +229,47 @@ impl RecordedRun {
     }
 }
 
-/// Runs `scenario` on the in-process coupled model (plant + hydromechanical valve, RK4)
-/// with `setup`'s parameters and control mode, recording every exchange period.
-pub fn run_model(scenario: &Scenario, setup: &Setup) -> Result<RecordedRun, SimError> {
-    let mut lp = setup.build(setup.controller.mode)?;
-    let mut sc = scenario.clone();
-    sc.record_period = lp.step_period();
-    let start = lp.initial_state();
-    let (trace, _) = run_scenario(&mut lp, &sc, start)?;
+/// Which in-process model a recording is compared with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    /// The coupled loop of the reproduction (plant and valve integrated together, RK4):
+    /// the paper's model.
+    #[default]
+    Coupled,
+    /// The loop split as the nodes split it (`brake_controller::split_loop`): a lockstep
+    /// run of the node suite reproduces it exactly, so the comparison is a regression check
+    /// of the recording rather than of the model.
+    Split,
+}
+
+/// Runs `scenario` on the in-process model `kind` with `setup`'s parameters and control
+/// mode, recording every exchange period.
+pub fn run_model(
+    scenario: &Scenario,
+    setup: &Setup,
+    kind: ModelKind,
+) -> Result<RecordedRun, SimError> {
+    let trace = match kind {
+        ModelKind::Coupled => {
+            let mut lp = setup.build(setup.controller.mode)?;
+            let mut sc = scenario.clone();
+            sc.record_period = lp.step_period();
+            let start = lp.initial_state();
+            run_scenario(&mut lp, &sc, start)?.0
+        }
+        ModelKind::Split => brake_controller::split_loop::split_trace(
+            setup.plant.clone(),
+            setup.controller.clone(),
+            scenario,
+        )?,
+    };
+    let name = match kind {
+        ModelKind::Coupled => "model",
+        ModelKind::Split => "split-loop model",
+    };
     Ok(RecordedRun::from_trace(
-        format!("model: {}", scenario.name),
+        format!("{name}: {}", scenario.name),
         &trace,
     ))
 }
@@ -249,6 +280,8 @@ pub fn run_model(scenario: &Scenario, setup: &Setup) -> Result<RecordedRun, SimE
 pub struct ModelComparison {
     /// Scenario name.
     pub scenario: String,
+    /// The model it ran on.
+    pub kind: ModelKind,
     /// The model run analysed exactly like the recording.
     pub model: RecordedAnalysis,
     /// Shift of the model's time axis onto the recording's [s] (see [`compare_with_model`]).
@@ -290,7 +323,7 @@ pub fn compare_with_model(
     options: &AnalysisOptions,
 ) -> Result<(ModelComparison, RecordedRun), RecordedError> {
     run.validate()?;
-    let mut model = run_model(scenario, setup)?;
+    let mut model = run_model(scenario, setup, options.model)?;
     let model_dt = setup.plant.integration.step;
     let recorded_dt = (run.t[run.len() - 1] - run.t[0]) / (run.len() - 1) as f64;
     let offset = match (first_demand_change(run), first_demand_change(&model)) {
@@ -333,6 +366,7 @@ pub fn compare_with_model(
     Ok((
         ModelComparison {
             scenario: scenario.name.clone(),
+            kind: options.model,
             model: model_analysis,
             time_offset: offset,
             compared_span: TimeSpan {

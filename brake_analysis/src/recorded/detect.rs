@@ -29,6 +29,9 @@ pub struct AnalysisOptions {
     /// measured one. A hold's level is the mean of its samples.
     #[serde(default)]
     pub demand_tolerance: f64,
+    /// The model a scenario runs on for the comparison.
+    #[serde(default)]
+    pub model: super::ModelKind,
 }
 
 impl Default for AnalysisOptions {
@@ -40,6 +43,7 @@ impl Default for AnalysisOptions {
             mu_tolerance: 1e-6,
             frequency_change: 0.1,
             demand_tolerance: 0.0,
+            model: super::ModelKind::Coupled,
         }
     }
 }

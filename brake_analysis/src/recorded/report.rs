@@ -342,7 +342,11 @@ pub fn markdown(r: &BagReport) -> String {
             } else {
                 format!("the model is shifted by {:+.6} s so that its first change of the demand falls on the recording's", c.time_offset)
             };
-            let _ = writeln!(s, "Model: scenario `{}` on the in-process coupled model (plant + hydromechanical valve, RK4 at {} us, parameters in `analysis.json`), analysed by the same code; {shift}. Over {:.4}..{:.4} s, which both cover: largest |F_S recorded - F_S model| = **{:.4} N** at t = {:.4} s, RMS {:.4} N; largest demand difference {:.4} N.\n", c.scenario, r.setup.plant.integration.rk4_step() * 1e6, c.compared_span.start, c.compared_span.end, c.max_abs_fs_difference, c.max_abs_fs_difference_time, c.rms_fs_difference, c.max_abs_demand_difference);
+            let kind = match c.kind {
+                super::ModelKind::Coupled => "the in-process coupled model (plant + hydromechanical valve integrated together",
+                super::ModelKind::Split => "the in-process split loop (plant and valve stepped in turn with the other's signal held, as the lockstep nodes run",
+            };
+            let _ = writeln!(s, "Model: scenario `{}` on {kind}, RK4 at {} us, parameters in `analysis.json`), analysed by the same code; {shift}. Over {:.4}..{:.4} s, which both cover: largest |F_S recorded - F_S model| = **{:.4e} N** at t = {:.4} s, RMS {:.4e} N; largest demand difference {:.4e} N.\n", c.scenario, r.setup.plant.integration.rk4_step() * 1e6, c.compared_span.start, c.compared_span.end, c.max_abs_fs_difference, c.max_abs_fs_difference_time, c.rms_fs_difference, c.max_abs_demand_difference);
             let peak = a
                 .steps
                 .iter()
