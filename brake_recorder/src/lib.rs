@@ -25,7 +25,7 @@ use std::time::Duration;
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     /// The bag could not be created (existing or unwritable directory, full disk).
-    #[error("cannot create the bag: {0}")]
+    #[error("cannot create the bag")]
     Create(#[from] brake_bag::BagError),
     /// Writing stopped: the summary says what the bag keeps.
     #[error("recording stopped: {message}")]
