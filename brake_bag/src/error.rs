@@ -29,4 +29,6 @@ pub enum BagError {
     },
     #[error("{path}: corrupt MCAP data: {message}")]
     Corrupt { path: PathBuf, message: String },
+    #[error(transparent)]
+    InvalidOption(#[from] crate::writer::InvalidOption),
 }

@@ -13,7 +13,7 @@ pub mod writer;
 pub use error::BagError;
 pub use reader::{BagInfo, BagMessage, BagReader, TopicInfo};
 pub use recover::{recover, RecoverReport};
-pub use writer::{BagSummary, BagWriter};
+pub use writer::{BagFile, BagSummary, BagWriter, Closed, Compression, TopicId, WriterOptions};
 
 /// CDR-encodes a message the way DDS sends it: the 4-byte encapsulation header
 /// (CDR little endian) followed by the plain CDR body.

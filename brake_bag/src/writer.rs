@@ -304,7 +304,7 @@ impl BagWriter {
 
     /// Creates the bag directory `dir` (must not exist yet) and its first MCAP file.
     pub fn create_with(dir: &Path, opts: &WriterOptions) -> Result<Self, BagError> {
-        opts.validate().map_err(|e| io(dir, e))?;
+        opts.validate()?;
         if dir.exists() {
             return Err(io(dir, "already exists; choose a new bag directory"));
         }
