@@ -1,0 +1,177 @@
+//! Running the node suite in lockstep with a recorder, for the replay tests. Call only
+//! inside the test's private network namespace.
+
+#![allow(dead_code)]
+
+use brake_node::netns::sibling_binary;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub const SCENARIO: &str = "
+name: replay_check
+duration: 0.05
+demand: {steps: {points: [[0.0, 0.0], [0.005, 1570.8], [0.03, 942.5]]}}
+friction: {ramp: {start_time: 0.0, duration: 0.05, from: 0.38, to: 0.34}}
+suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.003, frequency: 40.0}}
+";
+
+pub fn temp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("brake_bag_tools_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Kills what is left of a set of processes when dropped (a failing test leaves nothing).
+pub struct Procs(pub Vec<Child>);
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// A recorder that is killed if the test fails before stopping it.
+pub struct Recorder(Option<Child>);
+impl Recorder {
+    pub fn new(c: Child) -> Self {
+        Self(Some(c))
+    }
+    pub fn take(mut self) -> Child {
+        self.0.take().unwrap()
+    }
+}
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        if let Some(c) = &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+pub fn log(dir: &Path, name: &str) -> std::fs::File {
+    std::fs::File::create(dir.join(format!("{name}.log"))).unwrap()
+}
+
+pub fn tail(dir: &Path, name: &str) -> String {
+    let s = std::fs::read_to_string(dir.join(format!("{name}.log"))).unwrap_or_default();
+    let lines: Vec<&str> = s.lines().collect();
+    format!(
+        "--- {name}\n{}",
+        lines[lines.len().saturating_sub(20)..].join("\n")
+    )
+}
+
+/// Starts a recorder writing `bag`; it prints its JSON summary on stdout when stopped.
+pub fn start_recorder(dir: &Path, bag: &Path, name: &str) -> Child {
+    Command::new(sibling_binary("brake_recorder"))
+        .args([
+            "--ros-args",
+            "-r",
+            &format!("__node:={name}"),
+            "-p",
+            &format!("output:={}", bag.display()),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(log(dir, name))
+        .spawn()
+        .unwrap()
+}
+
+/// SIGINT, then the recorder's summary line.
+pub fn stop_recorder(dir: &Path, name: &str, rec: Child) -> serde_json::Value {
+    let _ = Command::new("kill")
+        .args(["-INT", &rec.id().to_string()])
+        .status();
+    let out = rec.wait_with_output().unwrap();
+    assert!(out.status.success(), "recorder failed\n{}", tail(dir, name));
+    serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim())
+        .unwrap_or_else(|e| panic!("recorder summary: {e}\n{}", tail(dir, name)))
+}
+
+/// Runs the scenario in lockstep (plant, controller, disturbance as processes) while the
+/// recorder bags it into `dir/name`; returns the bag and the recorder's summary.
+pub fn record_lockstep_run(dir: &Path, name: &str) -> (PathBuf, serde_json::Value) {
+    let scenario = dir.join("scenario.yaml");
+    std::fs::write(&scenario, SCENARIO).unwrap();
+    let bag = dir.join(name);
+    let recorder = Recorder::new(start_recorder(dir, &bag, "recorder_a"));
+    let others = Procs(vec![
+        Command::new(sibling_binary("brake_controller"))
+            .args(["--ros-args", "-p", "node.wait_for_demand:=true"])
+            .stderr(log(dir, "controller"))
+            .spawn()
+            .unwrap(),
+        Command::new(sibling_binary("brake_disturbance"))
+            .args([
+                "--ros-args",
+                "-p",
+                &format!("scenario:={}", scenario.display()),
+            ])
+            .stderr(log(dir, "disturbance"))
+            .spawn()
+            .unwrap(),
+    ]);
+    let mut plant = Command::new(sibling_binary("brake_plant_sim"))
+        .args([
+            "--ros-args",
+            "-p",
+            "node.wait_for_disturbance:=true",
+            "-p",
+            "node.duration:=0.05",
+            "-p",
+            // controller and recorder
+            "node.wait_for_subscribers:=2",
+        ])
+        .stderr(log(dir, "plant"))
+        .spawn()
+        .unwrap();
+    let end = Instant::now() + Duration::from_secs(120);
+    let ok = loop {
+        if let Some(s) = plant.try_wait().unwrap() {
+            break s.success();
+        }
+        if Instant::now() > end {
+            let _ = plant.kill();
+            break false;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(ok, "plant did not finish\n{}", tail(dir, "plant"));
+    // The last samples reach the recorder.
+    std::thread::sleep(Duration::from_millis(500));
+    let summary = stop_recorder(dir, "recorder_a", recorder.take());
+    drop(others);
+    (bag, summary)
+}
+
+/// `brake_bag play BAG ARGS...` to completion (log in `dir/<label>.log`); its JSON summary.
+pub fn play(dir: &Path, label: &str, bag: &Path, args: &[&str]) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_brake_bag"))
+        .arg("play")
+        .arg(bag)
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(log(dir, label))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "play failed\n{}", tail(dir, label));
+    serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim()).unwrap()
+}
+
+/// Runs `brake_bag` with `args`; returns (exit code, stdout, stderr).
+pub fn brake_bag(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_brake_bag"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).to_string(),
+        String::from_utf8_lossy(&out.stderr).to_string(),
+    )
+}

@@ -1,0 +1,101 @@
+//! The pure parts of `brake_bag play`: topic selection and remaps, the playback schedule
+//! and `/clock` time, QoS taken from the bag, and the raw CDR pass-through that makes a
+//! replayed message byte-identical to the recorded one.
+
+use brake_bag_tools::play::{qos_from_bag, Pace, PlayError, RawCdr, Selection};
+use brake_msgs::{BrakeState, Header, Time};
+
+#[test]
+fn selection_filters_then_remaps() {
+    let s = Selection::new(
+        vec![],
+        Some("^/brake/"),
+        Some("diagnostics|clock"),
+        &["/brake/brake_state:=/rig/brake_state".into()],
+    )
+    .unwrap();
+    assert!(s.selects("/brake/brake_state"));
+    assert!(s.selects("/brake/supporting_force"));
+    assert!(!s.selects("/car1/brake_state"));
+    assert!(!s.selects("/brake/diagnostics"));
+    assert_eq!(s.remap("/brake/brake_state"), "/rig/brake_state");
+    assert_eq!(s.remap("/brake/pressure"), "/brake/pressure");
+    let only = Selection::new(vec!["/clock".into()], None, None, &[]).unwrap();
+    assert!(only.selects("/clock") && !only.selects("/brake/brake_state"));
+    assert!(matches!(
+        Selection::new(vec![], Some("(["), None, &[]),
+        Err(PlayError::Pattern { which: "regex", .. })
+    ));
+    assert_eq!(
+        Selection::new(vec![], None, None, &["a:=/b".into()]).err(),
+        Some(PlayError::Remap("a:=/b".into()))
+    );
+}
+
+#[test]
+fn pace_scales_recorded_gaps_and_skips_the_offset() {
+    let start = 5_000_000_000u64;
+    let p = Pace {
+        rate: 2.0,
+        start_offset: 0.5,
+        looping: false,
+    };
+    p.validate().unwrap();
+    assert_eq!(p.due(start, start + 400_000_000), None);
+    assert!((p.due(start, start + 500_000_000).unwrap() - 0.0).abs() < 1e-12);
+    // 1.5 s of bag after the offset at twice the speed: 0.75 s.
+    assert!((p.due(start, start + 2_000_000_000).unwrap() - 0.75).abs() < 1e-9);
+    assert_eq!(p.bag_time_ns(start, 0.75), start + 2_000_000_000);
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let p = Pace {
+            rate: bad,
+            start_offset: 0.0,
+            looping: false,
+        };
+        assert!(matches!(p.validate(), Err(PlayError::Rate(_))), "{bad}");
+    }
+    let p = Pace {
+        rate: 1.0,
+        start_offset: -0.1,
+        looping: false,
+    };
+    assert_eq!(p.validate(), Err(PlayError::StartOffset(-0.1)));
+}
+
+#[test]
+fn raw_cdr_reproduces_the_recorded_bytes() {
+    let m = BrakeState {
+        header: Header {
+            stamp: Time {
+                sec: 12,
+                nanosec: 345,
+            },
+            frame_id: "car1/bogie2/disc3".into(),
+        },
+        pressure: 49.7e5,
+        supporting_force: 1566.25,
+        friction_coefficient: 0.355,
+        ..Default::default()
+    };
+    let recorded = brake_bag::encode_cdr(&m).unwrap();
+    let raw = RawCdr::from_recorded(&recorded).unwrap();
+    let mut again = vec![0x00, 0x01, 0x00, 0x00];
+    cdr_encoding::to_writer::<_, byteorder::LittleEndian, _>(&mut again, &raw).unwrap();
+    assert_eq!(again, recorded);
+    // Big-endian payloads cannot be re-framed as little endian.
+    assert_eq!(RawCdr::from_recorded(&[0x00, 0x00, 0, 0, 1, 2]), None);
+    assert_eq!(RawCdr::from_recorded(&[0x00]), None);
+}
+
+#[test]
+fn qos_comes_from_the_bag() {
+    use ros2_client::qos::{Durability, History, Reliability};
+    let q = qos_from_bag(brake_bag::writer::RELIABLE_VOLATILE_10);
+    assert!(matches!(q.reliability, Reliability::Reliable { .. }));
+    assert_eq!(q.durability, Durability::Volatile);
+    assert_eq!(q.history, History::KeepLast { depth: 10 });
+    let q = qos_from_bag("- history: keep_last\n  depth: 1\n  reliability: best_effort\n  durability: transient_local\n");
+    assert_eq!(q.reliability, Reliability::BestEffort);
+    assert_eq!(q.durability, Durability::TransientLocal);
+    assert_eq!(q.history, History::KeepLast { depth: 1 });
+}
