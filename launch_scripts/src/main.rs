@@ -45,6 +45,13 @@ struct Args {
     /// Seconds to wait for a node to stop after SIGINT before killing it.
     #[arg(long, default_value_t = 3.0)]
     stop_timeout: f64,
+    /// Directory for this run's bag and analysis (must not exist); default
+    /// `out/runs/<scenario>-<unix time>`.
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Do not record a bag (and so do not analyse the run).
+    #[arg(long)]
+    no_record: bool,
 }
 
 static STOP: AtomicBool = AtomicBool::new(false);
@@ -158,6 +165,58 @@ fn launch(args: Args) -> anyhow::Result<()> {
     let scenario_arg = format!("scenario:={}", scenario_path.display());
     let duration_arg = format!("node.duration:={}", scenario.duration);
     let mut procs: Vec<Proc> = Vec::new();
+    let run_dir = match (&args.run_dir, args.no_record) {
+        (_, true) => None,
+        (Some(d), false) => Some(d.clone()),
+        (None, false) => {
+            let secs = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            Some(PathBuf::from(format!("out/runs/{}-{secs}", scenario.name)))
+        }
+    };
+    let units: Vec<String> = (1..=args.units).map(|u| namespace(u, args.units)).collect();
+    if let Some(dir) = &run_dir {
+        anyhow::ensure!(
+            !dir.exists(),
+            "run directory {} already exists; choose another with --run-dir",
+            dir.display()
+        );
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let bag = dir.join("bag");
+        let log = args.log_dir.join("brake_recorder.log");
+        let summary = dir.join("recorder_summary.json");
+        let child = Command::new(&exe)
+            .args(["node", "brake_recorder", "--ros-args", "-r", "__ns:=/"])
+            .arg("-p")
+            .arg(format!("output:={}", bag.display()))
+            .arg("-p")
+            .arg(format!("namespaces:={}", units.join(",")))
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", &range)
+            .stdout(
+                std::fs::File::create(&summary)
+                    .with_context(|| format!("creating {}", summary.display()))?,
+            )
+            .stderr(
+                std::fs::File::create(&log)
+                    .with_context(|| format!("creating {}", log.display()))?,
+            )
+            .spawn()
+            .context("starting the recorder")?;
+        procs.push(Proc {
+            label: "brake_recorder".into(),
+            log,
+            child,
+            is_plant: false,
+            done: false,
+        });
+    }
+    // Each plant waits for its controller (and the recorder) to read supporting_force.
+    let readers = format!(
+        "node.wait_for_subscribers:={}",
+        1 + u32::from(run_dir.is_some())
+    );
     println!(
         "brake_launch: scenario `{}` ({} s), {} unit(s), discovery {range}, logs in {}",
         scenario.name,
@@ -199,6 +258,8 @@ fn launch(args: Args) -> anyhow::Result<()> {
                     "node.wait_for_disturbance:=true".into(),
                     "-p".into(),
                     duration_arg.clone(),
+                    "-p".into(),
+                    readers.clone(),
                 ],
                 true,
             ),
@@ -273,16 +334,64 @@ fn launch(args: Args) -> anyhow::Result<()> {
             bail!("{f}; see the logs in {}", args.log_dir.display());
         }
         if procs.iter().filter(|p| p.is_plant).all(|p| p.done) {
+            // The last samples still reach the recorder.
+            std::thread::sleep(Duration::from_millis(300));
             stop_all(&mut procs, timeout);
             println!(
                 "brake_launch: all {} unit(s) done in {:.1} s",
                 args.units,
                 started.elapsed().as_secs_f64()
             );
+            if let Some(dir) = &run_dir {
+                report_run(dir, &scenario_path, &units)?;
+            }
             return Ok(());
         }
         std::thread::sleep(Duration::from_millis(50));
     }
+}
+
+/// After a recorded run: the recorder's counts, and the bag analysed per unit next to it.
+fn report_run(dir: &Path, scenario: &Path, units: &[String]) -> anyhow::Result<()> {
+    let bag = dir.join("bag");
+    let summary = std::fs::read_to_string(dir.join("recorder_summary.json")).unwrap_or_default();
+    let v: serde_json::Value = serde_json::from_str(summary.trim())
+        .with_context(|| format!("the recorder left no summary in {}", dir.display()))?;
+    let (mut written, mut dropped, mut missed) = (0u64, 0u64, 0u64);
+    if let Some(t) = v["topics"].as_object() {
+        for c in t.values() {
+            written += c["written"].as_u64().unwrap_or(0);
+            dropped += c["dropped"].as_u64().unwrap_or(0);
+            missed += c["missed"].as_u64().unwrap_or(0);
+        }
+    }
+    println!(
+        "brake_launch: bag {} ({written} messages written, {dropped} dropped by the recorder, \
+         {missed} lost in transport before it)",
+        bag.display()
+    );
+    for ns in units {
+        let out = dir
+            .join("analysis")
+            .join(ns.trim_start_matches('/').replace('/', "_"));
+        analyse_unit(&bag, scenario, ns, &out)
+            .with_context(|| format!("analysing {ns} in {}", bag.display()))?;
+        println!(
+            "brake_launch: analysis of {ns}: {}",
+            out.join("report.md").display()
+        );
+    }
+    Ok(())
+}
+
+/// `brake_analysis bag` for one unit: recorded metrics next to the model of the scenario.
+fn analyse_unit(bag: &Path, scenario: &Path, ns: &str, out: &Path) -> anyhow::Result<()> {
+    let sc = brake_plant_sim::scenario::Scenario::from_yaml(
+        &std::fs::read_to_string(scenario)?,
+        &scenario.display().to_string(),
+    )?;
+    brake_analysis::recorded::analyse_bag(bag, Some(ns), Some(&sc), &Default::default(), out)?;
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -298,8 +407,9 @@ fn main() -> ExitCode {
             "brake_plant_sim" => brake_plant_sim_node::plant_shell::node_main(args),
             "brake_disturbance" => brake_plant_sim_node::disturbance_shell::node_main(args),
             "brake_controller" => brake_controller_node::shell::node_main(args),
+            "brake_recorder" => brake_recorder::shell::node_main(args),
             other => {
-                eprintln!("brake_launch node: unknown node `{other}` (brake_plant_sim, brake_controller, brake_disturbance)");
+                eprintln!("brake_launch node: unknown node `{other}` (brake_plant_sim, brake_controller, brake_disturbance, brake_recorder)");
                 ExitCode::FAILURE
             }
         };
