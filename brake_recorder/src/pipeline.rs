@@ -64,6 +64,8 @@ struct Counters {
     paused: AtomicU64,
     /// Queue full or writer gone.
     dropped: AtomicU64,
+    /// Published but never received (gaps in a publisher's sequence numbers).
+    missed: AtomicU64,
 }
 
 struct Shared {
@@ -160,6 +162,15 @@ impl Feed {
         }
     }
 
+    /// Counts `n` samples a publisher sent on `topic` that never arrived here: DDS lost
+    /// them before the recorder saw them (a keep-last history overwritten under load), so
+    /// they are in neither `received` nor the bag.
+    pub fn missed(&self, topic: usize, n: u64) {
+        if let Some(c) = self.shared.counters.get(topic) {
+            c.missed.fetch_add(n, Ordering::Relaxed);
+        }
+    }
+
     /// The latest simulated time from `/clock` [ns].
     pub fn set_clock(&self, ns: u64) {
         self.shared.clock_ns.store(ns, Ordering::Relaxed);
@@ -222,13 +233,61 @@ pub fn wall_ns() -> u64 {
         .unwrap_or(0)
 }
 
-/// Final counts of one topic: `received = written + paused + dropped`.
+/// Samples lost in transport, from the sequence numbers DDS gives every sample of a
+/// publisher (1, 2, 3, ...): a jump from n to n + k means k - 1 samples never arrived. A
+/// reliable keep-last publisher overwrites samples a slow reader has not fetched yet, and
+/// neither side reports it otherwise.
+#[derive(Debug, Default)]
+pub struct SequenceGaps<K> {
+    last: std::collections::HashMap<K, i64>,
+}
+
+impl<K: std::hash::Hash + Eq> SequenceGaps<K> {
+    /// Samples missing before `seq` of `publisher`; 0 for its first sample and for a
+    /// repeated or older number (a late repair, already counted as missing, is not undone).
+    pub fn observe(&mut self, publisher: K, seq: i64) -> u64 {
+        match self.last.get_mut(&publisher) {
+            None => {
+                self.last.insert(publisher, seq);
+                0
+            }
+            Some(prev) if seq > *prev => {
+                let missing = (seq - *prev - 1) as u64;
+                *prev = seq;
+                missing
+            }
+            Some(_) => 0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod sequence_gap_tests {
+    use super::SequenceGaps;
+
+    #[test]
+    fn counts_jumps_per_publisher() {
+        let mut g = SequenceGaps::default();
+        assert_eq!(g.observe('a', 1), 0);
+        assert_eq!(g.observe('a', 2), 0);
+        assert_eq!(g.observe('b', 7), 0, "first sample of another publisher");
+        assert_eq!(g.observe('a', 6), 3, "3, 4, 5 never arrived");
+        assert_eq!(g.observe('a', 6), 0, "a repeat");
+        assert_eq!(g.observe('a', 4), 0, "older than the last");
+        assert_eq!(g.observe('b', 9), 1);
+        assert_eq!(g.observe('a', 7), 0);
+    }
+}
+
+/// Final counts of one topic: `received = written + paused + dropped`; `missed` were
+/// published but never arrived (gaps in the publishers' sequence numbers).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
 pub struct TopicCounts {
     pub received: u64,
     pub written: u64,
     pub dropped: u64,
     pub paused: u64,
+    pub missed: u64,
 }
 
 /// What a recording left behind.
@@ -270,6 +329,7 @@ impl RecordSummary {
                 written: a.written + c.written,
                 dropped: a.dropped + c.dropped,
                 paused: a.paused + c.paused,
+                missed: a.missed + c.missed,
             })
     }
 }
@@ -393,6 +453,7 @@ impl Pipeline {
                     .map_or(0, |x| x.1);
                 let received = c.received.load(Ordering::SeqCst);
                 let paused = c.paused.load(Ordering::SeqCst);
+                let missed = c.missed.load(Ordering::SeqCst);
                 // Everything received that is neither in the bag nor paused was lost: a
                 // full queue, a storage error, or still queued when the writer stopped.
                 let dropped = received.saturating_sub(w + paused);
@@ -403,6 +464,7 @@ impl Pipeline {
                         written: w,
                         dropped,
                         paused,
+                        missed,
                     },
                 )
             })

@@ -37,9 +37,14 @@ where
     Box::new(move |feed: Feed| {
         tokio::spawn(async move {
             let mut s = Box::pin(sub.async_stream());
+            let mut gaps = crate::pipeline::SequenceGaps::default();
             while let Some(r) = s.next().await {
                 match r {
-                    Ok((m, _)) => {
+                    Ok((m, info)) => {
+                        let n = gaps.observe(info.publisher_gid(), info.sequence_number());
+                        if let (Some(i), true) = (record, n > 0) {
+                            feed.missed(i, n);
+                        }
                         let t = stamp(&m);
                         if is_clock {
                             feed.set_clock(t);
