@@ -9,3 +9,4 @@ pub mod param_tree;
 pub mod ros;
 pub mod ros2_env;
 pub mod ros_args;
+pub mod rt;

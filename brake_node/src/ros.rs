@@ -39,6 +39,80 @@ pub fn latest_qos() -> QosProfile {
         .history(History::KeepLast { depth: 1 })
 }
 
+/// Reliability of a node's fast loop topics (`supporting_force`, `pressure`,
+/// `valve_command`), chosen per node with `node.loop_qos`. `reliable` (the default) is what
+/// `ros2 topic pub`, rclpy and the recorder use; `best_effort` drops the heartbeat and
+/// acknack traffic of reliable DDS and never resends or blocks, but a best-effort writer
+/// does not match reliable readers (a reliable writer does serve best-effort readers).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoopQos {
+    #[default]
+    Reliable,
+    BestEffort,
+}
+
+impl LoopQos {
+    /// The QoS profile for a loop topic: keep-last 10, volatile, with this reliability.
+    pub fn profile(self) -> QosProfile {
+        match self {
+            LoopQos::Reliable => reliable_qos(),
+            LoopQos::BestEffort => reliable_qos().reliability(Reliability::BestEffort),
+        }
+    }
+}
+
+/// Decodes a CDR sample and refuses one that carries trailing data: after the message,
+/// at most 3 bytes may follow (the padding to 4-byte alignment that CDR writers may add).
+/// A too-short payload already fails in the decoder ("unexpected end of input"); RustDDS
+/// alone would accept a too-long one silently.
+pub struct StrictCdr<M>(std::marker::PhantomData<fn() -> M>);
+
+impl<M> StrictCdr<M> {
+    pub fn new() -> Self {
+        Self(std::marker::PhantomData)
+    }
+}
+
+impl<M> Default for StrictCdr<M> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<M> Clone for StrictCdr<M> {
+    fn clone(&self) -> Self {
+        Self::new()
+    }
+}
+
+impl<'de, M: serde::Deserialize<'de>> serde::de::DeserializeSeed<'de> for StrictCdr<M> {
+    type Value = M;
+
+    fn deserialize<D: serde::Deserializer<'de>>(self, d: D) -> Result<M, D::Error> {
+        struct V<M>(std::marker::PhantomData<fn() -> M>);
+        impl<'de, M: serde::Deserialize<'de>> serde::de::Visitor<'de> for V<M> {
+            type Value = M;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a message followed by at most 3 bytes of padding")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(self, mut seq: A) -> Result<M, A::Error> {
+                let m: M = seq
+                    .next_element()?
+                    .ok_or_else(|| serde::de::Error::custom("empty payload"))?;
+                // Four more bytes can only be data the message type does not have.
+                if let Ok(Some(extra)) = seq.next_element::<[u8; 4]>() {
+                    return Err(serde::de::Error::custom(format!(
+                        "payload longer than the message type: trailing bytes {extra:02x?}..."
+                    )));
+                }
+                Ok(m)
+            }
+        }
+        d.deserialize_tuple(2, V(std::marker::PhantomData))
+    }
+}
+
 /// One-time process set-up: logging and the standard arguments.
 pub struct Startup {
     /// The node's own arguments (program name first).
@@ -79,15 +153,96 @@ where
     let mut cfg = T::default();
     for f in &start.ros_args.params_files {
         let text = brake_plant_sim::config::read_file(std::path::Path::new(f))?;
+        let (text, _) = split_use_sim_time(&text, &name, f)?;
         cfg = brake_plant_sim::config::load_ros_parameters(&text, &name, f)?;
     }
     let mut tree = ParamTree::new(cfg, |c: &T| {
         brake_plant_sim::config::Validate::validate(c).map_err(|e| e.to_string())
     })
     .map_err(anyhow::Error::msg)?;
-    tree.apply_overrides(&start.ros_args.params)
+    let own: Vec<_> = start
+        .ros_args
+        .params
+        .iter()
+        .filter(|(n, _)| n != USE_SIM_TIME)
+        .cloned()
+        .collect();
+    tree.apply_overrides(&own)
         .context("applying -p parameters")?;
     Ok(tree)
+}
+
+/// The built-in ROS 2 parameter every node has.
+pub const USE_SIM_TIME: &str = "use_sim_time";
+
+/// Takes `use_sim_time` out of a parameter file's entries (it is not part of a node's own
+/// config) and returns the remaining text with the value for node `name`, if it sets one.
+fn split_use_sim_time(
+    text: &str,
+    name: &str,
+    source: &str,
+) -> anyhow::Result<(String, Option<bool>)> {
+    let mut root: serde_yaml_ng::Value =
+        serde_yaml_ng::from_str(text).with_context(|| format!("parsing {source}"))?;
+    let mut found = None;
+    let mut changed = false;
+    if let Some(map) = root.as_mapping_mut() {
+        for (k, v) in map.iter_mut() {
+            let key = k.as_str().unwrap_or_default().to_string();
+            let applies = key == name
+                || key == "/**"
+                || (key.starts_with('/') && key.rsplit('/').next() == Some(name));
+            let Some(params) = v
+                .as_mapping_mut()
+                .and_then(|m| m.get_mut("ros__parameters"))
+                .and_then(|p| p.as_mapping_mut())
+            else {
+                continue;
+            };
+            if let Some(x) = params.remove(USE_SIM_TIME) {
+                changed = true;
+                let b = x.as_bool().ok_or_else(|| {
+                    anyhow!("{source}: `{key}`: use_sim_time must be true or false, not {x:?}")
+                })?;
+                // The node's own entry wins over the wildcard.
+                if applies && (found.is_none() || key != "/**") {
+                    found = Some(b);
+                }
+            }
+        }
+    }
+    let text = if changed {
+        serde_yaml_ng::to_string(&root).with_context(|| format!("rewriting {source}"))?
+    } else {
+        text.to_string()
+    };
+    Ok((text, found))
+}
+
+/// `use_sim_time` for node `default_name` (or its `__node` rename): the last
+/// `-p use_sim_time:=...` wins over `--params-file` entries; false if neither sets it.
+/// With it, real-time nodes take their time from `/clock` (rosgraph_msgs/Clock).
+pub fn use_sim_time(start: &Startup, default_name: &str) -> anyhow::Result<bool> {
+    let name = start
+        .ros_args
+        .node_name
+        .clone()
+        .unwrap_or_else(|| default_name.to_string());
+    let mut v = false;
+    for f in &start.ros_args.params_files {
+        let text = brake_plant_sim::config::read_file(std::path::Path::new(f))?;
+        if let (_, Some(b)) = split_use_sim_time(&text, &name, f)? {
+            v = b;
+        }
+    }
+    for (n, x) in &start.ros_args.params {
+        if n == USE_SIM_TIME {
+            v = x
+                .as_bool()
+                .ok_or_else(|| anyhow!("-p use_sim_time must be true or false, not {x:?}"))?;
+        }
+    }
+    Ok(v)
 }
 
 /// The one tracing set-up every binary uses: `RUST_LOG` (EnvFilter syntax) or a level.
@@ -189,7 +344,10 @@ impl RosNode {
             .clone()
             .unwrap_or_else(|| names::DEFAULT_NAMESPACE.to_string());
         let ctx = make_context(&start.discovery)?;
-        let mut opts = NodeOptions::new().enable_rosout(true);
+        let sim_time = use_sim_time(start, default_name)?;
+        let mut opts = NodeOptions::new()
+            .enable_rosout(true)
+            .declare_parameter(USE_SIM_TIME, ParameterValue::Boolean(sim_time));
         let list = params
             .lock()
             .map_err(|_| anyhow!("parameter lock poisoned"))?
@@ -199,8 +357,14 @@ impl RosNode {
         }
         let check = params.clone();
         opts = opts.parameter_validator(Box::new(move |name, value| {
-            if name == "use_sim_time" {
-                return Ok(());
+            if name == USE_SIM_TIME {
+                // The node's time source is chosen at start.
+                return match value {
+                    ParameterValue::Boolean(b) if *b == sim_time => Ok(()),
+                    _ => Err(format!(
+                        "use_sim_time is {sim_time} for this run; restart the node to change it"
+                    )),
+                };
             }
             let v =
                 from_ros(value).ok_or_else(|| format!("parameter `{name}`: unsupported type"))?;
@@ -212,7 +376,7 @@ impl RosNode {
         }));
         let apply = params.clone();
         opts = opts.parameter_set_action(Box::new(move |name, value| {
-            if name == "use_sim_time" {
+            if name == USE_SIM_TIME {
                 return Ok(());
             }
             let v =
