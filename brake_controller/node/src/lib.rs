@@ -10,9 +10,12 @@ use brake_controller::valve::{
     ControlMode, ControllerParams, Feedback, OpenLoopCalibration, SpoolParams, ValveController,
 };
 use brake_node::input_guard::{InputGuard, Rejection};
+pub use brake_node::ros::LoopQos;
+use brake_node::rt::{Histogram, RealTimeSettings, Ticker};
 use brake_plant_sim::params::{check, IntegrationParams, ParamError, Rule};
 pub use brake_plant_sim_node::plant::TimingMode;
 use serde::{Deserialize, Serialize};
+use std::time::Duration;
 use tokio::sync::{mpsc, watch};
 
 /// Node settings beside the control law (`node.*` parameters).
@@ -32,6 +35,10 @@ pub struct ControllerNodeSettings {
     pub latency_recover_fraction: f64,
     /// Friction coefficient of the nominal plant the delay margin is computed for [1].
     pub nominal_friction_coefficient: f64,
+    /// Reliability of `supporting_force`, `pressure` and `valve_command`.
+    pub loop_qos: LoopQos,
+    /// Scheduling of the loop thread (`SCHED_FIFO` priority, spin before deadlines).
+    pub realtime: RealTimeSettings,
 }
 
 impl Default for ControllerNodeSettings {
@@ -44,6 +51,8 @@ impl Default for ControllerNodeSettings {
             latency_fallback_fraction: 0.6,
             latency_recover_fraction: 0.2,
             nominal_friction_coefficient: 0.38,
+            loop_qos: LoopQos::Reliable,
+            realtime: RealTimeSettings::default(),
         }
     }
 }
@@ -110,7 +119,13 @@ impl ControllerNodeConfig {
             "node.latency_fallback_fraction",
             n.latency_fallback_fraction,
             Rule::Within(n.latency_warn_fraction, 1.0),
-        )
+        )?;
+        n.realtime
+            .validate("node.realtime")
+            .map_err(|message| ParamError::Inconsistent {
+                field: "node.realtime".into(),
+                message,
+            })
     }
 
     fn latency_limits(&self) -> latency::LatencyLimits {
@@ -130,10 +145,26 @@ impl brake_plant_sim::config::Validate for ControllerNodeConfig {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControllerInput {
-    Demand { stamp_ns: i64, force: f64 },
-    SupportingForce { stamp_ns: i64, force: f64 },
-    Pressure { stamp_ns: i64, pressure: f64 },
-    Malformed { topic: String, message: String },
+    Demand {
+        stamp_ns: i64,
+        force: f64,
+    },
+    SupportingForce {
+        stamp_ns: i64,
+        force: f64,
+    },
+    Pressure {
+        stamp_ns: i64,
+        pressure: f64,
+    },
+    /// `/clock` (only with `use_sim_time`): the node's time in real-time mode.
+    Clock {
+        stamp_ns: i64,
+    },
+    Malformed {
+        topic: String,
+        message: String,
+    },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -252,6 +283,8 @@ impl State {
                 let p = self.pressure.record(s, r)?;
                 self.latest_pressure = (stamp_ns, p);
             }
+            // Time, not a sample: the loop consumes it before `accept`.
+            ControllerInput::Clock { .. } => {}
             ControllerInput::Malformed { topic, message } => {
                 let g = match topic.as_str() {
                     "force_demand" => &mut self.demand,
@@ -405,99 +438,310 @@ fn normal_spool(c: &ControllerOutput) -> f64 {
     }
 }
 
-async fn emit(io: &ControllerIo, o: ControllerOutput) -> anyhow::Result<()> {
-    io.outputs
-        .send(o)
-        .await
-        .map_err(|_| anyhow::anyhow!("output channel closed"))
+/// What the controller loop runs on: its inputs and outputs, without async. The DDS shell
+/// implements it on subscriptions it `take`s from directly (no async stream, no extra
+/// thread hop); [`run`] implements it on channels for tests.
+pub trait LoopIo {
+    /// Waits at most `timeout` for inputs and appends every one available to `buf`; returns
+    /// `false` when the inputs are closed and the loop must stop.
+    fn wait(&mut self, timeout: Duration, buf: &mut Vec<ControllerInput>) -> bool;
+    /// Appends every input available now to `buf` without blocking; `false` as in `wait`.
+    fn poll(&mut self, buf: &mut Vec<ControllerInput>) -> bool;
+    /// Sends one output; `false` when the outputs are closed.
+    fn emit(&mut self, o: ControllerOutput) -> bool;
+}
+
+/// Loop timing measured in real-time mode, reported on `/diagnostics` once a second.
+#[derive(Debug, Clone, Default)]
+pub struct LoopStats {
+    /// Age of the feedback each step acted on (step time minus the sample's stamp) [ns].
+    pub feedback_age: Histogram,
+    /// How late each tick woke after its deadline [ns] (wall clock only).
+    pub wake_late: Histogram,
+    /// Periods that passed without a step.
+    pub missed: u64,
+    pub ticks: u64,
+}
+
+impl LoopStats {
+    /// The figures as `/diagnostics` key/values (times in ms).
+    pub fn values(&self) -> Vec<(String, String)> {
+        let ms = |ns: i64| format!("{:.4}", ns as f64 * 1e-6);
+        let a = &self.feedback_age;
+        vec![
+            ("ticks".into(), self.ticks.to_string()),
+            ("missed_periods".into(), self.missed.to_string()),
+            ("feedback_age_p50_ms".into(), ms(a.quantile_ns(0.5))),
+            ("feedback_age_p99_ms".into(), ms(a.quantile_ns(0.99))),
+            ("feedback_age_max_ms".into(), ms(a.max_ns())),
+            (
+                "wake_late_p99_ms".into(),
+                ms(self.wake_late.quantile_ns(0.99)),
+            ),
+            ("wake_late_max_ms".into(), ms(self.wake_late.max_ns())),
+        ]
+    }
 }
 
 /// Logs a rejected sample and reports it on `/diagnostics` with the running counts.
-async fn report(io: &ControllerIo, st: &State, e: &Rejection) -> anyhow::Result<()> {
+fn report(io: &mut dyn LoopIo, st: &State, e: &Rejection) -> bool {
     tracing::warn!(reason = e.kind(), "rejected sample: {e}");
     let s = st.summary();
-    emit(
-        io,
-        ControllerOutput::Diagnostic {
-            level: 1,
-            message: e.to_string(),
-            values: vec![
-                ("accepted".into(), s.accepted.to_string()),
-                ("rejected".into(), s.rejected.to_string()),
-            ],
-        },
-    )
-    .await
+    io.emit(ControllerOutput::Diagnostic {
+        level: 1,
+        message: e.to_string(),
+        values: vec![
+            ("accepted".into(), s.accepted.to_string()),
+            ("rejected".into(), s.rejected.to_string()),
+        ],
+    })
 }
 
-/// Runs the controller until its input channel closes.
-pub async fn run(
+/// How long a blocking wait lasts before the loop looks at parameter updates again.
+const IDLE: Duration = Duration::from_millis(100);
+
+/// Real-time timing: wall-clock deadlines on a [`Ticker`], or `/clock` with `use_sim_time`.
+enum Timing {
+    Wall(Ticker),
+    /// Sim time: the latest `/clock` and the next deadline on it [ns].
+    Sim {
+        now: Option<i64>,
+        next: i64,
+    },
+}
+
+/// Runs the controller loop on the calling thread until the inputs close: lockstep (one
+/// step per trigger sample, answered at once) or real time (one step per period, with the
+/// newest inputs). Meant for a dedicated thread; see [`LoopIo`].
+pub fn run_loop(
     cfg: ControllerNodeConfig,
-    mut io: ControllerIo,
-) -> anyhow::Result<ControllerSummary> {
-    let mut st = State::new(cfg.clone())?;
-    let mut ticker =
-        tokio::time::interval(std::time::Duration::from_secs_f64(cfg.integration.step));
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    io: &mut dyn LoopIo,
+    mut updates: watch::Receiver<ControllerNodeConfig>,
+    wall_clock: fn() -> i64,
+    use_sim_time: bool,
+) -> anyhow::Result<(ControllerSummary, LoopStats)> {
+    let mut st = State::new(cfg)?;
+    let mut stats = LoopStats::default();
+    let mut timing: Option<Timing> = None;
+    let mut buf = Vec::with_capacity(64);
+    let how = st.cfg.node.realtime.apply_to_current_thread();
+    tracing::info!("controller loop thread: {how}");
     loop {
-        if io.updates.has_changed().unwrap_or(false) {
-            let new = io.updates.borrow_and_update().clone();
+        if updates.has_changed().unwrap_or(false) {
+            let new = updates.borrow_and_update().clone();
+            if new.node.mode != st.cfg.node.mode || new.integration.step != st.cfg.integration.step
+            {
+                timing = None;
+            }
             if let Err(e) = st.reconfigure(new) {
                 tracing::error!("reconfiguration failed, keeping the old law: {e:#}");
             }
         }
+        buf.clear();
         match st.cfg.node.mode {
             TimingMode::Lockstep => {
-                let Some(input) = io.inputs.recv().await else {
+                if !io.wait(IDLE, &mut buf) {
                     break;
-                };
-                // Only the signal that triggers a step may ask for the answer again.
-                let repeat = match (&input, st.cfg.mode) {
-                    (
-                        ControllerInput::SupportingForce { stamp_ns, .. },
-                        ControlMode::Hydromechanical,
-                    )
-                    | (ControllerInput::Pressure { stamp_ns, .. }, ControlMode::OpenLoop) => {
-                        Some(*stamp_ns) == st.last_done
-                    }
-                    _ => false,
-                };
-                if let Err(e) = st.accept(input, (io.wall_clock)()) {
-                    report(&io, &st, &e).await?;
-                    continue;
                 }
-                if repeat {
-                    if let Some(c) = st.last_command.clone() {
-                        emit(&io, c).await?;
+                for input in buf.drain(..) {
+                    if matches!(input, ControllerInput::Clock { .. }) {
+                        continue;
                     }
-                    continue;
-                }
-                while let Some(stamp) = st.ready() {
-                    let c = st.step(stamp);
-                    emit(&io, c).await?;
+                    // Only the signal that triggers a step may ask for the answer again.
+                    let repeat = match (&input, st.cfg.mode) {
+                        (
+                            ControllerInput::SupportingForce { stamp_ns, .. },
+                            ControlMode::Hydromechanical,
+                        )
+                        | (ControllerInput::Pressure { stamp_ns, .. }, ControlMode::OpenLoop) => {
+                            Some(*stamp_ns) == st.last_done
+                        }
+                        _ => false,
+                    };
+                    if let Err(e) = st.accept(input, wall_clock()) {
+                        if !report(io, &st, &e) {
+                            return Ok((st.summary(), stats));
+                        }
+                        continue;
+                    }
+                    if repeat {
+                        if let Some(c) = st.last_command.clone() {
+                            if !io.emit(c) {
+                                return Ok((st.summary(), stats));
+                            }
+                        }
+                        continue;
+                    }
+                    while let Some(stamp) = st.ready() {
+                        let c = st.step(stamp);
+                        if !io.emit(c) {
+                            return Ok((st.summary(), stats));
+                        }
+                    }
                 }
             }
             TimingMode::RealTime => {
-                tokio::select! {
-                    _ = ticker.tick() => {
-                        let now = (io.wall_clock)();
-                        let before = st.supervisor.state;
-                        let c = st.step_supervised(now);
-                        emit(&io, c).await?;
-                        if st.supervisor.state != before || now.saturating_sub(st.last_report_ns) >= 1_000_000_000 {
-                            st.last_report_ns = now;
-                            emit(&io, st.latency_report()).await?;
+                let period_ns = brake_plant_sim_node::nanos(st.cfg.integration.step);
+                let t = timing.get_or_insert_with(|| {
+                    if use_sim_time {
+                        Timing::Sim { now: None, next: 0 }
+                    } else {
+                        Timing::Wall(Ticker::new(
+                            period_ns,
+                            brake_plant_sim_node::nanos(st.cfg.node.realtime.spin),
+                        ))
+                    }
+                });
+                // Wait for the next period: to the wall-clock deadline, or for /clock.
+                let step_at = match t {
+                    Timing::Wall(ticker) => {
+                        let late = ticker.wait();
+                        stats.wake_late.record(late);
+                        stats.missed = ticker.missed;
+                        if !io.poll(&mut buf) {
+                            break;
+                        }
+                        let now = wall_clock();
+                        for input in buf.drain(..) {
+                            if matches!(input, ControllerInput::Clock { .. }) {
+                                continue;
+                            }
+                            if let Err(e) = st.accept(input, now) {
+                                if !report(io, &st, &e) {
+                                    return Ok((st.summary(), stats));
+                                }
+                            }
+                        }
+                        Some(now)
+                    }
+                    Timing::Sim { now, next } => {
+                        if !io.wait(IDLE, &mut buf) {
+                            break;
+                        }
+                        for input in buf.drain(..) {
+                            if let ControllerInput::Clock { stamp_ns } = input {
+                                if now.is_none_or(|n| stamp_ns < n) {
+                                    // First /clock, or the clock jumped back (a restarted
+                                    // simulation or bag): the periods start from here.
+                                    *next = stamp_ns;
+                                }
+                                *now = Some(stamp_ns);
+                                continue;
+                            }
+                            // Before the first /clock no input is stale.
+                            if let Err(e) = st.accept(input, now.unwrap_or(i64::MIN / 2)) {
+                                if !report(io, &st, &e) {
+                                    return Ok((st.summary(), stats));
+                                }
+                            }
+                        }
+                        match *now {
+                            Some(c) if c >= *next => {
+                                let p = period_ns.max(1);
+                                let skipped = (c - *next) / p;
+                                stats.missed += skipped as u64;
+                                *next += (skipped + 1) * p;
+                                Some(c)
+                            }
+                            _ => None,
                         }
                     }
-                    input = io.inputs.recv() => {
-                        let Some(input) = input else { break };
-                        if let Err(e) = st.accept(input, (io.wall_clock)()) {
-                            report(&io, &st, &e).await?;
-                        }
+                };
+                let Some(now) = step_at else { continue };
+                stats.ticks += 1;
+                let trigger = match st.cfg.mode {
+                    ControlMode::Hydromechanical => st.latest_force.0,
+                    ControlMode::OpenLoop => st.latest_pressure.0,
+                };
+                if trigger != i64::MIN {
+                    stats.feedback_age.record(now - trigger);
+                }
+                let before = st.supervisor.state;
+                let c = st.step_supervised(now);
+                if !io.emit(c) {
+                    break;
+                }
+                if st.supervisor.state != before
+                    || now.saturating_sub(st.last_report_ns) >= 1_000_000_000
+                {
+                    st.last_report_ns = now;
+                    let mut r = st.latency_report();
+                    if let ControllerOutput::Diagnostic { values, .. } = &mut r {
+                        values.extend(stats.values());
+                    }
+                    if !io.emit(r) {
+                        break;
                     }
                 }
             }
         }
     }
-    Ok(st.summary())
+    Ok((st.summary(), stats))
+}
+
+/// [`LoopIo`] on the channels of a [`ControllerIo`], for a blocking thread of a runtime.
+struct ChannelIo {
+    inputs: mpsc::Receiver<ControllerInput>,
+    outputs: mpsc::Sender<ControllerOutput>,
+    rt: tokio::runtime::Handle,
+}
+
+impl LoopIo for ChannelIo {
+    fn wait(&mut self, timeout: Duration, buf: &mut Vec<ControllerInput>) -> bool {
+        let first = self
+            .rt
+            .block_on(async { tokio::time::timeout(timeout, self.inputs.recv()).await });
+        match first {
+            Ok(Some(i)) => buf.push(i),
+            Ok(None) => return false,
+            Err(_) => return true,
+        }
+        self.poll(buf)
+    }
+
+    fn poll(&mut self, buf: &mut Vec<ControllerInput>) -> bool {
+        loop {
+            match self.inputs.try_recv() {
+                Ok(i) => buf.push(i),
+                Err(mpsc::error::TryRecvError::Empty) => return true,
+                Err(mpsc::error::TryRecvError::Disconnected) => return !buf.is_empty(),
+            }
+        }
+    }
+
+    fn emit(&mut self, o: ControllerOutput) -> bool {
+        self.outputs.blocking_send(o).is_ok()
+    }
+}
+
+/// Runs the controller until its input channel closes: [`run_loop`] on a blocking thread,
+/// fed and drained through the channels of `io`, on the wall clock.
+pub async fn run(cfg: ControllerNodeConfig, io: ControllerIo) -> anyhow::Result<ControllerSummary> {
+    run_with_clock(cfg, io, false).await
+}
+
+/// [`run`], with `use_sim_time`: real-time mode then takes its time, for stamps, input ages
+/// and periods, from `ControllerInput::Clock` (`/clock`) instead of the wall clock.
+pub async fn run_with_clock(
+    cfg: ControllerNodeConfig,
+    io: ControllerIo,
+    use_sim_time: bool,
+) -> anyhow::Result<ControllerSummary> {
+    let rt = tokio::runtime::Handle::current();
+    let ControllerIo {
+        inputs,
+        outputs,
+        updates,
+        wall_clock,
+    } = io;
+    let mut chan = ChannelIo {
+        inputs,
+        outputs,
+        rt,
+    };
+    tokio::task::spawn_blocking(move || {
+        run_loop(cfg, &mut chan, updates, wall_clock, use_sim_time).map(|(s, _)| s)
+    })
+    .await
+    .map_err(|e| anyhow::anyhow!("controller loop thread: {e}"))?
 }

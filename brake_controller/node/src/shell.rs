@@ -1,41 +1,150 @@
 //! `brake_controller`: the hydromechanical controller as a ROS 2 node. Subscribes
 //! `force_demand` (reliable, keep-last 10: what `ros2 topic pub` sends), `supporting_force`
-//! and `pressure`; publishes `valve_command`. `mode` (hydromechanical / open_loop) can be
-//! switched with `ros2 param set` while running.
+//! and `pressure` (and `/clock` with `use_sim_time`); publishes `valve_command`. `mode`
+//! (hydromechanical / open_loop) can be switched with `ros2 param set` while running.
+//!
+//! The control loop runs on its own thread ([`run_loop`]): it `take`s samples straight from
+//! the DDS readers (woken by the readers' mio events in lockstep, polled at each deadline in
+//! real time) and publishes `valve_command` itself, so a sample crosses no async task or
+//! channel between the DDS event loop and the law. Only `/diagnostics` goes through the
+//! async side.
 
-use crate::{run, ControllerInput, ControllerIo, ControllerNodeConfig, ControllerOutput};
-use brake_msgs::standard::FluidPressure;
+use crate::{run_loop, ControllerInput, ControllerNodeConfig, ControllerOutput, LoopIo};
+use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{ForceDemand, Header, SupportingForce, ValveCommand};
-use brake_node::ros::{reliable_qos, wall_ns, RosNode};
+use brake_node::ros::{reliable_qos, wall_ns, RosNode, StrictCdr};
 use brake_plant_sim_node::{stamp_nanos, stamp_of_nanos};
-use futures::StreamExt;
-use serde::de::DeserializeOwned;
+use ros2_client::dds::rustdds::mio1;
+use ros2_client::{Publisher, Subscription};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 const NODE: &str = "brake_controller";
 
-/// Forwards one subscription into the input channel, decoding errors as `Malformed`.
-fn pump<M: DeserializeOwned + Send + Sync + 'static>(
-    sub: ros2_client::Subscription<M>,
-    topic: &'static str,
-    tx: tokio::sync::mpsc::Sender<ControllerInput>,
+/// At most this many samples are taken from one reader per wake-up (a flood cannot starve
+/// the other readers or the deadline).
+const MAX_TAKE: usize = 256;
+
+/// Takes every available sample of `sub` into `buf` (decode errors, including payloads of
+/// the wrong size, become `Malformed`).
+fn drain<M: serde::de::DeserializeOwned + 'static>(
+    sub: &Subscription<M>,
+    topic: &str,
+    buf: &mut Vec<ControllerInput>,
     map: fn(M) -> ControllerInput,
 ) {
-    tokio::spawn(async move {
-        let mut s = Box::pin(sub.async_stream());
-        while let Some(r) = s.next().await {
-            let i = match r {
-                Ok((m, _)) => map(m),
-                Err(e) => ControllerInput::Malformed {
-                    topic: topic.into(),
-                    message: format!("{e:?}"),
-                },
-            };
-            if tx.send(i).await.is_err() {
-                break;
+    for _ in 0..MAX_TAKE {
+        match sub.take_seed(StrictCdr::<M>::new()) {
+            Ok(Some((m, _))) => buf.push(map(m)),
+            Ok(None) => return,
+            Err(e) => buf.push(ControllerInput::Malformed {
+                topic: topic.into(),
+                message: format!("{e:?}"),
+            }),
+        }
+    }
+}
+
+/// The loop's [`LoopIo`] on DDS: the readers, the command writer, and a channel to the
+/// async task that publishes `/diagnostics`.
+struct DdsIo {
+    poll: mio1::Poll,
+    events: mio1::Events,
+    demand: Subscription<ForceDemand>,
+    force: Subscription<SupportingForce>,
+    pressure: Subscription<FluidPressure>,
+    clock: Option<Subscription<Clock>>,
+    cmd_pub: Publisher<ValveCommand>,
+    frame: String,
+    diagnostics: tokio::sync::mpsc::Sender<ControllerOutput>,
+    stop: Arc<AtomicBool>,
+}
+
+impl LoopIo for DdsIo {
+    fn wait(&mut self, timeout: Duration, buf: &mut Vec<ControllerInput>) -> bool {
+        // Readiness is edge-triggered; `poll` below drains every reader either way.
+        if let Err(e) = self.poll.poll(&mut self.events, Some(timeout)) {
+            if e.kind() != std::io::ErrorKind::Interrupted {
+                tracing::error!("waiting on the DDS readers: {e}");
+                return false;
             }
         }
-    });
+        self.poll(buf)
+    }
+
+    fn poll(&mut self, buf: &mut Vec<ControllerInput>) -> bool {
+        if self.stop.load(Ordering::Relaxed) {
+            return false;
+        }
+        if let Some(c) = &self.clock {
+            drain(c, "/clock", buf, |m| ControllerInput::Clock {
+                stamp_ns: stamp_nanos(&m.clock),
+            });
+        }
+        drain(&self.demand, "force_demand", buf, |m| {
+            ControllerInput::Demand {
+                stamp_ns: stamp_nanos(&m.header.stamp),
+                force: m.force,
+            }
+        });
+        drain(&self.force, "supporting_force", buf, |m| {
+            ControllerInput::SupportingForce {
+                stamp_ns: stamp_nanos(&m.header.stamp),
+                force: m.force,
+            }
+        });
+        drain(&self.pressure, "pressure", buf, |m| {
+            ControllerInput::Pressure {
+                stamp_ns: stamp_nanos(&m.header.stamp),
+                pressure: m.fluid_pressure,
+            }
+        });
+        true
+    }
+
+    fn emit(&mut self, o: ControllerOutput) -> bool {
+        match o {
+            ControllerOutput::Command {
+                stamp_ns,
+                spool_position,
+                set_force,
+                mode,
+            } => {
+                let msg = ValveCommand {
+                    header: Header {
+                        stamp: stamp_of_nanos(stamp_ns),
+                        frame_id: self.frame.clone(),
+                    },
+                    spool_position,
+                    set_force,
+                    mode,
+                };
+                if let Err(e) = self.cmd_pub.publish(msg) {
+                    tracing::debug!("valve_command not sent: {e:?}");
+                }
+            }
+            d @ ControllerOutput::Diagnostic { .. } => {
+                // Never block the loop on /diagnostics: drop a status if the queue is full.
+                if let Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) =
+                    self.diagnostics.try_send(d)
+                {
+                    return false;
+                }
+            }
+        }
+        !self.stop.load(Ordering::Relaxed)
+    }
+}
+
+fn register<S: mio1::event::Source>(
+    poll: &mio1::Poll,
+    s: &mut S,
+    token: usize,
+) -> anyhow::Result<()> {
+    poll.registry()
+        .register(s, mio1::Token(token), mio1::Interest::READABLE)
+        .map_err(|e| anyhow::anyhow!("registering a DDS reader: {e}"))
 }
 
 /// Runs the node with the process arguments `args` (program name first).
@@ -46,89 +155,95 @@ pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;
     let tree = brake_node::ros::load_params::<ControllerNodeConfig>(&start, NODE)?;
+    let use_sim_time = brake_node::ros::use_sim_time(&start, NODE)?;
     let cfg = tree.config().clone();
     let (tx, updates) = tokio::sync::watch::channel(cfg.clone());
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(tree)), tx)?;
     let qos = reliable_qos();
+    let fast = cfg.node.loop_qos.profile();
     let cmd_pub =
-        node.publisher::<ValveCommand>("valve_command", "brake_msgs", "ValveCommand", &qos)?;
-    let (in_tx, in_rx) = tokio::sync::mpsc::channel(1024);
-    pump(
-        node.subscription::<ForceDemand>("force_demand", "brake_msgs", "ForceDemand", &qos)?,
-        "force_demand",
-        in_tx.clone(),
-        |m| ControllerInput::Demand {
-            stamp_ns: stamp_nanos(&m.header.stamp),
-            force: m.force,
-        },
-    );
-    pump(
-        node.subscription::<SupportingForce>(
-            "supporting_force",
-            "brake_msgs",
-            "SupportingForce",
-            &qos,
-        )?,
+        node.publisher::<ValveCommand>("valve_command", "brake_msgs", "ValveCommand", &fast)?;
+    let poll = mio1::Poll::new().map_err(|e| anyhow::anyhow!("mio poll: {e}"))?;
+    let mut demand =
+        node.subscription::<ForceDemand>("force_demand", "brake_msgs", "ForceDemand", &qos)?;
+    let mut force = node.subscription::<SupportingForce>(
         "supporting_force",
-        in_tx.clone(),
-        |m| ControllerInput::SupportingForce {
-            stamp_ns: stamp_nanos(&m.header.stamp),
-            force: m.force,
-        },
-    );
-    pump(
-        node.subscription::<FluidPressure>("pressure", "sensor_msgs", "FluidPressure", &qos)?,
-        "pressure",
-        in_tx,
-        |m| ControllerInput::Pressure {
-            stamp_ns: stamp_nanos(&m.header.stamp),
-            pressure: m.fluid_pressure,
-        },
-    );
-    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<ControllerOutput>(1024);
-    let frame = node.namespace.trim_start_matches('/').to_string();
+        "brake_msgs",
+        "SupportingForce",
+        &fast,
+    )?;
+    let mut pressure =
+        node.subscription::<FluidPressure>("pressure", "sensor_msgs", "FluidPressure", &fast)?;
+    let mut clock = if use_sim_time {
+        Some(node.subscription::<Clock>("/clock", "rosgraph_msgs", "Clock", &qos)?)
+    } else {
+        None
+    };
+    register(&poll, &mut demand, 0)?;
+    register(&poll, &mut force, 1)?;
+    register(&poll, &mut pressure, 2)?;
+    if let Some(c) = clock.as_mut() {
+        register(&poll, c, 3)?;
+    }
+    let (diag_tx, mut diag_rx) = tokio::sync::mpsc::channel::<ControllerOutput>(256);
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut io = DdsIo {
+        poll,
+        events: mio1::Events::with_capacity(16),
+        demand,
+        force,
+        pressure,
+        clock,
+        cmd_pub,
+        frame: node.namespace.trim_start_matches('/').to_string(),
+        diagnostics: diag_tx,
+        stop: stop.clone(),
+    };
     let node = Arc::new(node);
     let diag_node = node.clone();
     let publisher = tokio::spawn(async move {
-        while let Some(o) = out_rx.recv().await {
-            match o {
-                ControllerOutput::Command {
-                    stamp_ns,
-                    spool_position,
-                    set_force,
-                    mode,
-                } => {
-                    let msg = ValveCommand {
-                        header: Header {
-                            stamp: stamp_of_nanos(stamp_ns),
-                            frame_id: frame.clone(),
-                        },
-                        spool_position,
-                        set_force,
-                        mode,
-                    };
-                    let _ = cmd_pub.async_publish(msg).await;
-                }
-                ControllerOutput::Diagnostic {
-                    level,
-                    message,
-                    values,
-                } => {
-                    diag_node
-                        .diagnose(level, &message, &values, brake_node::ros::wall_stamp())
-                        .await;
-                }
+        while let Some(o) = diag_rx.recv().await {
+            if let ControllerOutput::Diagnostic {
+                level,
+                message,
+                values,
+            } = o
+            {
+                diag_node
+                    .diagnose(level, &message, &values, brake_node::ros::wall_stamp())
+                    .await;
             }
         }
     });
-    let io = ControllerIo {
-        inputs: in_rx,
-        outputs: out_tx,
-        updates,
-        wall_clock: wall_ns,
+    tracing::info!(law = ?cfg.mode, timing = ?cfg.node.mode, use_sim_time, loop_qos = ?cfg.node.loop_qos, "controller running");
+    let (done_tx, done_rx) = tokio::sync::oneshot::channel();
+    std::thread::Builder::new()
+        .name("controller loop".into())
+        .spawn(move || {
+            let r = run_loop(cfg, &mut io, updates, wall_ns, use_sim_time);
+            if let Ok((_, stats)) = &r {
+                if stats.ticks > 0 {
+                    tracing::info!(values = ?stats.values(), "real-time loop timing");
+                }
+            }
+            let _ = done_tx.send(r.map(|(s, _)| s));
+        })
+        .map_err(|e| anyhow::anyhow!("starting the controller loop thread: {e}"))?;
+    // The loop thread owns its readers; on a signal (the core future is dropped) it is told
+    // to stop and ends within one wait (at most 100 ms).
+    struct StopOnDrop(Arc<AtomicBool>);
+    impl Drop for StopOnDrop {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::Relaxed);
+        }
+    }
+    let core = async move {
+        let _stop = StopOnDrop(stop);
+        done_rx
+            .await
+            .map_err(|_| anyhow::anyhow!("the controller loop thread died"))?
     };
-    tracing::info!(law = ?cfg.mode, timing = ?cfg.node.mode, "controller running");
-    brake_node::ros::run_until_signal(NODE, node, publisher, run(cfg, io), |s| {
+    brake_node::ros::run_until_signal(NODE, node, publisher, core, |s| {
         tracing::info!(
             steps = s.steps,
             accepted = s.accepted,

@@ -40,6 +40,8 @@ async fn feed(
         .unwrap();
         tokio::time::sleep(std::time::Duration::from_micros(300)).await;
         NOW.store(next, Ordering::SeqCst);
+        // Let at least one tick (0.2 ms period) see the moved clock with this sample.
+        tokio::time::sleep(std::time::Duration::from_micros(300)).await;
         while let Ok(o) = rx.try_recv() {
             match o {
                 ControllerOutput::Command {
@@ -102,7 +104,10 @@ async fn delay_near_the_margin_falls_back_and_recovers() {
     // Feedback 0.9 x margin old: error diagnostic and the feedforward spool position.
     let late = (0.9 * margin.delay_margin * 1e9) as i64;
     let (modes, levels, y) = feed(&tx, &mut rx, late, 100, 1_000_000).await;
-    assert!(levels.contains(&2), "no error diagnostic: {levels:?}");
+    assert!(
+        levels.contains(&2),
+        "no error diagnostic: {levels:?} {modes:?}"
+    );
     assert_eq!(
         modes.last(),
         Some(&brake_msgs::ValveCommand::MODE_SAFE_FALLBACK)
