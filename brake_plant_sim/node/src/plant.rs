@@ -37,6 +37,9 @@ pub struct PlantNodeSettings {
     /// Before the first step, wait until this many readers take `supporting_force`
     /// (lockstep: the controller, plus any recorder that must see step 0).
     pub wait_for_subscribers: u32,
+    /// Reliability of `supporting_force`, `pressure` and `valve_command` (must match the
+    /// controller's: a best-effort writer does not serve reliable readers).
+    pub loop_qos: brake_node::ros::LoopQos,
 }
 
 impl Default for PlantNodeSettings {
@@ -49,6 +52,7 @@ impl Default for PlantNodeSettings {
             input_timeout: 2.0,
             max_input_age: 0.05,
             wait_for_subscribers: 1,
+            loop_qos: brake_node::ros::LoopQos::Reliable,
         }
     }
 }
@@ -339,12 +343,33 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
         None
     };
     let timeout = std::time::Duration::from_secs_f64(cfg.node.input_timeout);
-    let mut ticker = tokio::time::interval(std::time::Duration::from_secs_f64(dt));
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    // Real time: a thread on absolute CLOCK_MONOTONIC deadlines (tokio's timer has 1 ms
+    // granularity) hands each tick over; a tick the loop is too busy to take is missed.
+    let missed = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let mut ticks = None;
+    if cfg.node.mode == TimingMode::RealTime {
+        let (tx, rx) = mpsc::channel::<()>(1);
+        let m = missed.clone();
+        std::thread::Builder::new()
+            .name("plant ticker".into())
+            .spawn(move || {
+                let mut t = brake_node::rt::Ticker::new(dt_ns, 0);
+                loop {
+                    t.wait();
+                    let late = match tx.try_send(()) {
+                        Ok(()) => 0,
+                        Err(mpsc::error::TrySendError::Full(_)) => 1,
+                        Err(mpsc::error::TrySendError::Closed(_)) => return,
+                    };
+                    m.store(t.missed + late, std::sync::atomic::Ordering::Relaxed);
+                }
+            })?;
+        ticks = Some(rx);
+    }
     let t0_wall = (io.wall_clock)();
     let mut last = PlantOutputs::default();
     loop {
-        let t_ns = match cfg.node.mode {
+        let mut t_ns = match cfg.node.mode {
             TimingMode::Lockstep => k as i64 * dt_ns,
             TimingMode::RealTime => (io.wall_clock)(),
         };
@@ -378,7 +403,12 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
                 return Ok(summary(k, &inputs, last));
             }
         } else {
-            ticker.tick().await;
+            if let Some(rx) = ticks.as_mut() {
+                if rx.recv().await.is_none() {
+                    break;
+                }
+            }
+            t_ns = (io.wall_clock)();
             while let Ok(i) = io.inputs.try_recv() {
                 if let Err(e) = inputs.accept(i, t_ns) {
                     reject(&io, &e, &inputs).await?;
@@ -437,6 +467,13 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
         }
         state = plant.step(&state, &u, &pose);
         k += 1;
+    }
+    if cfg.node.mode == TimingMode::RealTime {
+        tracing::info!(
+            steps = k,
+            missed_periods = missed.load(std::sync::atomic::Ordering::Relaxed),
+            "real-time plant timing"
+        );
     }
     Ok(summary(k, &inputs, last))
 }

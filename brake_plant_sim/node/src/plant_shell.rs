@@ -6,7 +6,7 @@ use crate::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, Timin
 use crate::{stamp_nanos, stamp_of_nanos};
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{BrakeState, Friction, Header, SupportingForce, Suspension, ValveCommand};
-use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode};
+use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode, StrictCdr};
 use futures::StreamExt;
 use std::sync::{Arc, Mutex};
 
@@ -27,19 +27,20 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let (tx, _rx) = tokio::sync::watch::channel(cfg.clone());
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
     let qos = reliable_qos();
+    let fast = cfg.node.loop_qos.profile();
     let clock_pub = node.publisher::<Clock>("/clock", "rosgraph_msgs", "Clock", &qos)?;
     let fs_pub = node.publisher::<SupportingForce>(
         "supporting_force",
         "brake_msgs",
         "SupportingForce",
-        &qos,
+        &fast,
     )?;
     let p_pub =
-        node.publisher::<FluidPressure>("pressure", "sensor_msgs", "FluidPressure", &qos)?;
+        node.publisher::<FluidPressure>("pressure", "sensor_msgs", "FluidPressure", &fast)?;
     let state_pub =
         node.publisher::<BrakeState>("brake_state", "brake_msgs", "BrakeState", &qos)?;
     let valve_sub =
-        node.subscription::<ValveCommand>("valve_command", "brake_msgs", "ValveCommand", &qos)?;
+        node.subscription::<ValveCommand>("valve_command", "brake_msgs", "ValveCommand", &fast)?;
     let mu_sub = node.subscription::<Friction>("friction", "brake_msgs", "Friction", &qos)?;
     let geo_sub =
         node.subscription::<Suspension>("suspension", "brake_msgs", "Suspension", &qos)?;
@@ -67,7 +68,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     {
         let tx = in_tx.clone();
         tokio::spawn(async move {
-            let mut s = Box::pin(valve_sub.async_stream());
+            let mut s = Box::pin(valve_sub.async_stream_seed(StrictCdr::new()));
             while let Some(r) = s.next().await {
                 let i = match r {
                     Ok((m, _)) => PlantInput::Valve {
@@ -88,7 +89,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     {
         let tx = in_tx.clone();
         tokio::spawn(async move {
-            let mut s = Box::pin(mu_sub.async_stream());
+            let mut s = Box::pin(mu_sub.async_stream_seed(StrictCdr::new()));
             while let Some(r) = s.next().await {
                 let i = match r {
                     Ok((m, _)) => PlantInput::Friction {
@@ -109,7 +110,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     {
         let tx = in_tx;
         tokio::spawn(async move {
-            let mut s = Box::pin(geo_sub.async_stream());
+            let mut s = Box::pin(geo_sub.async_stream_seed(StrictCdr::new()));
             while let Some(r) = s.next().await {
                 let i = match r {
                     Ok((m, _)) => PlantInput::Suspension {
