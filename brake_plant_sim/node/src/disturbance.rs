@@ -2,6 +2,7 @@
 //! demand) as topics. Lockstep: one sample per `/clock` tick, stamped with it. Real time:
 //! `publish_rate` samples per second of wall time since start.
 
+use brake_node::input_guard::{InputGuard, Rejection};
 use brake_plant_sim::config::Validate;
 use brake_plant_sim::disturbance::{ProfileSampler, SampleContext};
 use brake_plant_sim::params::{check, ParamError, Rule};
@@ -21,6 +22,8 @@ pub struct DisturbanceNodeConfig {
     pub mode: TimingMode,
     /// Samples per second in real-time mode [Hz].
     pub publish_rate: f64,
+    /// Real time: reject `brake_state` older than this [s].
+    pub max_input_age: f64,
 }
 
 impl Default for DisturbanceNodeConfig {
@@ -30,6 +33,7 @@ impl Default for DisturbanceNodeConfig {
             publish_demand: true,
             mode: TimingMode::Lockstep,
             publish_rate: 1000.0,
+            max_input_age: 0.05,
         }
     }
 }
@@ -46,7 +50,8 @@ impl Validate for DisturbanceNodeConfig {
             "publish_rate",
             self.publish_rate,
             Rule::Within(0.1, 100_000.0),
-        )
+        )?;
+        check("max_input_age", self.max_input_age, Rule::Positive)
     }
 }
 
@@ -55,12 +60,37 @@ pub enum DisturbanceInput {
     Clock {
         stamp_ns: i64,
     },
-    /// Context for speed- and temperature-dependent mu, from `brake_state`.
+    /// Context for speed- and temperature-dependent mu, from `brake_state`: vehicle speed
+    /// |omega| r [m/s] and disc temperature [K].
     PlantState {
+        stamp_ns: i64,
         speed: f64,
         temperature: f64,
     },
+    /// A sample that could not be decoded (wrong size, wrong type).
+    Malformed {
+        topic: String,
+        message: String,
+    },
 }
+
+/// What the generator sends: a sample for `friction`, `suspension` (and `force_demand`),
+/// or a status for `/diagnostics` (level 0 OK, 1 WARN, 2 ERROR).
+#[derive(Debug, Clone, PartialEq)]
+pub enum DisturbanceOutput {
+    Sample(DisturbanceSample),
+    Diagnostic {
+        level: u8,
+        message: String,
+        values: Vec<(String, String)>,
+    },
+}
+
+/// Largest plausible vehicle speed [m/s] and disc temperature [K] from `brake_state`.
+const MAX_SPEED: f64 = 200.0;
+const MAX_TEMPERATURE: f64 = 2000.0;
+/// Largest plausible /clock [s] (about 31 years of sim time).
+const MAX_CLOCK: f64 = 1e9;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct DisturbanceSample {
@@ -73,7 +103,7 @@ pub struct DisturbanceSample {
 
 pub struct DisturbanceIo {
     pub inputs: mpsc::Receiver<DisturbanceInput>,
-    pub outputs: mpsc::Sender<DisturbanceSample>,
+    pub outputs: mpsc::Sender<DisturbanceOutput>,
     pub wall_clock: fn() -> i64,
 }
 
@@ -86,19 +116,115 @@ struct Samplers {
 }
 
 impl Samplers {
-    fn sample(&mut self, stamp_ns: i64, t: f64, publish_demand: bool) -> Option<DisturbanceSample> {
+    fn sample(
+        &mut self,
+        stamp_ns: i64,
+        t: f64,
+        publish_demand: bool,
+    ) -> Result<DisturbanceSample, String> {
         let mu = self.friction.sample(t, &self.ctx);
         if !(0.0..=1.0).contains(&mu) {
-            tracing::error!(t, mu, "scenario friction left [0, 1]; sample not published");
-            return None;
+            return Err(format!(
+                "scenario friction {mu} at t = {t} s left [0, 1]; sample not published"
+            ));
         }
-        Some(DisturbanceSample {
+        Ok(DisturbanceSample {
             stamp_ns,
             friction_coefficient: mu,
             suspension_travel: self.dy.sample(t, &self.ctx),
             arm_length_change: self.dx.sample(t, &self.ctx),
             demand: publish_demand.then(|| self.demand.sample(t, &self.ctx)),
         })
+    }
+}
+
+/// The generator's input checks: `/clock` and `brake_state`, with their counts.
+struct Guards {
+    clock: InputGuard,
+    state: InputGuard,
+}
+
+impl Guards {
+    fn totals(&self) -> (u64, u64) {
+        (
+            self.clock.accepted + self.state.accepted,
+            self.clock.rejected_total() + self.state.rejected_total(),
+        )
+    }
+}
+
+async fn send(io: &DisturbanceIo, o: DisturbanceOutput) -> anyhow::Result<()> {
+    io.outputs
+        .send(o)
+        .await
+        .map_err(|_| anyhow::anyhow!("output channel closed"))
+}
+
+/// Logs a rejected sample and reports it on `/diagnostics` with the running counts.
+async fn reject(io: &DisturbanceIo, g: &Guards, e: &Rejection) -> anyhow::Result<()> {
+    tracing::warn!(reason = e.kind(), "rejected sample: {e}");
+    let (a, r) = g.totals();
+    send(
+        io,
+        DisturbanceOutput::Diagnostic {
+            level: 1,
+            message: e.to_string(),
+            values: vec![
+                ("accepted".into(), a.to_string()),
+                ("rejected".into(), r.to_string()),
+            ],
+        },
+    )
+    .await
+}
+
+/// Validates one input; `Ok(Some(stamp))` for an accepted /clock tick, `Ok(None)` for an
+/// accepted plant state (applied to the sampling context).
+fn accept(
+    g: &mut Guards,
+    ctx: &mut SampleContext,
+    input: DisturbanceInput,
+    now_ns: i64,
+) -> Result<Option<i64>, Rejection> {
+    let now = now_ns as f64 * 1e-9;
+    match input {
+        DisturbanceInput::Clock { stamp_ns } => {
+            let s = stamp_ns as f64 * 1e-9;
+            // Sim time: never stale, but not negative, absurd or going back.
+            let r = g
+                .clock
+                .stamp(s, s)
+                .and_then(|_| g.clock.value("clock", s, 0.0, MAX_CLOCK));
+            g.clock.record(s, r)?;
+            Ok(Some(stamp_ns))
+        }
+        DisturbanceInput::PlantState {
+            stamp_ns,
+            speed,
+            temperature,
+        } => {
+            let s = stamp_ns as f64 * 1e-9;
+            let st = &g.state;
+            let r = st
+                .stamp(s, now)
+                .and_then(|_| st.value("speed", speed, 0.0, MAX_SPEED))
+                .and_then(|v| {
+                    st.value("disc_temperature", temperature, 0.0, MAX_TEMPERATURE)
+                        .map(|t| (v, t))
+                });
+            let (speed, temperature) = g.state.record(s, r)?;
+            *ctx = SampleContext { speed, temperature };
+            Ok(None)
+        }
+        DisturbanceInput::Malformed { topic, message } => {
+            let guard = if topic.contains("clock") {
+                &mut g.clock
+            } else {
+                &mut g.state
+            };
+            guard.record::<()>(0.0, Err(Rejection::Malformed { topic, message }))?;
+            Ok(None)
+        }
     }
 }
 
@@ -118,6 +244,14 @@ pub async fn run(
             temperature: 293.15,
         },
     };
+    let age = match cfg.mode {
+        TimingMode::Lockstep => None,
+        TimingMode::RealTime => Some(cfg.max_input_age),
+    };
+    let mut g = Guards {
+        clock: InputGuard::new("/clock", None),
+        state: InputGuard::new("brake_state", age),
+    };
     let mut count = 0;
     let mut last: Option<DisturbanceSample> = None;
     let t0 = (io.wall_clock)();
@@ -125,40 +259,60 @@ pub async fn run(
         tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.publish_rate));
     loop {
         let sample = match cfg.mode {
-            TimingMode::Lockstep => match io.inputs.recv().await {
-                None => break,
-                Some(DisturbanceInput::PlantState { speed, temperature }) => {
-                    s.ctx = SampleContext { speed, temperature };
-                    continue;
+            TimingMode::Lockstep => {
+                let Some(i) = io.inputs.recv().await else {
+                    break;
+                };
+                match accept(&mut g, &mut s.ctx, i, (io.wall_clock)()) {
+                    Err(e) => {
+                        reject(&io, &g, &e).await?;
+                        continue;
+                    }
+                    Ok(None) => continue,
+                    Ok(Some(stamp_ns)) => match &last {
+                        // The plant repeats a tick it is still waiting on: repeat the answer.
+                        Some(l) if l.stamp_ns == stamp_ns => Ok(l.clone()),
+                        _ => s.sample(stamp_ns, stamp_ns as f64 * 1e-9, cfg.publish_demand),
+                    },
                 }
-                Some(DisturbanceInput::Clock { stamp_ns }) => match &last {
-                    // The plant repeats a tick it is still waiting on: repeat the answer.
-                    Some(l) if l.stamp_ns == stamp_ns => Some(l.clone()),
-                    Some(l) if l.stamp_ns > stamp_ns => continue,
-                    _ => s.sample(stamp_ns, stamp_ns as f64 * 1e-9, cfg.publish_demand),
-                },
-            },
+            }
             TimingMode::RealTime => {
                 tokio::select! {
                     _ = ticker.tick() => {
                         let now = (io.wall_clock)();
                         s.sample(now, (now - t0) as f64 * 1e-9, cfg.publish_demand)
                     }
-                    i = io.inputs.recv() => match i {
-                        None => break,
-                        Some(DisturbanceInput::PlantState { speed, temperature }) => { s.ctx = SampleContext { speed, temperature }; continue; }
-                        Some(DisturbanceInput::Clock { .. }) => continue,
-                    },
+                    i = io.inputs.recv() => {
+                        let Some(i) = i else { break };
+                        // /clock only paces lockstep; in real time it is not an input.
+                        if !matches!(i, DisturbanceInput::Clock { .. }) {
+                            if let Err(e) = accept(&mut g, &mut s.ctx, i, (io.wall_clock)()) {
+                                reject(&io, &g, &e).await?;
+                            }
+                        }
+                        continue;
+                    }
                 }
             }
         };
-        if let Some(x) = sample {
-            last = Some(x.clone());
-            io.outputs
-                .send(x)
-                .await
-                .map_err(|_| anyhow::anyhow!("output channel closed"))?;
-            count += 1;
+        match sample {
+            Ok(x) => {
+                last = Some(x.clone());
+                send(&io, DisturbanceOutput::Sample(x)).await?;
+                count += 1;
+            }
+            Err(message) => {
+                tracing::error!("{message}");
+                send(
+                    &io,
+                    DisturbanceOutput::Diagnostic {
+                        level: 2,
+                        message,
+                        values: vec![],
+                    },
+                )
+                .await?;
+            }
         }
     }
     Ok(count)

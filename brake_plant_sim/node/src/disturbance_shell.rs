@@ -3,13 +3,13 @@
 //! (`force_demand`). In lockstep it answers every `/clock` tick of the plant.
 
 use crate::disturbance::{
-    run, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceSample,
+    run, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,
 };
 use crate::{stamp_nanos, stamp_of_nanos};
 use anyhow::Context as _;
 use brake_msgs::standard::Clock;
 use brake_msgs::{BrakeState, ForceDemand, Friction, Header, Suspension};
-use brake_node::ros::{reliable_qos, wall_ns, RosNode};
+use brake_node::ros::{reliable_qos, wall_ns, RosNode, StrictCdr};
 use brake_plant_sim::config::{read_file, Validate};
 use brake_plant_sim::scenario::Scenario;
 use futures::StreamExt;
@@ -44,46 +44,63 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     {
         let tx = in_tx.clone();
         tokio::spawn(async move {
-            let mut s = Box::pin(clock_sub.async_stream());
+            let mut s = Box::pin(clock_sub.async_stream_seed(StrictCdr::new()));
             while let Some(r) = s.next().await {
-                match r {
-                    Ok((m, _)) => {
-                        if tx
-                            .send(DisturbanceInput::Clock {
-                                stamp_ns: stamp_nanos(&m.clock),
-                            })
-                            .await
-                            .is_err()
-                        {
-                            break;
-                        }
-                    }
-                    Err(e) => tracing::warn!("rejected /clock sample: {e:?}"),
+                let i = match r {
+                    Ok((m, _)) => DisturbanceInput::Clock {
+                        stamp_ns: stamp_nanos(&m.clock),
+                    },
+                    Err(e) => DisturbanceInput::Malformed {
+                        topic: "/clock".into(),
+                        message: format!("{e:?}"),
+                    },
+                };
+                if tx.send(i).await.is_err() {
+                    break;
                 }
             }
         });
     }
     let wheel_radius = brake_plant_sim::params::DiscParams::default().wheel_radius;
     tokio::spawn(async move {
-        let mut s = Box::pin(state_sub.async_stream());
+        let mut s = Box::pin(state_sub.async_stream_seed(StrictCdr::new()));
         while let Some(r) = s.next().await {
-            if let Ok((m, _)) = r {
-                if m.angular_velocity.is_finite() && m.disc_temperature.is_finite() {
-                    let i = DisturbanceInput::PlantState {
-                        speed: m.angular_velocity.abs() * wheel_radius,
-                        temperature: m.disc_temperature,
-                    };
-                    if in_tx.send(i).await.is_err() {
-                        break;
-                    }
-                }
+            let i = match r {
+                // NaN and inf pass through |omega| r unchanged and are rejected by `run`.
+                Ok((m, _)) => DisturbanceInput::PlantState {
+                    stamp_ns: stamp_nanos(&m.header.stamp),
+                    speed: m.angular_velocity.abs() * wheel_radius,
+                    temperature: m.disc_temperature,
+                },
+                Err(e) => DisturbanceInput::Malformed {
+                    topic: "brake_state".into(),
+                    message: format!("{e:?}"),
+                },
+            };
+            if in_tx.send(i).await.is_err() {
+                break;
             }
         }
     });
-    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<DisturbanceSample>(1024);
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<DisturbanceOutput>(1024);
     let frame = node.namespace.trim_start_matches('/').to_string();
+    let node = Arc::new(node);
+    let diag_node = node.clone();
     let publisher = tokio::spawn(async move {
-        while let Some(x) = out_rx.recv().await {
+        while let Some(o) = out_rx.recv().await {
+            let x = match o {
+                DisturbanceOutput::Sample(x) => x,
+                DisturbanceOutput::Diagnostic {
+                    level,
+                    message,
+                    values,
+                } => {
+                    diag_node
+                        .diagnose(level, &message, &values, brake_node::ros::wall_stamp())
+                        .await;
+                    continue;
+                }
+            };
             let header = Header {
                 stamp: stamp_of_nanos(x.stamp_ns),
                 frame_id: frame.clone(),
@@ -117,12 +134,8 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         outputs: out_tx,
         wall_clock: wall_ns,
     };
-    brake_node::ros::run_until_signal(
-        NODE,
-        Arc::new(node),
-        publisher,
-        run(cfg, scenario, io),
-        |n| tracing::info!(samples = n, "disturbance generator finished"),
-    )
+    brake_node::ros::run_until_signal(NODE, node, publisher, run(cfg, scenario, io), |n| {
+        tracing::info!(samples = n, "disturbance generator finished")
+    })
     .await
 }
