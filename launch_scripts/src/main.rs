@@ -211,6 +211,9 @@ fn launch(args: Args) -> anyhow::Result<()> {
             is_plant: false,
             done: false,
         });
+        // A head start, so its readers of every node's topics are matched before the first
+        // step (the plant itself waits only for the readers of supporting_force).
+        std::thread::sleep(Duration::from_secs(1));
     }
     // Each plant waits for its controller (and the recorder) to read supporting_force.
     let readers = format!(

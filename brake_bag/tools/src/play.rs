@@ -258,6 +258,81 @@ fn time_from_ns(ns: u64) -> brake_msgs::Time {
 /// plant's resend period).
 const RESEND_AFTER: Duration = Duration::from_millis(200);
 
+/// Closed-loop replay sends steps in stamp order; the recorder's receive order can put a
+/// step's demand before the previous step's feedback, by a few messages. This many
+/// messages are held back to restore stamp order.
+const REORDER_WINDOW: usize = 4096;
+
+/// Yields messages in `publish_time` (stamp) order, keeping the recorded order among equal
+/// stamps, as long as no message is more than `window` messages out of place.
+pub struct StampOrder<I> {
+    inner: I,
+    window: usize,
+    held: std::collections::BinaryHeap<std::cmp::Reverse<(u64, u64, HeldMessage)>>,
+    seq: u64,
+    failed: Option<brake_bag::BagError>,
+}
+
+/// A held message, ordered only by the key beside it.
+struct HeldMessage(brake_bag::BagMessage);
+impl PartialEq for HeldMessage {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+impl Eq for HeldMessage {}
+impl PartialOrd for HeldMessage {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for HeldMessage {
+    fn cmp(&self, _: &Self) -> std::cmp::Ordering {
+        std::cmp::Ordering::Equal
+    }
+}
+
+impl<I> StampOrder<I> {
+    pub fn new(inner: I, window: usize) -> Self {
+        Self {
+            inner,
+            window: window.max(1),
+            held: Default::default(),
+            seq: 0,
+            failed: None,
+        }
+    }
+}
+
+impl<I> Iterator for StampOrder<I>
+where
+    I: Iterator<Item = Result<brake_bag::BagMessage, brake_bag::BagError>>,
+{
+    type Item = Result<brake_bag::BagMessage, brake_bag::BagError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while self.failed.is_none() && self.held.len() < self.window {
+            match self.inner.next() {
+                Some(Ok(m)) => {
+                    self.seq += 1;
+                    self.held.push(std::cmp::Reverse((
+                        m.publish_time,
+                        self.seq,
+                        HeldMessage(m),
+                    )));
+                }
+                Some(Err(e)) => self.failed = Some(e),
+                None => break,
+            }
+        }
+        match self.held.pop() {
+            Some(std::cmp::Reverse((_, _, HeldMessage(m)))) => Some(Ok(m)),
+            // What came before a damaged chunk is played; then the error.
+            None => self.failed.take().map(Err),
+        }
+    }
+}
+
 type Publishers = BTreeMap<String, (String, Publisher<RawCdr>)>;
 
 /// Plays `bag` until it ends (or forever with `looping`) or SIGINT/SIGTERM.
@@ -330,7 +405,15 @@ pub async fn play(start: &Startup, bag: &Path, opts: &PlayOptions) -> anyhow::Re
         let mut clock_tick = opts
             .clock_hz
             .map(|hz| tokio::time::interval(Duration::from_secs_f64(1.0 / hz)));
-        for m in reader.messages() {
+        let selected = reader
+            .messages()
+            .filter(|m| m.as_ref().map_or(true, |m| pubs.contains_key(&m.topic)));
+        let ordered: Box<dyn Iterator<Item = _>> = if answered.is_some() {
+            Box::new(StampOrder::new(selected, REORDER_WINDOW))
+        } else {
+            Box::new(selected)
+        };
+        for m in ordered {
             let m = m.with_context(|| format!("reading {}", bag.display()))?;
             let Some((out, publisher)) = pubs.get(&m.topic) else {
                 continue;

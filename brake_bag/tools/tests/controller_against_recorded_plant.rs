@@ -33,9 +33,9 @@ fn a_controller_fed_from_a_bag_answers_as_it_did_live() {
         return;
     }
     let dir = common::temp_dir("rig");
-    let (first, _) = common::record_lockstep_run(&dir, "live");
+    let (first, recorded) = common::record_lockstep_run(&dir, "live");
     let live = commands(&first, "/brake/valve_command");
-    assert!(live.len() >= 1000);
+    assert!(live.len() >= 1000, "{recorded}");
 
     let replay_bag = dir.join("replayed");
     let recorder = common::Recorder::new(

@@ -99,3 +99,54 @@ fn qos_comes_from_the_bag() {
     assert_eq!(q.durability, Durability::TransientLocal);
     assert_eq!(q.history, History::KeepLast { depth: 1 });
 }
+
+#[test]
+fn stamp_order_restores_step_order_within_its_window() {
+    use brake_bag::BagMessage;
+    use brake_bag_tools::play::StampOrder;
+    let msg = |topic: &str, stamp: u64| BagMessage {
+        topic: topic.into(),
+        type_name: String::new(),
+        log_time: 0,
+        publish_time: stamp,
+        data: vec![],
+    };
+    // Receive order of a lockstep recording: a step's demand ahead of the previous
+    // step's feedback.
+    let recorded = vec![
+        msg("demand", 1),
+        msg("force", 1),
+        msg("demand", 2),
+        msg("demand", 3),
+        msg("force", 2),
+        msg("pressure", 2),
+        msg("force", 3),
+    ];
+    let got: Vec<(String, u64)> = StampOrder::new(recorded.into_iter().map(Ok), 8)
+        .map(|m| m.unwrap())
+        .map(|m| (m.topic, m.publish_time))
+        .collect();
+    let want: Vec<(String, u64)> = [
+        ("demand", 1),
+        ("force", 1),
+        ("demand", 2),
+        ("force", 2),
+        ("pressure", 2),
+        ("demand", 3),
+        ("force", 3),
+    ]
+    .iter()
+    .map(|(t, s)| (t.to_string(), *s))
+    .collect();
+    assert_eq!(got, want);
+    // An error ends the stream after what came before it.
+    let with_error = vec![
+        Ok(msg("a", 2)),
+        Ok(msg("b", 1)),
+        Err(brake_bag::BagError::Decode("cut".into())),
+    ];
+    let got: Vec<_> = StampOrder::new(with_error.into_iter(), 8).collect();
+    assert_eq!(got.len(), 3);
+    assert_eq!(got[0].as_ref().unwrap().publish_time, 1);
+    assert!(got[2].is_err());
+}

@@ -100,6 +100,9 @@ pub fn record_lockstep_run(dir: &Path, name: &str) -> (PathBuf, serde_json::Valu
     std::fs::write(&scenario, SCENARIO).unwrap();
     let bag = dir.join(name);
     let recorder = Recorder::new(start_recorder(dir, &bag, "recorder_a"));
+    // A head start: the plant waits for the recorder's supporting_force reader, but the
+    // recorder's readers of the controller's and disturbance's topics match on their own.
+    std::thread::sleep(Duration::from_secs(1));
     let others = Procs(vec![
         Command::new(sibling_binary("brake_controller"))
             .args(["--ros-args", "-p", "node.wait_for_demand:=true"])
