@@ -2,22 +2,35 @@
 //! network namespace (loopback only):
 //!
 //! 1. raw UDP ping-pong on 127.0.0.1 between two threads: the round-trip floor;
-//! 2. the Rust controller as a separate process, driven like a rig at 2 kHz: this process
-//!    publishes `supporting_force` every 0.5 ms and times the `valve_command` answer with
-//!    the same stamp (the networked loop's feedback round trip), counting missed periods.
+//! 2. lockstep: plant and controller processes, steps per second of the time master;
+//! 3. round trip: the controller (lockstep, answering each stamp) driven like a rig at
+//!    2 kHz: this process publishes `supporting_force` every 0.5 ms on absolute deadlines
+//!    and times the `valve_command` that answers the same stamp;
+//! 4. real time: the controller in real-time mode at 2 kHz against the same rig; its own
+//!    figures (feedback age p50/p99/max, missed periods, ticks) come from `/diagnostics`.
 //!
-//! `cargo bench -p brake_controller_node --bench dds_loop` (BRAKE_BENCH_SECONDS, default 10;
-//! the figure is for 60).
+//! `cargo bench -p brake_controller_node --bench dds_loop`. Environment:
+//! `BRAKE_BENCH_SECONDS` (default 10; the figure is for 60) for phases 3 and 4,
+//! `BRAKE_BENCH_FIFO` (SCHED_FIFO priority of the loop threads, default 0 = off),
+//! `BRAKE_BENCH_QOS` (`reliable`, default, or `best_effort` for the loop topics),
+//! `BRAKE_BENCH_SPIN` (spin before each deadline [s], default 0),
+//! `BRAKE_BENCH_LOCKSTEP_STEPS` (default 5000).
 
+use brake_msgs::standard::{Clock, DiagnosticArray};
 use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
 use brake_node::env::{DiscoveryConfig, DiscoveryRange};
-use brake_node::ros::{make_context, reliable_qos};
-use futures::StreamExt;
-use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions};
+use brake_node::ros::{make_context, reliable_qos, LoopQos};
+use brake_node::rt::{monotonic_ns, RealTimeSettings, Ticker};
+use ros2_client::dds::rustdds::mio1;
+use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, Subscription};
 use std::collections::HashMap;
 use std::net::UdpSocket;
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+
+const PERIOD_NS: i64 = 500_000;
 
 fn pct(v: &mut [f64], p: f64) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -27,10 +40,19 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
     v[((v.len() - 1) as f64 * p).round() as usize]
 }
 
-fn udp_floor(n: usize) -> Vec<f64> {
+fn env_f64(name: &str, default: f64) -> f64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+fn udp_floor(n: usize, rt: &RealTimeSettings) -> Vec<f64> {
     let server = UdpSocket::bind("127.0.0.1:0").unwrap();
     let addr = server.local_addr().unwrap();
+    let srt = rt.clone();
     std::thread::spawn(move || {
+        srt.apply_to_current_thread();
         let mut buf = [0u8; 64];
         while let Ok((len, from)) = server.recv_from(&mut buf) {
             if server.send_to(&buf[..len], from).is_err() {
@@ -42,13 +64,216 @@ fn udp_floor(n: usize) -> Vec<f64> {
     client.connect(addr).unwrap();
     let mut buf = [0u8; 64];
     let mut rtt = Vec::with_capacity(n);
-    for i in 0..n {
+    let h = {
+        let rt = rt.clone();
+        std::thread::spawn(move || {
+            rt.apply_to_current_thread();
+            for i in 0..n {
+                let t = Instant::now();
+                client.send(&(i as u64).to_le_bytes()).unwrap();
+                client.recv(&mut buf).unwrap();
+                rtt.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            rtt
+        })
+    };
+    h.join().unwrap()
+}
+
+struct Kill(Child);
+impl Drop for Kill {
+    fn drop(&mut self) {
+        // SIGTERM first: the nodes log their summaries on a clean stop.
+        let _ = Command::new("kill")
+            .args(["-TERM", &self.0.id().to_string()])
+            .status();
         let t = Instant::now();
-        client.send(&(i as u64).to_le_bytes()).unwrap();
-        client.recv(&mut buf).unwrap();
-        rtt.push(t.elapsed().as_secs_f64() * 1e3);
+        while t.elapsed() < Duration::from_secs(3) {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
     }
-    rtt
+}
+
+fn node_args(extra: &[String]) -> Vec<String> {
+    let mut a = vec!["--ros-args".to_string()];
+    for e in extra {
+        a.push("-p".into());
+        a.push(e.clone());
+    }
+    a
+}
+
+fn spawn(bin: &str, extra: &[String], log: &str) -> Kill {
+    let f = std::fs::File::create(log).unwrap();
+    Kill(
+        Command::new(bin)
+            .args(node_args(extra))
+            .stdout(Stdio::null())
+            .stderr(f)
+            .spawn()
+            .unwrap_or_else(|e| panic!("starting {bin}: {e}")),
+    )
+}
+
+fn bench_node(name: &str) -> (ros2_client::Context, Node) {
+    let ctx = make_context(&DiscoveryConfig {
+        domain_id: 0,
+        range: DiscoveryRange::Localhost,
+        static_peers: vec![],
+    })
+    .unwrap();
+    let mut node = ctx
+        .new_node(
+            NodeName::new("/brake", name).unwrap(),
+            NodeOptions::new().enable_rosout(false),
+        )
+        .unwrap();
+    // The spinner keeps the node's view of the graph (matched readers) up to date.
+    let spinner = node.spinner().unwrap();
+    std::thread::spawn(move || {
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        if let Err(e) = rt.block_on(spinner.spin()) {
+            eprintln!("dds_loop: bench node spinner stopped: {e:?}");
+        }
+    });
+    (ctx, node)
+}
+
+fn topic(
+    node: &mut Node,
+    ns: &str,
+    n: &str,
+    pkg: &str,
+    ty: &str,
+    q: &ros2_client::QosProfile,
+) -> ros2_client::dds::rustdds::Topic {
+    node.create_topic(&Name::new(ns, n).unwrap(), MessageTypeName::new(pkg, ty), q)
+        .unwrap()
+}
+
+/// Calls `f` with every sample of `sub` on a thread woken by the reader, until `stop`.
+fn reader_thread<M: serde::de::DeserializeOwned + Send + 'static>(
+    mut sub: Subscription<M>,
+    stop: Arc<AtomicBool>,
+    rt: RealTimeSettings,
+    mut f: impl FnMut(M) + Send + 'static,
+) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        rt.apply_to_current_thread();
+        let mut poll = mio1::Poll::new().unwrap();
+        poll.registry()
+            .register(&mut sub, mio1::Token(0), mio1::Interest::READABLE)
+            .unwrap();
+        let mut events = mio1::Events::with_capacity(4);
+        while !stop.load(Ordering::Relaxed) {
+            let _ = poll.poll(&mut events, Some(Duration::from_millis(50)));
+            while let Ok(Some((m, _))) = sub.take() {
+                f(m);
+            }
+        }
+    })
+}
+
+fn stamp(ns: i64) -> Time {
+    Time {
+        sec: (ns / 1_000_000_000) as i32,
+        nanosec: (ns % 1_000_000_000) as u32,
+    }
+}
+
+/// Rig thread: publishes F_S on absolute 0.5 ms deadlines for `seconds` + 1 s of warm-up;
+/// `on_send(stamp_ns)` runs just before each measured publish. Returns (missed, sent).
+fn rig(
+    qos: &ros2_client::QosProfile,
+    seconds: f64,
+    rt: RealTimeSettings,
+    wall_stamps: bool,
+    on_send: impl Fn(i64) + Send + 'static,
+) -> std::thread::JoinHandle<(u64, u64)> {
+    let (_c, mut n) = bench_node("bench_rig");
+    if rt.fifo_priority > 0 {
+        brake_node::rt::set_fifo_on_threads_named("RustDDS", (rt.fifo_priority - 1).max(1) as i32);
+    }
+    let fs_t = topic(
+        &mut n,
+        "/brake",
+        "supporting_force",
+        "brake_msgs",
+        "SupportingForce",
+        qos,
+    );
+    let fs_pub = n.create_publisher::<SupportingForce>(&fs_t, None).unwrap();
+    let start = Instant::now();
+    while fs_pub.get_subscription_count(&n) == 0 && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    std::thread::spawn(move || {
+        let _keep = (_c, n);
+        rt.apply_to_current_thread();
+        let total = ((seconds + 1.0) * 1e9 / PERIOD_NS as f64) as u64;
+        let warm = (1e9 / PERIOD_NS as f64) as u64;
+        let mut ticker = Ticker::new(PERIOD_NS, brake_plant_sim_node::nanos(rt.spin));
+        let mut sent = 0;
+        let mut missed_at_warm = 0;
+        let mut fs = 0.0;
+        for k in 0..total {
+            ticker.wait();
+            if k == warm {
+                missed_at_warm = ticker.missed;
+            }
+            let s = if wall_stamps {
+                brake_node::ros::wall_ns()
+            } else {
+                1_000_000_000 + k as i64 * PERIOD_NS
+            };
+            if k >= warm {
+                on_send(s);
+                sent += 1;
+            }
+            // A crude rig so the controller sees a closing loop: F_S follows the demand.
+            fs += 0.0005 * 5.2e6 * 1e-3 * (1570.8 - fs) / 520.0;
+            let _ = fs_pub.publish(SupportingForce {
+                header: Header {
+                    stamp: stamp(s),
+                    frame_id: String::new(),
+                },
+                force: fs,
+            });
+        }
+        (ticker.missed - missed_at_warm, sent)
+    })
+}
+
+fn send_demand(node: &mut Node) -> ros2_client::Publisher<ForceDemand> {
+    let t = topic(
+        node,
+        "/brake",
+        "force_demand",
+        "brake_msgs",
+        "ForceDemand",
+        &reliable_qos(),
+    );
+    let p = node.create_publisher::<ForceDemand>(&t, None).unwrap();
+    let start = Instant::now();
+    while p.get_subscription_count(node) == 0 && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    p.publish(ForceDemand {
+        header: Header::default(),
+        force: 1570.8,
+    })
+    .unwrap();
+    p
 }
 
 fn main() {
@@ -57,6 +282,21 @@ fn main() {
         return;
     }
     if !brake_node::netns::inside() {
+        // The plant binary lives in another package: build it next to this bench's profile.
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let ok = std::env::var_os("BRAKE_BENCH_NO_BUILD").is_some()
+            || Command::new(cargo)
+                .args([
+                    "build",
+                    "--release",
+                    "-p",
+                    "brake_plant_sim_node",
+                    "--bin",
+                    "brake_plant_sim",
+                ])
+                .status()
+                .is_ok_and(|s| s.success());
+        assert!(ok, "building brake_plant_sim for the lockstep phase failed");
         let exe = std::env::current_exe().unwrap();
         let st = Command::new("unshare")
             .args([
@@ -70,152 +310,257 @@ fn main() {
             .expect("unshare -n");
         std::process::exit(st.code().unwrap_or(1));
     }
-    let seconds: f64 = std::env::var("BRAKE_BENCH_SECONDS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(10.0);
-    let mut udp = udp_floor(20_000);
+    let seconds = env_f64("BRAKE_BENCH_SECONDS", 10.0);
+    let fifo = env_f64("BRAKE_BENCH_FIFO", 0.0) as i64;
+    let spin = env_f64("BRAKE_BENCH_SPIN", 0.0);
+    let lockstep_steps = env_f64("BRAKE_BENCH_LOCKSTEP_STEPS", 5000.0) as u64;
+    let loop_qos = match std::env::var("BRAKE_BENCH_QOS").as_deref() {
+        Ok("best_effort") => LoopQos::BestEffort,
+        _ => LoopQos::Reliable,
+    };
+    let qos_name = match loop_qos {
+        LoopQos::Reliable => "reliable",
+        LoopQos::BestEffort => "best_effort",
+    };
+    let rt = RealTimeSettings {
+        fifo_priority: fifo,
+        fifo_dds_threads: std::env::var("BRAKE_BENCH_FIFO_DDS").as_deref() != Ok("0"),
+        spin,
+    };
+    let logs = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("dds_loop");
+    std::fs::create_dir_all(&logs).unwrap();
+    let log = |n: &str| logs.join(n).to_string_lossy().into_owned();
+    println!(
+        "dds_loop: {seconds} s per real-time phase, SCHED_FIFO {fifo}, loop QoS {qos_name}, spin {spin} s; node logs in {}",
+        logs.display()
+    );
+    // The bench's own DDS threads (event loop, discovery) get the same treatment as the
+    // nodes'; every phase has its own bench node.
+    let bench_node = |name: &str| {
+        let n = bench_node(name);
+        if fifo > 0 {
+            brake_node::rt::set_fifo_on_threads_named("RustDDS", (fifo - 1).max(1) as i32);
+        }
+        n
+    };
+
+    // 0. The timer floor: a bare thread on 2 kHz absolute deadlines, no DDS, no sockets.
+    eprintln!("dds_loop: phase 0. timer floor");
+    let (timer_late, timer_missed) = {
+        let rt = rt.clone();
+        std::thread::spawn(move || {
+            rt.apply_to_current_thread();
+            let mut t = Ticker::new(PERIOD_NS, brake_plant_sim_node::nanos(rt.spin));
+            let mut h = brake_node::rt::Histogram::default();
+            for _ in 0..(seconds * 1e9 / PERIOD_NS as f64) as u64 {
+                h.record(t.wait());
+            }
+            (h, t.missed)
+        })
+        .join()
+        .unwrap()
+    };
+    eprintln!("dds_loop: phase 1. The floor.");
+    // 1. The floor.
+    let mut udp = udp_floor(20_000, &rt);
     let (u50, u99, umax) = (pct(&mut udp, 0.5), pct(&mut udp, 0.99), pct(&mut udp, 1.0));
 
-    let controller = Command::new(env!("CARGO_BIN_EXE_brake_controller"))
-        .args([
-            "--ros-args",
-            "-p",
-            "integration.step:=0.0005",
-            "-p",
-            "integration.substeps:=10",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("starting brake_controller");
-    struct Kill(std::process::Child);
-    impl Drop for Kill {
-        fn drop(&mut self) {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-    let _controller = Kill(controller);
+    let common = |mode: &str| {
+        vec![
+            format!("node.mode:={mode}"),
+            "integration.step:=0.0005".to_string(),
+            "integration.substeps:=10".to_string(),
+            format!("node.loop_qos:={qos_name}"),
+            format!("node.realtime.fifo_priority:={fifo}"),
+            format!("node.realtime.spin:={spin}"),
+            format!("node.realtime.fifo_dds_threads:={}", rt.fifo_dds_threads),
+        ]
+    };
 
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let (mut rtt, missed, sent, answered) = rt.block_on(async {
-        let ctx = make_context(&DiscoveryConfig {
-            domain_id: 0,
-            range: DiscoveryRange::Subnet,
-            static_peers: vec![],
-        })
-        .unwrap();
-        let mut node = ctx
-            .new_node(
-                NodeName::new("/brake", "bench_rig").unwrap(),
-                NodeOptions::new().enable_rosout(false),
-            )
-            .unwrap();
-        let q = reliable_qos();
-        let t = |node: &mut ros2_client::Node, n: &str, ty: &str| {
-            node.create_topic(
-                &Name::new("/brake", n).unwrap(),
-                MessageTypeName::new("brake_msgs", ty),
-                &q,
-            )
-            .unwrap()
-        };
-        let fs_t = t(&mut node, "supporting_force", "SupportingForce");
-        let fd_t = t(&mut node, "force_demand", "ForceDemand");
-        let vc_t = t(&mut node, "valve_command", "ValveCommand");
-        let fs_pub = node
-            .create_publisher::<SupportingForce>(&fs_t, None)
-            .unwrap();
-        let fd_pub = node.create_publisher::<ForceDemand>(&fd_t, None).unwrap();
-        let vc_sub = node
-            .create_subscription::<ValveCommand>(&vc_t, None)
-            .unwrap();
-        // Wait for the controller to match both directions.
-        let start = Instant::now();
-        while fs_pub.get_subscription_count(&node) == 0 && start.elapsed() < Duration::from_secs(20)
-        {
-            tokio::time::sleep(Duration::from_millis(20)).await;
+    eprintln!("dds_loop: phase 2. Lockstep steps");
+    // 2. Lockstep steps per second: the plant is the time master; count its /clock.
+    let lockstep_rate = {
+        let (_bctx, mut bnode) = bench_node("bench_lockstep");
+        let stop = Arc::new(AtomicBool::new(false));
+        let arrivals: Arc<Mutex<Vec<Instant>>> = Default::default();
+        let ct = topic(
+            &mut bnode,
+            "/",
+            "clock",
+            "rosgraph_msgs",
+            "Clock",
+            &reliable_qos(),
+        );
+        let sub = bnode.create_subscription::<Clock>(&ct, None).unwrap();
+        let a = arrivals.clone();
+        let th = reader_thread(sub, stop.clone(), rt.clone(), move |_m: Clock| {
+            a.lock().unwrap().push(Instant::now());
+        });
+        let _c = spawn(
+            env!("CARGO_BIN_EXE_brake_controller"),
+            &[
+                "integration.step:=0.0005".to_string(),
+                "integration.substeps:=10".to_string(),
+                format!("node.loop_qos:={qos_name}"),
+            ],
+            &log("lockstep_controller.log"),
+        );
+        let plant_bin = brake_node::netns::sibling_binary("brake_plant_sim");
+        let mut plant = spawn(
+            &plant_bin.to_string_lossy(),
+            &[
+                "integration.step:=0.0005".to_string(),
+                "integration.substeps:=10".to_string(),
+                format!("node.duration:={}", lockstep_steps as f64 * 0.0005),
+                format!("node.loop_qos:={qos_name}"),
+            ],
+            &log("lockstep_plant.log"),
+        );
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(120) {
+            if let Ok(Some(_)) = plant.0.try_wait() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
         }
-        fd_pub
-            .async_publish(ForceDemand {
-                header: Header::default(),
-                force: 1570.8,
-            })
-            .await
+        std::thread::sleep(Duration::from_millis(200));
+        stop.store(true, Ordering::Relaxed);
+        th.join().unwrap();
+        let a = arrivals.lock().unwrap();
+        if a.len() > 100 {
+            (a.len() - 1) as f64 / (a[a.len() - 1] - a[0]).as_secs_f64()
+        } else {
+            f64::NAN
+        }
+    };
+
+    eprintln!("dds_loop: phase 3. Round trip:");
+    // 3. Round trip: the controller answers each stamp (lockstep), the rig runs at 2 kHz.
+    let (mut rtt, rt_missed, rt_sent) = {
+        let (_bctx, mut bnode) = bench_node("bench_roundtrip");
+        let _c = spawn(
+            env!("CARGO_BIN_EXE_brake_controller"),
+            &common("lockstep"),
+            &log("roundtrip_controller.log"),
+        );
+        let _demand = send_demand(&mut bnode);
+        let vq = loop_qos.profile();
+        let vt = topic(
+            &mut bnode,
+            "/brake",
+            "valve_command",
+            "brake_msgs",
+            "ValveCommand",
+            &vq,
+        );
+        let sub = bnode
+            .create_subscription::<ValveCommand>(&vt, None)
             .unwrap();
-        let sent_at: std::sync::Arc<std::sync::Mutex<HashMap<i64, Instant>>> = Default::default();
-        let rtts: std::sync::Arc<std::sync::Mutex<Vec<f64>>> = Default::default();
+        let sent_at: Arc<Mutex<HashMap<i64, i64>>> = Default::default();
+        let rtts: Arc<Mutex<Vec<f64>>> = Default::default();
+        let stop = Arc::new(AtomicBool::new(false));
         let (s2, r2) = (sent_at.clone(), rtts.clone());
-        tokio::spawn(async move {
-            let mut s = Box::pin(vc_sub.async_stream());
-            while let Some(Ok((m, _))) = s.next().await {
-                let k = m.header.stamp.sec as i64 * 1_000_000_000 + m.header.stamp.nanosec as i64;
-                if let Some(t0) = s2.lock().unwrap().remove(&k) {
-                    r2.lock().unwrap().push(t0.elapsed().as_secs_f64() * 1e3);
-                }
+        let th = reader_thread(sub, stop.clone(), rt.clone(), move |m: ValveCommand| {
+            let now = monotonic_ns();
+            let k = m.header.stamp.sec as i64 * 1_000_000_000 + m.header.stamp.nanosec as i64;
+            if let Some(t0) = s2.lock().unwrap().remove(&k) {
+                r2.lock().unwrap().push((now - t0) as f64 * 1e-6);
             }
         });
-        // Warm-up second, then the measured run. The rig runs on its own thread with
-        // absolute deadlines (tokio's timer has 1 ms granularity, too coarse for 2 kHz).
-        let total = ((seconds + 1.0) / 0.0005) as u64;
-        let warm = (1.0 / 0.0005) as u64;
-        let sent_at_rig = sent_at.clone();
-        let rig = std::thread::spawn(move || {
-            let period = Duration::from_micros(500);
-            let (mut missed, mut sent) = (0u64, 0u64);
-            let mut fs = 0.0;
-            let t0 = Instant::now();
-            for k in 0..total {
-                let deadline = t0 + period * k as u32;
-                let now = Instant::now();
-                if now < deadline {
-                    // Sleep, do not spin: on two cores a spinning rig starves the controller.
-                    std::thread::sleep(deadline - now);
-                } else if k > warm && now - deadline > period {
-                    missed += 1;
-                }
-                let stamp = 1_000_000_000 + k as i64 * 500_000;
-                let now = Instant::now();
-                if k >= warm {
-                    sent_at_rig.lock().unwrap().insert(stamp, now);
-                    sent += 1;
-                }
-                // A crude rig so the controller sees a closing loop: F_S follows the demand.
-                fs += 0.0005 * 5.2e6 * 1e-3 * (1570.8 - fs) / 520.0;
-                let msg = SupportingForce {
-                    header: Header {
-                        stamp: Time {
-                            sec: (stamp / 1_000_000_000) as i32,
-                            nanosec: (stamp % 1_000_000_000) as u32,
-                        },
-                        frame_id: String::new(),
-                    },
-                    force: fs,
-                };
-                let _ = fs_pub.publish(msg);
-            }
-            (missed, sent)
-        });
-        let (missed, sent) = tokio::task::spawn_blocking(move || rig.join().unwrap())
-            .await
-            .unwrap();
-        tokio::time::sleep(Duration::from_millis(200)).await;
-        let answered = rtts.lock().unwrap().len() as u64;
+        let s3 = sent_at.clone();
+        let (missed, sent) = rig(&vq, seconds, rt.clone(), false, move |s| {
+            s3.lock().unwrap().insert(s, monotonic_ns());
+        })
+        .join()
+        .unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        stop.store(true, Ordering::Relaxed);
+        th.join().unwrap();
         let v = rtts.lock().unwrap().clone();
-        (v, missed, sent, answered)
-    });
+        (v, missed, sent)
+    };
+    let answered = rtt.len();
     let (d50, d99, dmax) = (pct(&mut rtt, 0.5), pct(&mut rtt, 0.99), pct(&mut rtt, 1.0));
-    println!("\n| measurement ({seconds} s at 2 kHz) | p50 [ms] | p99 [ms] | max [ms] |");
+
+    eprintln!("dds_loop: phase 4. Real time:");
+    // 4. Real time: the controller ticks at 2 kHz on its own; its figures from /diagnostics.
+    let (diag, rig_missed) = {
+        let (_bctx, mut bnode) = bench_node("bench_realtime");
+        let _c = spawn(
+            env!("CARGO_BIN_EXE_brake_controller"),
+            &common("real_time"),
+            &log("realtime_controller.log"),
+        );
+        let dt = topic(
+            &mut bnode,
+            "/",
+            "diagnostics",
+            "diagnostic_msgs",
+            "DiagnosticArray",
+            &reliable_qos(),
+        );
+        let sub = bnode
+            .create_subscription::<DiagnosticArray>(&dt, None)
+            .unwrap();
+        let last: Arc<Mutex<HashMap<String, String>>> = Default::default();
+        let stop = Arc::new(AtomicBool::new(false));
+        let l2 = last.clone();
+        let th = reader_thread(
+            sub,
+            stop.clone(),
+            RealTimeSettings::default(),
+            move |m: DiagnosticArray| {
+                for s in m.status {
+                    if s.name.ends_with("brake_controller")
+                        && s.values.iter().any(|k| k.key == "ticks")
+                    {
+                        *l2.lock().unwrap() =
+                            s.values.into_iter().map(|k| (k.key, k.value)).collect();
+                    }
+                }
+            },
+        );
+        let _demand = send_demand(&mut bnode);
+        // The controller reports its cumulative figures once a second: the rig keeps
+        // publishing 1.5 s past the measured window so that the last report received
+        // covers the window with fresh feedback (after the rig stops, the age would grow).
+        let (missed, _) = rig(&loop_qos.profile(), seconds + 1.5, rt.clone(), true, |_| {})
+            .join()
+            .unwrap();
+        stop.store(true, Ordering::Relaxed);
+        th.join().unwrap();
+        let d = last.lock().unwrap().clone();
+        (d, missed)
+    };
+    let g = |k: &str| diag.get(k).cloned().unwrap_or_else(|| "-".into());
+    let margin = 1.63;
+    println!("\n| measurement | p50 [ms] | p99 [ms] | max [ms] |");
     println!("|---|---|---|---|");
-    println!("| raw UDP ping-pong, loopback (20000) | {u50:.4} | {u99:.4} | {umax:.4} |");
-    println!("| supporting_force -> valve_command over DDS ({answered}/{sent} answered) | {d50:.4} | {d99:.4} | {dmax:.4} |");
     println!(
-        "\nratio p99 DDS / p99 UDP: {:.1}; missed 2 kHz periods of the rig: {missed}",
-        d99 / u99
+        "| timer floor: wake-up lateness of a bare 2 kHz thread ({seconds} s, {timer_missed} periods missed) | {:.4} | {:.4} | {:.4} |",
+        timer_late.quantile_ns(0.5) as f64 * 1e-6,
+        timer_late.quantile_ns(0.99) as f64 * 1e-6,
+        timer_late.max_ns() as f64 * 1e-6
+    );
+    println!("| raw UDP ping-pong, loopback (20000) | {u50:.4} | {u99:.4} | {umax:.4} |");
+    println!("| round trip supporting_force -> valve_command ({answered}/{rt_sent} answered, {seconds} s at 2 kHz) | {d50:.4} | {d99:.4} | {dmax:.4} |");
+    println!(
+        "| real time, controller's feedback age ({} ticks, {seconds} s at 2 kHz) | {} | {} | {} |",
+        g("ticks"),
+        g("feedback_age_p50_ms"),
+        g("feedback_age_p99_ms"),
+        g("feedback_age_max_ms")
+    );
+    println!("\nlockstep (plant + controller, {lockstep_steps} steps): {lockstep_rate:.0} steps/s");
+    println!(
+        "round trip p99 / UDP p99: {:.1} (target <= 3); round trip p99 / smallest delay margin {margin} ms: {:.1} % (target < 10 %)",
+        d99 / u99,
+        100.0 * d99 / margin
+    );
+    println!(
+        "missed 2 kHz periods: bare timer thread {timer_missed}, controller (real time) {}, rig (real-time phase) {rig_missed}, rig (round-trip phase) {rt_missed}; controller wake-up lateness p99 {} ms, max {} ms",
+        g("missed_periods"),
+        g("wake_late_p99_ms"),
+        g("wake_late_max_ms")
     );
 }
