@@ -2,7 +2,7 @@
   One brake unit (plant, controller, disturbance generator) for people with ROS 2 installed:
     BRAKE_BIN=/path/to/target/release ros2 launch launch_scripts/launch/brake_unit.launch.xml \
         ns:=/brake scenario:=$PWD/launch_scripts/scenarios/paper_steps.yaml
-  The same binaries, arguments and parameter files as `brake_launch --units 1`. The nodes
+  The same binaries, arguments and parameter files as `brake_launch` with one unit. The nodes
   are plain executables (not an ament package), so they are started with <executable>.
   With record:=true readers:=2 the recorder bags the unit into the directory bag:=...
   (must not exist) and the plant waits for it as well as for the controller.
