@@ -125,6 +125,8 @@ pub enum PlantInput {
         suspension_travel: f64,
         arm_length_change: f64,
     },
+    /// `/clock` (real-time mode with `use_sim_time` only): the plant's time.
+    Clock { stamp_ns: i64 },
     /// A sample that could not be decoded.
     Malformed { topic: String, message: String },
 }
@@ -243,6 +245,8 @@ impl Inputs {
                 let (dy, dx) = self.suspension.record(s, r)?;
                 self.geometry = (stamp_ns, dy, dx);
             }
+            // Time, not a sample: the real-time loop consumes it before `accept`.
+            PlantInput::Clock { .. } => {}
             PlantInput::Malformed { topic, message } => {
                 let guard = match topic.as_str() {
                     "friction" => &mut self.friction,
@@ -330,7 +334,23 @@ async fn wait_for(
 }
 
 /// Runs the plant until `duration` is reached or the input channel closes.
-pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantSummary> {
+pub async fn run(cfg: PlantNodeConfig, io: PlantIo) -> anyhow::Result<PlantSummary> {
+    run_with_clock(cfg, io, false).await
+}
+
+/// [`run`], with `use_sim_time`: in real-time mode the plant then takes its time from
+/// `PlantInput::Clock` (`/clock`): each clock at or past the next period integrates the
+/// sim time elapsed since the last step (whole periods, at most 10 000) and stamps the
+/// outputs with it; without a clock it stands still. Lockstep ignores it (the plant is
+/// the time master there).
+pub async fn run_with_clock(
+    cfg: PlantNodeConfig,
+    mut io: PlantIo,
+    use_sim_time: bool,
+) -> anyhow::Result<PlantSummary> {
+    let sim_time = use_sim_time && cfg.node.mode == TimingMode::RealTime;
+    // Sim time: the last clock seen, the time of the last step, the first clock.
+    let (mut sim_now, mut sim_stepped, mut sim_first): (Option<i64>, i64, i64) = (None, 0, 0);
     let plant = Plant::new(cfg.plant_params())?;
     let dt = cfg.integration.step;
     let dt_ns = super::nanos(dt);
@@ -347,7 +367,7 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
     // granularity) hands each tick over; a tick the loop is too busy to take is missed.
     let missed = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
     let mut ticks = None;
-    if cfg.node.mode == TimingMode::RealTime {
+    if cfg.node.mode == TimingMode::RealTime && !sim_time {
         let (tx, rx) = mpsc::channel::<()>(1);
         let m = missed.clone();
         std::thread::Builder::new()
@@ -373,15 +393,17 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
             TimingMode::Lockstep => k as i64 * dt_ns,
             TimingMode::RealTime => (io.wall_clock)(),
         };
-        if end_ns.is_some_and(|e| {
-            (t_ns
-                - if cfg.node.mode == TimingMode::RealTime {
-                    t0_wall
-                } else {
-                    0
-                })
-                >= e
-        }) {
+        if !sim_time
+            && end_ns.is_some_and(|e| {
+                (t_ns
+                    - if cfg.node.mode == TimingMode::RealTime {
+                        t0_wall
+                    } else {
+                        0
+                    })
+                    >= e
+            })
+        {
             break;
         }
         if cfg.node.mode == TimingMode::Lockstep {
@@ -402,6 +424,31 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
             {
                 return Ok(summary(k, &inputs, last));
             }
+        } else if sim_time {
+            // Wait for a /clock at or past the next period; other inputs are judged
+            // against the sim clock.
+            let clock = loop {
+                let Some(i) = io.inputs.recv().await else {
+                    return Ok(summary(k, &inputs, last));
+                };
+                if let PlantInput::Clock { stamp_ns } = i {
+                    if sim_now.is_none_or(|n| stamp_ns < n) {
+                        // First clock, or the clock jumped back: start from here.
+                        sim_first = stamp_ns;
+                        sim_stepped = stamp_ns - dt_ns;
+                    }
+                    sim_now = Some(stamp_ns);
+                    if stamp_ns - sim_stepped >= dt_ns {
+                        break stamp_ns;
+                    }
+                } else if let Err(e) = inputs.accept(i, sim_now.unwrap_or(i64::MIN / 2)) {
+                    reject(&io, &e, &inputs).await?;
+                }
+            };
+            if end_ns.is_some_and(|e| clock - sim_first >= e) {
+                break;
+            }
+            t_ns = clock;
         } else {
             if let Some(rx) = ticks.as_mut() {
                 if rx.recv().await.is_none() {
@@ -465,8 +512,18 @@ pub async fn run(cfg: PlantNodeConfig, mut io: PlantIo) -> anyhow::Result<PlantS
             }
             u.spool_position = inputs.y.1;
         }
-        state = plant.step(&state, &u, &pose);
-        k += 1;
+        // Sim time integrates every whole period that passed since the last step.
+        let periods = if sim_time {
+            let n = ((t_ns - sim_stepped) / dt_ns.max(1)).clamp(1, 10_000);
+            sim_stepped += n * dt_ns;
+            n
+        } else {
+            1
+        };
+        for _ in 0..periods {
+            state = plant.step(&state, &u, &pose);
+            k += 1;
+        }
     }
     if cfg.node.mode == TimingMode::RealTime {
         tracing::info!(

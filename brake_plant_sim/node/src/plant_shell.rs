@@ -2,7 +2,7 @@
 //! `pressure` (sensor_msgs/FluidPressure), `brake_state` and, in lockstep, `/clock`;
 //! subscribes `valve_command`, `friction`, `suspension`. Default namespace `/brake`.
 
-use crate::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode};
+use crate::plant::{run_with_clock, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode};
 use crate::{stamp_nanos, stamp_of_nanos};
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{BrakeState, Friction, Header, SupportingForce, Suspension, ValveCommand};
@@ -21,6 +21,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;
     let tree = brake_node::ros::load_params::<PlantNodeConfig>(&start, NODE)?;
     let cfg = tree.config().clone();
+    let use_sim_time = brake_node::ros::use_sim_time(&start, NODE)?;
     // Model parameters are fixed while the plant runs: a set is refused, not half-applied.
     let frozen = tree
         .frozen("plant parameters are fixed while the node runs; restart it with the new value");
@@ -64,6 +65,27 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         }
     }
     let (in_tx, in_rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
+    if use_sim_time && cfg.node.mode == TimingMode::RealTime {
+        let clock_sub = node.subscription::<Clock>("/clock", "rosgraph_msgs", "Clock", &qos)?;
+        let tx = in_tx.clone();
+        tokio::spawn(async move {
+            let mut s = Box::pin(clock_sub.async_stream_seed(StrictCdr::new()));
+            while let Some(r) = s.next().await {
+                let i = match r {
+                    Ok((m, _)) => PlantInput::Clock {
+                        stamp_ns: stamp_nanos(&m.clock),
+                    },
+                    Err(e) => PlantInput::Malformed {
+                        topic: "/clock".into(),
+                        message: format!("{e:?}"),
+                    },
+                };
+                if tx.send(i).await.is_err() {
+                    break;
+                }
+            }
+        });
+    }
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<PlantOutput>(1024);
     {
         let tx = in_tx.clone();
@@ -203,16 +225,22 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     };
     tracing::info!(mode = ?cfg.node.mode, step = cfg.integration.step, substeps = cfg.integration.substeps, "plant running");
     let lockstep = cfg.node.mode == TimingMode::Lockstep;
-    brake_node::ros::run_until_signal(NODE, node, publisher, run(cfg, io), |s| {
-        tracing::info!(
-            steps = s.steps,
-            accepted = s.accepted,
-            rejected = s.rejected,
-            lockstep,
-            supporting_force_n = s.last.supporting_force,
-            pressure_bar = s.last.pressure / 1e5,
-            "plant finished"
-        )
-    })
+    brake_node::ros::run_until_signal(
+        NODE,
+        node,
+        publisher,
+        run_with_clock(cfg, io, use_sim_time),
+        |s| {
+            tracing::info!(
+                steps = s.steps,
+                accepted = s.accepted,
+                rejected = s.rejected,
+                lockstep,
+                supporting_force_n = s.last.supporting_force,
+                pressure_bar = s.last.pressure / 1e5,
+                "plant finished"
+            )
+        },
+    )
     .await
 }
