@@ -232,8 +232,24 @@ fn accept(
 pub async fn run(
     cfg: DisturbanceNodeConfig,
     scenario: Scenario,
-    mut io: DisturbanceIo,
+    io: DisturbanceIo,
 ) -> anyhow::Result<u64> {
+    run_with_clock(cfg, scenario, io, false).await
+}
+
+/// [`run`], with `use_sim_time`: real-time mode then samples at `publish_rate` in sim time,
+/// on `/clock`, stamped with it (scenario time = sim time, as in lockstep).
+pub async fn run_with_clock(
+    cfg: DisturbanceNodeConfig,
+    scenario: Scenario,
+    mut io: DisturbanceIo,
+    use_sim_time: bool,
+) -> anyhow::Result<u64> {
+    let sim_rt = use_sim_time && cfg.mode == TimingMode::RealTime;
+    let period_ns = crate::nanos(1.0 / cfg.publish_rate);
+    let mut next_sim: Option<i64> = None;
+    // The latest accepted /clock: inputs are judged against it in real time on sim time.
+    let mut sim_clock = i64::MIN / 2;
     let mut s = Samplers {
         friction: scenario.friction.sampler(),
         dy: scenario.suspension_travel.sampler(),
@@ -258,17 +274,27 @@ pub async fn run(
     let mut ticker =
         tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.publish_rate));
     loop {
-        let sample = match cfg.mode {
-            TimingMode::Lockstep => {
+        let sample = match (cfg.mode, sim_rt) {
+            (TimingMode::Lockstep, _) | (TimingMode::RealTime, true) => {
                 let Some(i) = io.inputs.recv().await else {
                     break;
                 };
-                match accept(&mut g, &mut s.ctx, i, (io.wall_clock)()) {
+                let now = if sim_rt { sim_clock } else { (io.wall_clock)() };
+                match accept(&mut g, &mut s.ctx, i, now) {
                     Err(e) => {
                         reject(&io, &g, &e).await?;
                         continue;
                     }
                     Ok(None) => continue,
+                    // Real time on sim time: one sample per period of the clock.
+                    Ok(Some(stamp_ns)) if sim_rt => {
+                        sim_clock = stamp_ns;
+                        if next_sim.is_some_and(|n| stamp_ns < n) {
+                            continue;
+                        }
+                        next_sim = Some(stamp_ns + period_ns);
+                        s.sample(stamp_ns, stamp_ns as f64 * 1e-9, cfg.publish_demand)
+                    }
                     Ok(Some(stamp_ns)) => match &last {
                         // The plant repeats a tick it is still waiting on: repeat the answer.
                         Some(l) if l.stamp_ns == stamp_ns => Ok(l.clone()),
@@ -276,7 +302,7 @@ pub async fn run(
                     },
                 }
             }
-            TimingMode::RealTime => {
+            (TimingMode::RealTime, false) => {
                 tokio::select! {
                     _ = ticker.tick() => {
                         let now = (io.wall_clock)();

@@ -3,7 +3,7 @@
 //! (`force_demand`). In lockstep it answers every `/clock` tick of the plant.
 
 use crate::disturbance::{
-    run, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,
+    run_with_clock, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,
 };
 use crate::{stamp_nanos, stamp_of_nanos};
 use anyhow::Context as _;
@@ -26,6 +26,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;
     let tree = brake_node::ros::load_params::<DisturbanceNodeConfig>(&start, NODE)?;
     let cfg = tree.config().clone();
+    let use_sim_time = brake_node::ros::use_sim_time(&start, NODE)?;
     cfg.validate().context("brake_disturbance parameters")?;
     let path = std::path::Path::new(&cfg.scenario);
     let scenario = Scenario::from_yaml(&read_file(path)?, &cfg.scenario)?;
@@ -134,8 +135,12 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         outputs: out_tx,
         wall_clock: wall_ns,
     };
-    brake_node::ros::run_until_signal(NODE, node, publisher, run(cfg, scenario, io), |n| {
-        tracing::info!(samples = n, "disturbance generator finished")
-    })
+    brake_node::ros::run_until_signal(
+        NODE,
+        node,
+        publisher,
+        run_with_clock(cfg, scenario, io, use_sim_time),
+        |n| tracing::info!(samples = n, "disturbance generator finished"),
+    )
     .await
 }

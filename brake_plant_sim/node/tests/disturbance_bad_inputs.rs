@@ -8,7 +8,7 @@
 use brake_plant_sim::config::Validate;
 use brake_plant_sim::scenario::Scenario;
 use brake_plant_sim_node::disturbance::{
-    run, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,
+    run, run_with_clock, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,
     DisturbanceSample, TimingMode,
 };
 use tokio::sync::mpsc;
@@ -235,4 +235,57 @@ async fn scenario_friction_outside_0_1_is_not_published() {
     }
     drop(tx);
     assert_eq!(task.await.unwrap().unwrap(), 0);
+}
+
+#[tokio::test]
+async fn real_time_with_use_sim_time_samples_on_the_clock() {
+    let mut c = cfg();
+    c.mode = TimingMode::RealTime;
+    c.publish_rate = 1000.0;
+    let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
+    let (tx, inputs) = mpsc::channel(64);
+    let (outputs, mut rx) = mpsc::channel(64);
+    let task = tokio::spawn(run_with_clock(
+        c,
+        scenario,
+        DisturbanceIo {
+            inputs,
+            outputs,
+            wall_clock: wall,
+        },
+        true,
+    ));
+    // Without a clock nothing is sampled (the wall-clock ticker would sample at once).
+    assert!(
+        tokio::time::timeout(std::time::Duration::from_millis(100), rx.recv())
+            .await
+            .is_err(),
+        "sampled without /clock"
+    );
+    for t in [
+        10 * MS,
+        10 * MS + MS / 2,
+        11 * MS,
+        11 * MS + MS / 5,
+        12 * MS,
+    ] {
+        tx.send(DisturbanceInput::Clock { stamp_ns: t })
+            .await
+            .unwrap();
+    }
+    let mut stamps = Vec::new();
+    while let Ok(Some(o)) =
+        tokio::time::timeout(std::time::Duration::from_millis(100), rx.recv()).await
+    {
+        if let DisturbanceOutput::Sample(x) = o {
+            stamps.push(x.stamp_ns);
+        }
+    }
+    assert_eq!(
+        stamps,
+        vec![10 * MS, 11 * MS, 12 * MS],
+        "one sample per 1 ms of sim time"
+    );
+    drop(tx);
+    assert_eq!(task.await.unwrap().unwrap(), 3);
 }
