@@ -494,6 +494,7 @@ fn write_loop(
 ) -> WriterEnd {
     let q = &shared.queue;
     let mut batch: Vec<Record> = Vec::with_capacity(q.depth.min(1 << 16));
+    let mut last_log_time = 0u64;
     let mut spare: Vec<Vec<u8>> = Vec::with_capacity(SPARE);
     let mut next_flush = Instant::now() + period;
     'run: loop {
@@ -523,7 +524,13 @@ fn write_loop(
         let mut spare_bytes = 0usize;
         for r in batch.drain(..) {
             let i = r.topic as usize;
-            if let Err(e) = bag.write_id(ids[i], r.log_time, r.publish_time, &r.data) {
+            // Log times never go back in file order: pump threads take the receive time
+            // just before they race for the queue, so a sample can be a few microseconds
+            // behind the one queued before it. Readers that scan without the index (and a
+            // file cut short by a full disk or a kill has none) need time order.
+            let log_time = r.log_time.max(last_log_time);
+            last_log_time = log_time;
+            if let Err(e) = bag.write_id(ids[i], log_time, r.publish_time, &r.data) {
                 tracing::error!("writing the bag: {e}");
                 break 'run;
             }
