@@ -564,22 +564,28 @@ pub fn wall_ns() -> i64 {
         .unwrap_or(0)
 }
 
+/// The tokio runtime every binary runs on (two workers: the machines have two cores); on
+/// failure the message is printed and the exit code returned.
+pub fn runtime(name: &str) -> Result<tokio::runtime::Runtime, std::process::ExitCode> {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| {
+            eprintln!("{name}: error: cannot start the async runtime: {e}");
+            std::process::ExitCode::FAILURE
+        })
+}
+
 /// Runs a node's async main on its own two-thread runtime and maps errors to exit code 1
 /// with the whole error chain on stderr.
 pub fn run_node<F>(name: &str, fut: F) -> std::process::ExitCode
 where
     F: std::future::Future<Output = anyhow::Result<()>>,
 {
-    let rt = match tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-    {
+    let rt = match runtime(name) {
         Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("{name}: error: cannot start the async runtime: {e}");
-            return std::process::ExitCode::FAILURE;
-        }
+        Err(code) => return code,
     };
     match rt.block_on(fut) {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -5,16 +5,13 @@
 
 mod common;
 
-use brake_node::netns::rerun_test_in_netns;
+use brake_node::netns::rerun_test_in_netns_with_ros2_env;
 use common::*;
 use std::time::Duration;
 
 #[test]
 fn paused_parameter_toggles_recording_and_paused_samples_are_received_not_written() {
-    if !brake_node::netns::inside() {
-        brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
-    }
-    if !rerun_test_in_netns(
+    if !rerun_test_in_netns_with_ros2_env(
         "paused_parameter_toggles_recording_and_paused_samples_are_received_not_written",
     ) {
         return;

@@ -2,7 +2,7 @@
 //! SIGINT finalises the bag, nothing is dropped, and `rosbags` and `mcap-ros2-support`
 //! decode every message with counts equal to the recorder's summary.
 
-use brake_node::netns::{rerun_test_in_netns, sibling_binary};
+use brake_node::netns::{rerun_test_in_netns_with_ros2_env, sibling_binary};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -15,10 +15,9 @@ friction: {ramp: {start_time: 0.0, duration: 0.05, from: 0.38, to: 0.36}}
 
 #[test]
 fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
-    if !brake_node::netns::inside() {
-        brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
-    }
-    if !rerun_test_in_netns("recorder_bags_a_lockstep_run_that_third_party_readers_decode") {
+    if !rerun_test_in_netns_with_ros2_env(
+        "recorder_bags_a_lockstep_run_that_third_party_readers_decode",
+    ) {
         return;
     }
     let dir = std::env::temp_dir().join(format!("brake_record_{}", std::process::id()));

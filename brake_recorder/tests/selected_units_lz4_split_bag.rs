@@ -7,16 +7,15 @@
 
 mod common;
 
-use brake_node::netns::rerun_test_in_netns;
+use brake_node::netns::rerun_test_in_netns_with_ros2_env;
 use common::*;
 use std::time::Duration;
 
 #[test]
 fn selected_units_with_lz4_and_size_split_decode_in_both_readers() {
-    if !brake_node::netns::inside() {
-        brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
-    }
-    if !rerun_test_in_netns("selected_units_with_lz4_and_size_split_decode_in_both_readers") {
+    if !rerun_test_in_netns_with_ros2_env(
+        "selected_units_with_lz4_and_size_split_decode_in_both_readers",
+    ) {
         return;
     }
     let dir = scratch("units");

@@ -6,7 +6,7 @@
 
 mod common;
 
-use brake_node::netns::rerun_test_in_netns;
+use brake_node::netns::rerun_test_in_netns_with_ros2_env;
 use common::*;
 use std::time::{Duration, Instant};
 
@@ -17,10 +17,7 @@ const SLACK: f64 = 0.35;
 
 #[test]
 fn sigkill_mid_run_loses_at_most_the_last_flush_period() {
-    if !brake_node::netns::inside() {
-        brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
-    }
-    if !rerun_test_in_netns("sigkill_mid_run_loses_at_most_the_last_flush_period") {
+    if !rerun_test_in_netns_with_ros2_env("sigkill_mid_run_loses_at_most_the_last_flush_period") {
         return;
     }
     let dir = scratch("sigkill");

@@ -5,16 +5,13 @@
 
 mod common;
 
-use brake_node::netns::rerun_test_in_netns;
+use brake_node::netns::rerun_test_in_netns_with_ros2_env;
 use common::*;
 use std::time::Duration;
 
 #[test]
 fn use_sim_time_stamps_log_times_from_clock() {
-    if !brake_node::netns::inside() {
-        brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
-    }
-    if !rerun_test_in_netns("use_sim_time_stamps_log_times_from_clock") {
+    if !rerun_test_in_netns_with_ros2_env("use_sim_time_stamps_log_times_from_clock") {
         return;
     }
     let dir = scratch("simtime_dds");

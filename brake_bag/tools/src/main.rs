@@ -139,16 +139,9 @@ fn main() -> ExitCode {
             return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
         }
     };
-    let rt = match tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-    {
+    let rt = match brake_node::ros::runtime("brake_bag") {
         Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("brake_bag: error: cannot start the async runtime: {e}");
-            return ExitCode::FAILURE;
-        }
+        Err(code) => return code,
     };
     match rt.block_on(execute(cli.command, start)) {
         Ok(code) => code,
