@@ -20,6 +20,9 @@ fn stamp_ns(t: &Time) -> u64 {
     (t.sec.max(0) as u64) * 1_000_000_000 + t.nanosec as u64
 }
 
+/// Samples each reader holds before the oldest not yet taken is overwritten.
+const READER_DEPTH: usize = 1000;
+
 /// A subscription waiting for the pipeline's feed.
 type Starter = Box<dyn FnOnce(Feed) + Send>;
 
@@ -78,7 +81,12 @@ where
 
 /// Creates the subscription for `sel` (typed by its ROS type).
 fn subscribe(node: &mut RosNode, sel: &Selected, record: Option<usize>) -> anyhow::Result<Starter> {
-    let qos = reliable_qos();
+    // Reliable, volatile like every publisher here, but a deep reader history: samples the
+    // pumps have not taken yet are not overwritten by newer ones during a burst (history
+    // is not a matching policy, so this still matches keep-last-10 writers).
+    let qos = reliable_qos().history(ros2_client::qos::History::KeepLast {
+        depth: READER_DEPTH,
+    });
     macro_rules! typed {
         ($m:ty, $stamp:expr) => {{
             let sub = node.subscription::<$m>(&sel.name, sel.package, sel.type_name, &qos)?;

@@ -189,10 +189,14 @@ pub fn qos_from_bag(yaml: &str) -> QosProfile {
         Some("transient_local") => Durability::TransientLocal,
         _ => Durability::Volatile,
     };
+    // A deeper writer history than recorded: the player publishes a whole run's bursts and
+    // a reliable writer can only resend what its history still holds (history is not a
+    // matching policy, so readers match as they would the recording's publishers).
     let depth = field("depth:")
         .and_then(|d| d.parse::<usize>().ok())
         .filter(|d| (1..=10_000).contains(d))
-        .unwrap_or(10);
+        .unwrap_or(10)
+        .max(PLAYER_DEPTH);
     QosProfile::publisher_default()
         .reliability(reliability)
         .durability(durability)
@@ -332,6 +336,9 @@ where
         }
     }
 }
+
+/// Least history depth of the player's writers.
+const PLAYER_DEPTH: usize = 1000;
 
 type Publishers = BTreeMap<String, (String, Publisher<RawCdr>)>;
 

@@ -93,11 +93,12 @@ fn qos_comes_from_the_bag() {
     let q = qos_from_bag(brake_bag::writer::RELIABLE_VOLATILE_10);
     assert!(matches!(q.reliability, Reliability::Reliable { .. }));
     assert_eq!(q.durability, Durability::Volatile);
-    assert_eq!(q.history, History::KeepLast { depth: 10 });
+    // The recorded depth, raised to the player's 1000 so bursts can be resent.
+    assert_eq!(q.history, History::KeepLast { depth: 1000 });
     let q = qos_from_bag("- history: keep_last\n  depth: 1\n  reliability: best_effort\n  durability: transient_local\n");
     assert_eq!(q.reliability, Reliability::BestEffort);
     assert_eq!(q.durability, Durability::TransientLocal);
-    assert_eq!(q.history, History::KeepLast { depth: 1 });
+    assert_eq!(q.history, History::KeepLast { depth: 1000 });
 }
 
 #[test]
