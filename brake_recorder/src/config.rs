@@ -138,7 +138,7 @@ impl RecorderConfig {
                 return Err(bad(
                     "topics",
                     format!(
-                        "`{t}`: no known type; the recorder knows {} in a unit namespace and {}",
+                        "`{t}`: no known type; the recorder knows {} and a unit's own clock in a unit namespace, and {}",
                         UNIT_TOPICS.map(|u| u.0).join(", "),
                         GLOBAL_TOPICS.map(|u| u.0).join(", ")
                     ),
@@ -248,6 +248,9 @@ fn known(base: &str, full: &str) -> Option<(&'static str, &'static str)> {
         .find(|g| g.0 == full || (!full.starts_with('/') && g.0[1..] == *full))
         .or_else(|| UNIT_TOPICS.iter().find(|u| u.0 == base))
         .map(|&(_, p, t)| (p, t))
+        // A unit's own clock (`brake_launch --units N` remaps each plant's /clock to
+        // `<ns>/clock` so lockstep units do not share one).
+        .or_else(|| (base == "clock").then_some(("rosgraph_msgs", "Clock")))
 }
 
 /// One recorded topic.

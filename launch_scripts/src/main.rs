@@ -193,6 +193,25 @@ fn launch(args: Args) -> anyhow::Result<()> {
             .arg(format!("output:={}", bag.display()))
             .arg("-p")
             .arg(format!("namespaces:={}", units.join(",")))
+            // Every unit topic and, with several units, each unit's own clock (remapped to
+            // `<ns>/clock` below) besides the global ones.
+            .args(if units.len() > 1 {
+                vec![
+                    "-p".to_string(),
+                    "include_regex:=.*".to_string(),
+                    "-p".to_string(),
+                    format!(
+                        "topics:={}",
+                        units
+                            .iter()
+                            .map(|u| format!("{u}/clock"))
+                            .collect::<Vec<_>>()
+                            .join(",")
+                    ),
+                ]
+            } else {
+                vec![]
+            })
             .env("ROS_AUTOMATIC_DISCOVERY_RANGE", &range)
             .stdout(
                 std::fs::File::create(&summary)
