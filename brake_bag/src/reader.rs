@@ -78,6 +78,8 @@ impl BagInfo {
 struct McapFile {
     path: PathBuf,
     map: memmap2::Mmap,
+    /// Read once when the file is checked.
+    summary: Option<mcap::Summary>,
 }
 
 /// An opened, checked bag.
@@ -135,15 +137,17 @@ fn open_checked(path: &Path) -> Result<McapFile, BagError> {
     // is open (the recorder only appends to files it has not finished, which fail the check
     // below as truncated anyway).
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| io_err(path, e))?;
-    check(path, &map)?;
+    let summary = check(path, &map)?;
     Ok(McapFile {
         path: path.to_path_buf(),
         map,
+        summary,
     })
 }
 
-/// Classifies what is wrong with an MCAP byte buffer, if anything.
-pub fn check(path: &Path, buf: &[u8]) -> Result<(), BagError> {
+/// Classifies what is wrong with an MCAP byte buffer, if anything; else its summary
+/// section (`None` if the file has none).
+pub fn check(path: &Path, buf: &[u8]) -> Result<Option<mcap::Summary>, BagError> {
     if !buf.starts_with(MAGIC) {
         return Err(BagError::NotMcap {
             path: path.to_path_buf(),
@@ -163,11 +167,11 @@ pub fn check(path: &Path, buf: &[u8]) -> Result<(), BagError> {
         path: path.to_path_buf(),
         message: format!("footer: {e}"),
     })?;
-    mcap::Summary::read(buf).map_err(|e| BagError::Corrupt {
+    let summary = mcap::Summary::read(buf).map_err(|e| BagError::Corrupt {
         path: path.to_path_buf(),
         message: format!("summary section: {e}"),
     })?;
-    Ok(())
+    Ok(summary)
 }
 
 impl BagReader {
@@ -222,7 +226,7 @@ impl BagReader {
         let mut compression = String::new();
         let mut profile = String::new();
         for (i, f) in self.files.iter().enumerate() {
-            if let Ok(Some(summary)) = mcap::Summary::read(&f.map) {
+            if let Some(summary) = &f.summary {
                 for ch in summary.channels.values() {
                     topics.entry(ch.topic.clone()).or_insert_with(|| TopicInfo {
                         type_name: ch

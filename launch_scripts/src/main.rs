@@ -365,7 +365,7 @@ fn launch(args: Args) -> anyhow::Result<()> {
                 started.elapsed().as_secs_f64()
             );
             if let Some(dir) = &run_dir {
-                report_run(dir, &scenario_path, &units)?;
+                report_run(dir, &scenario, &units)?;
             }
             return Ok(());
         }
@@ -374,7 +374,11 @@ fn launch(args: Args) -> anyhow::Result<()> {
 }
 
 /// After a recorded run: the recorder's counts, and the bag analysed per unit next to it.
-fn report_run(dir: &Path, scenario: &Path, units: &[String]) -> anyhow::Result<()> {
+fn report_run(
+    dir: &Path,
+    scenario: &brake_plant_sim::scenario::Scenario,
+    units: &[String],
+) -> anyhow::Result<()> {
     let bag = dir.join("bag");
     let summary = std::fs::read_to_string(dir.join("recorder_summary.json")).unwrap_or_default();
     let v: serde_json::Value = serde_json::from_str(summary.trim())
@@ -396,23 +400,20 @@ fn report_run(dir: &Path, scenario: &Path, units: &[String]) -> anyhow::Result<(
         let out = dir
             .join("analysis")
             .join(ns.trim_start_matches('/').replace('/', "_"));
-        analyse_unit(&bag, scenario, ns, &out)
-            .with_context(|| format!("analysing {ns} in {}", bag.display()))?;
+        // `brake_analysis bag` for one unit: its metrics next to the model of the scenario.
+        brake_analysis::recorded::analyse_bag(
+            &bag,
+            Some(ns),
+            Some(scenario),
+            &Default::default(),
+            &out,
+        )
+        .with_context(|| format!("analysing {ns} in {}", bag.display()))?;
         println!(
             "brake_launch: analysis of {ns}: {}",
             out.join("report.md").display()
         );
     }
-    Ok(())
-}
-
-/// `brake_analysis bag` for one unit: recorded metrics next to the model of the scenario.
-fn analyse_unit(bag: &Path, scenario: &Path, ns: &str, out: &Path) -> anyhow::Result<()> {
-    let sc = brake_plant_sim::scenario::Scenario::from_yaml(
-        &std::fs::read_to_string(scenario)?,
-        &scenario.display().to_string(),
-    )?;
-    brake_analysis::recorded::analyse_bag(bag, Some(ns), Some(&sc), &Default::default(), out)?;
     Ok(())
 }
 
