@@ -10,3 +10,4 @@ pub mod ros;
 pub mod ros2_env;
 pub mod ros_args;
 pub mod rt;
+pub mod static_peers;

@@ -65,3 +65,94 @@ pub fn sibling_binary(name: &str) -> std::path::PathBuf {
     );
     p
 }
+
+/// Hosts of a test's own: named network namespaces (`ip netns`) joined by veth pairs, each
+/// with loopback up and no other interface. Removed on drop. Needs root.
+pub struct TestHosts {
+    names: Vec<String>,
+    tag: u32,
+    links: u32,
+}
+
+fn ip(args: &[&str]) {
+    let out = Command::new("ip")
+        .args(args)
+        .output()
+        .expect("running ip (iproute2)");
+    assert!(
+        out.status.success(),
+        "ip {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+impl TestHosts {
+    /// Namespaces `brake_<host>_<tag>` for each of `hosts`; `tag` comes from the process id
+    /// and a per-process count, so parallel tests and test binaries do not collide.
+    pub fn new(hosts: &[&str]) -> Self {
+        static MADE: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        let n = MADE.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let tag = (std::process::id() % 50) * 4 + n % 4 + 20;
+        let names: Vec<String> = hosts.iter().map(|h| format!("brake_{h}_{tag}")).collect();
+        for n in &names {
+            let _ = Command::new("ip").args(["netns", "del", n]).output();
+            ip(&["netns", "add", n]);
+            ip(&["-n", n, "link", "set", "lo", "up"]);
+        }
+        TestHosts {
+            names,
+            tag,
+            links: 0,
+        }
+    }
+
+    /// The namespace name of host `i` (in the order given to [`TestHosts::new`]).
+    pub fn ns(&self, i: usize) -> &str {
+        &self.names[i]
+    }
+
+    /// A number from 20 to 219 unique to this test process, for address blocks.
+    pub fn tag(&self) -> u32 {
+        self.tag
+    }
+
+    /// A veth link between hosts `a` and `b`, addresses in CIDR form (`10.1.2.1/24`).
+    pub fn link(&mut self, a: usize, a_addr: &str, b: usize, b_addr: &str) {
+        self.links += 1;
+        let (va, vb) = (
+            format!("v{}a{}", self.links, self.tag),
+            format!("v{}b{}", self.links, self.tag),
+        );
+        let (na, nb) = (self.names[a].clone(), self.names[b].clone());
+        ip(&[
+            "link", "add", &va, "netns", &na, "type", "veth", "peer", "name", &vb, "netns", &nb,
+        ]);
+        for (ns, dev, addr) in [(&na, &va, a_addr), (&nb, &vb, b_addr)] {
+            ip(&["-n", ns, "addr", "add", addr, "dev", dev]);
+            ip(&["-n", ns, "link", "set", dev, "up", "multicast", "on"]);
+        }
+    }
+
+    /// Runs `ip -n <host i> <args>`, panicking with ip's message on failure.
+    pub fn ip(&self, i: usize, args: &[&str]) {
+        let mut a = vec!["-n", self.names[i].as_str()];
+        a.extend_from_slice(args);
+        ip(&a);
+    }
+
+    /// A command that runs `program` on host `i`.
+    pub fn command(&self, i: usize, program: impl AsRef<std::ffi::OsStr>) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &self.names[i]]).arg(program);
+        c
+    }
+}
+
+impl Drop for TestHosts {
+    fn drop(&mut self) {
+        for n in &self.names {
+            let _ = Command::new("ip").args(["netns", "del", n]).output();
+        }
+    }
+}

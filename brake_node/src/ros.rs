@@ -6,6 +6,7 @@ use crate::env::{DiscoveryConfig, DiscoveryRange};
 use crate::names;
 use crate::param_tree::{ParamTree, ParamValue};
 use crate::ros_args::{split_args, RosArgs};
+use crate::static_peers;
 use anyhow::{anyhow, Context as _};
 use brake_msgs::standard::{DiagnosticArray, DiagnosticStatus, KeyValue};
 use brake_msgs::Header;
@@ -258,18 +259,37 @@ pub fn init_tracing(level: Option<&str>) {
         .try_init();
 }
 
-/// A DDS context honouring `ROS_DOMAIN_ID` and `ROS_AUTOMATIC_DISCOVERY_RANGE`.
-pub fn make_context(d: &DiscoveryConfig) -> anyhow::Result<Context> {
-    if !d.static_peers.is_empty() {
-        tracing::warn!(peers = ?d.static_peers, "ROS_STATIC_PEERS is not supported by the RustDDS layer; relying on automatic discovery");
-    }
-    let ctx = match d.range {
+/// A DDS context honouring `ROS_DOMAIN_ID`, `ROS_AUTOMATIC_DISCOVERY_RANGE` and
+/// `ROS_STATIC_PEERS`, with the relay that announces it to the static peers (keep it as
+/// long as the context; `None` without peers).
+///
+/// With static peers and range `LOCALHOST` or `OFF`, the participant also uses the local
+/// addresses that route to the peers (a peer must be able to answer somewhere other than
+/// 127.0.0.1). RustDDS cannot switch multicast off, so on those interfaces it still
+/// multicasts its announcements: `OFF` then means "loopback and the peers' links".
+pub fn make_context(
+    d: &DiscoveryConfig,
+) -> anyhow::Result<(Context, Option<static_peers::StaticPeerRelay>)> {
+    let restricted = match d.range {
         DiscoveryRange::Localhost | DiscoveryRange::Off => {
-            if d.range == DiscoveryRange::Off {
-                tracing::warn!("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF is treated as LOCALHOST");
+            let mut nets = vec![std::net::Ipv4Addr::LOCALHOST];
+            for p in &d.static_peers {
+                let src = static_peers::source_address_towards(*p)?;
+                if !nets.contains(&src) {
+                    nets.push(src);
+                }
             }
+            if d.range == DiscoveryRange::Off && d.static_peers.is_empty() {
+                tracing::warn!("ROS_AUTOMATIC_DISCOVERY_RANGE=OFF without ROS_STATIC_PEERS is treated as LOCALHOST");
+            }
+            Some(nets)
+        }
+        DiscoveryRange::Subnet | DiscoveryRange::SystemDefault => None,
+    };
+    let ctx = match restricted {
+        Some(nets) => {
             let dp = DomainParticipantBuilder::new(d.domain_id)
-                .with_only_networks([std::net::Ipv4Addr::LOCALHOST])
+                .with_only_networks(nets)
                 .build()
                 .map_err(|e| {
                     anyhow!(
@@ -280,12 +300,37 @@ pub fn make_context(d: &DiscoveryConfig) -> anyhow::Result<Context> {
             Context::from_domain_participant(dp)
                 .map_err(|e| anyhow!("creating the ROS context: {e:?}"))?
         }
-        DiscoveryRange::Subnet | DiscoveryRange::SystemDefault => {
-            Context::with_options(ContextOptions::new().domain_id(d.domain_id))
-                .map_err(|e| anyhow!("creating the ROS context on domain {}: {e:?}", d.domain_id))?
-        }
+        None => Context::with_options(ContextOptions::new().domain_id(d.domain_id))
+            .map_err(|e| anyhow!("creating the ROS context on domain {}: {e:?}", d.domain_id))?,
     };
-    Ok(ctx)
+    let relay = if d.static_peers.is_empty() {
+        None
+    } else {
+        let guid =
+            ros2_client::dds::rustdds::RTPSEntity::guid(&ctx.domain_participant()).to_bytes();
+        let mut prefix = [0u8; 12];
+        prefix.copy_from_slice(&guid[..12]);
+        let dp = ctx.domain_participant();
+        let peers = d.static_peers.clone();
+        // Where the peers' readers listen: every UDPv4 unicast locator on a peer host.
+        let peer_readers = move || {
+            dp.discovered_readers()
+                .iter()
+                .flat_map(|r| r.reader_proxy.unicast_locator_list.clone())
+                .filter_map(|l| match std::net::SocketAddr::from(l) {
+                    std::net::SocketAddr::V4(a) if peers.contains(a.ip()) => Some(a),
+                    _ => None,
+                })
+                .collect()
+        };
+        Some(static_peers::start(
+            d.domain_id,
+            prefix,
+            &d.static_peers,
+            peer_readers,
+        )?)
+    };
+    Ok((ctx, relay))
 }
 
 fn to_ros(v: &ParamValue) -> ParameterValue {
@@ -316,6 +361,8 @@ pub struct RosNode {
     remaps: Vec<(String, String)>,
     pub node: Node,
     _ctx: Context,
+    /// Announces the participant to `ROS_STATIC_PEERS`; lives as long as the node.
+    _static_peers: Option<static_peers::StaticPeerRelay>,
     spinner: Option<tokio::task::JoinHandle<()>>,
     diagnostics: Publisher<DiagnosticArray>,
 }
@@ -343,7 +390,7 @@ impl RosNode {
             .namespace
             .clone()
             .unwrap_or_else(|| names::DEFAULT_NAMESPACE.to_string());
-        let ctx = make_context(&start.discovery)?;
+        let (ctx, static_peers) = make_context(&start.discovery)?;
         let sim_time = use_sim_time(start, default_name)?;
         let mut opts = NodeOptions::new()
             .enable_rosout(true)
@@ -419,6 +466,7 @@ impl RosNode {
             remaps: start.ros_args.remaps.clone(),
             node,
             _ctx: ctx,
+            _static_peers: static_peers,
             spinner: Some(spinner),
             diagnostics,
         })

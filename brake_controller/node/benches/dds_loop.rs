@@ -121,7 +121,7 @@ fn spawn(bin: &str, extra: &[String], log: &str) -> Kill {
 }
 
 fn bench_node(name: &str) -> (ros2_client::Context, Node) {
-    let ctx = make_context(&DiscoveryConfig {
+    let (ctx, _) = make_context(&DiscoveryConfig {
         domain_id: 0,
         range: DiscoveryRange::Localhost,
         static_peers: vec![],

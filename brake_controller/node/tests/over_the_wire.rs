@@ -47,7 +47,7 @@ fn controller(args: &[&str], log: &std::path::Path) -> Proc {
 }
 
 fn test_node(name: &str) -> (Context, Node) {
-    let ctx = make_context(&DiscoveryConfig {
+    let (ctx, _) = make_context(&DiscoveryConfig {
         domain_id: 0,
         range: DiscoveryRange::Localhost,
         static_peers: vec![],

@@ -67,7 +67,7 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
         .build()
         .unwrap();
     let got: BTreeMap<i64, f64> = rt.block_on(async {
-        let ctx = make_context(&DiscoveryConfig {
+        let (ctx, _) = make_context(&DiscoveryConfig {
             domain_id: 0,
             range: DiscoveryRange::Subnet,
             static_peers: vec![],
