@@ -175,10 +175,15 @@ pub struct Ticker {
 impl Ticker {
     /// First deadline one period from now.
     pub fn new(period_ns: i64, spin_ns: i64) -> Self {
+        Self::starting_at(period_ns, spin_ns, monotonic_ns())
+    }
+
+    /// First deadline one period after `now_ns` (`CLOCK_MONOTONIC` [ns]).
+    pub fn starting_at(period_ns: i64, spin_ns: i64, now_ns: i64) -> Self {
         let period_ns = period_ns.max(1);
         Self {
             period_ns,
-            next_ns: monotonic_ns() + period_ns,
+            next_ns: now_ns + period_ns,
             spin_ns: spin_ns.max(0),
             missed: 0,
             ticks: 0,
@@ -196,12 +201,25 @@ impl Ticker {
         } else {
             sleep_until_ns(deadline);
         }
-        let late = monotonic_ns() - deadline;
+        self.woke_at(monotonic_ns())
+    }
+
+    /// The deadline bookkeeping of [`Ticker::wait`] for a wake-up at `now_ns`: counts the
+    /// deadlines that passed unserved, moves to the next one still ahead and returns how
+    /// late the wake-up was [ns] (0 if early).
+    pub fn woke_at(&mut self, now_ns: i64) -> i64 {
+        let deadline = self.next_ns;
+        let late = (now_ns - deadline).max(0);
         let skipped = late / self.period_ns;
         self.missed += skipped as u64;
         self.next_ns = deadline + (skipped + 1) * self.period_ns;
         self.ticks += 1;
         late
+    }
+
+    /// The next deadline (`CLOCK_MONOTONIC` [ns]).
+    pub fn next_deadline_ns(&self) -> i64 {
+        self.next_ns
     }
 }
 
@@ -283,22 +301,39 @@ mod tests {
         assert_eq!(h.max_ns(), 500_000_000);
     }
 
+    const MS: i64 = 1_000_000;
+
     #[test]
     fn ticker_keeps_absolute_deadlines_and_counts_missed_periods() {
-        let mut t = Ticker::new(10_000_000, 0);
-        let start = monotonic_ns();
-        for _ in 0..5 {
-            t.wait();
+        // Wake-up times are given, not measured: the bookkeeping is what is under test.
+        let mut t = Ticker::starting_at(10 * MS, 0, 0);
+        // On time, and a little late: the deadlines stay on the 10 ms grid.
+        for (k, late) in [(1, 0), (2, MS / 10), (3, 2 * MS), (4, 0), (5, 9 * MS)] {
+            assert_eq!(t.woke_at(k * 10 * MS + late), late);
+            assert_eq!(t.next_deadline_ns(), (k + 1) * 10 * MS);
         }
-        let el = monotonic_ns() - start;
-        assert!(el >= 50_000_000, "5 ticks of 10 ms took {el} ns");
         assert_eq!(t.missed, 0);
-        // Stall for 3.5 periods after the tick at 50 ms: the deadlines at 60, 70 and 80 ms
-        // pass; the late tick at 85 ms serves the one at 80 ms, two are missed.
-        std::thread::sleep(std::time::Duration::from_millis(35));
+        // Held off 3.5 periods past the deadline at 60 ms: woken at 95 ms, that tick serves
+        // the deadline at 90 ms; 60, 70 and 80 ms went unserved.
+        assert_eq!(t.woke_at(95 * MS), 35 * MS);
+        assert_eq!(t.missed, 3);
+        assert_eq!(t.next_deadline_ns(), 100 * MS);
+        // Exactly one period late: the deadline it was meant for is missed.
+        assert_eq!(t.woke_at(110 * MS), 10 * MS);
+        assert_eq!(t.missed, 4);
+        assert_eq!(t.next_deadline_ns(), 120 * MS);
+        // Early (a spurious wake-up) counts as on time.
+        assert_eq!(t.woke_at(119 * MS), 0);
+        assert_eq!((t.missed, t.ticks), (4, 8));
+    }
+
+    #[test]
+    fn ticker_waits_at_least_to_its_deadline() {
+        // The one property of the real clock a loaded machine cannot break.
+        let mut t = Ticker::new(MS, 0);
+        let deadline = t.next_deadline_ns();
         t.wait();
-        // (3 only if this thread was held off for more than another 5 ms.)
-        assert!((2..=3).contains(&t.missed), "missed {}", t.missed);
-        assert_eq!(t.ticks, 6);
+        assert!(monotonic_ns() >= deadline);
+        assert_eq!(t.ticks, 1);
     }
 }
