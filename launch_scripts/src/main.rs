@@ -230,14 +230,20 @@ fn launch(args: Args) -> anyhow::Result<()> {
             is_plant: false,
             done: false,
         });
-        // A head start, so its readers of every node's topics are matched before the first
-        // step (the plant itself waits only for the readers of supporting_force).
+        // Each plant waits for the recorder's readers on all its topics (below); the head
+        // start covers the recorder's readers of the other nodes' topics.
         std::thread::sleep(Duration::from_secs(1));
     }
-    // Each plant waits for its controller (and the recorder) to read supporting_force.
+    // Each plant waits for its controller (and the recorder) to read supporting_force and,
+    // when recording, for the recorder's reader on every topic it publishes, so that each
+    // unit's bag starts at step 0.
     let readers = format!(
         "node.wait_for_subscribers:={}",
         1 + u32::from(run_dir.is_some())
+    );
+    let every_topic = format!(
+        "node.min_readers_per_topic:={}",
+        2 * u32::from(run_dir.is_some())
     );
     println!(
         "brake_launch: scenario `{}` ({} s), {} unit(s), discovery {range}, logs in {}",
@@ -282,6 +288,8 @@ fn launch(args: Args) -> anyhow::Result<()> {
                     duration_arg.clone(),
                     "-p".into(),
                     readers.clone(),
+                    "-p".into(),
+                    every_topic.clone(),
                 ],
                 true,
             ),

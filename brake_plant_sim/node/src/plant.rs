@@ -37,6 +37,12 @@ pub struct PlantNodeSettings {
     /// Before the first step, wait until this many readers take `supporting_force`
     /// (lockstep: the controller, plus any recorder that must see step 0).
     pub wait_for_subscribers: u32,
+    /// Before the first step, also wait until every published topic (`supporting_force`,
+    /// `pressure`, `brake_state`, `/clock`) has at least this many readers (0: do not
+    /// wait). In a lockstep unit each has one reader in the loop (controller or
+    /// disturbance generator); 2 makes the plant wait for a recorder on all of them, so
+    /// the bag starts at step 0 however late the recorder's readers match.
+    pub min_readers_per_topic: u32,
     /// Reliability of `supporting_force`, `pressure` and `valve_command` (must match the
     /// controller's: a best-effort writer does not serve reliable readers).
     pub loop_qos: brake_node::ros::LoopQos,
@@ -52,6 +58,7 @@ impl Default for PlantNodeSettings {
             input_timeout: 2.0,
             max_input_age: 0.05,
             wait_for_subscribers: 1,
+            min_readers_per_topic: 0,
             loop_qos: brake_node::ros::LoopQos::Reliable,
         }
     }
@@ -172,6 +179,9 @@ struct Inputs {
     valve: InputGuard,
     friction: InputGuard,
     suspension: InputGuard,
+    /// `/clock` with `use_sim_time`: only malformed samples reach it (a clock that jumps
+    /// back restarts sim time, it is not rejected).
+    clock: InputGuard,
     y: (i64, f64),
     mu: (i64, f64),
     geometry: (i64, f64, f64),
@@ -187,6 +197,7 @@ impl Inputs {
             valve: InputGuard::new("valve_command", age),
             friction: InputGuard::new("friction", age),
             suspension: InputGuard::new("suspension", age),
+            clock: InputGuard::new("/clock", None),
             y: (i64::MIN, 0.0),
             mu: (i64::MIN, cfg.node.initial_friction_coefficient),
             geometry: (i64::MIN, 0.0, 0.0),
@@ -251,6 +262,7 @@ impl Inputs {
                 let guard = match topic.as_str() {
                     "friction" => &mut self.friction,
                     "suspension" => &mut self.suspension,
+                    "/clock" => &mut self.clock,
                     _ => &mut self.valve,
                 };
                 guard.record::<()>(0.0, Err(Rejection::Malformed { topic, message }))?;
@@ -260,7 +272,7 @@ impl Inputs {
     }
 
     fn totals(&self) -> (u64, u64) {
-        let g = [&self.valve, &self.friction, &self.suspension];
+        let g = [&self.valve, &self.friction, &self.suspension, &self.clock];
         (
             g.iter().map(|g| g.accepted).sum(),
             g.iter().map(|g| g.rejected_total()).sum(),

@@ -46,16 +46,59 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let geo_sub =
         node.subscription::<Suspension>("suspension", "brake_msgs", "Suspension", &qos)?;
 
-    if cfg.node.wait_for_subscribers > 0 {
-        let want = cfg.node.wait_for_subscribers as usize;
+    // Readers wanted before the first step, per published topic.
+    let every = cfg.node.min_readers_per_topic as usize;
+    let wanted = [
+        (
+            "supporting_force",
+            (cfg.node.wait_for_subscribers as usize).max(every),
+        ),
+        ("pressure", every),
+        ("brake_state", every),
+        ("/clock", every),
+    ];
+    let counts = |node: &RosNode| {
+        [
+            fs_pub.get_subscription_count(&node.node),
+            p_pub.get_subscription_count(&node.node),
+            state_pub.get_subscription_count(&node.node),
+            clock_pub.get_subscription_count(&node.node),
+        ]
+    };
+    if wanted.iter().any(|(_, w)| *w > 0) {
+        // Until a writer has matched once, ros2-client has no count for it (and logs an
+        // error when asked): wait for the first match of each wanted topic first.
+        let first = async {
+            for (i, (_, w)) in wanted.iter().enumerate() {
+                if *w > 0 {
+                    match i {
+                        0 => fs_pub.wait_for_subscription(&node.node).await,
+                        1 => p_pub.wait_for_subscription(&node.node).await,
+                        2 => state_pub.wait_for_subscription(&node.node).await,
+                        _ => clock_pub.wait_for_subscription(&node.node).await,
+                    }
+                }
+            }
+        };
+        tracing::info!(wanted = ?wanted, "waiting for readers");
+        tokio::select! {
+            _ = first => {}
+            _ = shutdown_signal() => return Ok(()),
+        }
         let mut polls = 0u32;
-        while fs_pub.get_subscription_count(&node.node) < want {
+        loop {
+            let have = counts(&node);
+            let short: Vec<_> = wanted
+                .iter()
+                .zip(have)
+                .filter(|((_, w), h)| h < w)
+                .map(|((t, w), h)| format!("{t} {h}/{w}"))
+                .collect();
+            if short.is_empty() {
+                break;
+            }
             if polls % 40 == 0 {
-                tracing::info!(
-                    want,
-                    have = fs_pub.get_subscription_count(&node.node),
-                    "waiting for readers of supporting_force"
-                );
+                tracing::info!(short = ?short, "waiting for readers");
             }
             polls += 1;
             tokio::select! {

@@ -100,7 +100,14 @@ async fn bad_samples_are_rejected_and_the_state_stays_on_the_good_ones() {
                 topic: "valve_command".into(),
                 message: "unexpected end of input".into(),
             },
-            "cannot decode",
+            "valve_command: cannot decode",
+        ),
+        (
+            Malformed {
+                topic: "/clock".into(),
+                message: "unexpected end of input".into(),
+            },
+            "/clock: cannot decode",
         ),
     ];
     for (input, words) in bad {
@@ -161,5 +168,5 @@ async fn bad_samples_are_rejected_and_the_state_stays_on_the_good_ones() {
     .unwrap();
     let s = task.await.unwrap().unwrap();
     assert_eq!(s.steps, 2);
-    assert_eq!(s.rejected, 9);
+    assert_eq!(s.rejected, 10);
 }

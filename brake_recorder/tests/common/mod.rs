@@ -38,6 +38,17 @@ pub fn start_loop(dir: &Path, duration: f64) -> Loop {
 
 /// [`start_loop`] with every node in namespace `ns` (`-r __ns:=ns`).
 pub fn start_loop_in(dir: &Path, duration: f64, ns: Option<&str>) -> Loop {
+    start_loop_with(dir, duration, ns, &[])
+}
+
+/// [`start_loop_in`] with `plant_params` (`name:=value`) given to the plant last, so they
+/// override the defaults here.
+pub fn start_loop_with(
+    dir: &Path,
+    duration: f64,
+    ns: Option<&str>,
+    plant_params: &[&str],
+) -> Loop {
     let ros = |extra: &[String]| {
         let mut a = vec!["--ros-args".to_string()];
         if let Some(ns) = ns {
@@ -78,7 +89,11 @@ pub fn start_loop_in(dir: &Path, duration: f64, ns: Option<&str>) -> Loop {
             format!("node.duration:={duration}"),
             "-p".into(),
             "node.wait_for_subscribers:=2".into(),
+            // Each plant topic has one reader in the loop, and the recorder's.
+            "-p".into(),
+            "node.min_readers_per_topic:=2".into(),
         ]))
+        .args(plant_params.iter().flat_map(|p| ["-p", p]))
         .stderr(log(dir, "plant.log"))
         .spawn()
         .unwrap();

@@ -1,0 +1,67 @@
+//! A recorder that starts after the loop's nodes still records the run from its first
+//! step on every plant topic: with `node.min_readers_per_topic:=2` the plant waits for a
+//! second reader (after the controller's or the disturbance generator's) on each of
+//! `supporting_force`, `pressure`, `brake_state` and `/clock` before it steps. The plant
+//! is told to wait for only one reader of `supporting_force`, so without that parameter
+//! it would start with the controller alone and the recorder would miss the run.
+
+mod common;
+
+use brake_node::netns::rerun_test_in_netns_with_ros2_env;
+use common::*;
+use std::time::Duration;
+
+#[test]
+fn recorder_started_after_the_loop_records_from_step_zero() {
+    if !rerun_test_in_netns_with_ros2_env("recorder_started_after_the_loop_records_from_step_zero")
+    {
+        return;
+    }
+    let dir = scratch("late");
+    let bag = dir.join("late");
+    let mut lp = start_loop_with(&dir, 0.05, None, &["node.wait_for_subscribers:=1"]);
+    // Long enough for every node to be up, matched and waiting.
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(lp.running(), "{}", read_log(&dir, "plant.log"));
+    let rec = start_recorder(&dir, &[format!("output:={}", bag.display())]);
+    let ok = lp.wait(Duration::from_secs(120));
+    std::thread::sleep(Duration::from_millis(500));
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &rec.id().to_string()])
+        .status();
+    let mut rec = rec;
+    let status = wait_exit(&mut rec, Duration::from_secs(20));
+    let out = rec.wait_with_output().unwrap();
+    lp.stop();
+    let plant_log = read_log(&dir, "plant.log");
+    let log = read_log(&dir, "recorder.log");
+    assert!(ok, "plant did not finish:\n{plant_log}");
+    assert!(status.is_some_and(|s| s.success()), "{log}");
+    let steps: u64 = plant_log
+        .lines()
+        .rev()
+        .find_map(|l| l.split("steps=").nth(1))
+        .and_then(|s| s.split_whitespace().next())
+        .and_then(|s| s.parse().ok())
+        .expect("steps in the plant's summary");
+    assert_eq!(steps, 1000, "0.05 s at 50 us");
+    let s = summary(&out.stdout, &log);
+    let topics = &s["topics"];
+    let count = |t: &str| topics[t]["written"].as_u64().unwrap_or(0);
+    // One sample per step on each plant topic, all of them.
+    for t in [
+        "/brake/supporting_force",
+        "/brake/pressure",
+        "/brake/brake_state",
+        "/clock",
+    ] {
+        assert_eq!(
+            topics[t]["missed"].as_u64(),
+            Some(0),
+            "{t} lost in transport: {s}"
+        );
+        assert_eq!(count(t), steps, "{t}: {s}");
+    }
+    println!("late recorder: {}", s["topics"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
