@@ -26,24 +26,26 @@ const NODE: &str = "brake_controller";
 /// the other readers or the deadline).
 const MAX_TAKE: usize = 256;
 
-/// Takes every available sample of `sub` into `buf` (decode errors, including payloads of
-/// the wrong size, become `Malformed`).
+/// Takes the available samples of `sub`, up to [`MAX_TAKE`], into `buf` (decode errors,
+/// including payloads of the wrong size, become `Malformed`). True if it stopped at the
+/// limit, so samples may remain.
 fn drain<M: serde::de::DeserializeOwned + 'static>(
     sub: &Subscription<M>,
     topic: &str,
     buf: &mut Vec<ControllerInput>,
     map: fn(M) -> ControllerInput,
-) {
+) -> bool {
     for _ in 0..MAX_TAKE {
         match sub.take_seed(StrictCdr::<M>::new()) {
             Ok(Some((m, _))) => buf.push(map(m)),
-            Ok(None) => return,
+            Ok(None) => return false,
             Err(e) => buf.push(ControllerInput::Malformed {
                 topic: topic.into(),
                 message: format!("{e:?}"),
             }),
         }
     }
+    true
 }
 
 /// The loop's [`LoopIo`] on DDS: the readers, the command writer, and a channel to the
@@ -59,11 +61,19 @@ struct DdsIo {
     frame: String,
     diagnostics: tokio::sync::mpsc::Sender<ControllerOutput>,
     stop: Arc<AtomicBool>,
+    /// A reader stopped at [`MAX_TAKE`] in the last poll. Readiness is edge-triggered, so
+    /// no new event would announce the samples left behind: the next wait does not block.
+    backlog: bool,
 }
 
 impl LoopIo for DdsIo {
     fn wait(&mut self, timeout: Duration, buf: &mut Vec<ControllerInput>) -> bool {
         // Readiness is edge-triggered; `poll` below drains every reader either way.
+        let timeout = if self.backlog {
+            Duration::ZERO
+        } else {
+            timeout
+        };
         if let Err(e) = self.poll.poll(&mut self.events, Some(timeout)) {
             if e.kind() != std::io::ErrorKind::Interrupted {
                 tracing::error!("waiting on the DDS readers: {e}");
@@ -77,29 +87,31 @@ impl LoopIo for DdsIo {
         if self.stop.load(Ordering::Relaxed) {
             return false;
         }
+        let mut more = false;
         if let Some(c) = &self.clock {
-            drain(c, "/clock", buf, |m| ControllerInput::Clock {
+            more |= drain(c, "/clock", buf, |m| ControllerInput::Clock {
                 stamp_ns: stamp_nanos(&m.clock),
             });
         }
-        drain(&self.demand, "force_demand", buf, |m| {
+        more |= drain(&self.demand, "force_demand", buf, |m| {
             ControllerInput::Demand {
                 stamp_ns: stamp_nanos(&m.header.stamp),
                 force: m.force,
             }
         });
-        drain(&self.force, "supporting_force", buf, |m| {
+        more |= drain(&self.force, "supporting_force", buf, |m| {
             ControllerInput::SupportingForce {
                 stamp_ns: stamp_nanos(&m.header.stamp),
                 force: m.force,
             }
         });
-        drain(&self.pressure, "pressure", buf, |m| {
+        more |= drain(&self.pressure, "pressure", buf, |m| {
             ControllerInput::Pressure {
                 stamp_ns: stamp_nanos(&m.header.stamp),
                 pressure: m.fluid_pressure,
             }
         });
+        self.backlog = more;
         true
     }
 
@@ -198,6 +210,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         frame: node.namespace.trim_start_matches('/').to_string(),
         diagnostics: diag_tx,
         stop: stop.clone(),
+        backlog: false,
     };
     let node = Arc::new(node);
     let diag_node = node.clone();
