@@ -360,6 +360,36 @@ fn main() {
         .join()
         .unwrap()
     };
+    // 0b. Host pauses: a thread that only reads CLOCK_MONOTONIC in a loop never sleeps, so
+    // any gap between two reads is time this thread was off the CPU (preempted, or its
+    // vCPU not run by the host). Each gap of k periods costs any 2 kHz loop k periods.
+    eprintln!("dds_loop: phase 0b. host pauses");
+    let pauses = {
+        let rt = rt.clone();
+        std::thread::spawn(move || {
+            rt.apply_to_current_thread();
+            let end = monotonic_ns() + (seconds * 1e9) as i64;
+            let (mut prev, mut over_100us, mut over_period) = (monotonic_ns(), 0u64, 0u64);
+            let (mut lost_periods, mut in_gaps, mut max_gap) = (0i64, 0i64, 0i64);
+            while prev < end {
+                let now = monotonic_ns();
+                let gap = now - prev;
+                if gap > 100_000 {
+                    over_100us += 1;
+                    in_gaps += gap;
+                }
+                if gap > PERIOD_NS {
+                    over_period += 1;
+                    lost_periods += gap / PERIOD_NS;
+                }
+                max_gap = max_gap.max(gap);
+                prev = now;
+            }
+            (over_100us, over_period, lost_periods, in_gaps, max_gap)
+        })
+        .join()
+        .unwrap()
+    };
     eprintln!("dds_loop: phase 1. The floor.");
     // 1. The floor.
     let mut udp = udp_floor(20_000, &rt);
@@ -543,6 +573,15 @@ fn main() {
         timer_late.max_ns() as f64 * 1e-6
     );
     println!("| raw UDP ping-pong, loopback (20000) | {u50:.4} | {u99:.4} | {umax:.4} |");
+    println!(
+        "\nhost pauses ({seconds} s, a spinning thread): {} gaps > 0.1 ms, {} gaps > one 0.5 ms period ({} periods' worth), {:.3} s off the CPU ({:.2} %), longest {:.1} ms",
+        pauses.0,
+        pauses.1,
+        pauses.2,
+        pauses.3 as f64 * 1e-9,
+        100.0 * pauses.3 as f64 * 1e-9 / seconds,
+        pauses.4 as f64 * 1e-6
+    );
     println!("| round trip supporting_force -> valve_command ({answered}/{rt_sent} answered, {seconds} s at 2 kHz) | {d50:.4} | {d99:.4} | {dmax:.4} |");
     println!(
         "| real time, controller's feedback age ({} ticks, {seconds} s at 2 kHz) | {} | {} | {} |",
