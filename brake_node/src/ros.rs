@@ -560,9 +560,14 @@ impl RosNode {
     }
 }
 
+/// How long a node that finished on its own keeps its DDS participant alive for the
+/// delivery of its last samples (a few heartbeat and repair rounds on loopback or a LAN).
+pub const FINAL_DELIVERY: Duration = Duration::from_millis(500);
+
 /// Runs a node's core until it returns or SIGINT/SIGTERM arrives, lets the task that
-/// publishes its outputs drain (at most 1 s), logs the outcome with `report`, and stops
-/// the node. A core error is returned; a signal is a clean stop.
+/// publishes its outputs drain (at most 1 s), logs the outcome with `report`, waits
+/// [`FINAL_DELIVERY`] if the core finished on its own, and stops the node. A core error is
+/// returned; a signal is a clean stop.
 pub async fn run_until_signal<S>(
     name: &str,
     node: Arc<RosNode>,
@@ -576,7 +581,13 @@ pub async fn run_until_signal<S>(
     };
     let _ = tokio::time::timeout(Duration::from_secs(1), publisher).await;
     match result {
-        Some(Ok(s)) => report(&s),
+        Some(Ok(s)) => {
+            report(&s);
+            // The last samples are written but perhaps not yet sent, or sent and not yet
+            // acknowledged: RustDDS sends and repairs them from its own threads, which stop
+            // with the node. (A recorder lost a unit's last two steps without this.)
+            tokio::time::sleep(FINAL_DELIVERY).await;
+        }
         Some(Err(e)) => return Err(e),
         None => tracing::info!("{name} stopped by signal"),
     }
