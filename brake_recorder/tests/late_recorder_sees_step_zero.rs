@@ -26,12 +26,7 @@ fn recorder_started_after_the_loop_records_from_step_zero() {
     let rec = start_recorder(&dir, &[format!("output:={}", bag.display())]);
     let ok = lp.wait(Duration::from_secs(120));
     std::thread::sleep(Duration::from_millis(500));
-    let _ = std::process::Command::new("kill")
-        .args(["-INT", &rec.id().to_string()])
-        .status();
-    let mut rec = rec;
-    let status = wait_exit(&mut rec, Duration::from_secs(20));
-    let out = rec.wait_with_output().unwrap();
+    let (status, stdout) = stop_recorder(rec);
     lp.stop();
     let plant_log = read_log(&dir, "plant.log");
     let log = read_log(&dir, "recorder.log");
@@ -45,7 +40,7 @@ fn recorder_started_after_the_loop_records_from_step_zero() {
         .and_then(|s| s.parse().ok())
         .expect("steps in the plant's summary");
     assert_eq!(steps, 1000, "0.05 s at 50 us");
-    let s = summary(&out.stdout, &log);
+    let s = summary(&stdout, &log);
     let topics = &s["topics"];
     let count = |t: &str| topics[t]["written"].as_u64().unwrap_or(0);
     // One sample per step on each plant topic, all of them.

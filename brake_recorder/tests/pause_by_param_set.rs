@@ -7,7 +7,6 @@ mod common;
 
 use brake_node::netns::rerun_test_in_netns_with_ros2_env;
 use common::*;
-use std::time::Duration;
 
 #[test]
 fn paused_parameter_toggles_recording_and_paused_samples_are_received_not_written() {
@@ -29,12 +28,7 @@ fn paused_parameter_toggles_recording_and_paused_samples_are_received_not_writte
     let script =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/pause_by_param_set.py");
     let driver = brake_node::ros2_env::python(&format!("'{}'", script.display())).unwrap();
-    let _ = std::process::Command::new("kill")
-        .args(["-INT", &rec.id().to_string()])
-        .status();
-    let mut rec = rec;
-    let status = wait_exit(&mut rec, Duration::from_secs(20));
-    let out = rec.wait_with_output().unwrap();
+    let (status, stdout) = stop_recorder(rec);
     let log = read_log(&dir, "recorder.log");
     let d_out = String::from_utf8_lossy(&driver.stdout);
     assert!(
@@ -58,7 +52,7 @@ fn paused_parameter_toggles_recording_and_paused_samples_are_received_not_writte
             .contains("fixed while recording"),
         "{d}"
     );
-    let s = summary(&out.stdout, &log);
+    let s = summary(&stdout, &log);
     let t = &s["topics"]["/brake/force_demand"];
     println!("summary: {t}");
     assert_eq!(t["received"].as_u64(), Some(70), "{s}");

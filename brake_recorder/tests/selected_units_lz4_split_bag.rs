@@ -34,17 +34,12 @@ fn selected_units_with_lz4_and_size_split_decode_in_both_readers() {
     let mut lp = start_loop_in(&dir, 0.1, Some("/car1/bogie1/disc1"));
     let ok = lp.wait(Duration::from_secs(120));
     std::thread::sleep(Duration::from_millis(500));
-    let _ = std::process::Command::new("kill")
-        .args(["-INT", &rec.id().to_string()])
-        .status();
-    let mut rec = rec;
-    let status = wait_exit(&mut rec, Duration::from_secs(20));
-    let out = rec.wait_with_output().unwrap();
+    let (status, stdout) = stop_recorder(rec);
     lp.stop();
     let log = read_log(&dir, "recorder.log");
     assert!(ok, "plant did not finish:\n{}", read_log(&dir, "plant.log"));
     assert!(status.is_some_and(|s| s.success()), "{log}");
-    let s = summary(&out.stdout, &log);
+    let s = summary(&stdout, &log);
     let topics = s["topics"].as_object().unwrap();
     let mut names: Vec<&str> = topics.keys().map(String::as_str).collect();
     names.sort_unstable();

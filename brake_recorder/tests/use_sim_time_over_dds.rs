@@ -26,17 +26,12 @@ fn use_sim_time_stamps_log_times_from_clock() {
     let mut lp = start_loop(&dir, 0.05);
     let ok = lp.wait(Duration::from_secs(120));
     std::thread::sleep(Duration::from_millis(500));
-    let _ = std::process::Command::new("kill")
-        .args(["-INT", &rec.id().to_string()])
-        .status();
-    let mut rec = rec;
-    let status = wait_exit(&mut rec, Duration::from_secs(20));
-    let out = rec.wait_with_output().unwrap();
+    let (status, stdout) = stop_recorder(rec);
     lp.stop();
     let log = read_log(&dir, "recorder.log");
     assert!(ok, "plant did not finish:\n{}", read_log(&dir, "plant.log"));
     assert!(status.is_some_and(|s| s.success()), "{log}");
-    let s = summary(&out.stdout, &log);
+    let s = summary(&stdout, &log);
     let reader = brake_bag::BagReader::open(&bag).unwrap();
     let (mut n, mut clocks, mut max_log) = (0u64, 0u64, 0u64);
     for m in reader.messages() {

@@ -43,12 +43,7 @@ pub fn start_loop_in(dir: &Path, duration: f64, ns: Option<&str>) -> Loop {
 
 /// [`start_loop_in`] with `plant_params` (`name:=value`) given to the plant last, so they
 /// override the defaults here.
-pub fn start_loop_with(
-    dir: &Path,
-    duration: f64,
-    ns: Option<&str>,
-    plant_params: &[&str],
-) -> Loop {
+pub fn start_loop_with(dir: &Path, duration: f64, ns: Option<&str>, plant_params: &[&str]) -> Loop {
     let ros = |extra: &[String]| {
         let mut a = vec!["--ros-args".to_string()];
         if let Some(ns) = ns {
@@ -158,6 +153,16 @@ pub fn wait_exit(child: &mut Child, limit: Duration) -> Option<std::process::Exi
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// Stops a recorder as a user would (SIGINT), waits up to 20 s for it to finish the bag,
+/// and returns its exit status (`None` if it did not exit) and its stdout (the summary).
+pub fn stop_recorder(mut rec: Child) -> (Option<std::process::ExitStatus>, Vec<u8>) {
+    let _ = Command::new("kill")
+        .args(["-INT", &rec.id().to_string()])
+        .status();
+    let status = wait_exit(&mut rec, Duration::from_secs(20));
+    (status, rec.wait_with_output().unwrap().stdout)
 }
 
 /// Reads a bag directory with rosbags and mcap-ros2-support (every file), decoding every
