@@ -215,11 +215,12 @@ fn static_peers_close_the_loop_across_a_router_that_multicast_cannot_cross() {
         2,
         &["route", "add", "224.0.0.0/4", "dev", &format!("v2a{t}")],
     );
+    // (/proc/sys is per network namespace; no sysctl binary needed.)
     let fwd = hosts
-        .command(1, "sysctl")
-        .args(["-qw", "net.ipv4.ip_forward=1"])
+        .command(1, "sh")
+        .args(["-c", "echo 1 > /proc/sys/net/ipv4/ip_forward"])
         .status()
-        .expect("sysctl");
+        .expect("sh");
     assert!(fwd.success(), "enabling forwarding on the router");
     // (That unicast crosses the router is shown by the run with static peers below,
     // which would fail otherwise.)
