@@ -563,6 +563,13 @@ async fn wait_for_readers(
         return Ok(());
     }
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(opts.wait_timeout);
+    // ros2-client has no count for a writer that never matched (and logs an error when
+    // asked): wait for each writer's first match before counting.
+    let first = futures::future::join_all(
+        pubs.values()
+            .map(|(_, p)| p.wait_for_subscription(&node.node)),
+    );
+    let _ = tokio::time::timeout_at(deadline, first).await;
     loop {
         let missing: Vec<&str> = pubs
             .values()

@@ -312,14 +312,14 @@ async fn reject(io: &PlantIo, e: &Rejection, inputs: &Inputs) -> anyhow::Result<
     .await
 }
 
-/// Lockstep wait: takes inputs until `ready`, sending `again` every [`RESEND`] and
-/// warning every `timeout`. Returns `false` when the input channel closed.
+/// Lockstep wait: takes inputs until `ready`, sending the outputs `again` every [`RESEND`]
+/// and warning every `timeout`. Returns `false` when the input channel closed.
 async fn wait_for(
     io: &mut PlantIo,
     inputs: &mut Inputs,
     t_ns: i64,
     ready: impl Fn(&Inputs) -> bool,
-    again: PlantOutput,
+    again: &[PlantOutput],
     timeout: std::time::Duration,
     what: &str,
 ) -> anyhow::Result<bool> {
@@ -333,7 +333,9 @@ async fn wait_for(
             }
             Ok(None) => return Ok(false),
             Err(_) => {
-                emit(io, again.clone()).await?;
+                for o in again {
+                    emit(io, o.clone()).await?;
+                }
                 waited += RESEND;
                 if waited >= timeout {
                     waited = std::time::Duration::ZERO;
@@ -428,7 +430,7 @@ pub async fn run_with_clock(
                     &mut inputs,
                     t_ns,
                     ready,
-                    PlantOutput::Clock { stamp_ns: t_ns },
+                    &[PlantOutput::Clock { stamp_ns: t_ns }],
                     timeout,
                     "friction and suspension",
                 )
@@ -502,19 +504,25 @@ pub async fn run_with_clock(
         .await?;
         if cfg.node.mode == TimingMode::Lockstep {
             // The controller answers with the command stamped with this step's time; it
-            // ignores a repeated stamp except to repeat its answer.
-            let again = PlantOutput::State {
-                stamp_ns: t_ns,
-                outputs,
-                inputs: u,
-                state,
-            };
+            // ignores a repeated stamp except to repeat its answer. The tick goes out again
+            // too: a controller that missed this step's force demand (its reader matched
+            // the disturbance generator's writer after the sample) cannot answer until the
+            // generator, seeing the tick repeated, repeats the demand.
+            let again = [
+                PlantOutput::Clock { stamp_ns: t_ns },
+                PlantOutput::State {
+                    stamp_ns: t_ns,
+                    outputs,
+                    inputs: u,
+                    state,
+                },
+            ];
             if !wait_for(
                 &mut io,
                 &mut inputs,
                 t_ns,
                 |i: &Inputs| i.y.0 == t_ns,
-                again,
+                &again,
                 timeout,
                 "valve_command",
             )
