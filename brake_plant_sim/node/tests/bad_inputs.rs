@@ -7,16 +7,8 @@ use brake_plant_sim::plant::{Plant, PlantInputs};
 use brake_plant_sim_node::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput};
 use tokio::sync::mpsc;
 
-fn clock() -> i64 {
-    0
-}
-
-async fn next(rx: &mut mpsc::Receiver<PlantOutput>) -> PlantOutput {
-    tokio::time::timeout(std::time::Duration::from_secs(5), rx.recv())
-        .await
-        .expect("plant answered")
-        .expect("open")
-}
+mod common;
+use common::{clock, next};
 
 #[tokio::test]
 async fn bad_samples_are_rejected_and_the_state_stays_on_the_good_ones() {

@@ -8,16 +8,8 @@
 use brake_plant_sim_node::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput};
 use tokio::sync::mpsc;
 
-fn clock() -> i64 {
-    0
-}
-
-async fn next(rx: &mut mpsc::Receiver<PlantOutput>) -> PlantOutput {
-    tokio::time::timeout(std::time::Duration::from_secs(5), rx.recv())
-        .await
-        .expect("plant answered")
-        .expect("open")
-}
+mod common;
+use common::{clock, next};
 
 #[tokio::test]
 async fn waiting_for_the_valve_command_repeats_the_tick_and_the_outputs() {
