@@ -32,6 +32,8 @@ pub const SPDP_GROUP: Ipv4Addr = Ipv4Addr::new(239, 255, 0, 1);
 /// Participant ids tried on each peer host; the ROS 2 default middleware probes 0..4,
 /// a host running one brake unit's four nodes plus tools needs a few more.
 pub const PARTICIPANTS_PER_PEER: u16 = 12;
+/// How often the latest announcement is sent to the peers again.
+const REANNOUNCE: Duration = Duration::from_secs(1);
 /// Copies of one announcement heard on several interfaces within this time are sent once.
 const DUPLICATE_WINDOW: Duration = Duration::from_millis(100);
 
@@ -374,7 +376,17 @@ pub fn start(
         Box::new(move || {
             let mut buf = vec![0u8; 65536];
             let mut recent = RecentlySent::new();
+            // The participant announces itself every 10 s (and at once to participants it
+            // hears of); a peer that was not listening yet would wait for the next one.
+            // The relay repeats the latest announcement every second instead.
+            let mut latest: Option<(Vec<u8>, Instant)> = None;
             while !stop_m.load(Ordering::Relaxed) {
+                if let Some((a, sent)) = latest.as_mut() {
+                    if sent.elapsed() >= REANNOUNCE {
+                        send_all(&send, a, &meta_targets, &counts_m);
+                        *sent = Instant::now();
+                    }
+                }
                 let Ok(n) = meta.recv(&mut buf) else {
                     continue; // read timeout: look at the stop flag
                 };
@@ -387,6 +399,7 @@ pub fn start(
                         let heard = counts_m.announcements.fetch_add(1, Ordering::Relaxed) + 1;
                         tracing::debug!(bytes = n, heard, "static peers: relaying an announcement");
                         send_all(&send, &stripped, &meta_targets, &counts_m);
+                        latest = Some((stripped, Instant::now()));
                     }
                     None => {
                         counts_m.discovery.fetch_add(1, Ordering::Relaxed);
