@@ -344,7 +344,7 @@ impl FullLinearisation {
             0.0,
             op.pressure,
         ]);
-        let scale = [1e-8, 1e-5, 1e-8, 1e-5, 1.0];
+        let scale = STATE_SCALE;
         let fb0 = ffb(&z0);
         let mut a = SMatrix::<f64, N_LIN, N_LIN>::zeros();
         let mut a_open = SMatrix::<f64, N_LIN, N_LIN>::zeros();
@@ -404,15 +404,30 @@ impl FullLinearisation {
         -Self::transfer(&self.a_open, &self.b_feedback, &self.c_feedback, f)
     }
 
-    /// Closed-loop eigenvalues [1/s].
+    /// Closed-loop eigenvalues [1/s]. The eigen solver gets A in units of [`STATE_SCALE`]
+    /// (D^-1 A D, the same eigenvalues): in SI its entries span about 20 decades (states
+    /// from 1e-8 m to 1e7 Pa), and at some operating points the unscaled solve returned a
+    /// spurious real pole (+497 1/s where the neighbours 2e-5 m of dx away have
+    /// -180 +- 390i).
     pub fn poles(&self) -> Vec<Complex<f64>> {
-        self.a.complex_eigenvalues().iter().copied().collect()
+        let mut a = self.a;
+        for i in 0..N_LIN {
+            for j in 0..N_LIN {
+                a[(i, j)] *= STATE_SCALE[j] / STATE_SCALE[i];
+            }
+        }
+        a.complex_eigenvalues().iter().copied().collect()
     }
 
     pub fn stable(&self) -> bool {
         self.poles().iter().all(|p| p.re < 0.0)
     }
 }
+
+/// Typical size of each state of [`FullLinearisation`] (spool position [m], velocity
+/// [m/s], piston position [m], velocity [m/s], pressure [Pa]): the finite-difference steps,
+/// and the units the eigenvalues are computed in.
+const STATE_SCALE: [f64; N_LIN] = [1e-8, 1e-5, 1e-8, 1e-5, 1.0];
 
 /// Stability margins of a loop gain.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
