@@ -46,65 +46,27 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let geo_sub =
         node.subscription::<Suspension>("suspension", "brake_msgs", "Suspension", &qos)?;
 
-    // Readers wanted before the first step, per published topic.
-    let every = cfg.node.min_readers_per_topic as usize;
-    let wanted = [
-        (
-            "supporting_force",
-            (cfg.node.wait_for_subscribers as usize).max(every),
-        ),
-        ("pressure", every),
-        ("brake_state", every),
-        ("/clock", every),
-    ];
-    let counts = |node: &RosNode| {
-        [
-            fs_pub.get_subscription_count(&node.node),
-            p_pub.get_subscription_count(&node.node),
-            state_pub.get_subscription_count(&node.node),
-            clock_pub.get_subscription_count(&node.node),
+    // Readers wanted before the first step, per published topic; topics nobody waits for
+    // are left out, so they are never counted.
+    {
+        let every = cfg.node.min_readers_per_topic as usize;
+        let n = &node.node;
+        let wanted: Vec<Wanted> = vec![
+            wanted(
+                "supporting_force",
+                (cfg.node.wait_for_subscribers as usize).max(every),
+                &fs_pub,
+                n,
+            ),
+            wanted("pressure", every, &p_pub, n),
+            wanted("brake_state", every, &state_pub, n),
+            wanted("/clock", every, &clock_pub, n),
         ]
-    };
-    if wanted.iter().any(|(_, w)| *w > 0) {
-        // Until a writer has matched once, ros2-client has no count for it (and logs an
-        // error when asked): wait for the first match of each wanted topic first.
-        let first = async {
-            for (i, (_, w)) in wanted.iter().enumerate() {
-                if *w > 0 {
-                    match i {
-                        0 => fs_pub.wait_for_subscription(&node.node).await,
-                        1 => p_pub.wait_for_subscription(&node.node).await,
-                        2 => state_pub.wait_for_subscription(&node.node).await,
-                        _ => clock_pub.wait_for_subscription(&node.node).await,
-                    }
-                }
-            }
-        };
-        tracing::info!(wanted = ?wanted, "waiting for readers");
-        tokio::select! {
-            _ = first => {}
-            _ = shutdown_signal() => return Ok(()),
-        }
-        let mut polls = 0u32;
-        loop {
-            let have = counts(&node);
-            let short: Vec<_> = wanted
-                .iter()
-                .zip(have)
-                .filter(|((_, w), h)| h < w)
-                .map(|((t, w), h)| format!("{t} {h}/{w}"))
-                .collect();
-            if short.is_empty() {
-                break;
-            }
-            if polls % 40 == 0 {
-                tracing::info!(short = ?short, "waiting for readers");
-            }
-            polls += 1;
-            tokio::select! {
-                _ = tokio::time::sleep(std::time::Duration::from_millis(50)) => {}
-                _ = shutdown_signal() => return Ok(()),
-            }
+        .into_iter()
+        .filter(|(_, w, _, _)| *w > 0)
+        .collect();
+        if !wait_for_readers(wanted).await {
+            return Ok(());
         }
     }
     let (in_tx, in_rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
@@ -286,4 +248,66 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         },
     )
     .await
+}
+
+/// One published topic the plant waits for: name, readers wanted, their count now, and
+/// the writer's first match.
+type Wanted<'a> = (
+    &'static str,
+    usize,
+    Box<dyn Fn() -> usize + 'a>,
+    futures::future::BoxFuture<'a, ()>,
+);
+
+fn wanted<'a, M: serde::Serialize>(
+    topic: &'static str,
+    readers: usize,
+    publisher: &'a ros2_client::Publisher<M>,
+    node: &'a ros2_client::Node,
+) -> Wanted<'a> {
+    (
+        topic,
+        readers,
+        Box::new(move || publisher.get_subscription_count(node)),
+        Box::pin(publisher.wait_for_subscription(node)),
+    )
+}
+
+/// Waits until every topic of `wanted` has its readers; false if a signal came first.
+/// Each writer's first match is awaited before counting: until then ros2-client has no
+/// count for it (and logs an error when asked).
+async fn wait_for_readers(wanted: Vec<Wanted<'_>>) -> bool {
+    if wanted.is_empty() {
+        return true;
+    }
+    let shown: Vec<(&str, usize)> = wanted.iter().map(|(t, w, _, _)| (*t, *w)).collect();
+    tracing::info!(wanted = ?shown, "waiting for readers");
+    let (counts, first): (Vec<_>, Vec<_>) = wanted
+        .into_iter()
+        .map(|(t, w, count, first)| ((t, w, count), first))
+        .unzip();
+    tokio::select! {
+        _ = futures::future::join_all(first) => {}
+        _ = shutdown_signal() => return false,
+    }
+    let mut polls = 0u32;
+    loop {
+        let short: Vec<String> = counts
+            .iter()
+            .map(|(t, w, count)| (t, w, count()))
+            .filter(|(_, w, h)| h < w)
+            .map(|(t, w, h)| format!("{t} {h}/{w}"))
+            .collect();
+        if short.is_empty() {
+            return true;
+        }
+        if polls % 40 == 0 {
+            tracing::info!(short = ?short, "waiting for readers");
+        }
+        polls += 1;
+        tokio::select! {
+            _ = tokio::time::sleep(std::time::Duration::from_millis(50)) => {}
+            _ = shutdown_signal() => return false,
+        }
+    }
 }
