@@ -246,7 +246,11 @@ pub fn strip_multicast_locators(datagram: &[u8]) -> Option<Vec<u8>> {
 
 /// A socket on `port` that hears the discovery multicast group on every interface of
 /// `interfaces`, beside the participant's own listener.
-fn listen_group(port: u16, interfaces: &[Ipv4Addr]) -> Result<UdpSocket, StaticPeerError> {
+fn listen_group(
+    port: u16,
+    interfaces: &[Ipv4Addr],
+    peers: &[Ipv4Addr],
+) -> Result<UdpSocket, StaticPeerError> {
     let listen = |e| StaticPeerError::Listen { port, source: e };
     let sock = socket2::Socket::new(
         socket2::Domain::IPV4,
@@ -268,7 +272,9 @@ fn listen_group(port: u16, interfaces: &[Ipv4Addr]) -> Result<UdpSocket, StaticP
         }
     }
     if joined == 0 {
-        return Err(StaticPeerError::NoMulticastInterface { peers: vec![] });
+        return Err(StaticPeerError::NoMulticastInterface {
+            peers: peers.to_vec(),
+        });
     }
     sock.set_read_timeout(Some(Duration::from_millis(100)))
         .map_err(listen)?;
@@ -334,21 +340,11 @@ pub fn start(
     peers: &[Ipv4Addr],
     peer_readers: impl Fn() -> Vec<SocketAddrV4> + Send + 'static,
 ) -> Result<StaticPeerRelay, StaticPeerError> {
+    // With no multicast interface, or none that takes the join, listen_group says so.
     let interfaces = multicast_interfaces();
-    let no_interface = || StaticPeerError::NoMulticastInterface {
-        peers: peers.to_vec(),
-    };
-    if interfaces.is_empty() {
-        return Err(no_interface());
-    }
     let meta_port = spdp_multicast_port(domain_id);
-    let user_port = meta_port + 1;
-    let map_no_if = |e| match e {
-        StaticPeerError::NoMulticastInterface { .. } => no_interface(),
-        e => e,
-    };
-    let meta = listen_group(meta_port, &interfaces).map_err(map_no_if)?;
-    let user = listen_group(user_port, &interfaces).map_err(map_no_if)?;
+    let meta = listen_group(meta_port, &interfaces, peers)?;
+    let user = listen_group(meta_port + 1, &interfaces, peers)?;
     let send = UdpSocket::bind((Ipv4Addr::UNSPECIFIED, 0))
         .map_err(|e| StaticPeerError::Listen { port: 0, source: e })?;
     let send2 = send
