@@ -6,7 +6,7 @@
 use brake_controller::closed_loop::{run_scenario, SimError};
 use brake_controller::valve::ControlMode;
 use brake_controller::ControllerParams;
-use brake_plant_sim::config::load_ros_parameters;
+use brake_params::load_ros_parameters;
 use brake_plant_sim::disturbance::Profile;
 use brake_plant_sim::scenario::Scenario;
 use brake_plant_sim::PlantParams;

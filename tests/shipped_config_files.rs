@@ -2,7 +2,7 @@
 //! parameter files state exactly the built-in defaults (so the two cannot drift apart).
 
 use brake_controller::ControllerParams;
-use brake_plant_sim::config::load_ros_parameters;
+use brake_params::load_ros_parameters;
 use brake_plant_sim::scenario::Scenario;
 use brake_plant_sim::PlantParams;
 use std::path::Path;

@@ -8,7 +8,7 @@ use brake_analysis::paper;
 use brake_controller::closed_loop::{run_scenario, LoopInputs};
 use brake_controller::linear::analyse;
 use brake_controller::ControllerParams;
-use brake_plant_sim::config::{load_ros_parameters, read_file};
+use brake_params::{load_ros_parameters, read_file};
 use brake_plant_sim::scenario::Scenario;
 use brake_plant_sim::PlantParams;
 use clap::{Parser, Subcommand};

@@ -228,7 +228,7 @@ impl ControllerParams {
     }
 }
 
-impl brake_plant_sim::config::Validate for ControllerParams {
+impl brake_params::Validate for ControllerParams {
     fn validate(&self) -> Result<(), ParamError> {
         ControllerParams::validate(self)
     }

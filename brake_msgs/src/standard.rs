@@ -53,7 +53,38 @@ pub struct DiagnosticArray {
     pub status: Vec<DiagnosticStatus>,
 }
 
+/// Nanoseconds in one second.
+const NANOS_PER_SEC: i64 = 1_000_000_000;
+
 impl Time {
+    /// Nanoseconds since the clock's epoch [ns], exact (negative before the epoch). Every
+    /// stamp comparison and every bag time goes through this one conversion.
+    pub const fn as_nanos(&self) -> i64 {
+        self.sec as i64 * NANOS_PER_SEC + self.nanosec as i64
+    }
+
+    /// From nanoseconds since the clock's epoch [ns], exact within the range of `sec`
+    /// (i32 seconds, about 68 years either side of the epoch); saturates outside it.
+    pub fn from_nanos(ns: i64) -> Self {
+        let sec = ns.div_euclid(NANOS_PER_SEC);
+        if sec > i32::MAX as i64 {
+            return Self {
+                sec: i32::MAX,
+                nanosec: 999_999_999,
+            };
+        }
+        if sec < i32::MIN as i64 {
+            return Self {
+                sec: i32::MIN,
+                nanosec: 0,
+            };
+        }
+        Self {
+            sec: sec as i32,
+            nanosec: ns.rem_euclid(NANOS_PER_SEC) as u32,
+        }
+    }
+
     /// Seconds as a float [s].
     pub fn as_secs_f64(&self) -> f64 {
         self.sec as f64 + self.nanosec as f64 * 1e-9
@@ -86,6 +117,39 @@ impl Time {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn time_round_trips_through_nanoseconds_exactly() {
+        for ns in [
+            0,
+            1,
+            999_999_999,
+            1_000_000_000,
+            -1,
+            -1_000_000_001,
+            1_765_000_000_123_456_789,
+        ] {
+            let t = Time::from_nanos(ns);
+            assert!(t.nanosec < 1_000_000_000, "{ns}: {t:?}");
+            assert_eq!(t.as_nanos(), ns, "{ns}: {t:?}");
+        }
+        // Negative times keep nanosec in [0, 1e9): -1 ns is sec -1 plus 999 999 999 ns.
+        assert_eq!(
+            Time::from_nanos(-1),
+            Time {
+                sec: -1,
+                nanosec: 999_999_999
+            }
+        );
+        assert_eq!(Time::from_nanos(i64::MAX).sec, i32::MAX);
+        assert_eq!(
+            Time::from_nanos(i64::MIN),
+            Time {
+                sec: i32::MIN,
+                nanosec: 0
+            }
+        );
+    }
 
     #[test]
     fn time_round_trips_through_seconds() {

@@ -1,6 +1,7 @@
 //! Shared ROS 2 plumbing for every brake node. Pure parts (argument parsing, names,
 //! environment, input validation) are here; the DDS-facing parts build on `ros2-client`.
 
+pub mod cli;
 pub mod env;
 pub mod input_guard;
 pub mod names;
@@ -11,3 +12,4 @@ pub mod ros2_env;
 pub mod ros_args;
 pub mod rt;
 pub mod static_peers;
+pub mod timing;

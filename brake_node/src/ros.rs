@@ -144,7 +144,7 @@ pub fn startup_from(args: Vec<String>) -> anyhow::Result<Startup> {
 /// name), then the `-p` overrides, validated once by `validate`.
 pub fn load_params<T>(start: &Startup, default_name: &str) -> anyhow::Result<ParamTree<T>>
 where
-    T: Serialize + DeserializeOwned + Clone + Default + brake_plant_sim::config::Validate,
+    T: Serialize + DeserializeOwned + Clone + Default + brake_params::Validate,
 {
     let name = start
         .ros_args
@@ -153,12 +153,12 @@ where
         .unwrap_or_else(|| default_name.to_string());
     let mut cfg = T::default();
     for f in &start.ros_args.params_files {
-        let text = brake_plant_sim::config::read_file(std::path::Path::new(f))?;
+        let text = brake_params::read_file(std::path::Path::new(f))?;
         let (text, _) = split_use_sim_time(&text, &name, f)?;
-        cfg = brake_plant_sim::config::load_ros_parameters(&text, &name, f)?;
+        cfg = brake_params::load_ros_parameters(&text, &name, f)?;
     }
     let mut tree = ParamTree::new(cfg, |c: &T| {
-        brake_plant_sim::config::Validate::validate(c).map_err(|e| e.to_string())
+        brake_params::Validate::validate(c).map_err(|e| e.to_string())
     })
     .map_err(anyhow::Error::msg)?;
     let own: Vec<_> = start
@@ -190,9 +190,7 @@ fn split_use_sim_time(
     if let Some(map) = root.as_mapping_mut() {
         for (k, v) in map.iter_mut() {
             let key = k.as_str().unwrap_or_default().to_string();
-            let applies = key == name
-                || key == "/**"
-                || (key.starts_with('/') && key.rsplit('/').next() == Some(name));
+            let applies = brake_params::node_entry_applies(&key, name);
             let Some(params) = v
                 .as_mapping_mut()
                 .and_then(|m| m.get_mut("ros__parameters"))
@@ -231,7 +229,7 @@ pub fn use_sim_time(start: &Startup, default_name: &str) -> anyhow::Result<bool>
         .unwrap_or_else(|| default_name.to_string());
     let mut v = false;
     for f in &start.ros_args.params_files {
-        let text = brake_plant_sim::config::read_file(std::path::Path::new(f))?;
+        let text = brake_params::read_file(std::path::Path::new(f))?;
         if let (_, Some(b)) = split_use_sim_time(&text, &name, f)? {
             v = b;
         }
@@ -658,11 +656,5 @@ where
 
 /// Wall-clock time as a ROS stamp.
 pub fn wall_stamp() -> brake_msgs::Time {
-    let d = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap_or_default();
-    brake_msgs::Time {
-        sec: d.as_secs().min(i32::MAX as u64) as i32,
-        nanosec: d.subsec_nanos(),
-    }
+    brake_msgs::Time::from_nanos(wall_ns())
 }

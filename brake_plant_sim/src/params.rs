@@ -8,69 +8,9 @@
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-/// A parameter that fails validation. Carries the dotted field name and the value.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ParamError {
-    #[error("parameter `{field}` = {value}: {requirement}")]
-    OutOfRange {
-        field: String,
-        value: f64,
-        requirement: String,
-    },
-    #[error("parameter `{field}`: {message}")]
-    Inconsistent { field: String, message: String },
-}
-
-/// What a numeric parameter must satisfy.
-#[derive(Debug, Clone, Copy)]
-pub enum Rule {
-    /// Finite and > 0.
-    Positive,
-    /// Finite and >= 0.
-    NonNegative,
-    /// Finite (any sign).
-    Finite,
-    /// Finite and within the closed interval.
-    Within(f64, f64),
-}
-
-/// Checks one value against a rule; `field` is the dotted parameter name.
-pub fn check(field: &str, value: f64, rule: Rule) -> Result<(), ParamError> {
-    let fail = |requirement: String| {
-        Err(ParamError::OutOfRange {
-            field: field.to_string(),
-            value,
-            requirement,
-        })
-    };
-    if !value.is_finite() {
-        return fail("must be a finite number".into());
-    }
-    match rule {
-        Rule::Positive if value <= 0.0 => fail("must be > 0".into()),
-        Rule::NonNegative if value < 0.0 => fail("must be >= 0".into()),
-        Rule::Within(lo, hi) if !(lo..=hi).contains(&value) => {
-            fail(format!("must be within [{lo}, {hi}]"))
-        }
-        _ => Ok(()),
-    }
-}
-
-/// Joins a prefix and a field name into a dotted parameter name.
-pub fn join(prefix: &str, field: &str) -> String {
-    if prefix.is_empty() {
-        field.to_string()
-    } else {
-        format!("{prefix}.{field}")
-    }
-}
-
-/// Validates a list of `(field, value, rule)` under a prefix, stopping at the first error.
-pub fn check_all(prefix: &str, items: &[(&str, f64, Rule)]) -> Result<(), ParamError> {
-    items
-        .iter()
-        .try_for_each(|(f, v, r)| check(&join(prefix, f), *v, *r))
-}
+// The value rules live in the leaf crate `brake_params`; re-exported so the model's
+// callers keep one import path for a parameter's error.
+pub use brake_params::{check, check_all, join, ParamError, Rule};
 
 /// Area of a circle of diameter `d` [m] -> [m^2].
 pub fn circle_area(d: f64) -> f64 {
@@ -528,6 +468,12 @@ pub struct PlantParams {
     pub linkage: LinkageParams,
     pub disc: DiscParams,
     pub integration: IntegrationParams,
+}
+
+impl brake_params::Validate for PlantParams {
+    fn validate(&self) -> Result<(), ParamError> {
+        PlantParams::validate(self)
+    }
 }
 
 impl PlantParams {

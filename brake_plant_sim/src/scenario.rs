@@ -9,9 +9,9 @@
 //! arm_length_change: {constant: {value: 0.0}}  # dx [m]
 //! ```
 
-use crate::config::Validate;
 use crate::disturbance::Profile;
 use crate::params::{check, ParamError, Rule};
+use brake_params::Validate;
 use serde::{Deserialize, Serialize};
 
 /// Largest supporting-force demand a scenario may ask for [N] (far above any real brake).
@@ -107,8 +107,8 @@ impl Validate for Scenario {
 
 impl Scenario {
     /// Parses and validates a scenario from YAML text.
-    pub fn from_yaml(text: &str, source_name: &str) -> Result<Self, crate::ConfigError> {
-        crate::config::load_yaml(text, source_name)
+    pub fn from_yaml(text: &str, source_name: &str) -> Result<Self, brake_params::ConfigError> {
+        brake_params::load_yaml(text, source_name)
     }
 
     /// A constant-mu, constant-geometry scenario with the given demand profile.

@@ -4,7 +4,7 @@
 //! numbers, booleans, strings and number arrays, and `-p topics:=/a,/b` is what a user types.
 
 use brake_bag::writer::{Compression, WriterOptions};
-use brake_plant_sim::ParamError;
+use brake_params::ParamError;
 use serde::{Deserialize, Serialize};
 use std::sync::RwLock;
 use std::time::Duration;
@@ -111,7 +111,7 @@ fn valid_name(s: &str) -> bool {
 impl RecorderConfig {
     /// Checks every value (ranges, names, regexes) without the running-recorder rule.
     pub fn check(&self) -> Result<(), ParamError> {
-        use brake_plant_sim::params::{check, Rule};
+        use brake_params::{check, Rule};
         if self.output.trim().is_empty() {
             return Err(bad("output", "needs a bag directory"));
         }
@@ -200,7 +200,7 @@ impl ParamName for brake_bag::writer::InvalidOption {
     }
 }
 
-impl brake_plant_sim::config::Validate for RecorderConfig {
+impl brake_params::Validate for RecorderConfig {
     fn validate(&self) -> Result<(), ParamError> {
         self.check()?;
         let running = RUNNING.read().ok().and_then(|g| g.clone());
@@ -350,7 +350,7 @@ pub fn select_topics(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use brake_plant_sim::config::Validate;
+    use brake_params::Validate;
 
     fn resolve(t: &str) -> String {
         brake_node::names::resolve("/brake", "brake_recorder", t)

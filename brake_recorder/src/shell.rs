@@ -16,8 +16,9 @@ use std::sync::{Arc, Mutex};
 
 pub const NODE: &str = "brake_recorder";
 
+/// A source stamp as a bag time [ns]; stamps before the epoch become 0.
 fn stamp_ns(t: &Time) -> u64 {
-    (t.sec.max(0) as u64) * 1_000_000_000 + t.nanosec as u64
+    u64::try_from(t.as_nanos()).unwrap_or(0)
 }
 
 /// Samples each reader holds before the oldest not yet taken is overwritten.
@@ -113,8 +114,19 @@ fn subscribe(node: &mut RosNode, sel: &Selected, record: Option<usize>) -> anyho
 /// The recorder process: exit code 0 after a clean stop, 1 on any error (the summary JSON
 /// is printed in both cases once recording started).
 pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
+    if let Some(code) = brake_node::cli::answer::<RecorderConfig>(&USAGE, &args) {
+        return code;
+    }
     brake_node::ros::run_node(NODE, main_inner(args))
 }
+
+/// What `--help` says.
+pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
+    name: NODE,
+    version: env!("CARGO_PKG_VERSION"),
+    about: "records the brake topics of one or many units into a rosbag2-compatible MCAP bag",
+    topics: "in:  every selected brake topic, /clock, /diagnostics (see the topics and namespaces parameters)\nout: a bag directory (<name>_0.mcap and metadata.yaml) under the output parameter",
+};
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;

@@ -221,7 +221,7 @@ fn rig(
         rt.apply_to_current_thread();
         let total = ((seconds + 1.0) * 1e9 / PERIOD_NS as f64) as u64;
         let warm = (1e9 / PERIOD_NS as f64) as u64;
-        let mut ticker = Ticker::new(PERIOD_NS, brake_plant_sim_node::nanos(rt.spin));
+        let mut ticker = Ticker::new(PERIOD_NS, brake_node::timing::nanos_of_secs(rt.spin));
         let mut sent = 0;
         let mut missed_at_warm = 0;
         let mut fs = 0.0;
@@ -350,7 +350,7 @@ fn main() {
         let rt = rt.clone();
         std::thread::spawn(move || {
             rt.apply_to_current_thread();
-            let mut t = Ticker::new(PERIOD_NS, brake_plant_sim_node::nanos(rt.spin));
+            let mut t = Ticker::new(PERIOD_NS, brake_node::timing::nanos_of_secs(rt.spin));
             let mut h = brake_node::rt::Histogram::default();
             for _ in 0..(seconds * 1e9 / PERIOD_NS as f64) as u64 {
                 h.record(t.wait());

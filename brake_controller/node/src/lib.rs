@@ -12,8 +12,8 @@ use brake_controller::valve::{
 use brake_node::input_guard::{InputGuard, Rejection};
 pub use brake_node::ros::LoopQos;
 use brake_node::rt::{Histogram, RealTimeSettings, Ticker};
+pub use brake_node::timing::TimingMode;
 use brake_plant_sim::params::{check, IntegrationParams, ParamError, Rule};
-pub use brake_plant_sim_node::plant::TimingMode;
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 use tokio::sync::{mpsc, watch};
@@ -137,7 +137,7 @@ impl ControllerNodeConfig {
     }
 }
 
-impl brake_plant_sim::config::Validate for ControllerNodeConfig {
+impl brake_params::Validate for ControllerNodeConfig {
     fn validate(&self) -> Result<(), ParamError> {
         ControllerNodeConfig::validate(self)
     }
@@ -581,14 +581,14 @@ pub fn run_loop(
                 }
             }
             TimingMode::RealTime => {
-                let period_ns = brake_plant_sim_node::nanos(st.cfg.integration.step);
+                let period_ns = brake_node::timing::nanos_of_secs(st.cfg.integration.step);
                 let t = timing.get_or_insert_with(|| {
                     if use_sim_time {
                         Timing::Sim { now: None, next: 0 }
                     } else {
                         Timing::Wall(Ticker::new(
                             period_ns,
-                            brake_plant_sim_node::nanos(st.cfg.node.realtime.spin),
+                            brake_node::timing::nanos_of_secs(st.cfg.node.realtime.spin),
                         ))
                     }
                 });

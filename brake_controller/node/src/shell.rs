@@ -11,9 +11,8 @@
 
 use crate::{run_loop, ControllerInput, ControllerNodeConfig, ControllerOutput, LoopIo};
 use brake_msgs::standard::{Clock, FluidPressure};
-use brake_msgs::{ForceDemand, Header, SupportingForce, ValveCommand};
+use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
 use brake_node::ros::{reliable_qos, wall_ns, RosNode, StrictCdr};
-use brake_plant_sim_node::{stamp_nanos, stamp_of_nanos};
 use ros2_client::dds::rustdds::mio1;
 use ros2_client::{Publisher, Subscription};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -90,24 +89,24 @@ impl LoopIo for DdsIo {
         let mut more = false;
         if let Some(c) = &self.clock {
             more |= drain(c, "/clock", buf, |m| ControllerInput::Clock {
-                stamp_ns: stamp_nanos(&m.clock),
+                stamp_ns: m.clock.as_nanos(),
             });
         }
         more |= drain(&self.demand, "force_demand", buf, |m| {
             ControllerInput::Demand {
-                stamp_ns: stamp_nanos(&m.header.stamp),
+                stamp_ns: m.header.stamp.as_nanos(),
                 force: m.force,
             }
         });
         more |= drain(&self.force, "supporting_force", buf, |m| {
             ControllerInput::SupportingForce {
-                stamp_ns: stamp_nanos(&m.header.stamp),
+                stamp_ns: m.header.stamp.as_nanos(),
                 force: m.force,
             }
         });
         more |= drain(&self.pressure, "pressure", buf, |m| {
             ControllerInput::Pressure {
-                stamp_ns: stamp_nanos(&m.header.stamp),
+                stamp_ns: m.header.stamp.as_nanos(),
                 pressure: m.fluid_pressure,
             }
         });
@@ -125,7 +124,7 @@ impl LoopIo for DdsIo {
             } => {
                 let msg = ValveCommand {
                     header: Header {
-                        stamp: stamp_of_nanos(stamp_ns),
+                        stamp: Time::from_nanos(stamp_ns),
                         frame_id: self.frame.clone(),
                     },
                     spool_position,
@@ -161,8 +160,19 @@ fn register<S: mio1::event::Source>(
 
 /// Runs the node with the process arguments `args` (program name first).
 pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
+    if let Some(code) = brake_node::cli::answer::<ControllerNodeConfig>(&USAGE, &args) {
+        return code;
+    }
     brake_node::ros::run_node(NODE, main_inner(args))
 }
+
+/// What `--help` says.
+pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
+    name: NODE,
+    version: env!("CARGO_PKG_VERSION"),
+    about: "the hydromechanical controller: valve spool force balance with F_S feedback (or the open-loop baseline)",
+    topics: "in:  force_demand (brake_msgs/ForceDemand), supporting_force (brake_msgs/SupportingForce),\n     pressure (sensor_msgs/FluidPressure), /clock (rosgraph_msgs/Clock)\nout: valve_command (brake_msgs/ValveCommand), /diagnostics",
+};
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;

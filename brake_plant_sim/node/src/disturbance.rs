@@ -3,7 +3,7 @@
 //! `publish_rate` samples per second of wall time since start.
 
 use brake_node::input_guard::{InputGuard, Rejection};
-use brake_plant_sim::config::Validate;
+use brake_params::Validate;
 use brake_plant_sim::disturbance::{ProfileSampler, SampleContext};
 use brake_plant_sim::params::{check, ParamError, Rule};
 use brake_plant_sim::scenario::Scenario;
@@ -246,7 +246,7 @@ pub async fn run_with_clock(
     use_sim_time: bool,
 ) -> anyhow::Result<u64> {
     let sim_rt = use_sim_time && cfg.mode == TimingMode::RealTime;
-    let period_ns = crate::nanos(1.0 / cfg.publish_rate);
+    let period_ns = brake_node::timing::nanos_of_secs(1.0 / cfg.publish_rate);
     let mut next_sim: Option<i64> = None;
     // The latest accepted /clock: inputs are judged against it in real time on sim time.
     let mut sim_clock = i64::MIN / 2;

@@ -5,12 +5,11 @@
 use crate::disturbance::{
     run_with_clock, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,
 };
-use crate::{stamp_nanos, stamp_of_nanos};
 use anyhow::Context as _;
 use brake_msgs::standard::Clock;
-use brake_msgs::{BrakeState, ForceDemand, Friction, Header, Suspension};
+use brake_msgs::{BrakeState, ForceDemand, Friction, Header, Suspension, Time};
 use brake_node::ros::{reliable_qos, wall_ns, RosNode, StrictCdr};
-use brake_plant_sim::config::{read_file, Validate};
+use brake_params::{read_file, Validate};
 use brake_plant_sim::scenario::Scenario;
 use futures::StreamExt;
 use std::sync::{Arc, Mutex};
@@ -19,8 +18,19 @@ const NODE: &str = "brake_disturbance";
 
 /// Runs the node with the process arguments `args` (program name first).
 pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
+    if let Some(code) = brake_node::cli::answer::<DisturbanceNodeConfig>(&USAGE, &args) {
+        return code;
+    }
     brake_node::ros::run_node(NODE, main_inner(args))
 }
+
+/// What `--help` says.
+pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
+    name: NODE,
+    version: env!("CARGO_PKG_VERSION"),
+    about: "plays a scenario file (-p scenario:=FILE): friction coefficient, suspension travel, arm length change and demand",
+    topics: "in:  /clock (rosgraph_msgs/Clock), brake_state (brake_msgs/BrakeState)\nout: friction (brake_msgs/Friction), suspension (brake_msgs/Suspension),\n     force_demand (brake_msgs/ForceDemand, with publish_demand), /diagnostics",
+};
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;
@@ -49,7 +59,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             while let Some(r) = s.next().await {
                 let i = match r {
                     Ok((m, _)) => DisturbanceInput::Clock {
-                        stamp_ns: stamp_nanos(&m.clock),
+                        stamp_ns: m.clock.as_nanos(),
                     },
                     Err(e) => DisturbanceInput::Malformed {
                         topic: "/clock".into(),
@@ -69,7 +79,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             let i = match r {
                 // NaN and inf pass through |omega| r unchanged and are rejected by `run`.
                 Ok((m, _)) => DisturbanceInput::PlantState {
-                    stamp_ns: stamp_nanos(&m.header.stamp),
+                    stamp_ns: m.header.stamp.as_nanos(),
                     speed: m.angular_velocity.abs() * wheel_radius,
                     temperature: m.disc_temperature,
                 },
@@ -103,7 +113,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
                 }
             };
             let header = Header {
-                stamp: stamp_of_nanos(x.stamp_ns),
+                stamp: Time::from_nanos(x.stamp_ns),
                 frame_id: frame.clone(),
             };
             if let Some(d) = x.demand {

@@ -4,20 +4,12 @@
 //! and leave the state untouched.
 
 use brake_node::input_guard::{InputGuard, Rejection};
+pub use brake_node::timing::TimingMode;
 use brake_plant_sim::params::{check, ParamError, Rule};
 use brake_plant_sim::plant::{Plant, PlantInputs, PlantOutputs, PlantState};
 use brake_plant_sim::PlantParams;
 use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TimingMode {
-    /// Sim time: time master, one step per controller command.
-    Lockstep,
-    /// Wall clock: one exchange period per timer tick.
-    RealTime,
-}
 
 /// Node settings beside the model parameters (`node.*` parameters).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -110,7 +102,7 @@ impl PlantNodeConfig {
     }
 }
 
-impl brake_plant_sim::config::Validate for PlantNodeConfig {
+impl brake_params::Validate for PlantNodeConfig {
     fn validate(&self) -> Result<(), ParamError> {
         PlantNodeConfig::validate(self)
     }
@@ -367,12 +359,12 @@ pub async fn run_with_clock(
     let (mut sim_now, mut sim_stepped, mut sim_first): (Option<i64>, i64, i64) = (None, 0, 0);
     let plant = Plant::new(cfg.plant_params())?;
     let dt = cfg.integration.step;
-    let dt_ns = super::nanos(dt);
+    let dt_ns = brake_node::timing::nanos_of_secs(dt);
     let mut state = plant.initial_state();
     let mut inputs = Inputs::new(&cfg);
     let mut k: u64 = 0;
     let end_ns = if cfg.node.duration > 0.0 {
-        Some(super::nanos(cfg.node.duration))
+        Some(brake_node::timing::nanos_of_secs(cfg.node.duration))
     } else {
         None
     };

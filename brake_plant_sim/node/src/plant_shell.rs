@@ -3,9 +3,8 @@
 //! subscribes `valve_command`, `friction`, `suspension`. Default namespace `/brake`.
 
 use crate::plant::{run_with_clock, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode};
-use crate::{stamp_nanos, stamp_of_nanos};
 use brake_msgs::standard::{Clock, FluidPressure};
-use brake_msgs::{BrakeState, Friction, Header, SupportingForce, Suspension, ValveCommand};
+use brake_msgs::{BrakeState, Friction, Header, SupportingForce, Suspension, Time, ValveCommand};
 use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode, StrictCdr};
 use futures::StreamExt;
 use std::sync::{Arc, Mutex};
@@ -14,8 +13,19 @@ const NODE: &str = "brake_plant_sim";
 
 /// Runs the node with the process arguments `args` (program name first).
 pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
+    if let Some(code) = brake_node::cli::answer::<PlantNodeConfig>(&USAGE, &args) {
+        return code;
+    }
     brake_node::ros::run_node(NODE, main_inner(args))
 }
+
+/// What `--help` says.
+pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
+    name: NODE,
+    version: env!("CARGO_PKG_VERSION"),
+    about: "simulates the brake (hydraulics, valve edges, caliper, pads, linkage, disc); time master in lockstep",
+    topics: "in:  valve_command (brake_msgs/ValveCommand), friction (brake_msgs/Friction),\n     suspension (brake_msgs/Suspension)\nout: supporting_force (brake_msgs/SupportingForce), pressure (sensor_msgs/FluidPressure),\n     brake_state (brake_msgs/BrakeState), /clock (rosgraph_msgs/Clock, lockstep),\n     /diagnostics (diagnostic_msgs/DiagnosticArray)",
+};
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let start = brake_node::ros::startup_from(args)?;
@@ -78,7 +88,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             while let Some(r) = s.next().await {
                 let i = match r {
                     Ok((m, _)) => PlantInput::Clock {
-                        stamp_ns: stamp_nanos(&m.clock),
+                        stamp_ns: m.clock.as_nanos(),
                     },
                     Err(e) => PlantInput::Malformed {
                         topic: "/clock".into(),
@@ -99,7 +109,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             while let Some(r) = s.next().await {
                 let i = match r {
                     Ok((m, _)) => PlantInput::Valve {
-                        stamp_ns: stamp_nanos(&m.header.stamp),
+                        stamp_ns: m.header.stamp.as_nanos(),
                         spool_position: m.spool_position,
                     },
                     Err(e) => PlantInput::Malformed {
@@ -120,7 +130,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             while let Some(r) = s.next().await {
                 let i = match r {
                     Ok((m, _)) => PlantInput::Friction {
-                        stamp_ns: stamp_nanos(&m.header.stamp),
+                        stamp_ns: m.header.stamp.as_nanos(),
                         friction_coefficient: m.friction_coefficient,
                     },
                     Err(e) => PlantInput::Malformed {
@@ -141,7 +151,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             while let Some(r) = s.next().await {
                 let i = match r {
                     Ok((m, _)) => PlantInput::Suspension {
-                        stamp_ns: stamp_nanos(&m.header.stamp),
+                        stamp_ns: m.header.stamp.as_nanos(),
                         suspension_travel: m.suspension_travel,
                         arm_length_change: m.arm_length_change,
                     },
@@ -165,7 +175,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
                 PlantOutput::Clock { stamp_ns } => {
                     let _ = clock_pub
                         .async_publish(Clock {
-                            clock: stamp_of_nanos(stamp_ns),
+                            clock: Time::from_nanos(stamp_ns),
                         })
                         .await;
                 }
@@ -176,7 +186,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
                     state,
                 } => {
                     let header = Header {
-                        stamp: stamp_of_nanos(stamp_ns),
+                        stamp: Time::from_nanos(stamp_ns),
                         frame_id: frame.clone(),
                     };
                     let _ = fs_pub

@@ -5,7 +5,7 @@
 //! generator's state untouched: afterwards it plays exactly what a generator that never
 //! saw the bad input plays. Drives `run(config, scenario, io)` through its channels.
 
-use brake_plant_sim::config::Validate;
+use brake_params::Validate;
 use brake_plant_sim::scenario::Scenario;
 use brake_plant_sim_node::disturbance::{
     run, run_with_clock, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,

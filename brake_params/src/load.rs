@@ -11,20 +11,9 @@
 //! key may be the bare node name, a fully qualified `/ns/node`, or the wildcard `/**`.
 //! Every error names the file, the field path and the offending value.
 
-use crate::params::ParamError;
+use crate::rule::{ParamError, Validate};
 use serde::de::DeserializeOwned;
 use serde_yaml_ng::Value;
-
-/// Something that can check its own values after deserialisation.
-pub trait Validate {
-    fn validate(&self) -> Result<(), ParamError>;
-}
-
-impl Validate for crate::params::PlantParams {
-    fn validate(&self) -> Result<(), ParamError> {
-        crate::params::PlantParams::validate(self)
-    }
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -120,6 +109,12 @@ pub fn load_yaml<T: DeserializeOwned + Validate>(
     Ok(t)
 }
 
+/// Whether the top-level key `key` of a parameter file applies to node `node`: the bare
+/// node name, a fully qualified `/ns/node`, or the wildcard `/**`.
+pub fn node_entry_applies(key: &str, node: &str) -> bool {
+    key == node || key == "/**" || key.starts_with('/') && key.rsplit('/').next() == Some(node)
+}
+
 /// Finds the `ros__parameters` of `node` in a ROS 2 parameter file and deserialises and
 /// validates them into `T`. Missing fields take their defaults.
 pub fn load_ros_parameters<T: DeserializeOwned + Validate>(
@@ -136,13 +131,13 @@ pub fn load_ros_parameters<T: DeserializeOwned + Validate>(
         .keys()
         .filter_map(|k| k.as_str().map(str::to_string))
         .collect();
-    let matches = |k: &str| {
-        k == node || k == "/**" || k.rsplit('/').next() == Some(node) && k.starts_with('/')
-    };
     let entry = map
         .iter()
         .find(|(k, _)| k.as_str() == Some(node))
-        .or_else(|| map.iter().find(|(k, _)| k.as_str().is_some_and(matches)))
+        .or_else(|| {
+            map.iter()
+                .find(|(k, _)| k.as_str().is_some_and(|k| node_entry_applies(k, node)))
+        })
         .ok_or_else(|| ConfigError::NodeNotFound {
             source_name: source_name.to_string(),
             node: node.to_string(),
@@ -165,7 +160,7 @@ pub fn load_ros_parameters<T: DeserializeOwned + Validate>(
     Ok(t)
 }
 
-/// Reads a file and hands it to `parse` with the file's path as the source name.
+/// Reads a file as text; the error names the path.
 pub fn read_file(path: &std::path::Path) -> Result<String, ConfigError> {
     std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
         source_name: path.display().to_string(),
