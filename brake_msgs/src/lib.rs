@@ -144,3 +144,87 @@ pub fn msg_field_names(msg: &str) -> Vec<String> {
         .filter_map(|l| l.split_whitespace().nth(1).map(str::to_string))
         .collect()
 }
+
+/// What the node plumbing, the recorder and the bags need to know of a message type: its
+/// ROS 2 name and the time it carries. Implemented once per type below, so a new type is
+/// added in one place.
+pub trait RosMessage: Serialize + serde::de::DeserializeOwned + Send + Sync + 'static {
+    /// Interface package, e.g. `brake_msgs`.
+    const PACKAGE: &'static str;
+    /// Type name inside the package, e.g. `SupportingForce`.
+    const NAME: &'static str;
+
+    /// The sample's time: `header.stamp`, or `clock` for `rosgraph_msgs/msg/Clock`.
+    fn stamp(&self) -> Time;
+
+    /// The full ROS 2 type name, `pkg/msg/Type`.
+    fn type_name() -> String {
+        format!("{}/msg/{}", Self::PACKAGE, Self::NAME)
+    }
+}
+
+macro_rules! ros_message {
+    ($ty:ty, $pkg:literal, $name:literal, |$m:ident| $stamp:expr) => {
+        impl RosMessage for $ty {
+            const PACKAGE: &'static str = $pkg;
+            const NAME: &'static str = $name;
+            fn stamp(&self) -> Time {
+                let $m = self;
+                $stamp
+            }
+        }
+    };
+}
+
+ros_message!(ForceDemand, "brake_msgs", "ForceDemand", |m| m.header.stamp);
+ros_message!(BrakeState, "brake_msgs", "BrakeState", |m| m.header.stamp);
+ros_message!(ValveCommand, "brake_msgs", "ValveCommand", |m| m
+    .header
+    .stamp);
+ros_message!(SupportingForce, "brake_msgs", "SupportingForce", |m| m
+    .header
+    .stamp);
+ros_message!(Friction, "brake_msgs", "Friction", |m| m.header.stamp);
+ros_message!(Suspension, "brake_msgs", "Suspension", |m| m.header.stamp);
+ros_message!(
+    standard::FluidPressure,
+    "sensor_msgs",
+    "FluidPressure",
+    |m| m.header.stamp
+);
+ros_message!(standard::Clock, "rosgraph_msgs", "Clock", |m| m.clock);
+ros_message!(
+    standard::DiagnosticArray,
+    "diagnostic_msgs",
+    "DiagnosticArray",
+    |m| m.header.stamp
+);
+
+/// Topic names of the topic contract, and which type each carries.
+pub mod topics {
+    use super::standard::{Clock, DiagnosticArray, FluidPressure};
+    use super::*;
+
+    /// A topic name (relative to the unit's namespace, or absolute) and its type's package
+    /// and name.
+    pub type TopicType = (&'static str, &'static str, &'static str);
+
+    const fn of<M: RosMessage>(topic: &'static str) -> TopicType {
+        (topic, M::PACKAGE, M::NAME)
+    }
+
+    /// The topics of one brake unit, relative to its namespace.
+    pub const UNIT: [TopicType; 7] = [
+        of::<BrakeState>("brake_state"),
+        of::<SupportingForce>("supporting_force"),
+        of::<FluidPressure>("pressure"),
+        of::<ValveCommand>("valve_command"),
+        of::<ForceDemand>("force_demand"),
+        of::<Friction>("friction"),
+        of::<Suspension>("suspension"),
+    ];
+
+    /// The topics outside the units.
+    pub const GLOBAL: [TopicType; 2] =
+        [of::<Clock>("/clock"), of::<DiagnosticArray>("/diagnostics")];
+}

@@ -2,6 +2,7 @@
 //! environment, input validation) are here; the DDS-facing parts build on `ros2-client`.
 
 pub mod cli;
+pub mod diagnostics;
 pub mod env;
 pub mod input_guard;
 pub mod names;

@@ -490,7 +490,27 @@ impl RosNode {
             .map_err(|e| anyhow!("creating topic {abs}: {e:?}"))
     }
 
-    pub fn publisher<M: Serialize>(
+    /// A publisher of `M` on `topic` (relative names resolve under the node's namespace).
+    pub fn publisher<M: brake_msgs::RosMessage>(
+        &mut self,
+        topic: &str,
+        qos: &QosProfile,
+    ) -> anyhow::Result<Publisher<M>> {
+        self.publisher_of_type(topic, M::PACKAGE, M::NAME, qos)
+    }
+
+    /// A subscription to `M` on `topic`.
+    pub fn subscription<M: brake_msgs::RosMessage>(
+        &mut self,
+        topic: &str,
+        qos: &QosProfile,
+    ) -> anyhow::Result<Subscription<M>> {
+        self.subscription_of_type(topic, M::PACKAGE, M::NAME, qos)
+    }
+
+    /// A publisher announcing ROS type `pkg/msg/ty` for a payload type `M` that is not
+    /// that message (the bag player's raw CDR).
+    pub fn publisher_of_type<M: Serialize>(
         &mut self,
         topic: &str,
         pkg: &str,
@@ -503,7 +523,8 @@ impl RosNode {
             .map_err(|e| anyhow!("publisher on {}: {e:?}", self.resolve(topic)))
     }
 
-    pub fn subscription<M: DeserializeOwned + 'static>(
+    /// A subscription to ROS type `pkg/msg/ty`, decoded as `M`.
+    pub fn subscription_of_type<M: DeserializeOwned + 'static>(
         &mut self,
         topic: &str,
         pkg: &str,
@@ -517,19 +538,14 @@ impl RosNode {
     }
 
     /// Publishes one status on `/diagnostics`.
-    pub async fn diagnose(
-        &self,
-        level: u8,
-        message: &str,
-        values: &[(String, String)],
-        stamp: brake_msgs::Time,
-    ) {
+    pub async fn diagnose(&self, d: &crate::diagnostics::Diagnostic, stamp: brake_msgs::Time) {
         let status = DiagnosticStatus {
-            level,
+            level: d.level.as_byte(),
             name: format!("{}/{}", self.namespace.trim_end_matches('/'), self.name),
-            message: message.to_string(),
+            message: d.message.clone(),
             hardware_id: self.namespace.clone(),
-            values: values
+            values: d
+                .values
                 .iter()
                 .map(|(k, v)| KeyValue {
                     key: k.clone(),

@@ -225,21 +225,10 @@ impl brake_params::Validate for RecorderConfig {
 }
 
 /// Topics of one brake unit: (base name, package, type).
-pub const UNIT_TOPICS: [(&str, &str, &str); 7] = [
-    ("brake_state", "brake_msgs", "BrakeState"),
-    ("supporting_force", "brake_msgs", "SupportingForce"),
-    ("pressure", "sensor_msgs", "FluidPressure"),
-    ("valve_command", "brake_msgs", "ValveCommand"),
-    ("force_demand", "brake_msgs", "ForceDemand"),
-    ("friction", "brake_msgs", "Friction"),
-    ("suspension", "brake_msgs", "Suspension"),
-];
+pub const UNIT_TOPICS: [brake_msgs::topics::TopicType; 7] = brake_msgs::topics::UNIT;
 
 /// Topics outside the units.
-pub const GLOBAL_TOPICS: [(&str, &str, &str); 2] = [
-    ("/clock", "rosgraph_msgs", "Clock"),
-    ("/diagnostics", "diagnostic_msgs", "DiagnosticArray"),
-];
+pub const GLOBAL_TOPICS: [brake_msgs::topics::TopicType; 2] = brake_msgs::topics::GLOBAL;
 
 /// The (package, type) of a topic by its base name, or its full name for the globals.
 fn known(base: &str, full: &str) -> Option<(&'static str, &'static str)> {
@@ -250,7 +239,10 @@ fn known(base: &str, full: &str) -> Option<(&'static str, &'static str)> {
         .map(|&(_, p, t)| (p, t))
         // A unit's own clock (`brake_launch --units N` remaps each plant's /clock to
         // `<ns>/clock` so lockstep units do not share one).
-        .or_else(|| (base == "clock").then_some(("rosgraph_msgs", "Clock")))
+        .or_else(|| {
+            use brake_msgs::{standard::Clock, RosMessage};
+            (base == "clock").then_some((Clock::PACKAGE, Clock::NAME))
+        })
 }
 
 /// One recorded topic.

@@ -11,7 +11,6 @@ use brake_msgs::*;
 use brake_node::param_tree::ParamTree;
 use brake_node::ros::{reliable_qos, shutdown_signal, RosNode};
 use futures::StreamExt;
-use serde::Serialize;
 use std::sync::{Arc, Mutex};
 
 pub const NODE: &str = "brake_recorder";
@@ -29,15 +28,9 @@ type Starter = Box<dyn FnOnce(Feed) + Send>;
 
 /// Forwards one topic's samples, CDR-encoded, to the feed. `record` is the topic's index
 /// in the pipeline, `None` for a `/clock` read only for sim time.
-fn pump<M>(
-    sub: ros2_client::Subscription<M>,
-    record: Option<usize>,
-    stamp: fn(&M) -> u64,
-    is_clock: bool,
-) -> Starter
-where
-    M: serde::de::DeserializeOwned + Serialize + Send + Sync + 'static,
-{
+fn pump<M: RosMessage>(sub: ros2_client::Subscription<M>, record: Option<usize>) -> Starter {
+    // The recorder's sim time comes from whatever `rosgraph_msgs/Clock` topic it reads.
+    let is_clock = M::NAME == Clock::NAME && M::PACKAGE == Clock::PACKAGE;
     Box::new(move |feed: Feed| {
         tokio::spawn(async move {
             let mut s = Box::pin(sub.async_stream());
@@ -49,7 +42,7 @@ where
                         if let (Some(i), true) = (record, n > 0) {
                             feed.missed(i, n);
                         }
-                        let t = stamp(&m);
+                        let t = stamp_ns(&m.stamp());
                         if is_clock {
                             feed.set_clock(t);
                         }
@@ -89,26 +82,29 @@ fn subscribe(node: &mut RosNode, sel: &Selected, record: Option<usize>) -> anyho
         depth: READER_DEPTH,
     });
     macro_rules! typed {
-        ($m:ty, $stamp:expr) => {{
-            let sub = node.subscription::<$m>(&sel.name, sel.package, sel.type_name, &qos)?;
-            pump::<$m>(sub, record, $stamp, false)
-        }};
+        ($($m:ty),*) => {
+            $(if sel.type_name == <$m>::NAME {
+                let sub = node.subscription::<$m>(&sel.name, &qos)?;
+                return Ok(pump::<$m>(sub, record));
+            })*
+        };
     }
-    Ok(match sel.type_name {
-        "BrakeState" => typed!(BrakeState, |m| stamp_ns(&m.header.stamp)),
-        "SupportingForce" => typed!(SupportingForce, |m| stamp_ns(&m.header.stamp)),
-        "FluidPressure" => typed!(FluidPressure, |m| stamp_ns(&m.header.stamp)),
-        "ValveCommand" => typed!(ValveCommand, |m| stamp_ns(&m.header.stamp)),
-        "ForceDemand" => typed!(ForceDemand, |m| stamp_ns(&m.header.stamp)),
-        "Friction" => typed!(Friction, |m| stamp_ns(&m.header.stamp)),
-        "Suspension" => typed!(Suspension, |m| stamp_ns(&m.header.stamp)),
-        "DiagnosticArray" => typed!(DiagnosticArray, |m| stamp_ns(&m.header.stamp)),
-        "Clock" => {
-            let sub = node.subscription::<Clock>(&sel.name, sel.package, sel.type_name, &qos)?;
-            pump::<Clock>(sub, record, |m| stamp_ns(&m.clock), true)
-        }
-        other => anyhow::bail!("topic {}: no subscriber for type {other}", sel.name),
-    })
+    typed!(
+        BrakeState,
+        SupportingForce,
+        FluidPressure,
+        ValveCommand,
+        ForceDemand,
+        Friction,
+        Suspension,
+        DiagnosticArray,
+        Clock
+    );
+    anyhow::bail!(
+        "topic {}: no subscriber for type {}",
+        sel.name,
+        sel.type_name
+    )
 }
 
 /// The recorder process: exit code 0 after a clean stop, 1 on any error (the summary JSON

@@ -379,20 +379,19 @@ pub async fn play(start: &Startup, bag: &Path, opts: &PlayOptions) -> anyhow::Re
             }
         };
         let out = opts.selection.remap(topic);
-        let p =
-            node.publisher::<RawCdr>(&out, &pkg, &ty, &qos_from_bag(&t.offered_qos_profiles))?;
+        let p = node.publisher_of_type::<RawCdr>(
+            &out,
+            &pkg,
+            &ty,
+            &qos_from_bag(&t.offered_qos_profiles),
+        )?;
         pubs.insert(topic.clone(), (out, p));
     }
     if pubs.is_empty() {
         return Err(PlayError::NothingSelected(info.topics.keys().cloned().collect()).into());
     }
     let clock_pub = match opts.clock_hz {
-        Some(_) => Some(node.publisher::<Clock>(
-            "/clock",
-            "rosgraph_msgs",
-            "Clock",
-            &brake_node::ros::reliable_qos(),
-        )?),
+        Some(_) => Some(node.publisher::<Clock>("/clock", &brake_node::ros::reliable_qos())?),
         None => None,
     };
     let answered = match &opts.answer {
@@ -520,7 +519,8 @@ fn subscribe_answers(
         [pkg, "msg", name] => (pkg.to_string(), name.to_string()),
         _ => return Err(anyhow!("--answer-type `{ty}`: expected pkg/msg/Type")),
     };
-    let sub = node.subscription::<Stamped>(topic, &pkg, &name, &brake_node::ros::reliable_qos())?;
+    let sub =
+        node.subscription_of_type::<Stamped>(topic, &pkg, &name, &brake_node::ros::reliable_qos())?;
     let (tx, rx) = tokio::sync::watch::channel(None);
     tokio::spawn(async move {
         use futures::StreamExt;

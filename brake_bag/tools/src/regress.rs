@@ -18,6 +18,7 @@ use brake_controller_node::{
 };
 use brake_msgs::standard::FluidPressure;
 use brake_msgs::{ForceDemand, SupportingForce, Time, ValveCommand};
+use brake_node::diagnostics::Level;
 use std::collections::BTreeMap;
 
 /// The order recorded inputs are fed in.
@@ -263,8 +264,8 @@ pub async fn regress(
                 } => {
                     replayed.entry(stamp_ns).or_insert((spool_position, mode));
                 }
-                ControllerOutput::Diagnostic { level, .. } if level > 0 => rejected += 1,
-                ControllerOutput::Diagnostic { .. } => {}
+                ControllerOutput::Diagnostic(d) if d.level > Level::Ok => rejected += 1,
+                ControllerOutput::Diagnostic(_) => {}
             }
         }
         (replayed, rejected)

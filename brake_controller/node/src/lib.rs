@@ -9,6 +9,7 @@ pub mod shell;
 use brake_controller::valve::{
     ControlMode, ControllerParams, Feedback, OpenLoopCalibration, SpoolParams, ValveController,
 };
+use brake_node::diagnostics::{Diagnostic, Level};
 use brake_node::input_guard::{InputGuard, Rejection};
 pub use brake_node::ros::LoopQos;
 use brake_node::rt::{Histogram, RealTimeSettings, Ticker};
@@ -175,11 +176,7 @@ pub enum ControllerOutput {
         set_force: f64,
         mode: u8,
     },
-    Diagnostic {
-        level: u8,
-        message: String,
-        values: Vec<(String, String)>,
-    },
+    Diagnostic(brake_node::diagnostics::Diagnostic),
 }
 
 pub struct ControllerIo {
@@ -389,13 +386,13 @@ impl State {
             .estimate
             .map_or(f64::NAN, |e| e.delay_margin);
         let (level, message) = match s.state {
-            latency::LatencyState::Normal => (0, "feedback delay within limits".to_string()),
-            latency::LatencyState::Warning => (1, "feedback delay approaching the delay margin".to_string()),
-            latency::LatencyState::Fallback => (2, "feedback delay too close to the delay margin: holding the feedforward spool position".to_string()),
+            latency::LatencyState::Normal => (Level::Ok, "feedback delay within limits"),
+            latency::LatencyState::Warning => (Level::Warn, "feedback delay approaching the delay margin"),
+            latency::LatencyState::Fallback => (Level::Error, "feedback delay too close to the delay margin: holding the feedforward spool position"),
         };
-        ControllerOutput::Diagnostic {
+        ControllerOutput::Diagnostic(Diagnostic {
             level,
-            message,
+            message: message.to_string(),
             values: vec![
                 (
                     "feedback_delay_ms".into(),
@@ -404,7 +401,7 @@ impl State {
                 ("peak_delay_ms".into(), format!("{:.3}", s.peak() * 1e3)),
                 ("delay_margin_ms".into(), format!("{:.3}", margin * 1e3)),
             ],
-        }
+        })
     }
 
     /// Applies a new config from `ros2 param set`, keeping the spool where it is.
@@ -483,18 +480,12 @@ impl LoopStats {
     }
 }
 
-/// Logs a rejected sample and reports it on `/diagnostics` with the running counts.
+/// Reports a rejected sample on `/diagnostics` with the running counts.
 fn report(io: &mut dyn LoopIo, st: &State, e: &Rejection) -> bool {
-    tracing::warn!(reason = e.kind(), "rejected sample: {e}");
     let s = st.summary();
-    io.emit(ControllerOutput::Diagnostic {
-        level: 1,
-        message: e.to_string(),
-        values: vec![
-            ("accepted".into(), s.accepted.to_string()),
-            ("rejected".into(), s.rejected.to_string()),
-        ],
-    })
+    io.emit(ControllerOutput::Diagnostic(Diagnostic::rejected(
+        e, s.accepted, s.rejected,
+    )))
 }
 
 /// How long a blocking wait lasts before the loop looks at parameter updates again.
@@ -666,8 +657,8 @@ pub fn run_loop(
                 {
                     st.last_report_ns = now;
                     let mut r = st.latency_report();
-                    if let ControllerOutput::Diagnostic { values, .. } = &mut r {
-                        values.extend(stats.values());
+                    if let ControllerOutput::Diagnostic(d) = &mut r {
+                        d.values.extend(stats.values());
                     }
                     if !io.emit(r) {
                         break;

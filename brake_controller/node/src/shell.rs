@@ -135,7 +135,7 @@ impl LoopIo for DdsIo {
                     tracing::debug!("valve_command not sent: {e:?}");
                 }
             }
-            d @ ControllerOutput::Diagnostic { .. } => {
+            d @ ControllerOutput::Diagnostic(_) => {
                 // Never block the loop on /diagnostics: drop a status if the queue is full.
                 if let Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) =
                     self.diagnostics.try_send(d)
@@ -183,21 +183,13 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(tree)), tx)?;
     let qos = reliable_qos();
     let fast = cfg.node.loop_qos.profile();
-    let cmd_pub =
-        node.publisher::<ValveCommand>("valve_command", "brake_msgs", "ValveCommand", &fast)?;
+    let cmd_pub = node.publisher::<ValveCommand>("valve_command", &fast)?;
     let poll = mio1::Poll::new().map_err(|e| anyhow::anyhow!("mio poll: {e}"))?;
-    let mut demand =
-        node.subscription::<ForceDemand>("force_demand", "brake_msgs", "ForceDemand", &qos)?;
-    let mut force = node.subscription::<SupportingForce>(
-        "supporting_force",
-        "brake_msgs",
-        "SupportingForce",
-        &fast,
-    )?;
-    let mut pressure =
-        node.subscription::<FluidPressure>("pressure", "sensor_msgs", "FluidPressure", &fast)?;
+    let mut demand = node.subscription::<ForceDemand>("force_demand", &qos)?;
+    let mut force = node.subscription::<SupportingForce>("supporting_force", &fast)?;
+    let mut pressure = node.subscription::<FluidPressure>("pressure", &fast)?;
     let mut clock = if use_sim_time {
-        Some(node.subscription::<Clock>("/clock", "rosgraph_msgs", "Clock", &qos)?)
+        Some(node.subscription::<Clock>("/clock", &qos)?)
     } else {
         None
     };
@@ -226,15 +218,8 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let diag_node = node.clone();
     let publisher = tokio::spawn(async move {
         while let Some(o) = diag_rx.recv().await {
-            if let ControllerOutput::Diagnostic {
-                level,
-                message,
-                values,
-            } = o
-            {
-                diag_node
-                    .diagnose(level, &message, &values, brake_node::ros::wall_stamp())
-                    .await;
+            if let ControllerOutput::Diagnostic(d) = o {
+                diag_node.diagnose(&d, brake_node::ros::wall_stamp()).await;
             }
         }
     });

@@ -7,6 +7,7 @@ use brake_controller::valve::{Feedback, ValveController};
 use brake_controller_node::{
     run, ControllerInput, ControllerIo, ControllerNodeConfig, ControllerOutput, TimingMode,
 };
+use brake_node::diagnostics::{Diagnostic, Level};
 use tokio::sync::{mpsc, watch};
 
 fn fixed_clock() -> i64 {
@@ -54,12 +55,12 @@ impl Harness {
     async fn expect_rejection(&mut self, i: ControllerInput, words: &str) {
         self.send(i.clone()).await;
         match self.next().await {
-            ControllerOutput::Diagnostic {
+            ControllerOutput::Diagnostic(Diagnostic {
                 level,
                 message,
                 values,
-            } => {
-                assert_eq!(level, 1, "{message}");
+            }) => {
+                assert_eq!(level, Level::Warn, "{message}");
                 assert!(
                     message.contains(words),
                     "{i:?}: diagnostic `{message}` lacks `{words}`"

@@ -7,6 +7,7 @@ use brake_controller_node::latency::estimate;
 use brake_controller_node::{
     run, ControllerInput, ControllerIo, ControllerNodeConfig, ControllerOutput, TimingMode,
 };
+use brake_node::diagnostics::{Diagnostic, Level};
 use std::sync::atomic::{AtomicI64, Ordering};
 use tokio::sync::{mpsc, watch};
 
@@ -26,7 +27,7 @@ async fn feed(
     age_ns: i64,
     n: usize,
     step_ns: i64,
-) -> (Vec<u8>, Vec<u8>, f64) {
+) -> (Vec<u8>, Vec<Level>, f64) {
     let (mut modes, mut levels, mut y) = (Vec::new(), Vec::new(), f64::NAN);
     for _ in 0..n {
         // Stamp the sample for the next fake instant, let it arrive, then move the clock
@@ -52,7 +53,7 @@ async fn feed(
                     modes.push(mode);
                     y = spool_position;
                 }
-                ControllerOutput::Diagnostic { level, .. } => levels.push(level),
+                ControllerOutput::Diagnostic(Diagnostic { level, .. }) => levels.push(level),
             }
         }
     }
@@ -99,13 +100,13 @@ async fn delay_near_the_margin_falls_back_and_recovers() {
                 .all(|m| *m == brake_msgs::ValveCommand::MODE_HYDROMECHANICAL),
         "{modes:?}"
     );
-    assert!(levels.iter().all(|l| *l == 0), "{levels:?}");
+    assert!(levels.iter().all(|l| *l == Level::Ok), "{levels:?}");
 
     // Feedback 0.9 x margin old: error diagnostic and the feedforward spool position.
     let late = (0.9 * margin.delay_margin * 1e9) as i64;
     let (modes, levels, y) = feed(&tx, &mut rx, late, 100, 1_000_000).await;
     assert!(
-        levels.contains(&2),
+        levels.contains(&Level::Error),
         "no error diagnostic: {levels:?} {modes:?}"
     );
     assert_eq!(

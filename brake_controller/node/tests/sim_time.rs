@@ -8,6 +8,7 @@ use brake_controller_node::{
     run_with_clock, ControllerInput, ControllerIo, ControllerNodeConfig, ControllerOutput,
     TimingMode,
 };
+use brake_node::diagnostics::Diagnostic;
 use std::time::Duration;
 use tokio::sync::{mpsc, watch};
 
@@ -28,7 +29,7 @@ async fn commands_within(
     while let Ok(Some(o)) = tokio::time::timeout_at(end, rx.recv()).await {
         match o {
             ControllerOutput::Command { stamp_ns, .. } => stamps.push(stamp_ns),
-            ControllerOutput::Diagnostic { message, .. } => diags.push(message),
+            ControllerOutput::Diagnostic(Diagnostic { message, .. }) => diags.push(message),
         }
     }
     (stamps, diags)

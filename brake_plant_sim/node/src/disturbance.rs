@@ -2,6 +2,7 @@
 //! demand) as topics. Lockstep: one sample per `/clock` tick, stamped with it. Real time:
 //! `publish_rate` samples per second of wall time since start.
 
+use brake_node::diagnostics::{Diagnostic, Level};
 use brake_node::input_guard::{InputGuard, Rejection};
 use brake_params::Validate;
 use brake_plant_sim::disturbance::{ProfileSampler, SampleContext};
@@ -75,15 +76,11 @@ pub enum DisturbanceInput {
 }
 
 /// What the generator sends: a sample for `friction`, `suspension` (and `force_demand`),
-/// or a status for `/diagnostics` (level 0 OK, 1 WARN, 2 ERROR).
+/// or a status for `/diagnostics`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum DisturbanceOutput {
     Sample(DisturbanceSample),
-    Diagnostic {
-        level: u8,
-        message: String,
-        values: Vec<(String, String)>,
-    },
+    Diagnostic(brake_node::diagnostics::Diagnostic),
 }
 
 /// Largest plausible vehicle speed [m/s] and disc temperature [K] from `brake_state`.
@@ -160,20 +157,12 @@ async fn send(io: &DisturbanceIo, o: DisturbanceOutput) -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("output channel closed"))
 }
 
-/// Logs a rejected sample and reports it on `/diagnostics` with the running counts.
+/// Reports a rejected sample on `/diagnostics` with the running counts.
 async fn reject(io: &DisturbanceIo, g: &Guards, e: &Rejection) -> anyhow::Result<()> {
-    tracing::warn!(reason = e.kind(), "rejected sample: {e}");
     let (a, r) = g.totals();
     send(
         io,
-        DisturbanceOutput::Diagnostic {
-            level: 1,
-            message: e.to_string(),
-            values: vec![
-                ("accepted".into(), a.to_string()),
-                ("rejected".into(), r.to_string()),
-            ],
-        },
+        DisturbanceOutput::Diagnostic(Diagnostic::rejected(e, a, r)),
     )
     .await
 }
@@ -331,11 +320,7 @@ pub async fn run_with_clock(
                 tracing::error!("{message}");
                 send(
                     &io,
-                    DisturbanceOutput::Diagnostic {
-                        level: 2,
-                        message,
-                        values: vec![],
-                    },
+                    DisturbanceOutput::Diagnostic(Diagnostic::new(Level::Error, message)),
                 )
                 .await?;
             }

@@ -44,13 +44,11 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let (tx, _rx) = tokio::sync::watch::channel(cfg.clone());
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
     let qos = reliable_qos();
-    let mu_pub = node.publisher::<Friction>("friction", "brake_msgs", "Friction", &qos)?;
-    let geo_pub = node.publisher::<Suspension>("suspension", "brake_msgs", "Suspension", &qos)?;
-    let demand_pub =
-        node.publisher::<ForceDemand>("force_demand", "brake_msgs", "ForceDemand", &qos)?;
-    let clock_sub = node.subscription::<Clock>("/clock", "rosgraph_msgs", "Clock", &qos)?;
-    let state_sub =
-        node.subscription::<BrakeState>("brake_state", "brake_msgs", "BrakeState", &qos)?;
+    let mu_pub = node.publisher::<Friction>("friction", &qos)?;
+    let geo_pub = node.publisher::<Suspension>("suspension", &qos)?;
+    let demand_pub = node.publisher::<ForceDemand>("force_demand", &qos)?;
+    let clock_sub = node.subscription::<Clock>("/clock", &qos)?;
+    let state_sub = node.subscription::<BrakeState>("brake_state", &qos)?;
     let (in_tx, in_rx) = tokio::sync::mpsc::channel(1024);
     {
         let tx = in_tx.clone();
@@ -101,14 +99,8 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         while let Some(o) = out_rx.recv().await {
             let x = match o {
                 DisturbanceOutput::Sample(x) => x,
-                DisturbanceOutput::Diagnostic {
-                    level,
-                    message,
-                    values,
-                } => {
-                    diag_node
-                        .diagnose(level, &message, &values, brake_node::ros::wall_stamp())
-                        .await;
+                DisturbanceOutput::Diagnostic(d) => {
+                    diag_node.diagnose(&d, brake_node::ros::wall_stamp()).await;
                     continue;
                 }
             };

@@ -3,6 +3,7 @@
 //! with the latest inputs). Inputs are validated; rejected samples are counted, reported
 //! and leave the state untouched.
 
+use brake_node::diagnostics::Diagnostic;
 use brake_node::input_guard::{InputGuard, Rejection};
 pub use brake_node::timing::TimingMode;
 use brake_plant_sim::params::{check, ParamError, Rule};
@@ -141,12 +142,8 @@ pub enum PlantOutput {
         inputs: PlantInputs,
         state: PlantState,
     },
-    /// A status for `/diagnostics`: level (0 OK, 1 WARN, 2 ERROR) and message.
-    Diagnostic {
-        level: u8,
-        message: String,
-        values: Vec<(String, String)>,
-    },
+    /// A status for `/diagnostics`.
+    Diagnostic(brake_node::diagnostics::Diagnostic),
 }
 
 /// How a run ended.
@@ -288,20 +285,8 @@ async fn emit(io: &PlantIo, o: PlantOutput) -> anyhow::Result<()> {
 }
 
 async fn reject(io: &PlantIo, e: &Rejection, inputs: &Inputs) -> anyhow::Result<()> {
-    tracing::warn!(reason = e.kind(), "rejected sample: {e}");
     let (a, r) = inputs.totals();
-    emit(
-        io,
-        PlantOutput::Diagnostic {
-            level: 1,
-            message: e.to_string(),
-            values: vec![
-                ("accepted".into(), a.to_string()),
-                ("rejected".into(), r.to_string()),
-            ],
-        },
-    )
-    .await
+    emit(io, PlantOutput::Diagnostic(Diagnostic::rejected(e, a, r))).await
 }
 
 /// Lockstep wait: takes inputs until `ready`, sending the outputs `again` every [`RESEND`]

@@ -39,22 +39,13 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
     let qos = reliable_qos();
     let fast = cfg.node.loop_qos.profile();
-    let clock_pub = node.publisher::<Clock>("/clock", "rosgraph_msgs", "Clock", &qos)?;
-    let fs_pub = node.publisher::<SupportingForce>(
-        "supporting_force",
-        "brake_msgs",
-        "SupportingForce",
-        &fast,
-    )?;
-    let p_pub =
-        node.publisher::<FluidPressure>("pressure", "sensor_msgs", "FluidPressure", &fast)?;
-    let state_pub =
-        node.publisher::<BrakeState>("brake_state", "brake_msgs", "BrakeState", &qos)?;
-    let valve_sub =
-        node.subscription::<ValveCommand>("valve_command", "brake_msgs", "ValveCommand", &fast)?;
-    let mu_sub = node.subscription::<Friction>("friction", "brake_msgs", "Friction", &qos)?;
-    let geo_sub =
-        node.subscription::<Suspension>("suspension", "brake_msgs", "Suspension", &qos)?;
+    let clock_pub = node.publisher::<Clock>("/clock", &qos)?;
+    let fs_pub = node.publisher::<SupportingForce>("supporting_force", &fast)?;
+    let p_pub = node.publisher::<FluidPressure>("pressure", &fast)?;
+    let state_pub = node.publisher::<BrakeState>("brake_state", &qos)?;
+    let valve_sub = node.subscription::<ValveCommand>("valve_command", &fast)?;
+    let mu_sub = node.subscription::<Friction>("friction", &qos)?;
+    let geo_sub = node.subscription::<Suspension>("suspension", &qos)?;
 
     // Readers wanted before the first step, per published topic; topics nobody waits for
     // are left out, so they are never counted.
@@ -81,7 +72,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     }
     let (in_tx, in_rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
     if use_sim_time && cfg.node.mode == TimingMode::RealTime {
-        let clock_sub = node.subscription::<Clock>("/clock", "rosgraph_msgs", "Clock", &qos)?;
+        let clock_sub = node.subscription::<Clock>("/clock", &qos)?;
         let tx = in_tx.clone();
         tokio::spawn(async move {
             let mut s = Box::pin(clock_sub.async_stream_seed(StrictCdr::new()));
@@ -221,13 +212,9 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
                     };
                     let _ = state_pub.async_publish(msg).await;
                 }
-                PlantOutput::Diagnostic {
-                    level,
-                    message,
-                    values,
-                } => {
+                PlantOutput::Diagnostic(d) => {
                     publisher_node
-                        .diagnose(level, &message, &values, brake_node::ros::wall_stamp())
+                        .diagnose(&d, brake_node::ros::wall_stamp())
                         .await;
                 }
             }

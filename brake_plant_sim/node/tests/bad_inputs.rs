@@ -3,6 +3,7 @@
 //! diagnostic and leave the plant's state untouched; it keeps running. Drives
 //! `run(config, io)` through its channels, no DDS needed.
 
+use brake_node::diagnostics::{Diagnostic, Level};
 use brake_plant_sim::plant::{Plant, PlantInputs};
 use brake_plant_sim_node::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput};
 use tokio::sync::mpsc;
@@ -105,9 +106,11 @@ async fn bad_samples_are_rejected_and_the_state_stays_on_the_good_ones() {
     for (input, words) in bad {
         tx.send(input.clone()).await.unwrap();
         match next(&mut rx).await {
-            PlantOutput::Diagnostic {
-                level: 1, message, ..
-            } => assert!(message.contains(words), "{input:?}: `{message}`"),
+            PlantOutput::Diagnostic(Diagnostic {
+                level: Level::Warn,
+                message,
+                ..
+            }) => assert!(message.contains(words), "{input:?}: `{message}`"),
             other => panic!("{input:?} not rejected: {other:?}"),
         }
     }
@@ -147,7 +150,7 @@ async fn bad_samples_are_rejected_and_the_state_stays_on_the_good_ones() {
     .await
     .unwrap();
     match next(&mut rx).await {
-        PlantOutput::Diagnostic { message, .. } => {
+        PlantOutput::Diagnostic(Diagnostic { message, .. }) => {
             assert!(message.contains("before the last accepted"), "{message}")
         }
         other => panic!("out-of-order command not rejected: {other:?}"),

@@ -5,6 +5,7 @@
 //! generator's state untouched: afterwards it plays exactly what a generator that never
 //! saw the bad input plays. Drives `run(config, scenario, io)` through its channels.
 
+use brake_node::diagnostics::{Diagnostic, Level};
 use brake_params::Validate;
 use brake_plant_sim::scenario::Scenario;
 use brake_plant_sim_node::disturbance::{
@@ -76,12 +77,12 @@ impl Harness {
     async fn expect_rejection(&mut self, i: DisturbanceInput, words: &str) {
         self.tx.send(i.clone()).await.unwrap();
         match self.next().await {
-            DisturbanceOutput::Diagnostic {
+            DisturbanceOutput::Diagnostic(Diagnostic {
                 level,
                 message,
                 values,
-            } => {
-                assert_eq!(level, 1, "{message}");
+            }) => {
+                assert_eq!(level, Level::Warn, "{message}");
                 assert!(
                     message.contains(words),
                     "{i:?}: diagnostic `{message}` lacks `{words}`"
@@ -227,8 +228,8 @@ async fn scenario_friction_outside_0_1_is_not_published() {
         .await
         .unwrap();
     match rx.recv().await.unwrap() {
-        DisturbanceOutput::Diagnostic { level, message, .. } => {
-            assert_eq!(level, 2);
+        DisturbanceOutput::Diagnostic(Diagnostic { level, message, .. }) => {
+            assert_eq!(level, Level::Error);
             assert!(message.contains("left [0, 1]"), "{message}");
         }
         other => panic!("mu 1.5 published: {other:?}"),

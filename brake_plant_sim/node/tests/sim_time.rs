@@ -22,7 +22,7 @@ async fn states_within(rx: &mut mpsc::Receiver<PlantOutput>, wait: Duration) -> 
     while let Ok(Some(o)) = tokio::time::timeout_at(end, rx.recv()).await {
         match o {
             PlantOutput::State { stamp_ns, .. } => stamps.push(stamp_ns),
-            PlantOutput::Diagnostic { .. } => diags += 1,
+            PlantOutput::Diagnostic(_) => diags += 1,
             PlantOutput::Clock { .. } => panic!("a real-time plant does not publish /clock"),
         }
     }
