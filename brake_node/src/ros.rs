@@ -674,3 +674,37 @@ where
 pub fn wall_stamp() -> brake_msgs::Time {
     brake_msgs::Time::from_nanos(wall_ns())
 }
+
+/// A node core's input type that can carry a sample that did not decode, so it is
+/// rejected and counted like any other bad sample.
+pub trait MalformedInput: Send + 'static {
+    fn malformed(topic: &str, message: String) -> Self;
+}
+
+/// The one subscription pump of the channel-driven node cores: forwards every sample of
+/// `sub` (decoded strictly, so a payload of the wrong size is an error) into `tx` as
+/// `input(msg)`, or as a malformed input naming `topic`. Ends when the core hangs up.
+pub fn forward<M, I>(
+    sub: Subscription<M>,
+    topic: &'static str,
+    tx: tokio::sync::mpsc::Sender<I>,
+    input: impl Fn(M) -> I + Send + 'static,
+) -> tokio::task::JoinHandle<()>
+where
+    M: brake_msgs::RosMessage,
+    I: MalformedInput,
+{
+    use futures::StreamExt;
+    tokio::spawn(async move {
+        let mut s = Box::pin(sub.async_stream_seed(StrictCdr::new()));
+        while let Some(r) = s.next().await {
+            let i = match r {
+                Ok((m, _)) => input(m),
+                Err(e) => I::malformed(topic, format!("{e:?}")),
+            };
+            if tx.send(i).await.is_err() {
+                break;
+            }
+        }
+    })
+}

@@ -328,3 +328,12 @@ pub async fn run_with_clock(
     }
     Ok(count)
 }
+
+impl brake_node::ros::MalformedInput for DisturbanceInput {
+    fn malformed(topic: &str, message: String) -> Self {
+        DisturbanceInput::Malformed {
+            topic: topic.to_string(),
+            message,
+        }
+    }
+}

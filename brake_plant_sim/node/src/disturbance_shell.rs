@@ -8,10 +8,9 @@ use crate::disturbance::{
 use anyhow::Context as _;
 use brake_msgs::standard::Clock;
 use brake_msgs::{BrakeState, ForceDemand, Friction, Header, Suspension, Time};
-use brake_node::ros::{reliable_qos, wall_ns, RosNode, StrictCdr};
+use brake_node::ros::{forward, reliable_qos, wall_ns, RosNode};
 use brake_params::{read_file, Validate};
 use brake_plant_sim::scenario::Scenario;
-use futures::StreamExt;
 use std::sync::{Arc, Mutex};
 
 const NODE: &str = "brake_disturbance";
@@ -50,45 +49,18 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let clock_sub = node.subscription::<Clock>("/clock", &qos)?;
     let state_sub = node.subscription::<BrakeState>("brake_state", &qos)?;
     let (in_tx, in_rx) = tokio::sync::mpsc::channel(1024);
-    {
-        let tx = in_tx.clone();
-        tokio::spawn(async move {
-            let mut s = Box::pin(clock_sub.async_stream_seed(StrictCdr::new()));
-            while let Some(r) = s.next().await {
-                let i = match r {
-                    Ok((m, _)) => DisturbanceInput::Clock {
-                        stamp_ns: m.clock.as_nanos(),
-                    },
-                    Err(e) => DisturbanceInput::Malformed {
-                        topic: "/clock".into(),
-                        message: format!("{e:?}"),
-                    },
-                };
-                if tx.send(i).await.is_err() {
-                    break;
-                }
-            }
-        });
-    }
+    forward(clock_sub, "/clock", in_tx.clone(), |m: Clock| {
+        DisturbanceInput::Clock {
+            stamp_ns: m.clock.as_nanos(),
+        }
+    });
     let wheel_radius = brake_plant_sim::params::DiscParams::default().wheel_radius;
-    tokio::spawn(async move {
-        let mut s = Box::pin(state_sub.async_stream_seed(StrictCdr::new()));
-        while let Some(r) = s.next().await {
-            let i = match r {
-                // NaN and inf pass through |omega| r unchanged and are rejected by `run`.
-                Ok((m, _)) => DisturbanceInput::PlantState {
-                    stamp_ns: m.header.stamp.as_nanos(),
-                    speed: m.angular_velocity.abs() * wheel_radius,
-                    temperature: m.disc_temperature,
-                },
-                Err(e) => DisturbanceInput::Malformed {
-                    topic: "brake_state".into(),
-                    message: format!("{e:?}"),
-                },
-            };
-            if in_tx.send(i).await.is_err() {
-                break;
-            }
+    // NaN and inf pass through |omega| r unchanged and are rejected by `run`.
+    forward(state_sub, "brake_state", in_tx, move |m: BrakeState| {
+        DisturbanceInput::PlantState {
+            stamp_ns: m.header.stamp.as_nanos(),
+            speed: m.angular_velocity.abs() * wheel_radius,
+            temperature: m.disc_temperature,
         }
     });
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<DisturbanceOutput>(1024);

@@ -541,3 +541,12 @@ fn summary(steps: u64, inputs: &Inputs, last: PlantOutputs) -> PlantSummary {
         last,
     }
 }
+
+impl brake_node::ros::MalformedInput for PlantInput {
+    fn malformed(topic: &str, message: String) -> Self {
+        PlantInput::Malformed {
+            topic: topic.to_string(),
+            message,
+        }
+    }
+}

@@ -5,8 +5,7 @@
 use crate::plant::{run_with_clock, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode};
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{BrakeState, Friction, Header, SupportingForce, Suspension, Time, ValveCommand};
-use brake_node::ros::{reliable_qos, shutdown_signal, wall_ns, RosNode, StrictCdr};
-use futures::StreamExt;
+use brake_node::ros::{forward, reliable_qos, shutdown_signal, wall_ns, RosNode};
 use std::sync::{Arc, Mutex};
 
 const NODE: &str = "brake_plant_sim";
@@ -73,90 +72,35 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let (in_tx, in_rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
     if use_sim_time && cfg.node.mode == TimingMode::RealTime {
         let clock_sub = node.subscription::<Clock>("/clock", &qos)?;
-        let tx = in_tx.clone();
-        tokio::spawn(async move {
-            let mut s = Box::pin(clock_sub.async_stream_seed(StrictCdr::new()));
-            while let Some(r) = s.next().await {
-                let i = match r {
-                    Ok((m, _)) => PlantInput::Clock {
-                        stamp_ns: m.clock.as_nanos(),
-                    },
-                    Err(e) => PlantInput::Malformed {
-                        topic: "/clock".into(),
-                        message: format!("{e:?}"),
-                    },
-                };
-                if tx.send(i).await.is_err() {
-                    break;
-                }
+        forward(clock_sub, "/clock", in_tx.clone(), |m: Clock| {
+            PlantInput::Clock {
+                stamp_ns: m.clock.as_nanos(),
             }
         });
     }
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<PlantOutput>(1024);
-    {
-        let tx = in_tx.clone();
-        tokio::spawn(async move {
-            let mut s = Box::pin(valve_sub.async_stream_seed(StrictCdr::new()));
-            while let Some(r) = s.next().await {
-                let i = match r {
-                    Ok((m, _)) => PlantInput::Valve {
-                        stamp_ns: m.header.stamp.as_nanos(),
-                        spool_position: m.spool_position,
-                    },
-                    Err(e) => PlantInput::Malformed {
-                        topic: "valve_command".into(),
-                        message: format!("{e:?}"),
-                    },
-                };
-                if tx.send(i).await.is_err() {
-                    break;
-                }
-            }
-        });
-    }
-    {
-        let tx = in_tx.clone();
-        tokio::spawn(async move {
-            let mut s = Box::pin(mu_sub.async_stream_seed(StrictCdr::new()));
-            while let Some(r) = s.next().await {
-                let i = match r {
-                    Ok((m, _)) => PlantInput::Friction {
-                        stamp_ns: m.header.stamp.as_nanos(),
-                        friction_coefficient: m.friction_coefficient,
-                    },
-                    Err(e) => PlantInput::Malformed {
-                        topic: "friction".into(),
-                        message: format!("{e:?}"),
-                    },
-                };
-                if tx.send(i).await.is_err() {
-                    break;
-                }
-            }
-        });
-    }
-    {
-        let tx = in_tx;
-        tokio::spawn(async move {
-            let mut s = Box::pin(geo_sub.async_stream_seed(StrictCdr::new()));
-            while let Some(r) = s.next().await {
-                let i = match r {
-                    Ok((m, _)) => PlantInput::Suspension {
-                        stamp_ns: m.header.stamp.as_nanos(),
-                        suspension_travel: m.suspension_travel,
-                        arm_length_change: m.arm_length_change,
-                    },
-                    Err(e) => PlantInput::Malformed {
-                        topic: "suspension".into(),
-                        message: format!("{e:?}"),
-                    },
-                };
-                if tx.send(i).await.is_err() {
-                    break;
-                }
-            }
-        });
-    }
+    forward(
+        valve_sub,
+        "valve_command",
+        in_tx.clone(),
+        |m: ValveCommand| PlantInput::Valve {
+            stamp_ns: m.header.stamp.as_nanos(),
+            spool_position: m.spool_position,
+        },
+    );
+    forward(mu_sub, "friction", in_tx.clone(), |m: Friction| {
+        PlantInput::Friction {
+            stamp_ns: m.header.stamp.as_nanos(),
+            friction_coefficient: m.friction_coefficient,
+        }
+    });
+    forward(geo_sub, "suspension", in_tx, |m: Suspension| {
+        PlantInput::Suspension {
+            stamp_ns: m.header.stamp.as_nanos(),
+            suspension_travel: m.suspension_travel,
+            arm_length_change: m.arm_length_change,
+        }
+    });
     let frame = node.namespace.trim_start_matches('/').to_string();
     let node = Arc::new(node);
     let publisher_node = node.clone();
