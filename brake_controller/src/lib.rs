@@ -5,12 +5,15 @@
 //!   the open-loop baseline (a conventional pressure-controlled brake).
 //! * [`closed_loop`]: plant + valve as one coupled model, stepped with RK4, and the
 //!   scenario runner that records time series.
+//! * [`envelope`]: the supporting force the supply can deliver at a given mu and alpha, and
+//!   the demand limit that follows from it.
 //! * [`linear`]: operating points, numerical linearisation, the corrected third-order
-//!   transfer function (DESIGN.md 3.2), Routh-Hurwitz, Bode, margins and delay margin.
+//!   transfer function (docs/model.md, "Linearised loop"), Routh-Hurwitz, Bode, margins and delay margin.
 //!
 //! Pure and deterministic: no I/O, no clock; time enters as `t` and `dt`.
 
 pub mod closed_loop;
+pub mod envelope;
 pub mod linear;
 pub mod split_loop;
 pub mod valve;

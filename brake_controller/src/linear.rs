@@ -2,7 +2,7 @@
 //!
 //! * [`operating_point`]: steady state of the nonlinear model for a demand.
 //! * [`ReducedModel`]: the corrected third-order transfer function of eqs. 7-11
-//!   (DESIGN.md 3.2; the paper's products of flow factors are sums):
+//!   (docs/model.md, "Linearised loop"; the paper's products of flow factors are sums):
 //!   ```text
 //!   G(s) = K_Q k_b / (a3 s^3 + a2 s^2 + a1 s + a0)
 //!   a3 = m_v C_H   a2 = m_v K_P + d C_H   a1 = d K_P + c_f C_H   a0 = c_f K_P + K_Q k_b
@@ -64,7 +64,7 @@ impl OperatingPoint {
 }
 
 /// Piston position in static equilibrium at pressure p (above tank) [m].
-fn static_piston_position(lp: &BrakeLoop, p_rel: f64) -> f64 {
+pub(crate) fn static_piston_position(lp: &BrakeLoop, p_rel: f64) -> f64 {
     let k = &lp.plant().params().caliper;
     let a = k.piston_area();
     let f = a * p_rel - k.return_spring_preload;

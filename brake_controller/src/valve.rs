@@ -183,6 +183,16 @@ impl OpenLoopCalibration {
     }
 }
 
+impl OpenLoopCalibration {
+    /// Demand [N] whose commanded pressure is `pressure` [Pa]: the inverse of
+    /// [`Self::pressure_for`] (0 where the pressure does not reach the pads).
+    pub fn demand_for(&self, pressure: f64) -> f64 {
+        let normal_force =
+            ((pressure * self.piston_area - self.clearance_force) * self.contact_gain).max(0.0);
+        normal_force * self.pad_count * self.nominal_friction_coefficient * self.nominal_alpha
+    }
+}
+
 impl Default for OpenLoopCalibration {
     fn default() -> Self {
         Self::from_plant(&PlantParams::default(), 0.38)
@@ -325,6 +335,16 @@ impl ControlLaw {
     /// Set force on the spool F_set = p_set A_valve [N].
     pub fn set_force(&self, demand: f64) -> f64 {
         self.set_pressure(demand) * self.set_area
+    }
+
+    /// The demand [N] whose set force is `set_force` [N]: the inverse of
+    /// [`Self::set_force`] for positive demands, before the pilot's limit.
+    pub fn demand_for_set_force(&self, set_force: f64) -> f64 {
+        let net = (set_force - self.params.bias_offset()).max(0.0);
+        match self.params.mode {
+            ControlMode::Hydromechanical => net,
+            ControlMode::OpenLoop => self.params.open_loop.demand_for(net / self.set_area),
+        }
     }
 
     /// Force the feedback path puts on the spool [N]: |F_S| (bidirectional capture) or the
@@ -485,6 +505,21 @@ mod tests {
         let y = l.static_position(l.set_force(0.0), 0.0);
         // 10 N bias on 520 N/mm: -19.2 um, beyond the 15 um underlap of the supply edge.
         assert!((y + 10.0 / 520e3).abs() < 1e-12 && y < -15e-6, "{y}");
+    }
+
+    /// The envelope turns a held state back into a demand: the inverse must round-trip.
+    #[test]
+    fn demand_for_set_force_inverts_set_force_in_both_modes() {
+        for mode in [ControlMode::Hydromechanical, ControlMode::OpenLoop] {
+            let l = law(mode);
+            for demand in [50.0, 1000.0, 3000.0] {
+                let back = l.demand_for_set_force(l.set_force(demand));
+                assert!(
+                    (back - demand).abs() < 1e-9 * demand,
+                    "{mode:?}: {back} vs {demand}"
+                );
+            }
+        }
     }
 
     #[test]
