@@ -31,7 +31,7 @@ fn alpha_varies_linearly_by_five_to_seven_and_a_half_percent() {
         "dx nonlinearity {:.3} %",
         m.nonlinearity_dx_pct
     );
-    // F_S / F_N = 2 mu alpha = 10 % at mu0 = 0.38 (DESIGN.md 3.3: alpha0 = 0.1316).
+    // F_S / F_N = 2 mu alpha = 10 % at mu0 = 0.38 (docs/model.md, "Default parameter set": alpha0 = 0.1316).
     let ratio = 2.0 * 0.38 * m.alpha0;
     assert!((ratio - 0.10).abs() < 0.001, "F_S/F_N = {ratio}");
 }

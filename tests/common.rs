@@ -8,7 +8,7 @@ use brake_controller::Trace;
 use brake_plant_sim::disturbance::Profile;
 use brake_plant_sim::scenario::Scenario;
 
-/// Default parameters of DESIGN.md 3.3, mu0 = 0.38.
+/// The default parameter set (docs/model.md, "Default parameter set"), mu0 = 0.38.
 pub fn setup() -> Setup {
     Setup::default()
 }
