@@ -1,5 +1,6 @@
-//! Plant parameters: one serde struct per component, SI units, defaults from the design
-//! brief (DESIGN.md section 3.3), and validation that names the offending field.
+//! Plant parameters: one serde struct per component, SI units, defaults from the default
+//! parameter set (docs/model.md, "Default parameter set"), and validation that names the
+//! offending field.
 //!
 //! Every struct denies unknown fields so a misspelt parameter is an error, not a silently
 //! ignored line. Validation never clamps: a bad value is reported with its full dotted
@@ -550,7 +551,8 @@ mod tests {
         let p = PlantParams::default();
         p.validate().unwrap();
         assert!((p.caliper.piston_area() - 5.0265e-3).abs() < 1e-7);
-        // Mechanical share of the hydraulic capacity is about 86 % (DESIGN 3.1).
+        // Mechanical share of the hydraulic capacity is about 86 % (docs/model.md, "Hydraulic
+        // capacity").
         let c_oil = p.hydraulics.dead_volume / p.hydraulics.bulk_modulus;
         let c_mech = p.caliper.piston_area().powi(2) / p.caliper.pad_stiffness;
         let share = c_mech / (c_oil + c_mech);

@@ -5,7 +5,7 @@
 //!
 //! The spool position y is an input: it comes from the hydromechanical controller (in the
 //! real brake the spool is moved by the force balance; here the two halves can run in
-//! different processes). Equations (DESIGN.md 3.1):
+//! different processes). Equations (docs/model.md, "Plant"):
 //!
 //! ```text
 //! Q1   = Q(Cd w1 max(y + u1, 0), p_s - p)        supply -> chamber (edge 1)
