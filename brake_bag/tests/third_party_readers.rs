@@ -9,7 +9,7 @@ use brake_msgs::*;
 
 #[test]
 fn rosbags_and_mcap_ros2_decode_every_message() {
-    brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
+    brake_test_kit::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
     let dir = std::env::temp_dir()
         .join(format!("brake_bag_readers_{}", std::process::id()))
         .join("run1");
@@ -136,9 +136,11 @@ fn rosbags_and_mcap_ros2_decode_every_message() {
         3
     );
     let summary = w.finish().unwrap();
-    let out =
-        brake_node::ros2_env::python(&format!("tests/interop/read_bag.py \'{}\'", dir.display()))
-            .unwrap();
+    let out = brake_test_kit::ros2_env::python(&format!(
+        "tests/interop/read_bag.py \'{}\'",
+        dir.display()
+    ))
+    .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),

@@ -94,31 +94,23 @@ impl Drop for StaticPeerRelay {
 
 /// The up, multicast-capable IPv4 interface addresses of this host.
 pub fn multicast_interfaces() -> Vec<Ipv4Addr> {
+    use nix::net::if_::InterfaceFlags;
+    let Ok(addrs) = nix::ifaddrs::getifaddrs() else {
+        return Vec::new();
+    };
     let mut out = Vec::new();
-    // SAFETY: getifaddrs fills a linked list that we only read and then free once.
-    unsafe {
-        let mut head: *mut libc::ifaddrs = std::ptr::null_mut();
-        if libc::getifaddrs(&mut head) != 0 {
-            return out;
+    for ifa in addrs {
+        let wanted = InterfaceFlags::IFF_UP | InterfaceFlags::IFF_MULTICAST;
+        if !ifa.flags.contains(wanted) {
+            continue;
         }
-        let mut p = head;
-        while !p.is_null() {
-            let ifa = &*p;
-            let flags = ifa.ifa_flags as libc::c_int;
-            if !ifa.ifa_addr.is_null()
-                && (*ifa.ifa_addr).sa_family as libc::c_int == libc::AF_INET
-                && flags & libc::IFF_UP != 0
-                && flags & libc::IFF_MULTICAST != 0
-            {
-                let sin = &*(ifa.ifa_addr as *const libc::sockaddr_in);
-                let a = Ipv4Addr::from(u32::from_be(sin.sin_addr.s_addr));
-                if !out.contains(&a) {
-                    out.push(a);
-                }
-            }
-            p = ifa.ifa_next;
+        let Some(a) = ifa.address.as_ref().and_then(|a| a.as_sockaddr_in()) else {
+            continue;
+        };
+        let a = a.ip();
+        if !out.contains(&a) {
+            out.push(a);
         }
-        libc::freeifaddrs(head);
     }
     out
 }

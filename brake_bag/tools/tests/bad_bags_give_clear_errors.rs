@@ -4,12 +4,15 @@
 
 mod common;
 
-use brake_node::netns::rerun_test_in_netns;
+use brake_test_kit::netns::rerun_test_in_netns;
 
 #[test]
 fn bad_bags_and_options_give_clear_errors_and_exit_codes() {
     // `play` opens the bag before DDS, but run where DDS could not leak anyway.
-    if !rerun_test_in_netns("bad_bags_and_options_give_clear_errors_and_exit_codes") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "bad_bags_and_options_give_clear_errors_and_exit_codes",
+    ) {
         return;
     }
     let dir = common::temp_dir("bad");

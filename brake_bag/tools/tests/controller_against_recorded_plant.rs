@@ -7,7 +7,7 @@ mod common;
 
 use brake_bag::BagReader;
 use brake_msgs::ValveCommand;
-use brake_node::netns::{rerun_test_in_netns, sibling_binary};
+use brake_test_kit::netns::{rerun_test_in_netns, sibling_binary};
 use std::collections::BTreeMap;
 use std::process::{Command, Stdio};
 
@@ -29,7 +29,10 @@ fn commands(bag: &std::path::Path, topic: &str) -> BTreeMap<i64, f64> {
 
 #[test]
 fn a_controller_fed_from_a_bag_answers_as_it_did_live() {
-    if !rerun_test_in_netns("a_controller_fed_from_a_bag_answers_as_it_did_live") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "a_controller_fed_from_a_bag_answers_as_it_did_live",
+    ) {
         return;
     }
     let dir = common::temp_dir("rig");

@@ -5,7 +5,7 @@
 mod common;
 
 use brake_bag::BagReader;
-use brake_node::netns::rerun_test_in_netns;
+use brake_test_kit::netns::rerun_test_in_netns;
 use std::collections::BTreeMap;
 
 /// Per topic: (publish_time, payload) in recorded order.
@@ -22,7 +22,10 @@ fn messages(bag: &std::path::Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
 
 #[test]
 fn a_replayed_bag_records_to_the_same_payloads_and_stamps() {
-    if !rerun_test_in_netns("a_replayed_bag_records_to_the_same_payloads_and_stamps") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "a_replayed_bag_records_to_the_same_payloads_and_stamps",
+    ) {
         return;
     }
     let dir = common::temp_dir("rrr");

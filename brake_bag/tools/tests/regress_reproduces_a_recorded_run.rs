@@ -5,11 +5,14 @@
 
 mod common;
 
-use brake_node::netns::rerun_test_in_netns;
+use brake_test_kit::netns::rerun_test_in_netns;
 
 #[test]
 fn regress_reproduces_a_recorded_lockstep_run_and_flags_a_changed_law() {
-    if !rerun_test_in_netns("regress_reproduces_a_recorded_lockstep_run_and_flags_a_changed_law") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "regress_reproduces_a_recorded_lockstep_run_and_flags_a_changed_law",
+    ) {
         return;
     }
     let dir = common::temp_dir("regress");

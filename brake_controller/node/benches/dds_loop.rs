@@ -281,7 +281,7 @@ fn main() {
         println!("dds_loop: bench");
         return;
     }
-    if !brake_node::netns::inside() {
+    if !brake_test_kit::netns::inside() {
         // The plant binary lives in another package: build it next to this bench's profile.
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let ok = std::env::var_os("BRAKE_BENCH_NO_BUILD").is_some()
@@ -305,7 +305,7 @@ fn main() {
                 "-c",
                 &format!("ip link set lo up && exec \"{}\" --bench", exe.display()),
             ])
-            .env(brake_node::netns::IN_NETNS, "1")
+            .env(brake_test_kit::netns::IN_NETNS, "1")
             .status()
             .expect("unshare -n");
         std::process::exit(st.code().unwrap_or(1));
@@ -435,7 +435,7 @@ fn main() {
             ],
             &log("lockstep_controller.log"),
         );
-        let plant_bin = brake_node::netns::sibling_binary("brake_plant_sim");
+        let plant_bin = brake_test_kit::netns::sibling_binary("brake_plant_sim");
         let mut plant = spawn(
             &plant_bin.to_string_lossy(),
             &[

@@ -3,7 +3,7 @@
 
 #![allow(dead_code)]
 
-use brake_node::netns::sibling_binary;
+use brake_test_kit::netns::sibling_binary;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};

@@ -5,9 +5,9 @@
 
 use brake_msgs::SupportingForce;
 use brake_node::env::{DiscoveryConfig, DiscoveryRange};
-use brake_node::netns::{rerun_test_in_netns, sibling_binary};
 use brake_node::ros::{make_context, reliable_qos};
 use brake_plant_sim::scenario::Scenario;
+use brake_test_kit::netns::{rerun_test_in_netns, sibling_binary};
 use futures::StreamExt;
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions};
 use std::collections::BTreeMap;
@@ -45,7 +45,10 @@ fn spawn(bin: &str, args: &[&str], log: &std::path::Path) -> Child {
 
 #[test]
 fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
-    if !rerun_test_in_netns("lockstep_multi_process_run_reproduces_the_in_process_split_loop") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "lockstep_multi_process_run_reproduces_the_in_process_split_loop",
+    ) {
         return;
     }
     let dir = std::env::temp_dir().join(format!("brake_lockstep_{}", std::process::id()));

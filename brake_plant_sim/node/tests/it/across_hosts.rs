@@ -9,7 +9,7 @@
 //!    so without `ROS_STATIC_PEERS` the plant never finds the controller; with it, the
 //!    loop closes.
 
-use brake_node::netns::{sibling_binary, TestHosts};
+use brake_test_kit::netns::{sibling_binary, TestHosts};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};

@@ -5,15 +5,14 @@
 //! complete files that metadata.yaml lists, and rosbags and mcap-ros2-support decode every
 //! message of every file with the recorder's counts.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns_with_ros2_env;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns_with_ros2_env;
 use std::time::Duration;
 
 #[test]
 fn selected_units_with_lz4_and_size_split_decode_in_both_readers() {
     if !rerun_test_in_netns_with_ros2_env(
+        module_path!(),
         "selected_units_with_lz4_and_size_split_decode_in_both_readers",
     ) {
         return;

@@ -8,8 +8,7 @@
 use brake_plant_sim_node::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput};
 use tokio::sync::mpsc;
 
-mod common;
-use common::{clock, next};
+use crate::common::{clock, next};
 
 #[tokio::test]
 async fn waiting_for_the_valve_command_repeats_the_tick_and_the_outputs() {

@@ -2,7 +2,7 @@
 //! SIGINT finalises the bag, nothing is dropped, and `rosbags` and `mcap-ros2-support`
 //! decode every message with counts equal to the recorder's summary.
 
-use brake_node::netns::{rerun_test_in_netns_with_ros2_env, sibling_binary};
+use brake_test_kit::netns::{rerun_test_in_netns_with_ros2_env, sibling_binary};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -16,6 +16,7 @@ friction: {ramp: {start_time: 0.0, duration: 0.05, from: 0.38, to: 0.36}}
 #[test]
 fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
     if !rerun_test_in_netns_with_ros2_env(
+        module_path!(),
         "recorder_bags_a_lockstep_run_that_third_party_readers_decode",
     ) {
         return;
@@ -74,10 +75,8 @@ fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
         std::thread::sleep(Duration::from_millis(50));
     };
     std::thread::sleep(Duration::from_millis(500));
-    let _ = Command::new("kill")
-        .args(["-INT", &recorder.id().to_string()])
-        .status();
-    let out = recorder.wait_with_output().unwrap();
+    let (status, stdout) = crate::common::stop_recorder(recorder);
+    let status = status.expect("the recorder did not stop within 20 s of SIGINT");
     for c in &mut others {
         let _ = c.kill();
         let _ = c.wait();
@@ -88,10 +87,9 @@ fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
         "plant did not finish:\n{}",
         std::fs::read_to_string(dir.join("plant.log")).unwrap_or_default()
     );
-    assert!(out.status.success(), "recorder failed:\n{rec_log}");
-    let summary: serde_json::Value =
-        serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim())
-            .unwrap_or_else(|e| panic!("summary: {e}\n{rec_log}"));
+    assert!(status.success(), "recorder failed:\n{rec_log}");
+    let summary: serde_json::Value = serde_json::from_str(String::from_utf8_lossy(&stdout).trim())
+        .unwrap_or_else(|e| panic!("summary: {e}\n{rec_log}"));
     let topics = summary["topics"].as_object().unwrap();
     for (name, t) in topics {
         assert_eq!(t["dropped"].as_u64(), Some(0), "{name} dropped samples");
@@ -108,9 +106,11 @@ fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
         topics["/brake/brake_state"]["written"].as_u64().unwrap() >= 1000,
         "{summary}"
     );
-    let read =
-        brake_node::ros2_env::python(&format!("tests/interop/read_bag.py \'{}\'", bag.display()))
-            .unwrap();
+    let read = brake_test_kit::ros2_env::python(&format!(
+        "tests/interop/read_bag.py \'{}\'",
+        bag.display()
+    ))
+    .unwrap();
     let stdout = String::from_utf8_lossy(&read.stdout);
     assert!(
         read.status.success(),

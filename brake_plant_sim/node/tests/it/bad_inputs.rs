@@ -8,8 +8,7 @@ use brake_plant_sim::plant::{Plant, PlantInputs};
 use brake_plant_sim_node::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput};
 use tokio::sync::mpsc;
 
-mod common;
-use common::{clock, next};
+use crate::common::{clock, next};
 
 #[tokio::test]
 async fn bad_samples_are_rejected_and_the_state_stays_on_the_good_ones() {

@@ -2,18 +2,21 @@
 //! stops it at once with an error naming the path and exit code 1, and leaves nothing
 //! half-made behind (private mount and network namespace).
 
-mod common;
-
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::{rerun_test_isolated, Isolation};
 use std::time::Duration;
 
 const RO: &str = "/tmp/brake_rec_readonly_mnt";
 
 #[test]
 fn unwritable_output_stops_with_an_error_naming_the_path() {
-    if !rerun_in_private_mounts(
+    if !rerun_test_isolated(
+        module_path!(),
         "unwritable_output_stops_with_an_error_naming_the_path",
-        &format!("mkdir -p {RO} && mount -t tmpfs -o ro,size=64k tmpfs {RO}"),
+        &Isolation {
+            private_mounts: true,
+            setup: &format!("mkdir -p {RO} && mount -t tmpfs -o ro,size=64k tmpfs {RO}"),
+        },
     ) {
         return;
     }

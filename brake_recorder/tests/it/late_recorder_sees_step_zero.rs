@@ -5,16 +5,16 @@
 //! is told to wait for only one reader of `supporting_force`, so without that parameter
 //! it would start with the controller alone and the recorder would miss the run.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns_with_ros2_env;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns_with_ros2_env;
 use std::time::Duration;
 
 #[test]
 fn recorder_started_after_the_loop_records_from_step_zero() {
-    if !rerun_test_in_netns_with_ros2_env("recorder_started_after_the_loop_records_from_step_zero")
-    {
+    if !rerun_test_in_netns_with_ros2_env(
+        module_path!(),
+        "recorder_started_after_the_loop_records_from_step_zero",
+    ) {
         return;
     }
     let dir = scratch("late");

@@ -14,26 +14,55 @@ pub fn inside() -> bool {
 /// Re-runs the current test binary's test `test_name` inside `unshare -n` with loopback up,
 /// and panics with its output if it fails. Call at the top of a test; when it returns
 /// `true` the caller is the inner run and does the work, when `false` the outer run is done.
-pub fn rerun_test_in_netns(test_name: &str) -> bool {
+///
+/// `module` is the caller's `module_path!()`: in a test binary made of modules
+/// (`tests/it/main.rs`), the test's full name is its module path below the crate root.
+pub fn rerun_test_in_netns(module: &str, test_name: &str) -> bool {
+    rerun_test_isolated(module, test_name, &Isolation::default())
+}
+
+/// What else the inner run of [`rerun_test_isolated`] gets besides its own network.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Isolation<'a> {
+    /// A private mount table too (`unshare -m`), e.g. for a small tmpfs.
+    pub private_mounts: bool,
+    /// Shell commands run inside the namespaces before the test (after `lo` is up).
+    pub setup: &'a str,
+}
+
+/// [`rerun_test_in_netns`] with more isolation.
+pub fn rerun_test_isolated(module: &str, test_name: &str, iso: &Isolation) -> bool {
     if inside() {
         return true;
     }
+    let test_name = &test_path(module, test_name);
     let exe = std::env::current_exe().expect("test executable path");
+    let setup = if iso.setup.is_empty() {
+        String::new()
+    } else {
+        format!("{}; ", iso.setup)
+    };
     let script = format!(
-        "ip link set lo up && exec \"{}\" --exact {} --nocapture --test-threads 1",
+        "set -e; ip link set lo up; {setup}exec \"{}\" --exact {} --nocapture --test-threads 1",
         exe.display(),
         test_name
     );
+    let mut flags = vec!["-n"];
+    if iso.private_mounts {
+        flags.push("-m");
+    }
     let out = Command::new("unshare")
-        .args(["-n", "sh", "-c", &script])
+        .args(flags)
+        .args(["sh", "-c", &script])
         .env(IN_NETNS, "1")
         .output()
-        .expect("running unshare -n (needs root or user namespaces)");
-    let stdout = String::from_utf8_lossy(&out.stdout);
+        .expect("running unshare (needs root or user namespaces)");
+    let raw = String::from_utf8_lossy(&out.stdout);
+    let stdout = indented(&raw);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{test_name} inside the private namespace failed\n--- stdout\n{stdout}\n--- stderr (last 6000 bytes)\n{}", &stderr[stderr.len().saturating_sub(6000)..]);
     assert!(
-        stdout.contains("1 passed"),
+        raw.contains("1 passed"),
         "{test_name}: the inner run did not run the test\n{stdout}"
     );
     // Measurements the inner run printed reach the outer test's output.
@@ -41,13 +70,28 @@ pub fn rerun_test_in_netns(test_name: &str) -> bool {
     false
 }
 
+/// The inner run's output, each line indented: its own `test result:` line must not be
+/// read as a second result by whatever sums the outer run's lines (.ci/run does).
+fn indented(text: &str) -> String {
+    text.lines().map(|l| format!("  | {l}\n")).collect()
+}
+
 /// [`rerun_test_in_netns`] for a test that also needs the Python ROS 2 environment: it is
 /// installed first, outside the namespace, where PyPI is reachable.
-pub fn rerun_test_in_netns_with_ros2_env(test_name: &str) -> bool {
+pub fn rerun_test_in_netns_with_ros2_env(module: &str, test_name: &str) -> bool {
     if !inside() {
         crate::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
     }
-    rerun_test_in_netns(test_name)
+    rerun_test_in_netns(module, test_name)
+}
+
+/// The name libtest gives test `name` defined in module `module` (a `module_path!()`):
+/// the path below the crate root, then the name.
+pub fn test_path(module: &str, name: &str) -> String {
+    match module.split_once("::") {
+        Some((_crate, below)) => format!("{below}::{name}"),
+        None => name.to_string(),
+    }
 }
 
 /// Path of a workspace binary next to the running test (target/<profile>/<name>).
@@ -154,5 +198,26 @@ impl Drop for TestHosts {
         for n in &self.names {
             let _ = Command::new("ip").args(["netns", "del", n]).output();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_path;
+
+    #[test]
+    fn test_paths_drop_the_crate_name() {
+        assert_eq!(test_path("it", "a"), "a");
+        assert_eq!(
+            test_path("it::recorder::sigkill", "a"),
+            "recorder::sigkill::a"
+        );
+    }
+
+    #[test]
+    fn inner_results_are_not_result_lines() {
+        let out = super::indented("test result: ok. 1 passed; 0 failed\nx");
+        assert!(!out.lines().any(|l| l.starts_with("test result:")), "{out}");
+        assert_eq!(out.lines().count(), 2);
     }
 }

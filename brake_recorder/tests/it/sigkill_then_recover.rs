@@ -4,10 +4,8 @@
 //! every step from the first one up to at most 1 s (+ scheduling slack) before the kill,
 //! without a gap, and the recovered bag opens and decodes in rosbags and mcap-ros2-support.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns_with_ros2_env;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns_with_ros2_env;
 use std::time::{Duration, Instant};
 
 /// The recorder's flush period [s] and the slack allowed on top for scheduling and
@@ -17,7 +15,10 @@ const SLACK: f64 = 0.35;
 
 #[test]
 fn sigkill_mid_run_loses_at_most_the_last_flush_period() {
-    if !rerun_test_in_netns_with_ros2_env("sigkill_mid_run_loses_at_most_the_last_flush_period") {
+    if !rerun_test_in_netns_with_ros2_env(
+        module_path!(),
+        "sigkill_mid_run_loses_at_most_the_last_flush_period",
+    ) {
         return;
     }
     let dir = scratch("sigkill");

@@ -11,8 +11,8 @@
 use brake_msgs::standard::{Clock, DiagnosticArray};
 use brake_msgs::{Header, SupportingForce, Time, ValveCommand};
 use brake_node::env::{DiscoveryConfig, DiscoveryRange};
-use brake_node::netns::rerun_test_in_netns;
 use brake_node::ros::{make_context, reliable_qos};
+use brake_test_kit::netns::rerun_test_in_netns;
 use futures::StreamExt;
 use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions};
 use serde::Serialize;
@@ -136,7 +136,10 @@ where
 
 #[test]
 fn wrong_size_payloads_are_rejected_and_the_controller_keeps_running() {
-    if !rerun_test_in_netns("wrong_size_payloads_are_rejected_and_the_controller_keeps_running") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "wrong_size_payloads_are_rejected_and_the_controller_keeps_running",
+    ) {
         return;
     }
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -271,7 +274,10 @@ fn wrong_size_payloads_are_rejected_and_the_controller_keeps_running() {
 
 #[test]
 fn real_time_controller_with_use_sim_time_steps_on_clock() {
-    if !rerun_test_in_netns("real_time_controller_with_use_sim_time_steps_on_clock") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "real_time_controller_with_use_sim_time_steps_on_clock",
+    ) {
         return;
     }
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -2,9 +2,7 @@
 //! disturbance generator as processes), the recorder process, namespaces with a private
 //! mount table for disk tests, and the third-party readers.
 
-#![allow(dead_code)]
-
-use brake_node::netns::sibling_binary;
+use brake_test_kit::netns::sibling_binary;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -141,7 +139,7 @@ pub fn start_recorder(dir: &Path, params: &[String]) -> Child {
         .unwrap()
 }
 
-/// Waits up to `limit` for `child` to exit on its own.
+/// Waits up to `limit` for `child` to exit on its own; kills it past that.
 pub fn wait_exit(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
     let end = Instant::now() + limit;
     loop {
@@ -149,6 +147,9 @@ pub fn wait_exit(child: &mut Child, limit: Duration) -> Option<std::process::Exi
             return Some(s);
         }
         if Instant::now() > end {
+            // Killed, so that collecting its output afterwards cannot hang the suite: a
+            // child that would not stop fails its test instead.
+            let _ = child.kill();
             return None;
         }
         std::thread::sleep(Duration::from_millis(20));
@@ -169,8 +170,9 @@ pub fn stop_recorder(mut rec: Child) -> (Option<std::process::ExitStatus>, Vec<u
 /// message; returns the JSON `{"rosbags": {topic: n}, "mcap_ros2": {topic: n}, ...}`.
 pub fn third_party_read(bag: &Path) -> serde_json::Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/read_bag_files.py");
-    let out = brake_node::ros2_env::python(&format!("'{}' '{}'", script.display(), bag.display()))
-        .unwrap();
+    let out =
+        brake_test_kit::ros2_env::python(&format!("'{}' '{}'", script.display(), bag.display()))
+            .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
@@ -179,42 +181,6 @@ pub fn third_party_read(bag: &Path) -> serde_json::Value {
         String::from_utf8_lossy(&out.stderr)
     );
     serde_json::from_str(stdout.trim()).unwrap()
-}
-
-/// Marks a process re-run inside [`rerun_in_private_mounts`].
-const IN_MOUNT_NS: &str = "BRAKE_IN_PRIVATE_MOUNT_NS";
-
-/// Like `brake_node::netns::rerun_test_in_netns`, with a private mount table too
-/// (`unshare -m -n`), running `setup` (shell commands, e.g. a small tmpfs mount) before
-/// the test. Returns true in the inner run.
-pub fn rerun_in_private_mounts(test_name: &str, setup: &str) -> bool {
-    if std::env::var_os(IN_MOUNT_NS).is_some() {
-        return true;
-    }
-    let exe = std::env::current_exe().unwrap();
-    let script = format!(
-        "set -e; ip link set lo up; {setup}; exec \"{}\" --exact {test_name} --nocapture --test-threads 1",
-        exe.display()
-    );
-    let out = Command::new("unshare")
-        .args(["-m", "-n", "sh", "-c", &script])
-        .env(IN_MOUNT_NS, "1")
-        .env(brake_node::netns::IN_NETNS, "1")
-        .output()
-        .expect("running unshare -m -n (needs root)");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "{test_name} inside its namespaces failed\n--- stdout\n{stdout}\n--- stderr (last 6000 bytes)\n{}",
-        &stderr[stderr.len().saturating_sub(6000)..]
-    );
-    assert!(
-        stdout.contains("1 passed"),
-        "{test_name}: the inner run did not run\n{stdout}"
-    );
-    print!("{stdout}");
-    false
 }
 
 /// The summary JSON line the recorder printed.

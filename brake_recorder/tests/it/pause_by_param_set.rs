@@ -3,14 +3,13 @@
 //! network namespace: samples that arrive while paused are counted as received, neither
 //! written nor dropped; other parameters are refused while recording.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns_with_ros2_env;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns_with_ros2_env;
 
 #[test]
 fn paused_parameter_toggles_recording_and_paused_samples_are_received_not_written() {
     if !rerun_test_in_netns_with_ros2_env(
+        module_path!(),
         "paused_parameter_toggles_recording_and_paused_samples_are_received_not_written",
     ) {
         return;
@@ -27,7 +26,7 @@ fn paused_parameter_toggles_recording_and_paused_samples_are_received_not_writte
     );
     let script =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/pause_by_param_set.py");
-    let driver = brake_node::ros2_env::python(&format!("'{}'", script.display())).unwrap();
+    let driver = brake_test_kit::ros2_env::python(&format!("'{}'", script.display())).unwrap();
     let (status, stdout) = stop_recorder(rec);
     let log = read_log(&dir, "recorder.log");
     let d_out = String::from_utf8_lossy(&driver.stdout);

@@ -49,7 +49,7 @@ fn compare(path: &str, golden: &Value, fresh: &Value, mismatches: &mut Vec<Strin
 
 #[test]
 fn reproduction_matches_the_golden_results() {
-    let golden: Value = serde_json::from_str(include_str!("golden/paper_results.json")).unwrap();
+    let golden: Value = serde_json::from_str(include_str!("../golden/paper_results.json")).unwrap();
     let (results, _) = compute(&setup(), |_| {}, || {}).unwrap();
     let fresh = serde_json::to_value(&results).unwrap();
     let mut mismatches = Vec::new();

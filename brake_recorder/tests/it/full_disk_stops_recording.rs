@@ -4,9 +4,8 @@
 //! "No space left on device" naming the file, and rosbags and mcap-ros2-support decode the
 //! kept messages with counts equal to the recorder's summary.
 
-mod common;
-
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::{rerun_test_isolated, Isolation};
 use std::time::Duration;
 
 const MOUNT: &str = "/tmp/brake_rec_full_disk_mnt";
@@ -14,11 +13,15 @@ const MOUNT: &str = "/tmp/brake_rec_full_disk_mnt";
 #[test]
 fn full_disk_stops_recording_and_keeps_what_was_written() {
     if std::env::var_os("BRAKE_IN_PRIVATE_MOUNT_NS").is_none() {
-        brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
+        brake_test_kit::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
     }
-    if !rerun_in_private_mounts(
+    if !rerun_test_isolated(
+        module_path!(),
         "full_disk_stops_recording_and_keeps_what_was_written",
-        &format!("mkdir -p {MOUNT} && mount -t tmpfs -o size=256k tmpfs {MOUNT}"),
+        &Isolation {
+            private_mounts: true,
+            setup: &format!("mkdir -p {MOUNT} && mount -t tmpfs -o size=256k tmpfs {MOUNT}"),
+        },
     ) {
         return;
     }

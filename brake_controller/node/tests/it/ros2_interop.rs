@@ -3,13 +3,13 @@
 //! and the Cyclone DDS Python binding, against the Rust nodes, inside a private network
 //! namespace with only loopback. The Python scripts in `tests/interop/` hold the checks.
 
-use brake_node::netns::{rerun_test_in_netns, sibling_binary};
+use brake_test_kit::netns::{rerun_test_in_netns, sibling_binary};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
 /// Installs the Python ROS 2 environment (a fast no-op once done).
 fn ensure_ros2_env() {
-    brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
+    brake_test_kit::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
 }
 
 struct Nodes(Vec<Child>);
@@ -33,7 +33,7 @@ fn start(bin: &str, args: &[&str], log: &Path) -> Child {
 
 /// Runs a Python check with the ROS 2 environment sourced; returns its stdout.
 fn python(script: &str, logs: &[PathBuf]) -> String {
-    let out = brake_node::ros2_env::python(script).unwrap();
+    let out = brake_test_kit::ros2_env::python(script).unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout).to_string();
     let tail = |p: &PathBuf| {
         std::fs::read_to_string(p)
@@ -65,10 +65,13 @@ fn tmp(name: &str) -> PathBuf {
 
 #[test]
 fn rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters() {
-    if !brake_node::netns::inside() {
+    if !brake_test_kit::netns::inside() {
         ensure_ros2_env();
     }
-    if !rerun_test_in_netns("rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters",
+    ) {
         return;
     }
     let d = tmp("rclpy");
@@ -83,10 +86,13 @@ fn rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters() {
 
 #[test]
 fn cyclone_dds_as_an_independent_vendor_drives_the_rust_loop() {
-    if !brake_node::netns::inside() {
+    if !brake_test_kit::netns::inside() {
         ensure_ros2_env();
     }
-    if !rerun_test_in_netns("cyclone_dds_as_an_independent_vendor_drives_the_rust_loop") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "cyclone_dds_as_an_independent_vendor_drives_the_rust_loop",
+    ) {
         return;
     }
     let d = tmp("cyclone");
@@ -101,10 +107,13 @@ fn cyclone_dds_as_an_independent_vendor_drives_the_rust_loop() {
 
 #[test]
 fn rclpy_rig_driver_closes_the_loop_through_the_rust_controller() {
-    if !brake_node::netns::inside() {
+    if !brake_test_kit::netns::inside() {
         ensure_ros2_env();
     }
-    if !rerun_test_in_netns("rclpy_rig_driver_closes_the_loop_through_the_rust_controller") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "rclpy_rig_driver_closes_the_loop_through_the_rust_controller",
+    ) {
         return;
     }
     let d = tmp("rig");

@@ -3,15 +3,16 @@
 //! simulated seconds (the run's 0.05 s), not the wall clock, and every `/clock` message's
 //! log time is its own value.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns_with_ros2_env;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns_with_ros2_env;
 use std::time::Duration;
 
 #[test]
 fn use_sim_time_stamps_log_times_from_clock() {
-    if !rerun_test_in_netns_with_ros2_env("use_sim_time_stamps_log_times_from_clock") {
+    if !rerun_test_in_netns_with_ros2_env(
+        module_path!(),
+        "use_sim_time_stamps_log_times_from_clock",
+    ) {
         return;
     }
     let dir = scratch("simtime_dds");

@@ -1,0 +1,8 @@
+//! Controller node tests: one module per behaviour, linked into one test binary so the suite
+//! links once per package.
+
+mod bad_inputs;
+mod latency_fallback;
+mod over_the_wire;
+mod ros2_interop;
+mod sim_time;
