@@ -1,5 +1,5 @@
 # Parameters of the brake_plant_sim node (ROS 2 parameter file). SI units throughout.
-# These are the built-in defaults (DESIGN.md 3.3); a test keeps them equal.
+# These are the built-in defaults; a test keeps them equal.
 brake_plant_sim:
   ros__parameters:
     hydraulics:

@@ -1,0 +1,461 @@
+//! What a launch starts, decided before anything is started: per unit the namespace and
+//! each process's program, arguments, environment and log file; the recorder's
+//! configuration; the run directory. [`plan`] is pure: the files it names were found
+//! beforehand ([`Resolved`]), so it is tested without processes, DDS or a file system.
+
+use crate::Args;
+use std::path::{Path, PathBuf};
+
+/// Everything [`plan`] needs from outside the command line, looked up once beforehand.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resolved {
+    /// The multi-call binary that runs each node (`<exe> node <name> ...`).
+    pub exe: PathBuf,
+    pub scenario_path: PathBuf,
+    pub scenario_name: String,
+    /// Simulated duration of the scenario [s].
+    pub duration: f64,
+    /// Holds brake_plant_sim.yaml and brake_controller.yaml.
+    pub params_dir: PathBuf,
+    /// `ROS_AUTOMATIC_DISCOVERY_RANGE` of the launcher's environment, if set.
+    pub discovery_env: Option<String>,
+    /// Wall-clock time [s since the epoch], for the default run directory's name.
+    pub unix_time_s: u64,
+}
+
+/// Which node a process runs; the supervisor treats plants (the time masters) specially.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Recorder,
+    Controller,
+    Disturbance,
+    Plant,
+}
+
+impl Role {
+    /// The node name, as `brake_launch node <name>` takes it.
+    pub fn node(self) -> &'static str {
+        match self {
+            Role::Recorder => "brake_recorder",
+            Role::Controller => "brake_controller",
+            Role::Disturbance => "brake_disturbance",
+            Role::Plant => "brake_plant_sim",
+        }
+    }
+}
+
+/// One process to start.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProcessPlan {
+    /// `<namespace>/<node>`, as progress and errors name it.
+    pub label: String,
+    pub role: Role,
+    pub program: PathBuf,
+    pub args: Vec<String>,
+    /// Set on top of the launcher's own environment.
+    pub env: Vec<(String, String)>,
+    /// The node's stderr (its log).
+    pub log: PathBuf,
+    /// The node's stdout: a file (the recorder's summary line) or discarded.
+    pub stdout: Option<PathBuf>,
+}
+
+/// The recorder of a recorded run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecorderPlan {
+    pub process: ProcessPlan,
+    /// The rosbag2 directory it writes.
+    pub bag: PathBuf,
+    /// Where its summary JSON line (stdout) goes.
+    pub summary: PathBuf,
+}
+
+/// One brake unit: controller, disturbance generator and plant, in start order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnitPlan {
+    pub namespace: String,
+    pub processes: Vec<ProcessPlan>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub scenario_name: String,
+    pub duration: f64,
+    /// This run's directory (must not exist yet): logs, and when recording bag and analysis.
+    pub run_dir: PathBuf,
+    pub log_dir: PathBuf,
+    /// `ROS_AUTOMATIC_DISCOVERY_RANGE` every node gets.
+    pub discovery_range: String,
+    pub recorder: Option<RecorderPlan>,
+    pub units: Vec<UnitPlan>,
+}
+
+impl Plan {
+    /// Every process in start order: the recorder first, so that it is listening before
+    /// any plant takes its first step.
+    pub fn processes(&self) -> impl Iterator<Item = &ProcessPlan> {
+        self.recorder
+            .iter()
+            .map(|r| &r.process)
+            .chain(self.units.iter().flat_map(|u| u.processes.iter()))
+    }
+
+    /// The directory `analysis/<unit>/` of one unit's report.
+    pub fn analysis_dir(&self, namespace: &str) -> PathBuf {
+        self.run_dir.join("analysis").join(file_stem(namespace))
+    }
+}
+
+/// Namespace of `unit` (1-based) among `units`: `/brake` alone, else
+/// `/car<c>/bogie<b>/disc<d>` with two discs per bogie and two bogies per car.
+pub fn namespace(unit: u32, units: u32) -> String {
+    if units == 1 {
+        return "/brake".into();
+    }
+    let i = unit - 1;
+    format!(
+        "/car{}/bogie{}/disc{}",
+        i / 4 + 1,
+        (i / 2) % 2 + 1,
+        i % 2 + 1
+    )
+}
+
+/// `/car1/bogie2/disc1` -> `car1_bogie2_disc1`, for file names.
+fn file_stem(namespace: &str) -> String {
+    namespace.trim_start_matches('/').replace('/', "_")
+}
+
+/// The full plan for `args`, given the files and environment found beforehand.
+pub fn plan(args: &Args, r: &Resolved) -> Plan {
+    let run_dir = args.run_dir.clone().unwrap_or_else(|| {
+        Path::new("out/runs").join(format!("{}-{}", r.scenario_name, r.unix_time_s))
+    });
+    let log_dir = args.log_dir.clone().unwrap_or_else(|| run_dir.join("logs"));
+    let discovery_range = r
+        .discovery_env
+        .clone()
+        .unwrap_or_else(|| args.discovery.to_uppercase());
+    let env = vec![(
+        "ROS_AUTOMATIC_DISCOVERY_RANGE".to_string(),
+        discovery_range.clone(),
+    )];
+    let record = !args.no_record;
+    let namespaces: Vec<String> = (1..=args.units).map(|u| namespace(u, args.units)).collect();
+    // A unit's process is named and logged by namespace and node; the recorder by node.
+    let process = |ns: Option<&str>, role: Role, ros_args: Vec<String>, stdout| {
+        let (label, log) = match ns {
+            Some(ns) => (
+                format!("{ns}/{}", role.node()),
+                log_dir.join(format!("{}_{}.log", file_stem(ns), role.node())),
+            ),
+            None => (
+                role.node().to_string(),
+                log_dir.join(format!("{}.log", role.node())),
+            ),
+        };
+        let mut a = vec!["node".to_string(), role.node().to_string()];
+        a.extend(ros_args);
+        ProcessPlan {
+            label,
+            role,
+            program: r.exe.clone(),
+            args: a,
+            env: env.clone(),
+            log,
+            stdout,
+        }
+    };
+    let recorder = record.then(|| {
+        let bag = run_dir.join("bag");
+        let summary = run_dir.join("recorder_summary.json");
+        let mut a: Vec<String> = vec!["--ros-args".into(), "-r".into(), "__ns:=/".into()];
+        a.extend(["-p".into(), format!("output:={}", bag.display())]);
+        a.extend(["-p".into(), format!("namespaces:={}", namespaces.join(","))]);
+        if namespaces.len() > 1 {
+            // Every unit topic and each unit's own clock (remapped to `<ns>/clock` below)
+            // besides the global ones.
+            let clocks: Vec<String> = namespaces.iter().map(|n| format!("{n}/clock")).collect();
+            a.extend(["-p".into(), "include_regex:=.*".into()]);
+            a.extend(["-p".into(), format!("topics:={}", clocks.join(","))]);
+        }
+        RecorderPlan {
+            process: process(None, Role::Recorder, a, Some(summary.clone())),
+            bag,
+            summary,
+        }
+    });
+    // Each plant waits for its controller (and the recorder) to read supporting_force and,
+    // when recording, for the recorder's reader on every topic it publishes, so that each
+    // unit's bag starts at step 0.
+    let readers = format!("node.wait_for_subscribers:={}", 1 + u32::from(record));
+    let every_topic = format!("node.min_readers_per_topic:={}", 2 * u32::from(record));
+    let plant_params = r.params_dir.join("brake_plant_sim.yaml");
+    let controller_params = r.params_dir.join("brake_controller.yaml");
+    let units = namespaces
+        .iter()
+        .map(|ns| {
+            let mut common: Vec<String> = vec!["--ros-args".into(), "-r".into()];
+            common.push(format!("__ns:={ns}"));
+            if args.units > 1 {
+                // Several lockstep plants must not share /clock: each unit keeps its own.
+                common.extend(["-r".into(), format!("/clock:={ns}/clock")]);
+            }
+            let with = |extra: Vec<String>| common.iter().cloned().chain(extra).collect();
+            let processes = vec![
+                process(
+                    Some(ns),
+                    Role::Controller,
+                    with(vec![
+                        "--params-file".into(),
+                        controller_params.display().to_string(),
+                        "-p".into(),
+                        "node.wait_for_demand:=true".into(),
+                    ]),
+                    None,
+                ),
+                process(
+                    Some(ns),
+                    Role::Disturbance,
+                    with(vec![
+                        "-p".into(),
+                        format!("scenario:={}", r.scenario_path.display()),
+                    ]),
+                    None,
+                ),
+                process(
+                    Some(ns),
+                    Role::Plant,
+                    with(vec![
+                        "--params-file".into(),
+                        plant_params.display().to_string(),
+                        "-p".into(),
+                        "node.wait_for_disturbance:=true".into(),
+                        "-p".into(),
+                        format!("node.duration:={}", r.duration),
+                        "-p".into(),
+                        readers.clone(),
+                        "-p".into(),
+                        every_topic.clone(),
+                    ]),
+                    None,
+                ),
+            ];
+            UnitPlan {
+                namespace: ns.clone(),
+                processes,
+            }
+        })
+        .collect();
+    Plan {
+        scenario_name: r.scenario_name.clone(),
+        duration: r.duration,
+        run_dir,
+        log_dir,
+        discovery_range,
+        recorder,
+        units,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+    use std::collections::BTreeSet;
+
+    fn resolved() -> Resolved {
+        Resolved {
+            exe: "/opt/brake/bin/brake_launch".into(),
+            scenario_path: "/srv/sc/short.yaml".into(),
+            scenario_name: "short".into(),
+            duration: 0.2,
+            params_dir: "/srv/params".into(),
+            discovery_env: None,
+            unix_time_s: 1_700_000_000,
+        }
+    }
+
+    fn plan_for(cli: &[&str]) -> Plan {
+        let args = Args::try_parse_from(std::iter::once("brake_launch").chain(cli.iter().copied()))
+            .unwrap_or_else(|e| panic!("{cli:?}: {e}"));
+        plan(&args, &resolved())
+    }
+
+    /// The value of `-p name:=value` among `args`.
+    fn param<'a>(args: &'a [String], name: &str) -> Option<&'a str> {
+        let key = format!("{name}:=");
+        args.windows(2)
+            .filter(|w| w[0] == "-p")
+            .find_map(|w| w[1].strip_prefix(&key))
+    }
+
+    /// The value of `-r from:=to` among `args`.
+    fn remap<'a>(args: &'a [String], from: &str) -> Option<&'a str> {
+        let key = format!("{from}:=");
+        args.windows(2)
+            .filter(|w| w[0] == "-r")
+            .find_map(|w| w[1].strip_prefix(&key))
+    }
+
+    #[test]
+    fn one_unit_runs_in_brake_with_a_recorder_of_that_namespace() {
+        let p = plan_for(&[]);
+        assert_eq!(p.run_dir, Path::new("out/runs/short-1700000000"));
+        assert_eq!(p.log_dir, p.run_dir.join("logs"));
+        assert_eq!(p.discovery_range, "LOCALHOST");
+        assert_eq!(p.units.len(), 1);
+        let u = &p.units[0];
+        assert_eq!(u.namespace, "/brake");
+        let roles: Vec<Role> = u.processes.iter().map(|p| p.role).collect();
+        assert_eq!(roles, [Role::Controller, Role::Disturbance, Role::Plant]);
+        for proc in p.processes() {
+            assert_eq!(proc.program, Path::new("/opt/brake/bin/brake_launch"));
+            assert_eq!(proc.args[..2], ["node", proc.role.node()]);
+            assert_eq!(proc.args[2], "--ros-args");
+            assert!(proc.log.starts_with(&p.log_dir), "{proc:?}");
+            assert_eq!(
+                proc.env,
+                [("ROS_AUTOMATIC_DISCOVERY_RANGE".into(), "LOCALHOST".into())]
+            );
+        }
+        for proc in &u.processes {
+            assert_eq!(remap(&proc.args, "__ns"), Some("/brake"));
+            // One unit keeps the global /clock.
+            assert_eq!(remap(&proc.args, "/clock"), None);
+            assert_eq!(proc.stdout, None);
+        }
+        let plant = &u.processes[2];
+        assert_eq!(plant.label, "/brake/brake_plant_sim");
+        assert_eq!(plant.log, p.log_dir.join("brake_brake_plant_sim.log"));
+        assert_eq!(param(&plant.args, "node.duration"), Some("0.2"));
+        // Controller and recorder read supporting_force; the recorder every topic.
+        assert_eq!(param(&plant.args, "node.wait_for_subscribers"), Some("2"));
+        assert_eq!(param(&plant.args, "node.min_readers_per_topic"), Some("2"));
+        assert_eq!(
+            param(&plant.args, "node.wait_for_disturbance"),
+            Some("true")
+        );
+        let w = plant.args.windows(2);
+        assert!(w
+            .clone()
+            .any(|w| w == ["--params-file", "/srv/params/brake_plant_sim.yaml"]));
+        let ctl = &u.processes[0];
+        assert!(ctl
+            .args
+            .windows(2)
+            .any(|w| w == ["--params-file", "/srv/params/brake_controller.yaml"]));
+        assert_eq!(param(&ctl.args, "node.wait_for_demand"), Some("true"));
+        assert_eq!(
+            param(&u.processes[1].args, "scenario"),
+            Some("/srv/sc/short.yaml")
+        );
+        let rec = p.recorder.as_ref().expect("records by default");
+        assert_eq!(rec.bag, p.run_dir.join("bag"));
+        assert_eq!(rec.summary, p.run_dir.join("recorder_summary.json"));
+        assert_eq!(rec.process.stdout.as_ref(), Some(&rec.summary));
+        assert_eq!(rec.process.log, p.log_dir.join("brake_recorder.log"));
+        let a = &rec.process.args;
+        assert_eq!(remap(a, "__ns"), Some("/"));
+        assert_eq!(param(a, "output"), Some("out/runs/short-1700000000/bag"));
+        assert_eq!(param(a, "namespaces"), Some("/brake"));
+        assert_eq!(param(a, "include_regex"), None);
+        assert_eq!(p.processes().next().map(|p| p.role), Some(Role::Recorder));
+        assert_eq!(p.analysis_dir("/brake"), p.run_dir.join("analysis/brake"));
+    }
+
+    #[test]
+    fn two_units_get_distinct_namespaces_clocks_and_logs() {
+        let p = plan_for(&["--units", "2"]);
+        let ns: Vec<&str> = p.units.iter().map(|u| u.namespace.as_str()).collect();
+        assert_eq!(ns, ["/car1/bogie1/disc1", "/car1/bogie1/disc2"]);
+        for u in &p.units {
+            for proc in &u.processes {
+                assert_eq!(remap(&proc.args, "__ns"), Some(u.namespace.as_str()));
+                let clock = format!("{}/clock", u.namespace);
+                assert_eq!(remap(&proc.args, "/clock"), Some(clock.as_str()));
+                assert_eq!(proc.label, format!("{}/{}", u.namespace, proc.role.node()));
+            }
+        }
+        let logs: BTreeSet<&PathBuf> = p.processes().map(|p| &p.log).collect();
+        assert_eq!(logs.len(), 7, "one log per process");
+        assert!(logs.contains(&p.log_dir.join("car1_bogie1_disc2_brake_controller.log")));
+        let a = &p.recorder.as_ref().unwrap().process.args;
+        assert_eq!(
+            param(a, "namespaces"),
+            Some("/car1/bogie1/disc1,/car1/bogie1/disc2")
+        );
+        assert_eq!(param(a, "include_regex"), Some(".*"));
+        assert_eq!(
+            param(a, "topics"),
+            Some("/car1/bogie1/disc1/clock,/car1/bogie1/disc2/clock")
+        );
+        assert_eq!(
+            p.analysis_dir("/car1/bogie1/disc2"),
+            p.run_dir.join("analysis/car1_bogie1_disc2")
+        );
+    }
+
+    #[test]
+    fn sixty_four_units_fill_sixteen_cars_without_collisions() {
+        let p = plan_for(&["--units", "64"]);
+        assert_eq!(p.units.len(), 64);
+        let ns: BTreeSet<&str> = p.units.iter().map(|u| u.namespace.as_str()).collect();
+        assert_eq!(ns.len(), 64);
+        assert_eq!(p.units[4].namespace, "/car2/bogie1/disc1");
+        assert_eq!(p.units[63].namespace, "/car16/bogie2/disc2");
+        assert_eq!(p.processes().count(), 1 + 64 * 3);
+        let logs: BTreeSet<&PathBuf> = p.processes().map(|p| &p.log).collect();
+        assert_eq!(logs.len(), 1 + 64 * 3);
+        let labels: BTreeSet<&str> = p.processes().map(|p| p.label.as_str()).collect();
+        assert_eq!(labels.len(), 1 + 64 * 3);
+        let a = &p.recorder.as_ref().unwrap().process.args;
+        assert_eq!(param(a, "namespaces").unwrap().split(',').count(), 64);
+        assert!(
+            Args::try_parse_from(["brake_launch", "--units", "65"]).is_err(),
+            "more units than namespaces are planned for"
+        );
+        assert!(Args::try_parse_from(["brake_launch", "--units", "0"]).is_err());
+    }
+
+    #[test]
+    fn no_record_starts_no_recorder_and_plants_wait_only_for_their_controller() {
+        let p = plan_for(&["--no-record"]);
+        assert!(p.recorder.is_none());
+        assert_eq!(p.processes().count(), 3);
+        // The run directory still holds the logs.
+        assert_eq!(p.log_dir, Path::new("out/runs/short-1700000000/logs"));
+        let plant = &p.units[0].processes[2];
+        assert_eq!(param(&plant.args, "node.wait_for_subscribers"), Some("1"));
+        assert_eq!(param(&plant.args, "node.min_readers_per_topic"), Some("0"));
+    }
+
+    #[test]
+    fn run_dir_and_log_dir_are_taken_as_given() {
+        let p = plan_for(&["--run-dir", "/data/r1"]);
+        assert_eq!(p.run_dir, Path::new("/data/r1"));
+        assert_eq!(p.log_dir, Path::new("/data/r1/logs"));
+        let rec = p.recorder.as_ref().unwrap();
+        assert_eq!(rec.bag, Path::new("/data/r1/bag"));
+        assert_eq!(param(&rec.process.args, "output"), Some("/data/r1/bag"));
+        let p = plan_for(&["--run-dir", "/data/r1", "--log-dir", "/var/log/brake"]);
+        assert_eq!(p.log_dir, Path::new("/var/log/brake"));
+        assert!(p.processes().all(|p| p.log.starts_with("/var/log/brake")));
+    }
+
+    #[test]
+    fn discovery_follows_the_option_unless_the_environment_sets_it() {
+        let p = plan_for(&["--discovery", "subnet"]);
+        assert_eq!(p.discovery_range, "SUBNET");
+        assert!(p
+            .processes()
+            .all(|p| p.env == [("ROS_AUTOMATIC_DISCOVERY_RANGE".into(), "SUBNET".into())]));
+        let args = Args::try_parse_from(["brake_launch", "--discovery", "subnet"]).unwrap();
+        let r = Resolved {
+            discovery_env: Some("OFF".into()),
+            ..resolved()
+        };
+        assert_eq!(plan(&args, &r).discovery_range, "OFF");
+        assert!(Args::try_parse_from(["brake_launch", "--discovery", "wan"]).is_err());
+    }
+}

@@ -1,0 +1,160 @@
+//! What the launcher reads back from its nodes: the recorder's summary line (typed) and the
+//! plant's start and finish log lines (for progress output only).
+
+use anyhow::Context;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Final counts of one recorded topic, as the recorder prints them:
+/// `received = written + paused + dropped`; `missed` never arrived.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+pub struct TopicCounts {
+    pub received: u64,
+    pub written: u64,
+    pub dropped: u64,
+    #[serde(default)]
+    pub paused: u64,
+    #[serde(default)]
+    pub missed: u64,
+}
+
+/// The recorder's summary JSON line (stdout). Fields the launcher does not use (the bag's
+/// files) are ignored, so the recorder may add more.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct RecorderSummary {
+    pub bag: PathBuf,
+    pub topics: BTreeMap<String, TopicCounts>,
+    /// The storage error that stopped recording.
+    #[serde(default)]
+    pub error: Option<String>,
+}
+
+impl RecorderSummary {
+    /// Parses the summary the recorder left in `path`; `log` is named when it left none.
+    pub fn read(path: &Path, log: &Path) -> anyhow::Result<Self> {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let line = text.lines().rev().find(|l| !l.trim().is_empty());
+        let Some(line) = line else {
+            anyhow::bail!(
+                "the recorder left no summary in {}; see its log {}",
+                path.display(),
+                log.display()
+            );
+        };
+        serde_json::from_str(line.trim()).with_context(|| {
+            format!(
+                "the recorder's summary in {} is not what this launcher reads",
+                path.display()
+            )
+        })
+    }
+
+    /// Sums of (written, dropped, missed) over all topics.
+    pub fn totals(&self) -> (u64, u64, u64) {
+        self.topics.values().fold((0, 0, 0), |(w, d, m), c| {
+            (w + c.written, d + c.dropped, m + c.missed)
+        })
+    }
+}
+
+/// What a plant's log says about its run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantReport {
+    /// Exchange period from the `plant running` line [s].
+    pub step: Option<f64>,
+    /// Steps taken, from the `plant finished` line.
+    pub steps: Option<u64>,
+    /// The fields of the `plant finished` line as logged (`steps=... accepted=...`).
+    pub finished: Option<String>,
+}
+
+impl PlantReport {
+    /// Simulated time reached [s], when both the step and the count were logged.
+    pub fn sim_time(&self) -> Option<f64> {
+        Some(self.steps? as f64 * self.step?)
+    }
+}
+
+/// `key=value` of a structured log line, up to the next space.
+fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix(key)?.strip_prefix('='))
+}
+
+/// Reads the plant's lines out of its log text; absent lines leave `None`.
+pub fn plant_report(log: &str) -> PlantReport {
+    let after = |marker: &str| {
+        log.lines().rev().find_map(|l| {
+            l.split_once(marker)
+                .map(|(_, rest)| rest.trim().to_string())
+        })
+    };
+    let running = after("plant running");
+    let finished = after("plant finished");
+    PlantReport {
+        step: running
+            .as_deref()
+            .and_then(|l| field(l, "step"))
+            .and_then(|v| v.parse().ok()),
+        steps: finished
+            .as_deref()
+            .and_then(|l| field(l, "steps"))
+            .and_then(|v| v.parse().ok()),
+        finished,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_recorders_summary_line_parses_into_counts() {
+        let dir = std::env::temp_dir().join(format!("brake_report_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("summary.json");
+        std::fs::write(
+            &p,
+            r#"{"bag":"out/b","topics":{"/brake/clock":{"received":5,"written":4,"dropped":1,"paused":0,"missed":2},"/brake/pressure":{"received":3,"written":3,"dropped":0,"paused":0,"missed":0}},"files":[{"path":"out/b/b_0.mcap"}],"error":null}
+"#,
+        )
+        .unwrap();
+        let s = RecorderSummary::read(&p, Path::new("rec.log")).unwrap();
+        assert_eq!(s.bag, Path::new("out/b"));
+        assert_eq!(s.topics.len(), 2);
+        assert_eq!(s.totals(), (7, 1, 2));
+        assert_eq!(s.error, None);
+        std::fs::write(&p, "").unwrap();
+        let e = format!(
+            "{:#}",
+            RecorderSummary::read(&p, Path::new("rec.log")).unwrap_err()
+        );
+        assert!(
+            e.contains("left no summary") && e.contains("rec.log"),
+            "{e}"
+        );
+        std::fs::write(&p, r#"{"bag": 3}"#).unwrap();
+        let e = format!(
+            "{:#}",
+            RecorderSummary::read(&p, Path::new("rec.log")).unwrap_err()
+        );
+        assert!(e.contains("summary.json"), "{e}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    #[test]
+    fn plant_log_lines_give_steps_and_sim_time() {
+        let log = "2026-01-01T00:00:00.1Z  INFO brake_plant_sim: waiting for readers wanted=[..]\n\
+            2026-01-01T00:00:00.2Z  INFO brake_plant_sim: plant running mode=Lockstep step=5e-5 substeps=1\n\
+            2026-01-01T00:00:02.0Z  INFO brake_plant_sim: plant finished steps=4000 accepted=8000 rejected=0 lockstep=true supporting_force_n=1570.2 pressure_bar=49.9\n";
+        let r = plant_report(log);
+        assert_eq!(r.step, Some(5e-5));
+        assert_eq!(r.steps, Some(4000));
+        assert!((r.sim_time().unwrap() - 0.2).abs() < 1e-12);
+        assert!(r.finished.unwrap().starts_with("steps=4000 accepted=8000"));
+        let r = plant_report("plant running mode=Lockstep step=5e-5\n");
+        assert_eq!((r.steps, r.sim_time()), (None, None));
+    }
+}

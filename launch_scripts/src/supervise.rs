@@ -1,0 +1,268 @@
+//! Starting a [`Plan`]'s processes and supervising them: when every plant has run the
+//! scenario the rest are stopped with SIGINT; when any node fails, or the launcher gets
+//! SIGINT/SIGTERM, all are stopped and the launch fails naming why.
+
+use crate::plan::{Plan, ProcessPlan, Role};
+use crate::report::plant_report;
+use anyhow::{bail, Context};
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Head start of the recorder: each plant waits for the recorder's readers on its own
+/// topics, this covers its readers of the other nodes' topics.
+const RECORDER_HEAD_START: Duration = Duration::from_secs(1);
+/// After the last plant finished, for its last samples to reach the recorder.
+const DRAIN: Duration = Duration::from_millis(300);
+const POLL: Duration = Duration::from_millis(50);
+/// How often a long run says how far it got.
+const PROGRESS_EVERY: Duration = Duration::from_secs(10);
+
+/// A flag set by SIGINT or SIGTERM to the launcher. The handlers are installed before this
+/// returns (so no signal after it kills the launcher and orphans the nodes) and are served
+/// by tokio's signal handling on a thread of its own.
+pub fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the signal watcher")?;
+    let (mut int, mut term) = {
+        let _in_rt = rt.enter();
+        (
+            signal(SignalKind::interrupt()).context("handling SIGINT")?,
+            signal(SignalKind::terminate()).context("handling SIGTERM")?,
+        )
+    };
+    let flag = Arc::new(AtomicBool::new(false));
+    let set = flag.clone();
+    std::thread::Builder::new()
+        .name("signals".into())
+        .spawn(move || {
+            rt.block_on(async {
+                tokio::select! {
+                    _ = int.recv() => {}
+                    _ = term.recv() => {}
+                }
+            });
+            set.store(true, Ordering::SeqCst);
+        })
+        .context("starting the signal watcher")?;
+    Ok(flag)
+}
+
+struct Proc<'a> {
+    plan: &'a ProcessPlan,
+    child: Child,
+    done: bool,
+}
+
+fn spawn(p: &ProcessPlan) -> anyhow::Result<Child> {
+    let file = |path: &std::path::Path| {
+        std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))
+    };
+    let stdout = match &p.stdout {
+        Some(path) => Stdio::from(file(path)?),
+        None => Stdio::null(),
+    };
+    Command::new(&p.program)
+        .args(&p.args)
+        .envs(p.env.iter().map(|(k, v)| (k, v)))
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .stderr(file(&p.log)?)
+        .spawn()
+        .with_context(|| format!("starting {} ({})", p.label, p.program.display()))
+}
+
+/// SIGINT to every running process, then waits up to `timeout` in all for them to exit and
+/// kills the rest.
+fn stop_all(procs: &mut [Proc], timeout: Duration) {
+    for p in procs.iter().filter(|p| !p.done) {
+        // A pid that does not fit or a child already gone: nothing to stop.
+        if let Ok(pid) = i32::try_from(p.child.id()) {
+            let _ = kill(Pid::from_raw(pid), Signal::SIGINT);
+        }
+    }
+    let end = Instant::now() + timeout;
+    for p in procs.iter_mut().filter(|p| !p.done) {
+        loop {
+            match p.child.try_wait() {
+                Ok(Some(_)) => break,
+                _ if Instant::now() >= end => {
+                    eprintln!(
+                        "brake_launch: {} did not stop in time, killing it",
+                        p.plan.label
+                    );
+                    let _ = p.child.kill();
+                    let _ = p.child.wait();
+                    break;
+                }
+                _ => std::thread::sleep(Duration::from_millis(20)),
+            }
+        }
+        p.done = true;
+    }
+}
+
+/// Creates the run directory (which must not exist) and the log directory.
+fn create_dirs(plan: &Plan) -> anyhow::Result<()> {
+    if let Some(parent) = plan.run_dir.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    match std::fs::create_dir(&plan.run_dir) {
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => bail!(
+            "run directory {} already exists; choose another with --run-dir",
+            plan.run_dir.display()
+        ),
+        r => r.with_context(|| format!("creating {}", plan.run_dir.display()))?,
+    }
+    std::fs::create_dir_all(&plan.log_dir)
+        .with_context(|| format!("creating {}", plan.log_dir.display()))
+}
+
+/// Runs `plan` to the end of the scenario. Returns the wall time the units took.
+pub fn supervise(
+    plan: &Plan,
+    stop: &AtomicBool,
+    stop_timeout: Duration,
+) -> anyhow::Result<Duration> {
+    create_dirs(plan)?;
+    println!(
+        "brake_launch: scenario `{}` ({} s sim time), {} unit(s) ({} processes), discovery {}, \
+         run directory {}, logs in {}",
+        plan.scenario_name,
+        plan.duration,
+        plan.units.len(),
+        plan.processes().count(),
+        plan.discovery_range,
+        plan.run_dir.display(),
+        plan.log_dir.display()
+    );
+    let mut procs: Vec<Proc> = Vec::new();
+    let result = start_and_watch(plan, stop, stop_timeout, &mut procs);
+    // Whatever happened, nothing outlives the launcher.
+    stop_all(&mut procs, stop_timeout);
+    result
+}
+
+fn start_and_watch<'a>(
+    plan: &'a Plan,
+    stop: &AtomicBool,
+    stop_timeout: Duration,
+    procs: &mut Vec<Proc<'a>>,
+) -> anyhow::Result<Duration> {
+    let interrupted = || -> anyhow::Result<()> {
+        if stop.load(Ordering::SeqCst) {
+            println!("brake_launch: interrupted, stopping all nodes");
+            bail!("interrupted");
+        }
+        Ok(())
+    };
+    if let Some(rec) = &plan.recorder {
+        let child = spawn(&rec.process)?;
+        println!(
+            "brake_launch: started {} (pid {}), bag {}",
+            rec.process.label,
+            child.id(),
+            rec.bag.display()
+        );
+        procs.push(Proc {
+            plan: &rec.process,
+            child,
+            done: false,
+        });
+        let end = Instant::now() + RECORDER_HEAD_START;
+        while Instant::now() < end {
+            interrupted()?;
+            check_exits(procs, plan)?;
+            std::thread::sleep(POLL);
+        }
+    }
+    for unit in &plan.units {
+        interrupted()?;
+        let mut started = Vec::new();
+        for p in &unit.processes {
+            let child = spawn(p)?;
+            started.push(format!("{} (pid {})", p.role.node(), child.id()));
+            procs.push(Proc {
+                plan: p,
+                child,
+                done: false,
+            });
+        }
+        println!(
+            "brake_launch: started {}: {}",
+            unit.namespace,
+            started.join(", ")
+        );
+    }
+    let started = Instant::now();
+    let mut next_progress = started + PROGRESS_EVERY;
+    let plants = plan.units.len();
+    loop {
+        interrupted()?;
+        check_exits(procs, plan)?;
+        let done = procs
+            .iter()
+            .filter(|p| p.plan.role == Role::Plant && p.done)
+            .count();
+        if done == plants {
+            std::thread::sleep(DRAIN);
+            stop_all(procs, stop_timeout);
+            let took = started.elapsed();
+            println!(
+                "brake_launch: all {plants} unit(s) done in {:.1} s",
+                took.as_secs_f64()
+            );
+            return Ok(took);
+        }
+        if Instant::now() >= next_progress {
+            next_progress += PROGRESS_EVERY;
+            println!(
+                "brake_launch: {:.0} s: {done} of {plants} unit(s) finished",
+                started.elapsed().as_secs_f64()
+            );
+        }
+        std::thread::sleep(POLL);
+    }
+}
+
+/// Marks exited processes done; a plant that succeeded finished its scenario (reported),
+/// any other exit is a failure.
+fn check_exits(procs: &mut [Proc], plan: &Plan) -> anyhow::Result<()> {
+    for p in procs.iter_mut().filter(|p| !p.done) {
+        let Some(status) = p
+            .child
+            .try_wait()
+            .with_context(|| format!("polling {}", p.plan.label))?
+        else {
+            continue;
+        };
+        p.done = true;
+        if !(status.success() && p.plan.role == Role::Plant) {
+            bail!(
+                "{} exited with {status}; see its log {} (all logs in {})",
+                p.plan.label,
+                p.plan.log.display(),
+                plan.log_dir.display()
+            );
+        }
+        let log = std::fs::read_to_string(&p.plan.log).unwrap_or_default();
+        let r = plant_report(&log);
+        let reached = r
+            .sim_time()
+            .map(|t| format!(", sim time {t:.4} s of {} s", plan.duration))
+            .unwrap_or_default();
+        println!(
+            "brake_launch: {} finished{reached}: {}",
+            p.plan.label,
+            r.finished.as_deref().unwrap_or("(no summary in its log)")
+        );
+    }
+    Ok(())
+}
