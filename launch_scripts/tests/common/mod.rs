@@ -1,0 +1,127 @@
+//! Shared by the launcher's end-to-end tests: running `brake_launch` on the short scenario
+//! and checking that a unit's bag holds every step of it.
+
+#![allow(dead_code)] // each test file uses a subset
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub const SCENARIO_NAME: &str = "short_steps";
+
+pub fn manifest_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn scenario() -> PathBuf {
+    manifest_dir().join("tests/fixtures/short_steps.yaml")
+}
+
+pub fn params_dir() -> PathBuf {
+    manifest_dir().join("params")
+}
+
+/// A fresh, empty scratch directory for one test.
+pub fn scratch(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("brake_launch_{tag}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs `brake_launch` in `cwd` on the short scenario with the shipped parameters plus
+/// `extra` arguments.
+pub fn launch(cwd: &Path, extra: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_brake_launch"))
+        .current_dir(cwd)
+        .arg("--scenario")
+        .arg(scenario())
+        .arg("--params-dir")
+        .arg(params_dir())
+        .args(extra)
+        .output()
+        .expect("running brake_launch")
+}
+
+/// Panics with the launcher's output and its node logs when it failed.
+pub fn assert_success(out: &Output, log_dir: &Path) {
+    if out.status.success() {
+        return;
+    }
+    let mut logs = String::new();
+    for e in std::fs::read_dir(log_dir).into_iter().flatten().flatten() {
+        let text = std::fs::read_to_string(e.path()).unwrap_or_default();
+        let tail = &text[text.len().saturating_sub(1500)..];
+        logs += &format!("--- {}\n{tail}\n", e.path().display());
+    }
+    panic!(
+        "brake_launch failed ({})\n--- stdout\n{}\n--- stderr\n{}\n{logs}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The plant's exchange period in the shipped parameter file [ns].
+pub fn step_ns() -> i64 {
+    let text = std::fs::read_to_string(params_dir().join("brake_plant_sim.yaml")).unwrap();
+    let v: serde_yaml_ng::Value = serde_yaml_ng::from_str(&text).unwrap();
+    let step = v["brake_plant_sim"]["ros__parameters"]["integration"]["step"]
+        .as_f64()
+        .expect("integration.step in brake_plant_sim.yaml");
+    (step * 1e9).round() as i64
+}
+
+/// The short scenario's end time [ns].
+pub fn scenario_end_ns() -> i64 {
+    let text = std::fs::read_to_string(scenario()).unwrap();
+    let v: serde_yaml_ng::Value = serde_yaml_ng::from_str(&text).unwrap();
+    (v["duration"].as_f64().unwrap() * 1e9).round() as i64
+}
+
+/// Steps of the short scenario: the plant steps at k * dt while k * dt < duration.
+pub fn scenario_steps() -> i64 {
+    let dt = step_ns();
+    (scenario_end_ns() + dt - 1) / dt
+}
+
+/// Header stamps per topic of the bag at `bag` [ns], in bag order.
+pub fn stamps(bag: &Path) -> BTreeMap<String, Vec<u64>> {
+    let reader = brake_bag::reader::BagReader::open(bag)
+        .unwrap_or_else(|e| panic!("opening {}: {e}", bag.display()));
+    let mut by_topic: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+    for m in reader.messages() {
+        let m = m.unwrap_or_else(|e| panic!("reading {}: {e}", bag.display()));
+        by_topic.entry(m.topic).or_default().push(m.publish_time);
+    }
+    by_topic
+}
+
+/// The unit in `ns` is complete to its last step: its `brake_state` and `supporting_force`
+/// each hold exactly one sample per plant step, stamped 0, dt, ..., (N - 1) dt. The plant
+/// publishes the state at the start of each step, so the last stamp is one step before the
+/// scenario's end time and the end itself is the N-th step's end.
+pub fn assert_unit_complete(stamps: &BTreeMap<String, Vec<u64>>, ns: &str) {
+    let n = scenario_steps();
+    let dt = step_ns();
+    for topic in ["brake_state", "supporting_force"] {
+        let name = format!("{ns}/{topic}");
+        let got = stamps
+            .get(&name)
+            .unwrap_or_else(|| panic!("no {name} in the bag: {:?}", stamps.keys()));
+        assert_eq!(
+            got.len() as i64,
+            n,
+            "{name}: samples vs the scenario's steps"
+        );
+        let mut sorted = got.clone();
+        sorted.sort_unstable();
+        for (k, &t) in sorted.iter().enumerate() {
+            assert_eq!(t as i64, k as i64 * dt, "{name}: sample {k} of {n}");
+        }
+        // The fixture's duration is a whole number of steps, so the last step ends exactly
+        // at the scenario's end time.
+        let last = *sorted.last().unwrap() as i64;
+        assert_eq!(last + dt, scenario_end_ns(), "{name}: the last step's end");
+    }
+}

@@ -1,0 +1,60 @@
+//! `brake_launch --no-record` runs the loop without a recorder (inside a private network
+//! namespace): the plant still runs the whole scenario, the run directory under the current
+//! directory holds only the three nodes' logs, and no bag or analysis is written.
+
+mod common;
+
+use brake_node::netns::rerun_test_in_netns;
+use common::*;
+
+#[test]
+fn no_record_runs_the_scenario_and_leaves_only_logs() {
+    if !rerun_test_in_netns("no_record_runs_the_scenario_and_leaves_only_logs") {
+        return;
+    }
+    let dir = scratch("no_record");
+    let out = launch(&dir, &["--no-record"]);
+    let runs: Vec<_> = std::fs::read_dir(dir.join("out/runs"))
+        .map(|d| d.flatten().map(|e| e.path()).collect())
+        .unwrap_or_default();
+    assert_eq!(runs.len(), 1, "one default run directory: {runs:?}");
+    let run = &runs[0];
+    assert_success(&out, &run.join("logs"));
+    let name = run.file_name().unwrap().to_string_lossy().to_string();
+    assert!(
+        name.starts_with(&format!("{SCENARIO_NAME}-")),
+        "out/runs/<scenario>-<unix time>: {name}"
+    );
+    let mut entries: Vec<String> = std::fs::read_dir(run)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .collect();
+    entries.sort();
+    assert_eq!(entries, ["logs"], "no bag, summary or analysis");
+    let mut logs: Vec<String> = std::fs::read_dir(run.join("logs"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .collect();
+    logs.sort();
+    assert_eq!(
+        logs,
+        [
+            "brake_brake_controller.log",
+            "brake_brake_disturbance.log",
+            "brake_brake_plant_sim.log"
+        ]
+    );
+    // The plant took every step of the scenario, as its own summary says.
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let steps = format!("steps={}", scenario_steps());
+    assert!(
+        stdout.contains("/brake/brake_plant_sim finished, sim time 0.2000 s")
+            && stdout.contains(&steps),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("brake_recorder"), "{stdout}");
+    println!("{stdout}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,64 @@
+//! `brake_launch --run-dir DIR` puts everything of the run in DIR (inside a private network
+//! namespace): the bag, complete to the scenario's last step, the recorder's summary, the
+//! analysis and the node logs; a second run into the same DIR is refused before any node
+//! starts, and leaves the first run's files alone.
+
+mod common;
+
+use brake_node::netns::rerun_test_in_netns;
+use common::*;
+
+#[test]
+fn run_dir_holds_a_complete_bag_logs_and_analysis() {
+    if !rerun_test_in_netns("run_dir_holds_a_complete_bag_logs_and_analysis") {
+        return;
+    }
+    let dir = scratch("run_dir");
+    let run = dir.join("runs/first");
+    let out = launch(&dir, &["--run-dir", run.to_str().unwrap()]);
+    assert_success(&out, &run.join("logs"));
+    assert_unit_complete(&stamps(&run.join("bag")), "/brake");
+    let summary: serde_json::Value = serde_json::from_str(
+        std::fs::read_to_string(run.join("recorder_summary.json"))
+            .unwrap()
+            .trim(),
+    )
+    .unwrap();
+    for (topic, c) in summary["topics"].as_object().unwrap() {
+        assert_eq!(c["dropped"], 0, "{topic}");
+    }
+    assert!(run.join("analysis/brake/report.md").is_file());
+    for log in [
+        "brake_recorder.log",
+        "brake_brake_controller.log",
+        "brake_brake_disturbance.log",
+        "brake_brake_plant_sim.log",
+    ] {
+        assert!(run.join("logs").join(log).is_file(), "{log}");
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains(&format!("bag {}", run.join("bag").display())),
+        "says where the bag went:\n{stdout}"
+    );
+    assert!(
+        !dir.join("out").exists(),
+        "nothing outside the run directory"
+    );
+
+    let plant_log = std::fs::read(run.join("logs/brake_brake_plant_sim.log")).unwrap();
+    let again = launch(&dir, &["--run-dir", run.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(!again.status.success());
+    assert!(
+        err.contains("already exists") && err.contains("--run-dir"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(run.join("logs/brake_brake_plant_sim.log")).unwrap(),
+        plant_log,
+        "the refused run overwrote the first run's log"
+    );
+    println!("{stdout}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
