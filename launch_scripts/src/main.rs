@@ -146,25 +146,41 @@ fn report_run(
     Ok(())
 }
 
+/// The nodes `brake_launch node <name>` runs.
+const NODES: &str = "brake_plant_sim, brake_controller, brake_disturbance, brake_recorder";
+
+/// `brake_launch node <name> [--ros-args ...]`: runs one node in this process, as the
+/// launcher spawns them.
+fn node(argv: &[String]) -> ExitCode {
+    let usage = format!(
+        "Usage: brake_launch node <NAME> [--ros-args ...]\n\nRuns one node in this process, \
+         as brake_launch starts each of them.\nNAME: {NODES}"
+    );
+    let Some(node) = argv.first() else {
+        eprintln!("brake_launch node: name a node\n{usage}");
+        return ExitCode::from(2);
+    };
+    let args: Vec<String> = argv.to_vec();
+    match node.as_str() {
+        "-h" | "--help" => {
+            println!("{usage}");
+            ExitCode::SUCCESS
+        }
+        "brake_plant_sim" => brake_plant_sim_node::plant_shell::node_main(args),
+        "brake_disturbance" => brake_plant_sim_node::disturbance_shell::node_main(args),
+        "brake_controller" => brake_controller_node::shell::node_main(args),
+        "brake_recorder" => brake_recorder::shell::node_main(args),
+        other => {
+            eprintln!("brake_launch node: unknown node `{other}`\n{usage}");
+            ExitCode::from(2)
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().collect();
     if argv.get(1).map(String::as_str) == Some("node") {
-        let Some(node) = argv.get(2) else {
-            eprintln!("brake_launch node: name a node (brake_plant_sim, brake_controller, brake_disturbance)");
-            return ExitCode::FAILURE;
-        };
-        let mut args = vec![node.clone()];
-        args.extend(argv[3..].iter().cloned());
-        return match node.as_str() {
-            "brake_plant_sim" => brake_plant_sim_node::plant_shell::node_main(args),
-            "brake_disturbance" => brake_plant_sim_node::disturbance_shell::node_main(args),
-            "brake_controller" => brake_controller_node::shell::node_main(args),
-            "brake_recorder" => brake_recorder::shell::node_main(args),
-            other => {
-                eprintln!("brake_launch node: unknown node `{other}` (brake_plant_sim, brake_controller, brake_disturbance, brake_recorder)");
-                ExitCode::FAILURE
-            }
-        };
+        return node(&argv[2..]);
     }
     match launch(Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
