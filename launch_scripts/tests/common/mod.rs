@@ -32,12 +32,17 @@ pub fn scratch(tag: &str) -> PathBuf {
 /// Runs `brake_launch` in `cwd` on the short scenario with the shipped parameters plus
 /// `extra` arguments.
 pub fn launch(cwd: &Path, extra: &[&str]) -> Output {
+    launch_with_params(cwd, &params_dir(), extra)
+}
+
+/// [`launch`] with the parameter files in `params`.
+pub fn launch_with_params(cwd: &Path, params: &Path, extra: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_brake_launch"))
         .current_dir(cwd)
         .arg("--scenario")
         .arg(scenario())
         .arg("--params-dir")
-        .arg(params_dir())
+        .arg(params)
         .args(extra)
         .output()
         .expect("running brake_launch")
@@ -124,4 +129,13 @@ pub fn assert_unit_complete(stamps: &BTreeMap<String, Vec<u64>>, ns: &str) {
         let last = *sorted.last().unwrap() as i64;
         assert_eq!(last + dt, scenario_end_ns(), "{name}: the last step's end");
     }
+}
+
+/// The pids the launcher reported starting (`... (pid N)` in its output).
+pub fn pids(stdout: &str) -> Vec<u32> {
+    stdout
+        .split("(pid ")
+        .skip(1)
+        .filter_map(|r| r.split(')').next()?.parse().ok())
+        .collect()
 }
