@@ -190,3 +190,21 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stop_timeout_must_be_a_duration() {
+        let parse = |v: &str| {
+            Args::try_parse_from(["brake_launch".to_string(), format!("--stop-timeout={v}")])
+        };
+        assert_eq!(parse("0.5").unwrap().stop_timeout, 0.5);
+        // Duration::from_secs_f64 panics on these; they must be usage errors instead.
+        for bad in ["-1", "NaN", "inf", "1e30", "soon"] {
+            let e = parse(bad).unwrap_err().to_string();
+            assert!(e.contains("--stop-timeout"), "{bad}: {e}");
+        }
+    }
+}
