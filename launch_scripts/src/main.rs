@@ -100,9 +100,9 @@ fn launch(args: Args) -> anyhow::Result<()> {
     let (resolved, scenario) = resolve(&args)?;
     let plan = plan::plan(&args, &resolved);
     let stop = supervise::stop_on_signals()?;
-    supervise::supervise(&plan, &stop, Duration::from_secs_f64(args.stop_timeout))?;
+    let finished = supervise::supervise(&plan, &stop, Duration::from_secs_f64(args.stop_timeout))?;
     match &plan.recorder {
-        Some(rec) => report_run(&plan, rec, &scenario),
+        Some(rec) => report_run(&plan, rec, &scenario, &finished),
         None => Ok(()),
     }
 }
@@ -112,6 +112,7 @@ fn report_run(
     plan: &plan::Plan,
     rec: &plan::RecorderPlan,
     scenario: &Scenario,
+    finished: &supervise::Finished,
 ) -> anyhow::Result<()> {
     let summary = report::RecorderSummary::read(&rec.summary, &rec.process.log)?;
     if let Some(e) = &summary.error {
@@ -126,6 +127,13 @@ fn report_run(
          {missed} lost in transport before it)",
         rec.bag.display()
     );
+    for (ns, lacking) in summary.incomplete_units(&finished.steps) {
+        eprintln!(
+            "brake_launch: warning: the bag lacks {lacking} of {ns}'s {} steps: its plant's \
+             last samples did not reach the recorder",
+            finished.steps[&ns]
+        );
+    }
     for unit in &plan.units {
         let ns = &unit.namespace;
         let out = plan.analysis_dir(ns);

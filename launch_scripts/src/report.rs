@@ -51,6 +51,21 @@ impl RecorderSummary {
         })
     }
 
+    /// Units whose `brake_state` the recorder wrote fewer times than their plant stepped
+    /// (`steps` by namespace; the plant publishes it once per step), with how many lack.
+    pub fn incomplete_units(&self, steps: &BTreeMap<String, u64>) -> Vec<(String, u64)> {
+        steps
+            .iter()
+            .filter_map(|(ns, &n)| {
+                let written = self
+                    .topics
+                    .get(&format!("{ns}/brake_state"))
+                    .map_or(0, |c| c.written);
+                (written < n).then(|| (ns.clone(), n - written))
+            })
+            .collect()
+    }
+
     /// Sums of (written, dropped, missed) over all topics.
     pub fn totals(&self) -> (u64, u64, u64) {
         self.topics.values().fold((0, 0, 0), |(w, d, m), c| {
@@ -126,6 +141,21 @@ mod tests {
         assert_eq!(s.topics.len(), 2);
         assert_eq!(s.totals(), (7, 1, 2));
         assert_eq!(s.error, None);
+        let steps = |n: u64| BTreeMap::from([("/brake".to_string(), n)]);
+        std::fs::write(
+            &p,
+            r#"{"bag":"b","topics":{"/brake/brake_state":{"received":9,"written":9,"dropped":0}}}"#,
+        )
+        .unwrap();
+        let s = RecorderSummary::read(&p, Path::new("rec.log")).unwrap();
+        assert_eq!(s.incomplete_units(&steps(9)), []);
+        assert_eq!(s.incomplete_units(&steps(12)), [("/brake".to_string(), 3)]);
+        let other = BTreeMap::from([("/car1/bogie1/disc1".to_string(), 4)]);
+        assert_eq!(
+            s.incomplete_units(&other),
+            [("/car1/bogie1/disc1".to_string(), 4)],
+            "a unit with nothing recorded lacks every step"
+        );
         std::fs::write(&p, "").unwrap();
         let e = format!(
             "{:#}",

@@ -7,6 +7,7 @@ use crate::report::plant_report;
 use anyhow::{bail, Context};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
+use std::collections::BTreeMap;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -125,12 +126,21 @@ fn create_dirs(plan: &Plan) -> anyhow::Result<()> {
         .with_context(|| format!("creating {}", plan.log_dir.display()))
 }
 
-/// Runs `plan` to the end of the scenario. Returns the wall time the units took.
+/// How a launch ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Finished {
+    /// Wall time from the last unit's start to the last plant's end.
+    pub took: Duration,
+    /// Steps each unit's plant reported taking, by namespace (absent if its log said not).
+    pub steps: BTreeMap<String, u64>,
+}
+
+/// Runs `plan` to the end of the scenario.
 pub fn supervise(
     plan: &Plan,
     stop: &AtomicBool,
     stop_timeout: Duration,
-) -> anyhow::Result<Duration> {
+) -> anyhow::Result<Finished> {
     create_dirs(plan)?;
     println!(
         "brake_launch: scenario `{}` ({} s sim time), {} unit(s) ({} processes), discovery {}, \
@@ -144,7 +154,9 @@ pub fn supervise(
         plan.log_dir.display()
     );
     let mut procs: Vec<Proc> = Vec::new();
-    let result = start_and_watch(plan, stop, stop_timeout, &mut procs);
+    let mut steps = BTreeMap::new();
+    let result = start_and_watch(plan, stop, stop_timeout, &mut procs, &mut steps)
+        .map(|took| Finished { took, steps });
     // Whatever happened, nothing outlives the launcher.
     stop_all(&mut procs, stop_timeout);
     result
@@ -155,6 +167,7 @@ fn start_and_watch<'a>(
     stop: &AtomicBool,
     stop_timeout: Duration,
     procs: &mut Vec<Proc<'a>>,
+    steps: &mut BTreeMap<String, u64>,
 ) -> anyhow::Result<Duration> {
     let interrupted = || -> anyhow::Result<()> {
         if stop.load(Ordering::SeqCst) {
@@ -179,7 +192,7 @@ fn start_and_watch<'a>(
         let end = Instant::now() + RECORDER_HEAD_START;
         while Instant::now() < end {
             interrupted()?;
-            check_exits(procs, plan)?;
+            check_exits(procs, plan, steps)?;
             std::thread::sleep(POLL);
         }
     }
@@ -206,7 +219,7 @@ fn start_and_watch<'a>(
     let plants = plan.units.len();
     loop {
         interrupted()?;
-        check_exits(procs, plan)?;
+        check_exits(procs, plan, steps)?;
         let done = procs
             .iter()
             .filter(|p| p.plan.role == Role::Plant && p.done)
@@ -234,7 +247,11 @@ fn start_and_watch<'a>(
 
 /// Marks exited processes done; a plant that succeeded finished its scenario (reported),
 /// any other exit is a failure.
-fn check_exits(procs: &mut [Proc], plan: &Plan) -> anyhow::Result<()> {
+fn check_exits(
+    procs: &mut [Proc],
+    plan: &Plan,
+    steps: &mut BTreeMap<String, u64>,
+) -> anyhow::Result<()> {
     for p in procs.iter_mut().filter(|p| !p.done) {
         let Some(status) = p
             .child
@@ -254,6 +271,9 @@ fn check_exits(procs: &mut [Proc], plan: &Plan) -> anyhow::Result<()> {
         }
         let log = std::fs::read_to_string(&p.plan.log).unwrap_or_default();
         let r = plant_report(&log);
+        if let (Some(n), Some(ns)) = (r.steps, p.plan.label.strip_suffix("/brake_plant_sim")) {
+            steps.insert(ns.to_string(), n);
+        }
         let reached = r
             .sim_time()
             .map(|t| format!(", sim time {t:.4} s of {} s", plan.duration))

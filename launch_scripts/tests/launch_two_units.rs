@@ -17,6 +17,13 @@ fn two_units_each_record_every_step() {
     let out = launch(&dir, &["--units", "2", "--run-dir", run.to_str().unwrap()]);
     assert_success(&out, &run.join("logs"));
     let stdout = String::from_utf8_lossy(&out.stdout);
+    // Shown if an assertion below fails: the launcher's own word on an incomplete bag.
+    for w in String::from_utf8_lossy(&out.stderr)
+        .lines()
+        .filter(|l| l.contains("warning"))
+    {
+        println!("{w}");
+    }
     let stamps = stamps(&run.join("bag"));
     for ns in ["/car1/bogie1/disc1", "/car1/bogie1/disc2"] {
         assert_unit_complete(&stamps, ns);

@@ -114,13 +114,14 @@ pub fn assert_unit_complete(stamps: &BTreeMap<String, Vec<u64>>, ns: &str) {
         let got = stamps
             .get(&name)
             .unwrap_or_else(|| panic!("no {name} in the bag: {:?}", stamps.keys()));
+        let mut sorted = got.clone();
+        sorted.sort_unstable();
         assert_eq!(
             got.len() as i64,
             n,
-            "{name}: samples vs the scenario's steps"
+            "{name}: samples vs the scenario's steps; steps missing: {}",
+            missing(&sorted, n, dt)
         );
-        let mut sorted = got.clone();
-        sorted.sort_unstable();
         for (k, &t) in sorted.iter().enumerate() {
             assert_eq!(t as i64, k as i64 * dt, "{name}: sample {k} of {n}");
         }
@@ -138,4 +139,27 @@ pub fn pids(stdout: &str) -> Vec<u32> {
         .skip(1)
         .filter_map(|r| r.split(')').next()?.parse().ok())
         .collect()
+}
+
+/// The steps `0..n` without a sample among the sorted `stamps`, as ranges (`12-40, 3999`).
+fn missing(stamps: &[u64], n: i64, dt: i64) -> String {
+    let have: std::collections::BTreeSet<i64> = stamps.iter().map(|&t| t as i64 / dt).collect();
+    let mut ranges: Vec<(i64, i64)> = Vec::new();
+    for k in (0..n).filter(|k| !have.contains(k)) {
+        match ranges.last_mut() {
+            Some(r) if r.1 + 1 == k => r.1 = k,
+            _ => ranges.push((k, k)),
+        }
+    }
+    ranges
+        .iter()
+        .map(|&(a, b)| {
+            if a == b {
+                a.to_string()
+            } else {
+                format!("{a}-{b}")
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
 }
