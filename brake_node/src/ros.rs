@@ -575,8 +575,12 @@ impl RosNode {
 }
 
 /// How long a node that finished on its own keeps its DDS participant alive for the
-/// delivery of its last samples (a few heartbeat and repair rounds on loopback or a LAN).
-pub const FINAL_DELIVERY: Duration = Duration::from_millis(500);
+/// delivery of its last samples. A reliable RustDDS writer whose readers had acknowledged
+/// everything at its last heartbeat waits its slow period (1 s) for the next one, and only
+/// then can a reader ask again for a last sample that was lost (more likely with several
+/// units on one host): so two slow periods plus a repair round. ros2-client gives no
+/// access to the writer's wait-for-acknowledgements, which would end this wait early.
+pub const FINAL_DELIVERY: Duration = Duration::from_millis(2300);
 
 /// Runs a node's core until it returns or SIGINT/SIGTERM arrives, lets the task that
 /// publishes its outputs drain (at most 1 s), logs the outcome with `report`, waits

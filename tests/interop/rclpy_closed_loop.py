@@ -7,7 +7,13 @@ Run inside a private network namespace with the plant and controller nodes up
 2. a ForceDemand published with default QoS (what `ros2 topic pub` uses) makes the
    loop drive supporting_force to it, seen on brake_state (BrakeState) by rclpy;
 3. an rclpy parameter client gets and sets a controller parameter, and a rejected
-   value leaves the old one.
+   value leaves the old one;
+4. a set takes effect in the running loop: ten times the spool damping slows the
+   spool's first 2 ms after a demand step to under half its travel with the default
+   (the spool's slow time constant goes from about 3 ms to about 30 ms), and
+   `mode:=open_loop` switches the law (ValveCommand.mode) while the open-loop brake, at
+   the nominal mu it is calibrated for, still holds the demand within 5 %; switching
+   back restores MODE_HYDROMECHANICAL.
 Prints one line per check and exits non-zero on the first failure.
 """
 import sys
@@ -19,7 +25,7 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rcl_interfaces.msg import ParameterValue, ParameterType, Parameter as ParameterMsg
 
-from brake_msgs.msg import BrakeState, ForceDemand
+from brake_msgs.msg import BrakeState, ForceDemand, ValveCommand
 
 NS = "/brake"
 DEMAND_N = 1570.8  # 50 bar set pressure on A_valve = pi (10 mm)^2
@@ -57,10 +63,10 @@ def main():
     msg = ForceDemand()
     msg.force = DEMAND_N
 
-    def settled():
+    def settled(tolerance=0.01):
         pub.publish(msg)  # like `ros2 topic pub -r`: keep saying it
         recent = states[-200:]
-        return len(recent) == 200 and all(abs(m.supporting_force - DEMAND_N) < 0.01 * DEMAND_N for m in recent)
+        return len(recent) == 200 and all(abs(m.supporting_force - msg.force) < tolerance * msg.force for m in recent)
 
     spin_until(node, settled, TIMEOUT_S, f"supporting_force to settle within 1 % of {DEMAND_N} N")
     s = states[-1]
@@ -105,6 +111,87 @@ def main():
     if abs(after - 1600.0) > 1e-9:
         fail(f"spool.damping = {after} after a rejected set, expected 1600")
     print(f"params: get {before} -> set 1600 ok -> set -5 refused ({bad.reason!r}) -> get {after}", flush=True)
+
+    # 4. Effects of live parameter sets on the commands
+    cmds = []
+    node.create_subscription(ValveCommand, f"{NS}/valve_command", lambda m: cmds.append(m), 100)
+    spin_until(node, lambda: len(cmds) > 10, TIMEOUT_S, "valve_command samples")
+
+    def stamp(m):
+        return m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+
+    def settle_at(force, tolerance=0.01):
+        msg.force = force
+        spin_until(node, lambda: settled(tolerance), TIMEOUT_S,
+                   f"supporting_force to settle within {tolerance * 100:.0f} % of {force} N")
+
+    def set_param(name, value):
+        if isinstance(value, str):
+            v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+        else:
+            v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        r = call(put, SetParameters.Request(parameters=[ParameterMsg(name=name, value=v)])).results[0]
+        if not r.successful:
+            fail(f"setting {name} = {value} was refused: {r.reason}")
+
+    STEP_N = 2000.0
+    WINDOW_S = 0.002
+
+    def spool_travel_after_step():
+        """Spool travel [m] in the first WINDOW_S of sim time after the controller takes
+        up a step of the demand from DEMAND_N to STEP_N."""
+        settle_at(DEMAND_N)
+        start = len(cmds)
+        msg.force = STEP_N
+        found = {}
+
+        def measured():
+            pub.publish(msg)
+            new = cmds[start:]
+            if "t0" not in found:
+                for prev, m in zip(new, new[1:]):
+                    if m.set_force - prev.set_force > 0.5 * (STEP_N - DEMAND_N):
+                        found["t0"], found["y0"] = stamp(m), prev.spool_position
+                        break
+                return False
+            later = [m for m in new if stamp(m) >= found["t0"] + WINDOW_S]
+            if later:
+                found["travel"] = later[0].spool_position - found["y0"]
+                return True
+            return False
+
+        spin_until(node, measured, TIMEOUT_S, "the spool's response to a demand step")
+        return found["travel"]
+
+    set_param("spool.damping", 1650.0)
+    fast = spool_travel_after_step()
+    set_param("spool.damping", 16500.0)
+    slow = spool_travel_after_step()
+    if not (fast > 0.0 and 0.0 <= slow < 0.5 * fast):
+        fail(f"spool travel in {WINDOW_S * 1e3} ms: {fast * 1e6:.2f} um at d = 1650, "
+             f"{slow * 1e6:.2f} um at d = 16500 N s/m (expected less than half)")
+    set_param("spool.damping", 1650.0)
+    print(f"damping: spool travel {WINDOW_S * 1e3:.0f} ms after a step {fast * 1e6:.2f} um at 1650 N s/m, "
+          f"{slow * 1e6:.2f} um at 16500 N s/m", flush=True)
+
+    def modes_after(start):
+        return {m.mode for m in cmds[start:]}
+
+    set_param("mode", "open_loop")
+    start = len(cmds)
+    settle_at(DEMAND_N, tolerance=0.05)
+    spin_until(node, lambda: len(cmds) > start + 200, TIMEOUT_S, "commands after the switch")
+    last = cmds[-100:]
+    if {m.mode for m in last} != {ValveCommand.MODE_OPEN_LOOP}:
+        fail(f"modes after mode:=open_loop: {modes_after(start)}")
+    s = states[-1]
+    set_param("mode", "hydromechanical")
+    start = len(cmds)
+    spin_until(node, lambda: len(cmds) > start + 200, TIMEOUT_S, "commands after switching back")
+    if {m.mode for m in cmds[-100:]} != {ValveCommand.MODE_HYDROMECHANICAL}:
+        fail(f"modes after mode:=hydromechanical: {modes_after(start)}")
+    print(f"mode: open_loop commands MODE_OPEN_LOOP with F_S = {s.supporting_force:.1f} N, "
+          f"back to MODE_HYDROMECHANICAL", flush=True)
 
     node.destroy_node()
     rclpy.shutdown()

@@ -64,6 +64,8 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 #[test]
+/// Also checks that live `ros2 param set`s change what the controller commands
+/// (tests/interop/rclpy_closed_loop.py, check 4).
 fn rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters() {
     if !brake_test_kit::netns::inside() {
         ensure_ros2_env();
@@ -81,7 +83,9 @@ fn rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters() {
         start("brake_controller", &[], &logs[1]),
     ]);
     let out = python("tests/interop/rclpy_closed_loop.py", &logs);
-    assert!(out.contains("graph:") && out.contains("loop:") && out.contains("params:"));
+    for check in ["graph:", "loop:", "params:", "damping:", "mode:"] {
+        assert!(out.contains(check), "no `{check}` line:\n{out}");
+    }
 }
 
 #[test]

@@ -2,17 +2,15 @@
 //! saying it was interrupted (inside a private network namespace), and the recorder still
 //! finalises the bag it had begun.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns;
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 #[test]
 fn sigint_stops_every_node() {
-    if !rerun_test_in_netns("sigint_stops_every_node") {
+    if !rerun_test_in_netns(module_path!(), "sigint_stops_every_node") {
         return;
     }
     let dir = scratch("sigint");

@@ -2,14 +2,15 @@
 //! namespace): the plant still runs the whole scenario, the run directory under the current
 //! directory holds only the three nodes' logs, and no bag or analysis is written.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns;
 
 #[test]
 fn no_record_runs_the_scenario_and_leaves_only_logs() {
-    if !rerun_test_in_netns("no_record_runs_the_scenario_and_leaves_only_logs") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "no_record_runs_the_scenario_and_leaves_only_logs",
+    ) {
         return;
     }
     let dir = scratch("no_record");

@@ -2,14 +2,15 @@
 //! node and its log (inside a private network namespace). Here the controller's parameter
 //! file has a negative spool mass, which the controller refuses at start.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns;
 
 #[test]
 fn a_failing_node_stops_the_launch_and_is_named() {
-    if !rerun_test_in_netns("a_failing_node_stops_the_launch_and_is_named") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "a_failing_node_stops_the_launch_and_is_named",
+    ) {
         return;
     }
     let dir = scratch("node_fails");

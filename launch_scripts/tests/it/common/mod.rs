@@ -1,8 +1,6 @@
 //! Shared by the launcher's end-to-end tests: running `brake_launch` on the short scenario
 //! and checking that a unit's bag holds every step of it.
 
-#![allow(dead_code)] // each test file uses a subset
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

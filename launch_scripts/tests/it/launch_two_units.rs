@@ -2,14 +2,12 @@
 //! namespace): both plants run the scenario to its end, the one recorder bags every step of
 //! each unit, and each unit gets its own analysis report.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns;
 
 #[test]
 fn two_units_each_record_every_step() {
-    if !rerun_test_in_netns("two_units_each_record_every_step") {
+    if !rerun_test_in_netns(module_path!(), "two_units_each_record_every_step") {
         return;
     }
     let dir = scratch("two_units");

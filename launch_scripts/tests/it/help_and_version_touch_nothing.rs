@@ -2,12 +2,15 @@
 //! and exit 0 without starting a node or creating a file (run inside a private network
 //! namespace all the same, in case they ever did open DDS); usage errors exit 2.
 
-use brake_node::netns::rerun_test_in_netns;
+use brake_test_kit::netns::rerun_test_in_netns;
 use std::process::Command;
 
 #[test]
 fn help_and_version_exit_zero_and_create_nothing() {
-    if !rerun_test_in_netns("help_and_version_exit_zero_and_create_nothing") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "help_and_version_exit_zero_and_create_nothing",
+    ) {
         return;
     }
     let dir = std::env::temp_dir().join(format!("brake_launch_help_{}", std::process::id()));

@@ -3,14 +3,15 @@
 //! analysis and the node logs; a second run into the same DIR is refused before any node
 //! starts, and leaves the first run's files alone.
 
-mod common;
-
-use brake_node::netns::rerun_test_in_netns;
-use common::*;
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns;
 
 #[test]
 fn run_dir_holds_a_complete_bag_logs_and_analysis() {
-    if !rerun_test_in_netns("run_dir_holds_a_complete_bag_logs_and_analysis") {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "run_dir_holds_a_complete_bag_logs_and_analysis",
+    ) {
         return;
     }
     let dir = scratch("run_dir");
