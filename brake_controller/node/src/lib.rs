@@ -13,6 +13,7 @@ use brake_node::diagnostics::{Diagnostic, Level};
 use brake_node::input_guard::{InputGuard, Rejection};
 pub use brake_node::ros::LoopQos;
 use brake_node::rt::{Histogram, RealTimeSettings, Ticker};
+use brake_node::timing::SimPeriods;
 pub use brake_node::timing::TimingMode;
 use brake_plant_sim::params::{check, IntegrationParams, ParamError, Rule};
 use serde::{Deserialize, Serialize};
@@ -494,11 +495,8 @@ const IDLE: Duration = Duration::from_millis(100);
 /// Real-time timing: wall-clock deadlines on a [`Ticker`], or `/clock` with `use_sim_time`.
 enum Timing {
     Wall(Ticker),
-    /// Sim time: the latest `/clock` and the next deadline on it [ns].
-    Sim {
-        now: Option<i64>,
-        next: i64,
-    },
+    /// Sim time: periods on `/clock`.
+    Sim(SimPeriods),
 }
 
 /// Runs the controller loop on the calling thread until the inputs close: lockstep (one
@@ -575,7 +573,7 @@ pub fn run_loop(
                 let period_ns = brake_node::timing::nanos_of_secs(st.cfg.integration.step);
                 let t = timing.get_or_insert_with(|| {
                     if use_sim_time {
-                        Timing::Sim { now: None, next: 0 }
+                        Timing::Sim(SimPeriods::new(period_ns))
                     } else {
                         Timing::Wall(Ticker::new(
                             period_ns,
@@ -605,37 +603,27 @@ pub fn run_loop(
                         }
                         Some(now)
                     }
-                    Timing::Sim { now, next } => {
+                    Timing::Sim(sim) => {
                         if !io.wait(IDLE, &mut buf) {
                             break;
                         }
                         for input in buf.drain(..) {
                             if let ControllerInput::Clock { stamp_ns } = input {
-                                if now.is_none_or(|n| stamp_ns < n) {
-                                    // First /clock, or the clock jumped back (a restarted
-                                    // simulation or bag): the periods start from here.
-                                    *next = stamp_ns;
-                                }
-                                *now = Some(stamp_ns);
+                                sim.observe(stamp_ns);
                                 continue;
                             }
                             // Before the first /clock no input is stale.
-                            if let Err(e) = st.accept(input, now.unwrap_or(i64::MIN / 2)) {
+                            let now = sim.now().unwrap_or(i64::MIN / 2);
+                            if let Err(e) = st.accept(input, now) {
                                 if !report(io, &st, &e) {
                                     return Ok((st.summary(), stats));
                                 }
                             }
                         }
-                        match *now {
-                            Some(c) if c >= *next => {
-                                let p = period_ns.max(1);
-                                let skipped = (c - *next) / p;
-                                stats.missed += skipped as u64;
-                                *next += (skipped + 1) * p;
-                                Some(c)
-                            }
-                            _ => None,
-                        }
+                        sim.due().map(|due| {
+                            stats.missed += (due.periods - 1) as u64;
+                            due.now_ns
+                        })
                     }
                 };
                 let Some(now) = step_at else { continue };

@@ -4,6 +4,7 @@
 
 use brake_node::diagnostics::{Diagnostic, Level};
 use brake_node::input_guard::{InputGuard, Rejection};
+use brake_node::timing::SimPeriods;
 use brake_params::Validate;
 use brake_plant_sim::disturbance::{ProfileSampler, SampleContext};
 use brake_plant_sim::params::{check, ParamError, Rule};
@@ -236,9 +237,9 @@ pub async fn run_with_clock(
 ) -> anyhow::Result<u64> {
     let sim_rt = use_sim_time && cfg.mode == TimingMode::RealTime;
     let period_ns = brake_node::timing::nanos_of_secs(1.0 / cfg.publish_rate);
-    let mut next_sim: Option<i64> = None;
-    // The latest accepted /clock: inputs are judged against it in real time on sim time.
-    let mut sim_clock = i64::MIN / 2;
+    // Real time on sim time: sample periods on /clock; inputs are judged against the
+    // latest accepted clock.
+    let mut sim = SimPeriods::new(period_ns);
     let mut s = Samplers {
         friction: scenario.friction.sampler(),
         dy: scenario.suspension_travel.sampler(),
@@ -268,7 +269,11 @@ pub async fn run_with_clock(
                 let Some(i) = io.inputs.recv().await else {
                     break;
                 };
-                let now = if sim_rt { sim_clock } else { (io.wall_clock)() };
+                let now = if sim_rt {
+                    sim.now().unwrap_or(i64::MIN / 2)
+                } else {
+                    (io.wall_clock)()
+                };
                 match accept(&mut g, &mut s.ctx, i, now) {
                     Err(e) => {
                         reject(&io, &g, &e).await?;
@@ -277,11 +282,10 @@ pub async fn run_with_clock(
                     Ok(None) => continue,
                     // Real time on sim time: one sample per period of the clock.
                     Ok(Some(stamp_ns)) if sim_rt => {
-                        sim_clock = stamp_ns;
-                        if next_sim.is_some_and(|n| stamp_ns < n) {
+                        sim.observe(stamp_ns);
+                        if sim.due().is_none() {
                             continue;
                         }
-                        next_sim = Some(stamp_ns + period_ns);
                         s.sample(stamp_ns, stamp_ns as f64 * 1e-9, cfg.publish_demand)
                     }
                     Ok(Some(stamp_ns)) => match &last {

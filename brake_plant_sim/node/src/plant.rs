@@ -5,6 +5,7 @@
 
 use brake_node::diagnostics::Diagnostic;
 use brake_node::input_guard::{InputGuard, Rejection};
+use brake_node::timing::SimPeriods;
 pub use brake_node::timing::TimingMode;
 use brake_plant_sim::params::{check, ParamError, Rule};
 use brake_plant_sim::plant::{Plant, PlantInputs, PlantOutputs, PlantState};
@@ -340,11 +341,12 @@ pub async fn run_with_clock(
     use_sim_time: bool,
 ) -> anyhow::Result<PlantSummary> {
     let sim_time = use_sim_time && cfg.node.mode == TimingMode::RealTime;
-    // Sim time: the last clock seen, the time of the last step, the first clock.
-    let (mut sim_now, mut sim_stepped, mut sim_first): (Option<i64>, i64, i64) = (None, 0, 0);
     let plant = Plant::new(cfg.plant_params())?;
     let dt = cfg.integration.step;
     let dt_ns = brake_node::timing::nanos_of_secs(dt);
+    let mut sim = SimPeriods::new(dt_ns);
+    // Sim time: periods that passed since the last step, integrated at the next one.
+    let mut sim_periods = 1;
     let mut state = plant.initial_state();
     let mut inputs = Inputs::new(&cfg);
     let mut k: u64 = 0;
@@ -418,28 +420,24 @@ pub async fn run_with_clock(
         } else if sim_time {
             // Wait for a /clock at or past the next period; other inputs are judged
             // against the sim clock.
-            let clock = loop {
+            let due = loop {
                 let Some(i) = io.inputs.recv().await else {
                     return Ok(summary(k, &inputs, last));
                 };
                 if let PlantInput::Clock { stamp_ns } = i {
-                    if sim_now.is_none_or(|n| stamp_ns < n) {
-                        // First clock, or the clock jumped back: start from here.
-                        sim_first = stamp_ns;
-                        sim_stepped = stamp_ns - dt_ns;
+                    sim.observe(stamp_ns);
+                    if let Some(due) = sim.due() {
+                        break due;
                     }
-                    sim_now = Some(stamp_ns);
-                    if stamp_ns - sim_stepped >= dt_ns {
-                        break stamp_ns;
-                    }
-                } else if let Err(e) = inputs.accept(i, sim_now.unwrap_or(i64::MIN / 2)) {
+                } else if let Err(e) = inputs.accept(i, sim.now().unwrap_or(i64::MIN / 2)) {
                     reject(&io, &e, &inputs).await?;
                 }
             };
-            if end_ns.is_some_and(|e| clock - sim_first >= e) {
+            if end_ns.is_some_and(|e| due.now_ns - sim.first() >= e) {
                 break;
             }
-            t_ns = clock;
+            t_ns = due.now_ns;
+            sim_periods = due.periods.clamp(1, 10_000);
         } else {
             if let Some(rx) = ticks.as_mut() {
                 if rx.recv().await.is_none() {
@@ -510,14 +508,7 @@ pub async fn run_with_clock(
             u.spool_position = inputs.y.1;
         }
         // Sim time integrates every whole period that passed since the last step.
-        let periods = if sim_time {
-            let n = ((t_ns - sim_stepped) / dt_ns.max(1)).clamp(1, 10_000);
-            sim_stepped += n * dt_ns;
-            n
-        } else {
-            1
-        };
-        for _ in 0..periods {
+        for _ in 0..sim_periods {
             state = plant.step(&state, &u, &pose);
             k += 1;
         }
