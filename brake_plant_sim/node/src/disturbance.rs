@@ -261,8 +261,16 @@ pub async fn run_with_clock(
     let mut count = 0;
     let mut last: Option<DisturbanceSample> = None;
     let t0 = (io.wall_clock)();
-    let mut ticker =
-        tokio::time::interval(std::time::Duration::from_secs_f64(1.0 / cfg.publish_rate));
+    // Wall-clock real time: ticks on absolute deadlines (tokio's timer has 1 ms granularity).
+    let mut ticks = if cfg.mode == TimingMode::RealTime && !sim_rt {
+        Some(brake_node::rt::Ticks::spawn(
+            "disturbance ticker",
+            period_ns,
+            0,
+        )?)
+    } else {
+        None
+    };
     loop {
         let sample = match (cfg.mode, sim_rt) {
             (TimingMode::Lockstep, _) | (TimingMode::RealTime, true) => {
@@ -296,8 +304,12 @@ pub async fn run_with_clock(
                 }
             }
             (TimingMode::RealTime, false) => {
+                let Some(ticks) = ticks.as_mut() else { break };
                 tokio::select! {
-                    _ = ticker.tick() => {
+                    ticked = ticks.next() => {
+                        if !ticked {
+                            break;
+                        }
                         let now = (io.wall_clock)();
                         s.sample(now, (now - t0) as f64 * 1e-9, cfg.publish_demand)
                     }

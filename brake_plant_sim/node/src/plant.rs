@@ -356,29 +356,11 @@ pub async fn run_with_clock(
         None
     };
     let timeout = std::time::Duration::from_secs_f64(cfg.node.input_timeout);
-    // Real time: a thread on absolute CLOCK_MONOTONIC deadlines (tokio's timer has 1 ms
-    // granularity) hands each tick over; a tick the loop is too busy to take is missed.
-    let missed = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let mut ticks = None;
-    if cfg.node.mode == TimingMode::RealTime && !sim_time {
-        let (tx, rx) = mpsc::channel::<()>(1);
-        let m = missed.clone();
-        std::thread::Builder::new()
-            .name("plant ticker".into())
-            .spawn(move || {
-                let mut t = brake_node::rt::Ticker::new(dt_ns, 0);
-                loop {
-                    t.wait();
-                    let late = match tx.try_send(()) {
-                        Ok(()) => 0,
-                        Err(mpsc::error::TrySendError::Full(_)) => 1,
-                        Err(mpsc::error::TrySendError::Closed(_)) => return,
-                    };
-                    m.store(t.missed + late, std::sync::atomic::Ordering::Relaxed);
-                }
-            })?;
-        ticks = Some(rx);
-    }
+    let mut ticks = if cfg.node.mode == TimingMode::RealTime && !sim_time {
+        Some(brake_node::rt::Ticks::spawn("plant ticker", dt_ns, 0)?)
+    } else {
+        None
+    };
     let t0_wall = (io.wall_clock)();
     let mut last = PlantOutputs::default();
     loop {
@@ -439,8 +421,8 @@ pub async fn run_with_clock(
             t_ns = due.now_ns;
             sim_periods = due.periods.clamp(1, 10_000);
         } else {
-            if let Some(rx) = ticks.as_mut() {
-                if rx.recv().await.is_none() {
+            if let Some(t) = ticks.as_mut() {
+                if !t.next().await {
                     break;
                 }
             }
@@ -516,7 +498,7 @@ pub async fn run_with_clock(
     if cfg.node.mode == TimingMode::RealTime {
         tracing::info!(
             steps = k,
-            missed_periods = missed.load(std::sync::atomic::Ordering::Relaxed),
+            missed_periods = ticks.as_ref().map_or(0, |t| t.missed()),
             "real-time plant timing"
         );
     }
