@@ -5,15 +5,19 @@
 //! `rosbag2` metadata record, and `metadata.yaml` beside it (rosbag2 version 8 layout).
 
 pub mod error;
+pub mod metadata;
+pub mod options;
 pub mod reader;
 pub mod recover;
 pub mod schema;
 pub mod writer;
 
 pub use error::BagError;
+pub use metadata::{BagFile, Metadata};
+pub use options::{Compression, InvalidOption, WriterOptions};
 pub use reader::{BagInfo, BagMessage, BagReader, TopicInfo};
 pub use recover::{recover, RecoverReport};
-pub use writer::{BagFile, BagSummary, BagWriter, Closed, Compression, TopicId, WriterOptions};
+pub use writer::{BagSummary, BagWriter, Closed, TopicId};
 
 /// CDR-encodes a message the way DDS sends it: the 4-byte encapsulation header
 /// (CDR little endian) followed by the plain CDR body.

@@ -89,11 +89,8 @@ pub struct BagReader {
 
 const MAGIC: &[u8] = mcap::MAGIC;
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> BagError {
-    BagError::Io {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
+fn io_err(path: &Path, e: std::io::Error) -> BagError {
+    BagError::io(path, e)
 }
 
 /// `<stem>_<N>.mcap` sorts by N, so `_10` comes after `_9`.

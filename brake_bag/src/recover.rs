@@ -40,10 +40,7 @@ pub fn recover(input: &Path, output_dir: &Path) -> Result<RecoverReport, BagErro
         last_log_time: 0,
     };
     for path in &files {
-        let buf = std::fs::read(path).map_err(|e| BagError::Io {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
+        let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
         if !buf.starts_with(mcap::MAGIC) {
             return Err(BagError::NotMcap { path: path.clone() });
         }
@@ -68,7 +65,7 @@ pub fn recover(input: &Path, output_dir: &Path) -> Result<RecoverReport, BagErro
                 .metadata
                 .get("offered_qos_profiles")
                 .map(String::as_str)
-                .unwrap_or(crate::writer::RELIABLE_VOLATILE_10);
+                .unwrap_or(crate::metadata::RELIABLE_VOLATILE_10);
             writer.add_topic(&m.channel.topic, &ty, qos)?;
             writer.write(&m.channel.topic, m.log_time, m.publish_time, &m.data)?;
             *report.topics.entry(m.channel.topic.clone()).or_default() += 1;

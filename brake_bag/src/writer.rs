@@ -19,9 +19,13 @@ use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
 
 pub use crate::error::BagError;
+pub use crate::metadata::{BagFile, RELIABLE_VOLATILE_10};
+pub use crate::options::{Compression, InvalidOption, WriterOptions};
+
+use crate::metadata::{Metadata, TopicEntry};
+use std::io::ErrorKind;
 
 /// Per-topic counts of a finished bag.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -31,142 +35,6 @@ pub struct BagSummary {
     pub topics: BTreeMap<String, (String, u64)>,
     pub start_ns: u64,
     pub end_ns: u64,
-}
-
-/// The QoS a brake topic is published with, in rosbag2's `offered_qos_profiles` YAML.
-pub const RELIABLE_VOLATILE_10: &str = "- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n  liveliness: automatic\n  liveliness_lease_duration:\n    sec: 2147483647\n    nsec: 4294967295\n  avoid_ros_namespace_conventions: false\n";
-
-/// MCAP chunk compression.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, Hash,
-)]
-#[serde(rename_all = "snake_case")]
-pub enum Compression {
-    None,
-    #[default]
-    Zstd,
-    Lz4,
-}
-
-impl Compression {
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::None => "none",
-            Self::Zstd => "zstd",
-            Self::Lz4 => "lz4",
-        }
-    }
-
-    fn to_mcap(self) -> Option<mcap::Compression> {
-        match self {
-            Self::None => None,
-            Self::Zstd => Some(mcap::Compression::Zstd),
-            Self::Lz4 => Some(mcap::Compression::Lz4),
-        }
-    }
-}
-
-impl std::str::FromStr for Compression {
-    type Err = InvalidOption;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "none" | "" => Ok(Self::None),
-            "zstd" => Ok(Self::Zstd),
-            "lz4" => Ok(Self::Lz4),
-            _ => Err(InvalidOption {
-                name: "compression",
-                value: s.to_string(),
-                message: "must be none, zstd or lz4".into(),
-            }),
-        }
-    }
-}
-
-/// A writer option outside its valid range.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("writer option `{name}` = {value}: {message}")]
-pub struct InvalidOption {
-    pub name: &'static str,
-    pub value: String,
-    pub message: String,
-}
-
-/// How a bag is written.
-#[derive(Debug, Clone, PartialEq)]
-pub struct WriterOptions {
-    pub compression: Compression,
-    /// Uncompressed bytes a chunk collects before it is compressed and written [B].
-    pub chunk_size: u64,
-    /// Start the next file once the current one holds this many bytes [B]; `None`: never.
-    /// A file can exceed it by one chunk (its size is checked before each message).
-    pub max_file_size: Option<u64>,
-    /// Start the next file once its messages span this long in log time; `None`: never.
-    pub max_file_duration: Option<Duration>,
-}
-
-impl Default for WriterOptions {
-    fn default() -> Self {
-        Self {
-            compression: Compression::Zstd,
-            chunk_size: Self::DEFAULT_CHUNK_SIZE,
-            max_file_size: None,
-            max_file_duration: None,
-        }
-    }
-}
-
-impl WriterOptions {
-    /// 1 MiB, as the mcap library and rosbag2's MCAP plugin default to.
-    pub const DEFAULT_CHUNK_SIZE: u64 = 1 << 20;
-    pub const MIN_CHUNK_SIZE: u64 = 1 << 10;
-    pub const MAX_CHUNK_SIZE: u64 = 1 << 30;
-    /// Smallest split size: a file must hold its header, schemas and channels [B].
-    pub const MIN_FILE_SIZE: u64 = 16 << 10;
-
-    pub fn validate(&self) -> Result<(), InvalidOption> {
-        if !(Self::MIN_CHUNK_SIZE..=Self::MAX_CHUNK_SIZE).contains(&self.chunk_size) {
-            return Err(InvalidOption {
-                name: "chunk_size",
-                value: format!("{} B", self.chunk_size),
-                message: format!(
-                    "must be within [{}, {}] B",
-                    Self::MIN_CHUNK_SIZE,
-                    Self::MAX_CHUNK_SIZE
-                ),
-            });
-        }
-        if let Some(s) = self.max_file_size {
-            if s < Self::MIN_FILE_SIZE {
-                return Err(InvalidOption {
-                    name: "max_file_size",
-                    value: format!("{s} B"),
-                    message: format!("must be at least {} B", Self::MIN_FILE_SIZE),
-                });
-            }
-        }
-        if let Some(d) = self.max_file_duration {
-            if d.is_zero() {
-                return Err(InvalidOption {
-                    name: "max_file_duration",
-                    value: format!("{} s", d.as_secs_f64()),
-                    message: "must be > 0 s".into(),
-                });
-            }
-        }
-        Ok(())
-    }
-}
-
-/// One file of a bag as `metadata.yaml` lists it.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct BagFile {
-    /// File name relative to the bag directory.
-    pub path: String,
-    /// Earliest log time [ns since the epoch] (0 with no messages).
-    pub start_ns: u64,
-    /// Latest minus earliest log time [ns].
-    pub duration_ns: u64,
-    pub message_count: u64,
 }
 
 /// What [`BagWriter::close`] leaves behind.
@@ -271,8 +139,9 @@ pub struct BagWriter {
     files: Vec<BagFile>,
     sequence: u32,
     bounds: Option<(u64, u64)>,
-    /// The storage error that stopped writing: (file, message).
-    failed: Option<(PathBuf, String)>,
+    /// The storage error that stopped writing: (file, kind, message). Kept as parts
+    /// because `io::Error` is not `Clone` and every later call reports it again.
+    failed: Option<(PathBuf, ErrorKind, String)>,
     closed: bool,
     /// Bytes `metadata.yaml` occupies on disk, held so the final one fits on a full disk.
     meta_reserved: u64,
@@ -280,11 +149,8 @@ pub struct BagWriter {
     meta_key: (usize, usize),
 }
 
-fn io(path: &Path, e: impl std::fmt::Display) -> BagError {
-    BagError::Io {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
+fn io(path: &Path, e: std::io::Error) -> BagError {
+    BagError::io(path, e)
 }
 
 /// An mcap error on `path`: I/O failures become [`BagError::Io`] naming the file.
@@ -306,7 +172,11 @@ impl BagWriter {
     pub fn create_with(dir: &Path, opts: &WriterOptions) -> Result<Self, BagError> {
         opts.validate()?;
         if dir.exists() {
-            return Err(io(dir, "already exists; choose a new bag directory"));
+            return Err(BagError::io_msg(
+                dir,
+                ErrorKind::AlreadyExists,
+                "already exists; choose a new bag directory".into(),
+            ));
         }
         std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
         let base = dir
@@ -350,13 +220,16 @@ impl BagWriter {
 
     /// The storage error that stopped this writer, if any.
     pub fn failure(&self) -> Option<BagError> {
-        self.failed.as_ref().map(|(p, m)| io(p, m))
+        self.failed
+            .as_ref()
+            .map(|(p, k, m)| BagError::io_msg(p, *k, m.clone()))
     }
 
     fn check_failed(&self) -> Result<(), BagError> {
         match &self.failed {
-            Some((p, m)) => Err(io(
+            Some((p, k, m)) => Err(BagError::io_msg(
                 p,
+                *k,
                 format!("the bag stopped after an earlier error: {m}"),
             )),
             None => Ok(()),
@@ -365,16 +238,16 @@ impl BagWriter {
 
     fn fail(&mut self, e: BagError) -> BagError {
         if self.failed.is_none() {
-            let (p, m) = match &e {
-                BagError::Io { path, message } => (path.clone(), message.clone()),
+            self.failed = Some(match &e {
+                BagError::Io { path, source } => (path.clone(), source.kind(), source.to_string()),
                 other => (
                     self.current_file()
                         .map(Path::to_path_buf)
                         .unwrap_or_else(|| self.dir.clone()),
+                    ErrorKind::Other,
                     other.to_string(),
                 ),
-            };
-            self.failed = Some((p, m));
+            });
         }
         e
     }
@@ -454,7 +327,7 @@ impl BagWriter {
             durable: 0,
         };
         let Some(open) = self.open.as_mut() else {
-            return Err(io(&self.dir, "the bag is closed"));
+            return Err(closed_err(&self.dir));
         };
         let path = open.path.clone();
         match declare(&mut open.mcap, &path, &t) {
@@ -505,7 +378,7 @@ impl BagWriter {
             }
         }
         let Some(open) = self.open.as_mut() else {
-            return Err(io(&self.dir, "the bag is closed"));
+            return Err(closed_err(&self.dir));
         };
         let t = &mut self.topics[id.0];
         self.sequence = self.sequence.wrapping_add(1);
@@ -570,8 +443,14 @@ impl BagWriter {
         };
         let mut files = self.files.clone();
         files.push(open.stats.clone());
-        let yaml = self.yaml(&files, |t| t.written);
         let path = open.path.clone();
+        let yaml = match self.yaml(&files, |t| t.written) {
+            Ok(y) => y,
+            Err(e) => {
+                self.open = Some(open);
+                return Err(e);
+            }
+        };
         let done = (|| {
             let mut meta = BTreeMap::new();
             meta.insert("serialized_metadata".to_string(), yaml);
@@ -593,7 +472,7 @@ impl BagWriter {
             .mcap
             .into_inner()
             .into_inner()
-            .map_err(|e| io(&path, e.error()))?;
+            .map_err(|e| io(&path, e.into_error()))?;
         file.file.sync_data().map_err(|e| io(&path, e))?;
         for t in &mut self.topics {
             t.durable = t.written;
@@ -634,7 +513,7 @@ impl BagWriter {
         }
         let mut files = self.files.clone();
         files.extend(self.open.as_ref().map(|o| o.durable.clone()));
-        let yaml = self.yaml(&files, |t| t.durable);
+        let yaml = self.yaml(&files, |t| t.durable)?;
         let need = 2 * yaml.len() as u64 + 4096;
         if need > self.meta_reserved {
             let mut text = yaml;
@@ -706,13 +585,18 @@ impl BagWriter {
         })
     }
 
-    fn yaml(&self, files: &[BagFile], count: impl Fn(&Topic) -> u64) -> String {
-        let topics: Vec<(&str, &str, &str, u64)> = self
+    fn yaml(&self, files: &[BagFile], count: impl Fn(&Topic) -> u64) -> Result<String, BagError> {
+        let topics: Vec<TopicEntry<'_>> = self
             .topics
             .iter()
-            .map(|t| (t.name.as_str(), t.ty.as_str(), t.qos.as_str(), count(t)))
+            .map(|t| TopicEntry {
+                name: &t.name,
+                type_name: &t.ty,
+                qos: &t.qos,
+                message_count: count(t),
+            })
             .collect();
-        bag_metadata_yaml(files, &topics)
+        Metadata::new(files, &topics).to_yaml()
     }
 
     /// Finishes the bag: closes the open file (summary, footer) and writes
@@ -739,20 +623,23 @@ impl BagWriter {
                 self.fail(e);
             }
         }
-        if let Some((path, message)) = self.failed.clone() {
+        if let Some((path, kind, message)) = self.failed.clone() {
             let mut message = message;
             if let Err(more) = self.salvage() {
                 message = format!("{message}; {more}");
             }
             let kept: u64 = self.topics.iter().map(|t| t.durable).sum();
-            error = Some(io(
+            error = Some(BagError::io_msg(
                 &path,
+                kind,
                 format!("{message} (the bag keeps the {kept} messages written before)"),
             ));
         }
         let files = self.files.clone();
-        let yaml = self.yaml(&files, |t| t.durable);
-        if let Err(e) = self.write_metadata(&yaml) {
+        if let Err(e) = self
+            .yaml(&files, |t| t.durable)
+            .and_then(|yaml| self.write_metadata(&yaml))
+        {
             error.get_or_insert(e);
         }
         let (start, end) = files
@@ -790,6 +677,10 @@ impl Drop for BagWriter {
     }
 }
 
+fn closed_err(dir: &Path) -> BagError {
+    BagError::io_msg(dir, ErrorKind::Other, "the bag is closed".into())
+}
+
 /// Declares `t`'s schema and channel in `mcap`; returns the channel id.
 fn declare(mcap: &mut Mcap, path: &Path, t: &Topic) -> Result<u16, BagError> {
     let sid = mcap
@@ -802,90 +693,25 @@ fn declare(mcap: &mut Mcap, path: &Path, t: &Topic) -> Result<u16, BagError> {
         .map_err(|e| mcap_err(path, e))
 }
 
-fn yaml_string(s: &str) -> String {
-    format!(
-        "\"{}\"",
-        s.replace('\\', "\\\\")
-            .replace('"', "\\\"")
-            .replace('\n', "\\n")
-    )
-}
-
-/// rosbag2 `metadata.yaml`, version 8 (QoS as a YAML string), as Humble..Rolling read it,
-/// for a bag of one file.
-pub fn metadata_yaml(
-    file_name: &str,
-    topics: &BTreeMap<String, (String, u64)>,
-    start_ns: u64,
-    end_ns: u64,
-) -> String {
-    let total = topics.values().map(|(_, n)| n).sum();
-    let files = [BagFile {
-        path: file_name.to_string(),
-        start_ns,
-        duration_ns: end_ns.saturating_sub(start_ns),
-        message_count: total,
-    }];
-    let topics: Vec<(&str, &str, &str, u64)> = topics
-        .iter()
-        .map(|(t, (ty, n))| (t.as_str(), ty.as_str(), RELIABLE_VOLATILE_10, *n))
-        .collect();
-    bag_metadata_yaml(&files, &topics)
-}
-
-/// rosbag2 `metadata.yaml`, version 8, for `files` and `topics` (name, type, offered QoS
-/// YAML, message count). Chunk compression is MCAP-internal, a storage option to rosbag2,
-/// so `compression_format` and `compression_mode` stay empty.
-pub fn bag_metadata_yaml(files: &[BagFile], topics: &[(&str, &str, &str, u64)]) -> String {
-    let total: u64 = files.iter().map(|f| f.message_count).sum();
-    let with_msgs = files.iter().filter(|f| f.message_count > 0);
-    let start = with_msgs.clone().map(|f| f.start_ns).min().unwrap_or(0);
-    let end = with_msgs
-        .map(|f| f.start_ns + f.duration_ns)
-        .max()
-        .unwrap_or(0);
-    let mut s =
-        String::from("rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: mcap\n");
-    s += &format!(
-        "  duration:\n    nanoseconds: {}\n  starting_time:\n    nanoseconds_since_epoch: {}\n",
-        end.saturating_sub(start),
-        start
-    );
-    s += &format!("  message_count: {total}\n  topics_with_message_count:\n");
-    if topics.is_empty() {
-        s.truncate(s.len() - 1);
-        s += " []\n";
-    }
-    for (topic, ty, qos, n) in topics {
-        s += &format!(
-            "    - topic_metadata:\n        name: {topic}\n        type: {ty}\n        serialization_format: cdr\n        offered_qos_profiles: {}\n        type_description_hash: \"\"\n      message_count: {n}\n",
-            yaml_string(qos)
-        );
-    }
-    s += "  compression_format: \"\"\n  compression_mode: \"\"\n  relative_file_paths:\n";
-    for f in files {
-        s += &format!("    - {}\n", f.path);
-    }
-    s += "  files:\n";
-    for f in files {
-        s += &format!(
-            "    - path: {}\n      starting_time:\n        nanoseconds_since_epoch: {}\n      duration:\n        nanoseconds: {}\n      message_count: {}\n",
-            f.path, f.start_ns, f.duration_ns, f.message_count
-        );
-    }
-    s += "  custom_data: ~\n  ros_distro: jazzy\n";
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use brake_msgs::{BrakeState, Header, Time};
+    use std::time::Duration;
 
-    fn tmp(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("brake_bag_unit_{tag}_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        d
+    fn metadata(dir: &Path) -> crate::metadata::BagInformation {
+        let text = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
+        Metadata::from_yaml(&text)
+            .unwrap_or_else(|e| panic!("{e}\n{text}"))
+            .rosbag2_bagfile_information
+    }
+
+    /// A bag directory that does not exist yet (the writer creates it) inside a temporary
+    /// directory removed when the guard drops.
+    fn tmp(tag: &str) -> (tempfile::TempDir, PathBuf) {
+        let root = tempfile::tempdir().unwrap();
+        let d = root.path().join(tag);
+        (root, d)
     }
 
     fn state(k: u32) -> BrakeState {
@@ -917,7 +743,7 @@ mod tests {
 
     #[test]
     fn writes_a_bag_that_reads_back() {
-        let dir = tmp("basic");
+        let (_root, dir) = tmp("basic");
         let mut w = BagWriter::create(&dir).unwrap();
         w.add_topic(
             "/brake/brake_state",
@@ -950,13 +776,12 @@ mod tests {
         assert!(std::fs::read_to_string(dir.join("metadata.yaml"))
             .unwrap()
             .contains("message_count: 10"));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn every_compression_reads_back_and_names_itself_in_the_chunks() {
         for c in [Compression::None, Compression::Zstd, Compression::Lz4] {
-            let dir = tmp(c.name());
+            let (_root, dir) = tmp(c.name());
             let opts = WriterOptions {
                 compression: c,
                 chunk_size: 4096,
@@ -986,9 +811,11 @@ mod tests {
                 other => other.name(),
             };
             assert!(summary.chunk_indexes.iter().all(|i| i.compression == want));
-            let yaml = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
-            assert!(yaml.contains("compression_format: \"\"\n  compression_mode: \"\""));
-            let _ = std::fs::remove_dir_all(&dir);
+            let m = metadata(&dir);
+            assert_eq!(
+                (m.compression_format.as_str(), m.compression_mode.as_str()),
+                ("", "")
+            );
         }
     }
 
@@ -1012,7 +839,7 @@ mod tests {
                 },
             ),
         ] {
-            let dir = tmp(tag);
+            let (_root, dir) = tmp(tag);
             let mut w = BagWriter::create_with(&dir, &opts).unwrap();
             w.add_topic("/a", "brake_msgs/msg/BrakeState", RELIABLE_VOLATILE_10)
                 .unwrap();
@@ -1063,19 +890,31 @@ mod tests {
             }
             assert_eq!(all.len() as u32, n);
             assert!(all.iter().enumerate().all(|(k, m)| m.2 == state(k as u32)));
-            let yaml = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
-            for f in &c.files {
-                assert!(yaml.contains(&format!("    - path: {}\n", f.path)));
-                assert!(yaml.contains(&format!("      message_count: {}\n", f.message_count)));
-            }
-            assert!(yaml.contains(&format!("  message_count: {n}\n")));
-            let _ = std::fs::remove_dir_all(&dir);
+            let m = metadata(&dir);
+            let listed: Vec<(&str, u64)> = m
+                .files
+                .iter()
+                .map(|f| (f.path.as_str(), f.message_count))
+                .collect();
+            let written: Vec<(&str, u64)> = c
+                .files
+                .iter()
+                .map(|f| (f.path.as_str(), f.message_count))
+                .collect();
+            assert_eq!(listed, written, "{tag}");
+            assert_eq!(m.message_count, n as u64);
+            let per_topic: u64 = m
+                .topics_with_message_count
+                .iter()
+                .map(|t| t.message_count)
+                .sum();
+            assert_eq!(per_topic, n as u64);
         }
     }
 
     #[test]
     fn bad_options_are_refused_with_their_values() {
-        let dir = tmp("badopts");
+        let (_root, dir) = tmp("badopts");
         for (opts, needle) in [
             (
                 WriterOptions {
@@ -1112,7 +951,7 @@ mod tests {
 
     #[test]
     fn a_dropped_writer_leaves_a_complete_bag() {
-        let dir = tmp("drop");
+        let (_root, dir) = tmp("drop");
         {
             let mut w = BagWriter::create(&dir).unwrap();
             w.add_topic("/a", "brake_msgs/msg/BrakeState", RELIABLE_VOLATILE_10)
@@ -1132,12 +971,11 @@ mod tests {
         assert!(std::fs::read_to_string(dir.join("metadata.yaml"))
             .unwrap()
             .contains("message_count: 20"));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn a_storage_error_at_a_split_names_the_file_and_keeps_the_finished_ones() {
-        let dir = tmp("split_enospc");
+        let (_root, dir) = tmp("split_enospc");
         let opts = WriterOptions {
             compression: Compression::None,
             chunk_size: 4096,
@@ -1168,7 +1006,14 @@ mod tests {
                 }
             }
         }
-        let e = err.expect("writing into /dev/full must fail").to_string();
+        let err = err.expect("writing into /dev/full must fail");
+        // the OS error itself is the source, so callers can tell a full disk by its kind
+        match &err {
+            BagError::Io { source, .. } => assert_eq!(source.kind(), ErrorKind::StorageFull),
+            other => panic!("expected an I/O error, got {other:?}"),
+        }
+        assert!(std::error::Error::source(&err).is_some());
+        let e = err.to_string();
         assert!(
             e.contains("No space left on device") && e.contains(&format!("{base}_1.mcap")),
             "{e}"
@@ -1185,9 +1030,8 @@ mod tests {
         assert_eq!(c.files.len(), 1);
         assert_eq!(c.files[0].message_count, ok);
         assert_eq!(read_all(&dir.join(&c.files[0].path)).len() as u64, ok);
-        let yaml = std::fs::read_to_string(dir.join("metadata.yaml")).unwrap();
-        assert!(yaml.contains(&format!("  message_count: {ok}\n")), "{yaml}");
-        assert!(!yaml.contains("_1.mcap"), "{yaml}");
-        let _ = std::fs::remove_dir_all(&dir);
+        let m = metadata(&dir);
+        assert_eq!(m.message_count, ok);
+        assert_eq!(m.relative_file_paths, [c.files[0].path.clone()]);
     }
 }

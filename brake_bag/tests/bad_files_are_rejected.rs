@@ -19,7 +19,8 @@ fn open_and_read(path: &std::path::Path) -> Result<u64, BagError> {
 
 #[test]
 fn a_good_bag_reads_back_whole() {
-    let dir = common::temp_dir("good").join("run");
+    let tmp = common::temp_dir("good");
+    let dir = tmp.path().join("run");
     let summary = common::write_sample(&dir, 400, 100, |_| {});
     let r = BagReader::open(&dir).unwrap();
     let info = r.info().unwrap();
@@ -48,7 +49,8 @@ fn a_good_bag_reads_back_whole() {
 
 #[test]
 fn each_kind_of_bad_file_is_named() {
-    let dir = common::temp_dir("bad");
+    let tmp = common::temp_dir("bad");
+    let dir = tmp.path().to_path_buf();
     let good = dir.join("good");
     common::write_sample(&good, 200, 50, |_| {});
     let bytes = std::fs::read(common::mcap_file(&good)).unwrap();
@@ -95,13 +97,13 @@ fn each_kind_of_bad_file_is_named() {
         BagReader::open(&no_bag).err().unwrap(),
         BagError::NotABag { .. }
     ));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 fn sample_bytes() -> &'static [u8] {
     static BYTES: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
     BYTES.get_or_init(|| {
-        let dir = common::temp_dir("prop").join("run");
+        let tmp = common::temp_dir("prop");
+        let dir = tmp.path().join("run");
         common::write_sample(&dir, 120, 40, |_| {});
         std::fs::read(common::mcap_file(&dir)).unwrap()
     })
@@ -126,13 +128,12 @@ proptest! {
         if cut == 1 {
             b.truncate((b.len() as f64 * at) as usize);
         }
-        let dir = std::env::temp_dir().join(format!("brake_bag_prop_case_{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = common::temp_dir("prop_case");
+        let dir = tmp.path().to_path_buf();
         let path = dir.join("case.mcap");
         std::fs::write(&path, &b).unwrap();
         let _ = open_and_read(&path);
         let out = dir.join("recovered");
-        let _ = std::fs::remove_dir_all(&out);
         let _ = brake_bag::recover(&path, &out);
     }
 }

@@ -8,7 +8,8 @@ use brake_bag::{BagError, BagReader};
 /// The bytes on disk right after flush `k` are what a SIGKILL at that moment leaves.
 #[test]
 fn killed_after_a_flush_keeps_every_flushed_message() {
-    let dir = common::temp_dir("recover");
+    let tmp = common::temp_dir("recover");
+    let dir = tmp.path().to_path_buf();
     let live = dir.join("live");
     let file = common::mcap_file(&live);
     let mut snapshots = Vec::new();
@@ -50,12 +51,12 @@ fn killed_after_a_flush_keeps_every_flushed_message() {
             "{meta}"
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn a_cut_inside_a_chunk_keeps_the_chunks_before_it() {
-    let dir = common::temp_dir("recover_cut");
+    let tmp = common::temp_dir("recover_cut");
+    let dir = tmp.path().to_path_buf();
     let good = dir.join("good");
     common::write_sample(&good, 1000, 100, |_| {});
     let bytes = std::fs::read(common::mcap_file(&good)).unwrap();
@@ -91,5 +92,4 @@ fn a_cut_inside_a_chunk_keeps_the_chunks_before_it() {
         brake_bag::recover(&text, &dir.join("x")),
         Err(BagError::NotMcap { .. })
     ));
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -10,10 +10,8 @@ use brake_msgs::*;
 #[test]
 fn rosbags_and_mcap_ros2_decode_every_message() {
     brake_node::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
-    let dir = std::env::temp_dir()
-        .join(format!("brake_bag_readers_{}", std::process::id()))
-        .join("run1");
-    let _ = std::fs::remove_dir_all(&dir);
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("run1");
     let mut w = BagWriter::create(&dir).unwrap();
     let h = |k: u32| Header {
         stamp: Time {
@@ -168,5 +166,4 @@ fn rosbags_and_mcap_ros2_decode_every_message() {
         Some(-0.001)
     );
     println!("readers: {}", stdout.trim());
-    let _ = std::fs::remove_dir_all(dir.parent().unwrap());
 }

@@ -396,9 +396,8 @@ impl Pipeline {
                 d.notify_one();
                 end
             })
-            .map_err(|e| BagError::Io {
-                path: dir.to_path_buf(),
-                message: format!("starting the writer thread: {e}"),
+            .map_err(|e| {
+                BagError::io_msg(dir, e.kind(), format!("starting the writer thread: {e}"))
             })?;
         Ok(Self {
             feed: Feed { shared },

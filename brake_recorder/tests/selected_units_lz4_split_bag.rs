@@ -75,7 +75,7 @@ fn selected_units_with_lz4_and_size_split_decode_in_both_readers() {
     let mut total = 0;
     for f in files {
         let p = f["path"].as_str().unwrap();
-        assert!(yaml.contains(&format!("    - path: {p}\n")), "{yaml}");
+        assert!(yaml.contains(&format!("- path: {p}\n")), "{yaml}");
         let bytes = std::fs::read(bag.join(p)).unwrap();
         let summary = mcap::Summary::read(&bytes)
             .unwrap()

@@ -5,11 +5,12 @@ use brake_bag::{encode_cdr, BagWriter};
 use brake_msgs::{BrakeState, Header, Time, ValveCommand};
 use std::path::{Path, PathBuf};
 
-pub fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("brake_bag_{tag}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh directory, removed with everything in it when the guard drops.
+pub fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("brake_bag_{tag}_"))
+        .tempdir()
+        .unwrap()
 }
 
 /// Message `k` of the sample run: a 2 kHz brake state and valve command [ns stamps].
