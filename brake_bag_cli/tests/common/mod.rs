@@ -16,11 +16,12 @@ friction: {ramp: {start_time: 0.0, duration: 0.05, from: 0.38, to: 0.34}}
 suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.003, frequency: 40.0}}
 ";
 
-pub fn temp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("brake_bag_tools_{tag}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh directory, removed with everything in it when the guard drops.
+pub fn temp_dir(tag: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("brake_bag_cli_{tag}_"))
+        .tempdir()
+        .unwrap()
 }
 
 /// Kills what is left of a set of processes when dropped (a failing test leaves nothing).

@@ -25,7 +25,8 @@ fn a_replayed_bag_records_to_the_same_payloads_and_stamps() {
     if !rerun_test_in_netns("a_replayed_bag_records_to_the_same_payloads_and_stamps") {
         return;
     }
-    let dir = common::temp_dir("rrr");
+    let tmp = common::temp_dir("rrr");
+    let dir = tmp.path().to_path_buf();
     let (first, summary) = common::record_lockstep_run(&dir, "first");
     let original = messages(&first);
     let steps = original["/brake/supporting_force"].len();
@@ -60,5 +61,4 @@ fn a_replayed_bag_records_to_the_same_payloads_and_stamps() {
         original.len(),
         original.values().map(Vec::len).sum::<usize>()
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -12,7 +12,8 @@ fn regress_reproduces_a_recorded_lockstep_run_and_flags_a_changed_law() {
     if !rerun_test_in_netns("regress_reproduces_a_recorded_lockstep_run_and_flags_a_changed_law") {
         return;
     }
-    let dir = common::temp_dir("regress");
+    let tmp = common::temp_dir("regress");
+    let dir = tmp.path().to_path_buf();
     let (bag, summary) = common::record_lockstep_run(&dir, "run");
     let bag = bag.to_str().unwrap();
 
@@ -62,5 +63,4 @@ fn regress_reproduces_a_recorded_lockstep_run_and_flags_a_changed_law() {
         common::brake_bag(&["regress", bag, "--ros-args", "-p", "spool.damping:=-5.0"]);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("damping"), "{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -19,7 +19,7 @@
 
 use anyhow::Context as _;
 use brake_bag::BagReader;
-use brake_bag_tools::{info, play, regress};
+use brake_bag_cli::{info, play, regress};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;

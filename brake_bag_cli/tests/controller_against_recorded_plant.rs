@@ -32,7 +32,8 @@ fn a_controller_fed_from_a_bag_answers_as_it_did_live() {
     if !rerun_test_in_netns("a_controller_fed_from_a_bag_answers_as_it_did_live") {
         return;
     }
-    let dir = common::temp_dir("rig");
+    let tmp = common::temp_dir("rig");
+    let dir = tmp.path().to_path_buf();
     let (first, recorded) = common::record_lockstep_run(&dir, "live");
     let live = commands(&first, "/brake/valve_command");
     assert!(live.len() >= 1000, "{recorded}");
@@ -131,5 +132,4 @@ fn a_controller_fed_from_a_bag_answers_as_it_did_live() {
         live.len(),
         played["resent"]
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

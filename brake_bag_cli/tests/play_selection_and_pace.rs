@@ -2,7 +2,7 @@
 //! and `/clock` time, QoS taken from the bag, and the raw CDR pass-through that makes a
 //! replayed message byte-identical to the recorded one.
 
-use brake_bag_tools::play::{qos_from_bag, Pace, PlayError, RawCdr, Selection};
+use brake_bag_cli::play::{qos_from_bag, Pace, PlayError, RawCdr, Selection};
 use brake_msgs::{BrakeState, Header, Time};
 
 #[test]
@@ -104,7 +104,7 @@ fn qos_comes_from_the_bag() {
 #[test]
 fn stamp_order_restores_step_order_within_its_window() {
     use brake_bag::BagMessage;
-    use brake_bag_tools::play::StampOrder;
+    use brake_bag_cli::play::StampOrder;
     let msg = |topic: &str, stamp: u64| BagMessage {
         topic: topic.into(),
         type_name: String::new(),

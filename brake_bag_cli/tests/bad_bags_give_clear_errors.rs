@@ -12,7 +12,8 @@ fn bad_bags_and_options_give_clear_errors_and_exit_codes() {
     if !rerun_test_in_netns("bad_bags_and_options_give_clear_errors_and_exit_codes") {
         return;
     }
-    let dir = common::temp_dir("bad");
+    let tmp = common::temp_dir("bad");
+    let dir = tmp.path().to_path_buf();
     let text = dir.join("notes.mcap");
     std::fs::write(&text, "not a bag\n").unwrap();
     let good = dir.join("good");
@@ -111,5 +112,4 @@ fn bad_bags_and_options_give_clear_errors_and_exit_codes() {
     assert_eq!(code, 2, "{err}");
     let (code, _, err) = common::brake_bag(&["frobnicate"]);
     assert_eq!(code, 2, "{err}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
