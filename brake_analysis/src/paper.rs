@@ -348,8 +348,19 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let csv = out.join("csv");
     std::fs::create_dir_all(&csv)?;
+    write_fig04(out, &csv, a)?;
+    write_fig05b(out, &csv, results, a)?;
+    write_fig09a(out, &csv, a)?;
+    write_fig09b(out, &csv, a)?;
+    write_fig10(out, &csv, a)?;
+    let json = serde_json::to_string_pretty(results)?;
+    std::fs::write(out.join("results.json"), json + "\n")?;
+    std::fs::write(out.join("report.md"), report(results))?;
+    Ok(())
+}
 
-    // fig. 4
+/// Fig. 4: alpha over suspension travel and arm length (CSV per axis, one figure).
+fn write_fig04(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
     let mm = |v: &[f64]| scaled(v, 1e3);
     let mut cols: Vec<Vec<f64>> = vec![mm(&a.alpha.dy)];
     cols.extend(a.alpha.alpha_vs_dy.iter().cloned());
@@ -423,9 +434,11 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
                 },
             ],
         },
-    )?;
+    )
+}
 
-    // fig. 5b
+/// Fig. 5b: the conventional brake on the test rig: force-to-torque ratios while braking.
+fn write_fig05b(out: &Path, csv: &Path, results: &Results, a: &Artifacts) -> anyhow::Result<()> {
     write_trace(&csv.join("fig05b_test_rig.csv"), &a.rig.trace)?;
     let t = &a.rig.trace;
     let m_max = t
@@ -491,9 +504,11 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
                 },
             ],
         },
-    )?;
+    )
+}
 
-    // fig. 9a
+/// Fig. 9a: step responses.
+fn write_fig09a(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
     write_trace(&csv.join("fig09a_steps.csv"), &a.steps.trace)?;
     let t = &a.steps.trace;
     let every = |v: &Vec<f64>| v.iter().step_by(4).copied().collect::<Vec<f64>>();
@@ -549,9 +564,11 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
                 },
             ],
         },
-    )?;
+    )
+}
 
-    // fig. 9b
+/// Fig. 9b: the mu ramp, closed and open loop.
+fn write_fig09b(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
     for r in &a.ramps {
         let name = format!(
             "fig09b_mu_ramp_{}bar_{}.csv",
@@ -617,9 +634,11 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
                 },
             ],
         },
-    )?;
+    )
+}
 
-    // fig. 10
+/// Fig. 10: one CSV per sweep, then the small-amplitude and the amplitude figures.
+fn write_fig10(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
     for s in &a.sweeps {
         let f: Vec<f64> = s.points.iter().map(|p| p.frequency_hz).collect();
         let col = |g: fn(&BodePoint) -> f64| s.points.iter().map(g).collect::<Vec<f64>>();
@@ -648,83 +667,82 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
             ],
         )?;
     }
-    let bode_fig = |title: &str, small_only: bool| {
-        let mut mag = Vec::new();
-        let mut phase = Vec::new();
-        let pressures: Vec<f64> = PRESSURES_BAR.to_vec();
-        for s in a
-            .sweeps
-            .iter()
-            .filter(|s| (s.amplitude_n == SMALL_AMPLITUDE_N) || !small_only)
-        {
-            let i = pressures
-                .iter()
-                .position(|p| *p == s.p_set_bar)
-                .unwrap_or(0);
-            let f: Vec<f64> = s.points.iter().map(|p| p.frequency_hz).collect();
-            let small = s.amplitude_n == SMALL_AMPLITUDE_N;
-            let label = format!("{} bar, nonlinear, {:.1} N", s.p_set_bar, s.amplitude_n);
-            let m = Series::new(
-                label.clone(),
-                f.clone(),
-                s.points.iter().map(|p| p.nonlinear_db).collect(),
-                PALETTE[i],
-            );
-            let ph = Series::new(
-                label,
-                f.clone(),
-                s.points.iter().map(|p| p.nonlinear_deg).collect(),
-                PALETTE[i],
-            );
-            if small_only {
-                mag.push(m);
-                phase.push(ph);
-                mag.push(
-                    Series::new(
-                        format!("{} bar, linear (eq. 7)", s.p_set_bar),
-                        f.clone(),
-                        s.points.iter().map(|p| p.reduced_db).collect(),
-                        PALETTE[i],
-                    )
-                    .dashed(),
-                );
-                phase.push(
-                    Series::new(
-                        format!("{} bar, linear (eq. 7)", s.p_set_bar),
-                        f,
-                        s.points.iter().map(|p| p.reduced_deg).collect(),
-                        PALETTE[i],
-                    )
-                    .dashed(),
-                );
-            } else {
-                mag.push(if small { m } else { m.dashed() });
-                phase.push(if small { ph } else { ph.dashed() });
-            }
-        }
-        Figure {
-            title: title.into(),
-            x_label: "frequency [Hz]".into(),
-            log_x: true,
-            panels: vec![
-                Panel {
-                    y_label: "|F_S / F_S,set| [dB]".into(),
-                    series: mag,
-                },
-                Panel {
-                    y_label: "phase [deg]".into(),
-                    series: phase,
-                },
-            ],
-        }
-    };
-    draw(&out.join("fig10_bode.png"), &bode_fig("Fig. 10: Bode of F_S / F_S,set at 10, 50, 100 bar: stepped sine (0.5 N) vs linear model", true))?;
-    draw(&out.join("fig10_bode_amplitude.png"), &bode_fig("Fig. 10 (amplitude): 0.5 N vs 25 % of the mean demand: larger sines give lower, flatter peaks", false))?;
-
-    let json = serde_json::to_string_pretty(results)?;
-    std::fs::write(out.join("results.json"), json + "\n")?;
-    std::fs::write(out.join("report.md"), report(results))?;
+    draw(&out.join("fig10_bode.png"), &bode_figure(a, "Fig. 10: Bode of F_S / F_S,set at 10, 50, 100 bar: stepped sine (0.5 N) vs linear model", true))?;
+    draw(&out.join("fig10_bode_amplitude.png"), &bode_figure(a, "Fig. 10 (amplitude): 0.5 N vs 25 % of the mean demand: larger sines give lower, flatter peaks", false))?;
     Ok(())
+}
+
+/// A Bode figure of the sweeps: with `small_only`, the 0.5 N sweeps beside the linear
+/// model; else every amplitude, the large ones dashed.
+fn bode_figure(a: &Artifacts, title: &str, small_only: bool) -> Figure {
+    let mut mag = Vec::new();
+    let mut phase = Vec::new();
+    let pressures: Vec<f64> = PRESSURES_BAR.to_vec();
+    for s in a
+        .sweeps
+        .iter()
+        .filter(|s| (s.amplitude_n == SMALL_AMPLITUDE_N) || !small_only)
+    {
+        let i = pressures
+            .iter()
+            .position(|p| *p == s.p_set_bar)
+            .unwrap_or(0);
+        let f: Vec<f64> = s.points.iter().map(|p| p.frequency_hz).collect();
+        let small = s.amplitude_n == SMALL_AMPLITUDE_N;
+        let label = format!("{} bar, nonlinear, {:.1} N", s.p_set_bar, s.amplitude_n);
+        let m = Series::new(
+            label.clone(),
+            f.clone(),
+            s.points.iter().map(|p| p.nonlinear_db).collect(),
+            PALETTE[i],
+        );
+        let ph = Series::new(
+            label,
+            f.clone(),
+            s.points.iter().map(|p| p.nonlinear_deg).collect(),
+            PALETTE[i],
+        );
+        if small_only {
+            mag.push(m);
+            phase.push(ph);
+            mag.push(
+                Series::new(
+                    format!("{} bar, linear (eq. 7)", s.p_set_bar),
+                    f.clone(),
+                    s.points.iter().map(|p| p.reduced_db).collect(),
+                    PALETTE[i],
+                )
+                .dashed(),
+            );
+            phase.push(
+                Series::new(
+                    format!("{} bar, linear (eq. 7)", s.p_set_bar),
+                    f,
+                    s.points.iter().map(|p| p.reduced_deg).collect(),
+                    PALETTE[i],
+                )
+                .dashed(),
+            );
+        } else {
+            mag.push(if small { m } else { m.dashed() });
+            phase.push(if small { ph } else { ph.dashed() });
+        }
+    }
+    Figure {
+        title: title.into(),
+        x_label: "frequency [Hz]".into(),
+        log_x: true,
+        panels: vec![
+            Panel {
+                y_label: "|F_S / F_S,set| [dB]".into(),
+                series: mag,
+            },
+            Panel {
+                y_label: "phase [deg]".into(),
+                series: phase,
+            },
+        ],
+    }
 }
 
 fn f2(v: f64) -> String {

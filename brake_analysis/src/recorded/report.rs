@@ -311,8 +311,22 @@ fn nearest<T>(v: &[T], close: impl Fn(&T) -> bool, distance: impl Fn(&T) -> f64)
 pub fn markdown(r: &BagReport) -> String {
     let a = &r.recorded;
     let m = r.model.as_ref();
-    let bar = a.bar_per_newton;
     let mut s = String::new();
+    markdown_header(&mut s, r);
+    markdown_steps(&mut s, a, m);
+    markdown_error_windows(&mut s, a, m);
+    markdown_frequency(&mut s, a, m);
+    if !a.unclassified.is_empty() {
+        let _ = writeln!(s, "## Other demand changes\n\nThe demand moved without forming a step or a sine (ramps, noise) in: {}.\n", a.unclassified.iter().map(|u| format!("{:.3}..{:.3} s", u.start, u.end)).collect::<Vec<_>>().join(", "));
+    }
+    s
+}
+
+/// Title, what was recorded, gaps, the model comparison and the units.
+fn markdown_header(s: &mut String, r: &BagReport) {
+    let a = &r.recorded;
+    let m = r.model.as_ref();
+    let bar = a.bar_per_newton;
     let _ = writeln!(s, "# Bag analysis: {}\n", r.source);
     let unit = if a.namespace.is_empty() {
         "in-process run".to_string()
@@ -365,7 +379,10 @@ pub fn markdown(r: &BagReport) -> String {
     }
     let _ = writeln!(s, "Units: the tables show demands as set pressure p_set = F_S,set / A_valve in bar ({:.3} N per bar) and times in ms, like the reproduction's tables; `analysis.json` holds the SI values (N, Pa, s) beside them. \"-\" = not measurable or no counterpart.\n", 1.0 / bar);
     let _ = writeln!(s, "![response](response.png)\n");
+}
 
+/// The step table: recorded metrics beside the model's nearest step.
+fn markdown_steps(s: &mut String, a: &RecordedAnalysis, m: Option<&ModelComparison>) {
     let _ = writeln!(s, "## Step responses\n");
     if a.steps.is_empty() {
         let _ = writeln!(
@@ -409,7 +426,11 @@ pub fn markdown(r: &BagReport) -> String {
         }
         let _ = writeln!(s);
     }
+}
 
+/// The steady-window table: error, drift and pressure change, recorded and model.
+fn markdown_error_windows(s: &mut String, a: &RecordedAnalysis, m: Option<&ModelComparison>) {
+    let bar = a.bar_per_newton;
     let _ = writeln!(
         s,
         "## Error response in steady periods\n\n![error](error.png)\n"
@@ -459,7 +480,11 @@ pub fn markdown(r: &BagReport) -> String {
         }
         let _ = writeln!(s);
     }
+}
 
+/// The frequency response: one pair of tables per sweep.
+fn markdown_frequency(s: &mut String, a: &RecordedAnalysis, m: Option<&ModelComparison>) {
+    let bar = a.bar_per_newton;
     let _ = writeln!(s, "## Frequency response\n");
     if a.sweeps.is_empty() {
         let _ = writeln!(s, "No sine segments in the demand.\n");
@@ -474,58 +499,64 @@ pub fn markdown(r: &BagReport) -> String {
                     |q| (q.offset - sw.offset).abs(),
                 )
             });
-            let _ = writeln!(
-                s,
-                "### Around {:.2} bar ({:.3} N)\n",
-                sw.offset * bar,
-                sw.offset
-            );
-            let _ = writeln!(
-                s,
-                "| | peak [Hz] | peak [dB] | -3 dB bandwidth [Hz] |\n|---|---|---|---|"
-            );
-            let _ = writeln!(
-                s,
-                "| recorded | {} | {} | {} |",
-                f2(sw.peak_hz),
-                f2(sw.peak_db),
-                opt2(sw.bandwidth_hz)
-            );
-            if let Some(q) = msw {
-                let _ = writeln!(
-                    s,
-                    "| model | {} | {} | {} |",
-                    f2(q.peak_hz),
-                    f2(q.peak_db),
-                    opt2(q.bandwidth_hz)
-                );
-            }
-            let _ = writeln!(s, "\n| f [Hz] | periods | sine amplitude [N] | gain [dB] | gain, model [dB] | phase [deg] | phase, model [deg] |\n|---|---|---|---|---|---|---|");
-            for p in &sw.points {
-                let mp = msw.and_then(|q| {
-                    nearest(
-                        &q.points,
-                        |x| (x.frequency_hz / p.frequency_hz - 1.0).abs() <= 0.02,
-                        |x| (x.frequency_hz - p.frequency_hz).abs(),
-                    )
-                });
-                let _ = writeln!(
-                    s,
-                    "| {:.3} | {} | {:.3} | {} | {} | {} | {} |",
-                    p.frequency_hz,
-                    p.periods,
-                    p.demand_amplitude,
-                    f2(p.gain_db),
-                    mp.map_or("-".into(), |x| f2(x.gain_db)),
-                    f2(p.phase_deg),
-                    mp.map_or("-".into(), |x| f2(x.phase_deg)),
-                );
-            }
-            let _ = writeln!(s);
+            sweep_tables(s, sw, msw, bar);
         }
     }
-    if !a.unclassified.is_empty() {
-        let _ = writeln!(s, "## Other demand changes\n\nThe demand moved without forming a step or a sine (ramps, noise) in: {}.\n", a.unclassified.iter().map(|u| format!("{:.3}..{:.3} s", u.start, u.end)).collect::<Vec<_>>().join(", "));
+}
+
+/// One sweep's peak table and its point table, recorded beside the model's nearest sweep.
+fn sweep_tables(
+    s: &mut String,
+    sw: &super::SweepEstimate,
+    msw: Option<&super::SweepEstimate>,
+    bar: f64,
+) {
+    let _ = writeln!(
+        s,
+        "### Around {:.2} bar ({:.3} N)\n",
+        sw.offset * bar,
+        sw.offset
+    );
+    let _ = writeln!(
+        s,
+        "| | peak [Hz] | peak [dB] | -3 dB bandwidth [Hz] |\n|---|---|---|---|"
+    );
+    let _ = writeln!(
+        s,
+        "| recorded | {} | {} | {} |",
+        f2(sw.peak_hz),
+        f2(sw.peak_db),
+        opt2(sw.bandwidth_hz)
+    );
+    if let Some(q) = msw {
+        let _ = writeln!(
+            s,
+            "| model | {} | {} | {} |",
+            f2(q.peak_hz),
+            f2(q.peak_db),
+            opt2(q.bandwidth_hz)
+        );
     }
-    s
+    let _ = writeln!(s, "\n| f [Hz] | periods | sine amplitude [N] | gain [dB] | gain, model [dB] | phase [deg] | phase, model [deg] |\n|---|---|---|---|---|---|---|");
+    for p in &sw.points {
+        let mp = msw.and_then(|q| {
+            nearest(
+                &q.points,
+                |x| (x.frequency_hz / p.frequency_hz - 1.0).abs() <= 0.02,
+                |x| (x.frequency_hz - p.frequency_hz).abs(),
+            )
+        });
+        let _ = writeln!(
+            s,
+            "| {:.3} | {} | {:.3} | {} | {} | {} | {} |",
+            p.frequency_hz,
+            p.periods,
+            p.demand_amplitude,
+            f2(p.gain_db),
+            mp.map_or("-".into(), |x| f2(x.gain_db)),
+            f2(p.phase_deg),
+            mp.map_or("-".into(), |x| f2(x.phase_deg)),
+        );
+    }
+    let _ = writeln!(s);
 }
