@@ -1,4 +1,5 @@
-//! The paper's experiments (DESIGN.md section 6) run on the nonlinear model. Each function
+//! The paper's experiments (figs. 4, 5b, 9a, 9b, 10, the linear analysis and the delay
+//! margin; README, "What the outputs mean") run on the nonlinear model. Each function
 //! is pure: parameters in, results and time series out. `paper` runs them in parallel.
 
 use crate::metrics::{linear_fit, mean_and_cv, step_metrics, Demodulator, StepMetrics};

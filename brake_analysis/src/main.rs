@@ -28,7 +28,7 @@ struct Cli {
 
 #[derive(clap::Args)]
 struct ParamFiles {
-    /// ROS 2 parameter file with a `brake_plant_sim:` entry (defaults: DESIGN.md 3.3).
+    /// ROS 2 parameter file with a `brake_plant_sim:` entry (defaults: docs/model.md, Parameters).
     #[arg(long)]
     plant_params: Option<PathBuf>,
     /// ROS 2 parameter file with a `brake_controller:` entry.

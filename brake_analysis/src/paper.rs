@@ -1,4 +1,4 @@
-//! `brake_analysis paper`: runs every experiment of DESIGN.md section 6 in parallel and
+//! `brake_analysis paper`: runs every experiment of the paper (see `experiments`) in parallel and
 //! writes PNG figures, CSV time series, `report.md` and `results.json` into one directory.
 //! Outputs hold no timings, so two runs give byte-identical files.
 
@@ -753,7 +753,7 @@ fn f2(v: f64) -> String {
 pub fn report(r: &Results) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Reproduction of the paper's results\n");
-    let _ = writeln!(s, "Nonlinear model (plant + hydromechanical valve, RK4 at {} us), parameters of DESIGN.md 3.3, mu0 = {}. Every number below is computed by `brake_analysis paper`; CSV files in `csv/` hold every time series.\n", r.setup.plant.integration.rk4_step() * 1e6, r.setup.mu0);
+    let _ = writeln!(s, "Nonlinear model (plant + hydromechanical valve, RK4 at {} us), parameters of docs/model.md (Parameters), mu0 = {}. Every number below is computed by `brake_analysis paper`; CSV files in `csv/` hold every time series.\n", r.setup.plant.integration.rk4_step() * 1e6, r.setup.mu0);
     let a = &r.alpha;
     let _ = writeln!(
         s,
@@ -813,7 +813,7 @@ pub fn report(r: &Results) -> String {
         );
     }
     let _ = writeln!(s, "\n## Linear analysis and delay margin\n");
-    let _ = writeln!(s, "Reduced model G(s) = K_Q k_b / (a3 s^3 + a2 s^2 + a1 s + a0) (eqs. 7-11 with sums, DESIGN.md 3.2); margins from the full Jacobian linearisation.\n");
+    let _ = writeln!(s, "Reduced model G(s) = K_Q k_b / (a3 s^3 + a2 s^2 + a1 s + a0) (eqs. 7-11 with sums, docs/model.md, Linear model); margins from the full Jacobian linearisation.\n");
     let _ = writeln!(s, "| p_set [bar] | p [bar] | y [um] | a3 | a2 | a1 | a0 | Routh-Hurwitz | resonance [Hz] | crossover [Hz] | phase margin [deg] | gain margin [dB] | delay margin [ms] | delay margin, reduced [ms] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for l in &r.linear {
         let _ = writeln!(s, "| {} | {} | {} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {} | {} | {} | {} | {} | {:.3} | {:.3} |", l.p_set_bar, f2(l.operating_pressure_bar), f2(l.operating_spool_um), l.a3, l.a2, l.a1, l.a0, if l.stable { "stable" } else { "unstable" }, f2(l.resonance_hz), f2(l.crossover_hz), f2(l.phase_margin_deg), f2(l.gain_margin_db), l.delay_margin_ms, l.reduced_delay_margin_ms);
