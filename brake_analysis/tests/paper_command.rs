@@ -8,15 +8,16 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_brake_analysis"))
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("brake_analysis_test_{}_{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A path `name` that does not exist yet in a temporary directory removed on drop.
+fn tmp(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+    let root = tempfile::tempdir().unwrap();
+    let path = root.path().join(name);
+    (root, path)
 }
 
 #[test]
 fn paper_writes_figures_csv_report_and_results() {
-    let out = tmp("paper");
+    let (_tmp, out) = tmp("paper");
     let st = bin().args(["paper", "--out"]).arg(&out).status().unwrap();
     assert!(st.success());
     for f in [
@@ -89,7 +90,6 @@ fn paper_writes_figures_csv_report_and_results() {
         csv.lines().count() > 40_000,
         "steps CSV holds every 50 us sample"
     );
-    let _ = std::fs::remove_dir_all(out);
 }
 
 fn fails_with(args: &[&str], expect: &str) {
@@ -130,14 +130,13 @@ fn bad_command_lines_fail_cleanly() {
         &["simulate", "--scenario", &bad, "--out", "/tmp/unused.csv"],
         "friction",
     );
-    let out = tmp("unwritable");
+    let (_tmp, out) = tmp("unwritable");
     std::fs::write(&out, "a file, not a directory").unwrap();
     let o = out.join("sub");
     fails_with(
         &["paper", "--out", o.to_str().unwrap()],
         &out.display().to_string(),
     );
-    let _ = std::fs::remove_file(&out);
     assert!(Path::new(fixtures).exists());
 }
 
@@ -147,7 +146,7 @@ fn simulate_writes_the_scenario_trace() {
         env!("CARGO_MANIFEST_DIR"),
         "/../launch_scripts/scenarios/mu_ramp_50bar.yaml"
     );
-    let out = tmp("sim.csv");
+    let (_tmp, out) = tmp("sim.csv");
     let o = bin()
         .args(["simulate", "--scenario", scenario, "--out"])
         .arg(&out)
@@ -169,5 +168,4 @@ fn simulate_writes_the_scenario_trace() {
         last[5]
     );
     assert!((last[7] - 0.28).abs() < 1e-9, "final mu {}", last[7]);
-    let _ = std::fs::remove_file(out);
 }

@@ -21,7 +21,7 @@ fn err(path: &Path) -> RecordedError {
 }
 
 /// A good bag of 0.1 s and the path of its .mcap file.
-fn good_bag(name: &str) -> (PathBuf, PathBuf) {
+fn good_bag(name: &str) -> (common::TmpPath, PathBuf) {
     let setup = Setup::default();
     let sc = Scenario::with_demand(
         "short",
@@ -71,13 +71,11 @@ fn missing_empty_and_foreign_files() {
         "{e:?}"
     );
     assert!(e.to_string().contains("not an MCAP file"), "{e}");
-    let _ = std::fs::remove_dir_all(&empty);
-    let _ = std::fs::remove_file(&text);
 }
 
 #[test]
 fn truncated_and_corrupted_files() {
-    let (dir, file) = good_bag("damaged");
+    let (_dir, file) = good_bag("damaged");
     let bytes = std::fs::read(&file).unwrap();
     assert!(RecordedRun::from_bag(&file, None).is_ok());
 
@@ -104,10 +102,6 @@ fn truncated_and_corrupted_files() {
         "{e:?}"
     );
     assert!(e.to_string().contains("flipped.mcap"), "{e}");
-    for p in [cut, flipped] {
-        let _ = std::fs::remove_file(p);
-    }
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 fn stamped(k: i64) -> Header {
@@ -154,7 +148,6 @@ fn bag_without_brake_state_says_so() {
     // Asking for the namespace explicitly says the same.
     let e = RecordedRun::from_bag(&dir, Some("/brake")).unwrap_err();
     assert!(matches!(e, RecordedError::NoBrakeState { .. }), "{e:?}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -190,7 +183,6 @@ fn undecodable_message_is_named_by_topic_and_index() {
         msg.contains("/brake/brake_state") && msg.contains("message 1"),
         "{msg}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -217,7 +209,6 @@ fn one_sample_or_no_demand_is_not_a_run() {
         matches!(e, RecordedError::TooFewSamples { count: 1, .. }),
         "{e:?}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 
     let dir = common::tmp("nodemand");
     let mut bag = BagWriter::create(&dir).unwrap();
@@ -240,5 +231,4 @@ fn one_sample_or_no_demand_is_not_a_run() {
     let e = err(&dir);
     assert!(matches!(e, RecordedError::NoDemand { .. }), "{e:?}");
     assert!(e.to_string().contains("/brake/force_demand"), "{e}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

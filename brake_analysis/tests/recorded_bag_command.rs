@@ -99,8 +99,6 @@ fn sweep_bag_report_has_recorded_and_model_columns() {
         assert!(md.contains(s), "report.md lacks {s}:\n{md}");
     }
     assert!(!md.contains("Warning"), "{md}");
-    let _ = std::fs::remove_dir_all(&bag);
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 fn assert_clean_failure(o: &Output, expect: &str) {
@@ -167,7 +165,4 @@ fn bad_input_exits_with_a_message() {
         "--demand-tolerance",
     );
     assert!(!out.exists(), "a failed run must not leave a report");
-    let _ = std::fs::remove_dir_all(&bag);
-    let _ = std::fs::remove_file(&junk);
-    let _ = std::fs::remove_file(&bad_yaml);
 }

@@ -108,7 +108,6 @@ fn bag_round_trips_and_compares_with_the_model() {
     // Settled, both sit at the same steady state.
     let last = run.len() - 1;
     assert!((run.supporting_force[last] - model.supporting_force[last]).abs() < 0.01);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -132,7 +131,6 @@ fn without_force_demand_the_set_force_stands_in() {
         a.steps[0]
     );
     assert!((a.steps[1].to - setup.demand_for_bar(10.0)).abs() < 1e-9);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -144,5 +142,4 @@ fn wrong_namespace_names_the_units_there() {
     assert!(matches!(e, RecordedError::UnknownNamespace { .. }), "{e:?}");
     let msg = e.to_string();
     assert!(msg.contains("/car9") && msg.contains("/brake"), "{msg}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

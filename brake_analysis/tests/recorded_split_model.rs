@@ -28,5 +28,4 @@ fn split_loop_bag_equals_the_split_model_and_not_the_coupled_one() {
     // The coupled model differs by the hold, at the steepest part of the steps (tens of N).
     let (coupled, _) = compare_with_model(&run, &sc, &setup, &AnalysisOptions::default()).unwrap();
     assert!(coupled.max_abs_fs_difference > 1.0, "{coupled:?}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -30,13 +30,39 @@ pub fn model_run(setup: &Setup, sc: &Scenario, record_period: f64) -> RecordedRu
     RecordedRun::from_trace(sc.name.clone(), &trace)
 }
 
-pub fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "brake_analysis_recorded_{}_{name}",
-        std::process::id()
-    ));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A path `name` that does not exist yet (bag writers and `--out` create it) in a fresh
+/// temporary directory, removed with whatever the test put there when this drops.
+pub struct TmpPath {
+    _root: tempfile::TempDir,
+    path: PathBuf,
+}
+
+impl std::ops::Deref for TmpPath {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl AsRef<Path> for TmpPath {
+    fn as_ref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for TmpPath {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.path.as_os_str()
+    }
+}
+
+pub fn tmp(name: &str) -> TmpPath {
+    let root = tempfile::Builder::new()
+        .prefix("brake_analysis_")
+        .tempdir()
+        .unwrap();
+    let path = root.path().join(name);
+    TmpPath { _root: root, path }
 }
 
 fn time_of(ns: i64) -> Time {
