@@ -123,7 +123,7 @@ async fn sim_time_log_times_follow_clock_and_split_files_hold_everything() {
     let yaml = std::fs::read_to_string(bag.join("metadata.yaml")).unwrap();
     assert!(yaml.contains("  message_count: 2002\n"), "{yaml}");
     assert_eq!(
-        yaml.matches("    - path: sim_").count(),
+        yaml.matches("- path: sim_").count(),
         summary.files.len()
     );
     let _ = std::fs::remove_dir_all(&dir);
