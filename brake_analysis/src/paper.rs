@@ -1,4 +1,4 @@
-//! `brake_analysis paper`: runs every experiment of DESIGN.md section 6 in parallel and
+//! `brake_analysis paper`: runs every experiment of the paper (see `experiments`) in parallel and
 //! writes PNG figures, CSV time series, `report.md` and `results.json` into one directory.
 //! Outputs hold no timings, so two runs give byte-identical files.
 
@@ -348,8 +348,19 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let csv = out.join("csv");
     std::fs::create_dir_all(&csv)?;
+    write_fig04(out, &csv, a)?;
+    write_fig05b(out, &csv, results, a)?;
+    write_fig09a(out, &csv, a)?;
+    write_fig09b(out, &csv, a)?;
+    write_fig10(out, &csv, a)?;
+    let json = serde_json::to_string_pretty(results)?;
+    std::fs::write(out.join("results.json"), json + "\n")?;
+    std::fs::write(out.join("report.md"), report(results))?;
+    Ok(())
+}
 
-    // fig. 4
+/// Fig. 4: alpha over suspension travel and arm length (CSV per axis, one figure).
+fn write_fig04(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
     let mm = |v: &[f64]| scaled(v, 1e3);
     let mut cols: Vec<Vec<f64>> = vec![mm(&a.alpha.dy)];
     cols.extend(a.alpha.alpha_vs_dy.iter().cloned());
@@ -423,9 +434,11 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
                 },
             ],
         },
-    )?;
+    )
+}
 
-    // fig. 5b
+/// Fig. 5b: the conventional brake on the test rig: force-to-torque ratios while braking.
+fn write_fig05b(out: &Path, csv: &Path, results: &Results, a: &Artifacts) -> anyhow::Result<()> {
     write_trace(&csv.join("fig05b_test_rig.csv"), &a.rig.trace)?;
     let t = &a.rig.trace;
     let m_max = t
@@ -491,9 +504,11 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
                 },
             ],
         },
-    )?;
+    )
+}
 
-    // fig. 9a
+/// Fig. 9a: step responses.
+fn write_fig09a(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
     write_trace(&csv.join("fig09a_steps.csv"), &a.steps.trace)?;
     let t = &a.steps.trace;
     let every = |v: &Vec<f64>| v.iter().step_by(4).copied().collect::<Vec<f64>>();
@@ -549,9 +564,11 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
                 },
             ],
         },
-    )?;
+    )
+}
 
-    // fig. 9b
+/// Fig. 9b: the mu ramp, closed and open loop.
+fn write_fig09b(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
     for r in &a.ramps {
         let name = format!(
             "fig09b_mu_ramp_{}bar_{}.csv",
@@ -617,9 +634,11 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
                 },
             ],
         },
-    )?;
+    )
+}
 
-    // fig. 10
+/// Fig. 10: one CSV per sweep, then the small-amplitude and the amplitude figures.
+fn write_fig10(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
     for s in &a.sweeps {
         let f: Vec<f64> = s.points.iter().map(|p| p.frequency_hz).collect();
         let col = |g: fn(&BodePoint) -> f64| s.points.iter().map(g).collect::<Vec<f64>>();
@@ -648,83 +667,82 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
             ],
         )?;
     }
-    let bode_fig = |title: &str, small_only: bool| {
-        let mut mag = Vec::new();
-        let mut phase = Vec::new();
-        let pressures: Vec<f64> = PRESSURES_BAR.to_vec();
-        for s in a
-            .sweeps
-            .iter()
-            .filter(|s| (s.amplitude_n == SMALL_AMPLITUDE_N) || !small_only)
-        {
-            let i = pressures
-                .iter()
-                .position(|p| *p == s.p_set_bar)
-                .unwrap_or(0);
-            let f: Vec<f64> = s.points.iter().map(|p| p.frequency_hz).collect();
-            let small = s.amplitude_n == SMALL_AMPLITUDE_N;
-            let label = format!("{} bar, nonlinear, {:.1} N", s.p_set_bar, s.amplitude_n);
-            let m = Series::new(
-                label.clone(),
-                f.clone(),
-                s.points.iter().map(|p| p.nonlinear_db).collect(),
-                PALETTE[i],
-            );
-            let ph = Series::new(
-                label,
-                f.clone(),
-                s.points.iter().map(|p| p.nonlinear_deg).collect(),
-                PALETTE[i],
-            );
-            if small_only {
-                mag.push(m);
-                phase.push(ph);
-                mag.push(
-                    Series::new(
-                        format!("{} bar, linear (eq. 7)", s.p_set_bar),
-                        f.clone(),
-                        s.points.iter().map(|p| p.reduced_db).collect(),
-                        PALETTE[i],
-                    )
-                    .dashed(),
-                );
-                phase.push(
-                    Series::new(
-                        format!("{} bar, linear (eq. 7)", s.p_set_bar),
-                        f,
-                        s.points.iter().map(|p| p.reduced_deg).collect(),
-                        PALETTE[i],
-                    )
-                    .dashed(),
-                );
-            } else {
-                mag.push(if small { m } else { m.dashed() });
-                phase.push(if small { ph } else { ph.dashed() });
-            }
-        }
-        Figure {
-            title: title.into(),
-            x_label: "frequency [Hz]".into(),
-            log_x: true,
-            panels: vec![
-                Panel {
-                    y_label: "|F_S / F_S,set| [dB]".into(),
-                    series: mag,
-                },
-                Panel {
-                    y_label: "phase [deg]".into(),
-                    series: phase,
-                },
-            ],
-        }
-    };
-    draw(&out.join("fig10_bode.png"), &bode_fig("Fig. 10: Bode of F_S / F_S,set at 10, 50, 100 bar: stepped sine (0.5 N) vs linear model", true))?;
-    draw(&out.join("fig10_bode_amplitude.png"), &bode_fig("Fig. 10 (amplitude): 0.5 N vs 25 % of the mean demand: larger sines give lower, flatter peaks", false))?;
-
-    let json = serde_json::to_string_pretty(results)?;
-    std::fs::write(out.join("results.json"), json + "\n")?;
-    std::fs::write(out.join("report.md"), report(results))?;
+    draw(&out.join("fig10_bode.png"), &bode_figure(a, "Fig. 10: Bode of F_S / F_S,set at 10, 50, 100 bar: stepped sine (0.5 N) vs linear model", true))?;
+    draw(&out.join("fig10_bode_amplitude.png"), &bode_figure(a, "Fig. 10 (amplitude): 0.5 N vs 25 % of the mean demand: larger sines give lower, flatter peaks", false))?;
     Ok(())
+}
+
+/// A Bode figure of the sweeps: with `small_only`, the 0.5 N sweeps beside the linear
+/// model; else every amplitude, the large ones dashed.
+fn bode_figure(a: &Artifacts, title: &str, small_only: bool) -> Figure {
+    let mut mag = Vec::new();
+    let mut phase = Vec::new();
+    let pressures: Vec<f64> = PRESSURES_BAR.to_vec();
+    for s in a
+        .sweeps
+        .iter()
+        .filter(|s| (s.amplitude_n == SMALL_AMPLITUDE_N) || !small_only)
+    {
+        let i = pressures
+            .iter()
+            .position(|p| *p == s.p_set_bar)
+            .unwrap_or(0);
+        let f: Vec<f64> = s.points.iter().map(|p| p.frequency_hz).collect();
+        let small = s.amplitude_n == SMALL_AMPLITUDE_N;
+        let label = format!("{} bar, nonlinear, {:.1} N", s.p_set_bar, s.amplitude_n);
+        let m = Series::new(
+            label.clone(),
+            f.clone(),
+            s.points.iter().map(|p| p.nonlinear_db).collect(),
+            PALETTE[i],
+        );
+        let ph = Series::new(
+            label,
+            f.clone(),
+            s.points.iter().map(|p| p.nonlinear_deg).collect(),
+            PALETTE[i],
+        );
+        if small_only {
+            mag.push(m);
+            phase.push(ph);
+            mag.push(
+                Series::new(
+                    format!("{} bar, linear (eq. 7)", s.p_set_bar),
+                    f.clone(),
+                    s.points.iter().map(|p| p.reduced_db).collect(),
+                    PALETTE[i],
+                )
+                .dashed(),
+            );
+            phase.push(
+                Series::new(
+                    format!("{} bar, linear (eq. 7)", s.p_set_bar),
+                    f,
+                    s.points.iter().map(|p| p.reduced_deg).collect(),
+                    PALETTE[i],
+                )
+                .dashed(),
+            );
+        } else {
+            mag.push(if small { m } else { m.dashed() });
+            phase.push(if small { ph } else { ph.dashed() });
+        }
+    }
+    Figure {
+        title: title.into(),
+        x_label: "frequency [Hz]".into(),
+        log_x: true,
+        panels: vec![
+            Panel {
+                y_label: "|F_S / F_S,set| [dB]".into(),
+                series: mag,
+            },
+            Panel {
+                y_label: "phase [deg]".into(),
+                series: phase,
+            },
+        ],
+    }
 }
 
 fn f2(v: f64) -> String {
@@ -735,7 +753,7 @@ fn f2(v: f64) -> String {
 pub fn report(r: &Results) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Reproduction of the paper's results\n");
-    let _ = writeln!(s, "Nonlinear model (plant + hydromechanical valve, RK4 at {} us), parameters of DESIGN.md 3.3, mu0 = {}. Every number below is computed by `brake_analysis paper`; CSV files in `csv/` hold every time series.\n", r.setup.plant.integration.rk4_step() * 1e6, r.setup.mu0);
+    let _ = writeln!(s, "Nonlinear model (plant + hydromechanical valve, RK4 at {} us), parameters of docs/model.md (Parameters), mu0 = {}. Every number below is computed by `brake_analysis paper`; CSV files in `csv/` hold every time series.\n", r.setup.plant.integration.rk4_step() * 1e6, r.setup.mu0);
     let a = &r.alpha;
     let _ = writeln!(
         s,
@@ -795,7 +813,7 @@ pub fn report(r: &Results) -> String {
         );
     }
     let _ = writeln!(s, "\n## Linear analysis and delay margin\n");
-    let _ = writeln!(s, "Reduced model G(s) = K_Q k_b / (a3 s^3 + a2 s^2 + a1 s + a0) (eqs. 7-11 with sums, DESIGN.md 3.2); margins from the full Jacobian linearisation.\n");
+    let _ = writeln!(s, "Reduced model G(s) = K_Q k_b / (a3 s^3 + a2 s^2 + a1 s + a0) (eqs. 7-11 with sums, docs/model.md, Linear model); margins from the full Jacobian linearisation.\n");
     let _ = writeln!(s, "| p_set [bar] | p [bar] | y [um] | a3 | a2 | a1 | a0 | Routh-Hurwitz | resonance [Hz] | crossover [Hz] | phase margin [deg] | gain margin [dB] | delay margin [ms] | delay margin, reduced [ms] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for l in &r.linear {
         let _ = writeln!(s, "| {} | {} | {} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {} | {} | {} | {} | {} | {:.3} | {:.3} |", l.p_set_bar, f2(l.operating_pressure_bar), f2(l.operating_spool_um), l.a3, l.a2, l.a1, l.a0, if l.stable { "stable" } else { "unstable" }, f2(l.resonance_hz), f2(l.crossover_hz), f2(l.phase_margin_deg), f2(l.gain_margin_db), l.delay_margin_ms, l.reduced_delay_margin_ms);

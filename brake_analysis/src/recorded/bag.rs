@@ -11,7 +11,7 @@ const FORCE_DEMAND: &str = "brake_msgs/msg/ForceDemand";
 const VALVE_COMMAND: &str = "brake_msgs/msg/ValveCommand";
 
 fn stamp_ns(t: &Time) -> i64 {
-    i64::from(t.sec) * 1_000_000_000 + i64::from(t.nanosec)
+    t.as_nanos()
 }
 
 /// `/brake`, `brake`, `/brake/` -> `/brake`; `/` or empty -> `` (the root namespace, whose

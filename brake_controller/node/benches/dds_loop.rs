@@ -183,10 +183,7 @@ fn reader_thread<M: serde::de::DeserializeOwned + Send + 'static>(
 }
 
 fn stamp(ns: i64) -> Time {
-    Time {
-        sec: (ns / 1_000_000_000) as i32,
-        nanosec: (ns % 1_000_000_000) as u32,
-    }
+    Time::from_nanos(ns)
 }
 
 /// Rig thread: publishes F_S on absolute 0.5 ms deadlines for `seconds` + 1 s of warm-up;
@@ -492,7 +489,7 @@ fn main() {
         let (s2, r2) = (sent_at.clone(), rtts.clone());
         let th = reader_thread(sub, stop.clone(), rt.clone(), move |m: ValveCommand| {
             let now = monotonic_ns();
-            let k = m.header.stamp.sec as i64 * 1_000_000_000 + m.header.stamp.nanosec as i64;
+            let k = m.header.stamp.as_nanos();
             if let Some(t0) = s2.lock().unwrap().remove(&k) {
                 r2.lock().unwrap().push((now - t0) as f64 * 1e-6);
             }
