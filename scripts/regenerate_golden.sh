@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Regenerates tests/golden/paper_results.json and the README's figures (docs/figures/*.png)
 # from the current model. Run it only after a deliberate change to the physics or the
-# experiments, and say in the commit why the numbers moved; tests/golden_results.rs
+# experiments, and say in the commit why the numbers moved; tests/it/golden_results.rs
 # compares every fresh run against the golden file.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."

@@ -446,7 +446,7 @@ mod tests {
     }
 
     /// An SPDP announcement as RustDDS 0.15 sends it (captured on the test link of
-    /// `brake_plant_sim/node/tests/across_hosts.rs`): one DATA submessage.
+    /// `brake_plant_sim/node/tests/it/across_hosts.rs`): one DATA submessage.
     const ANNOUNCEMENT: &[u8] = include_bytes!("../tests/data/spdp_announcement_rustdds.bin");
 
     /// The parameter ids of the first SPDP DATA's payload, by walking the message.

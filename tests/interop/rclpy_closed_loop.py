@@ -2,7 +2,7 @@
 """rclpy (Fast DDS) against the Rust brake nodes, as a ROS 2 user would meet them.
 
 Run inside a private network namespace with the plant and controller nodes up
-(brake_controller/node/tests/ros2_interop.rs does this). Checks, in order:
+(brake_controller/node/tests/it/ros2_interop.rs does this). Checks, in order:
 1. the Rust nodes are in the ROS graph with their names and namespace;
 2. a ForceDemand published with default QoS (what `ros2 topic pub` uses) makes the
    loop drive supporting_force to it, seen on brake_state (BrakeState) by rclpy;
