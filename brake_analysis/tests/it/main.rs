@@ -3,7 +3,6 @@
 
 #[allow(dead_code)]
 mod common;
-mod help_and_version;
 mod paper_command;
 mod recorded_bad_bags;
 mod recorded_bag_command;

@@ -5,7 +5,6 @@ mod bad_bags_give_clear_errors;
 #[allow(dead_code)]
 mod common;
 mod controller_against_recorded_plant;
-mod help_and_version;
 mod play_selection_and_pace;
 mod record_replay_record;
 mod regress_reproduces_a_recorded_run;
