@@ -527,48 +527,8 @@ pub fn run_loop(
             }
         }
         buf.clear();
-        match st.cfg.node.mode {
-            TimingMode::Lockstep => {
-                if !io.wait(IDLE, &mut buf) {
-                    break;
-                }
-                for input in buf.drain(..) {
-                    if matches!(input, ControllerInput::Clock { .. }) {
-                        continue;
-                    }
-                    // Only the signal that triggers a step may ask for the answer again.
-                    let repeat = match (&input, st.cfg.mode) {
-                        (
-                            ControllerInput::SupportingForce { stamp_ns, .. },
-                            ControlMode::Hydromechanical,
-                        )
-                        | (ControllerInput::Pressure { stamp_ns, .. }, ControlMode::OpenLoop) => {
-                            Some(*stamp_ns) == st.last_done
-                        }
-                        _ => false,
-                    };
-                    if let Err(e) = st.accept(input, wall_clock()) {
-                        if !report(io, &st, &e) {
-                            return Ok((st.summary(), stats));
-                        }
-                        continue;
-                    }
-                    if repeat {
-                        if let Some(c) = st.last_command.clone() {
-                            if !io.emit(c) {
-                                return Ok((st.summary(), stats));
-                            }
-                        }
-                        continue;
-                    }
-                    while let Some(stamp) = st.ready() {
-                        let c = st.step(stamp);
-                        if !io.emit(c) {
-                            return Ok((st.summary(), stats));
-                        }
-                    }
-                }
-            }
+        let go_on = match st.cfg.node.mode {
+            TimingMode::Lockstep => lockstep_round(&mut st, io, &mut buf, wall_clock),
             TimingMode::RealTime => {
                 let period_ns = brake_node::timing::nanos_of_secs(st.cfg.integration.step);
                 let t = timing.get_or_insert_with(|| {
@@ -581,81 +541,165 @@ pub fn run_loop(
                         ))
                     }
                 });
-                // Wait for the next period: to the wall-clock deadline, or for /clock.
-                let step_at = match t {
-                    Timing::Wall(ticker) => {
-                        let late = ticker.wait();
-                        stats.wake_late.record(late);
-                        stats.missed = ticker.missed;
-                        if !io.poll(&mut buf) {
-                            break;
-                        }
-                        let now = wall_clock();
-                        for input in buf.drain(..) {
-                            if matches!(input, ControllerInput::Clock { .. }) {
-                                continue;
-                            }
-                            if let Err(e) = st.accept(input, now) {
-                                if !report(io, &st, &e) {
-                                    return Ok((st.summary(), stats));
-                                }
-                            }
-                        }
-                        Some(now)
-                    }
-                    Timing::Sim(sim) => {
-                        if !io.wait(IDLE, &mut buf) {
-                            break;
-                        }
-                        for input in buf.drain(..) {
-                            if let ControllerInput::Clock { stamp_ns } = input {
-                                sim.observe(stamp_ns);
-                                continue;
-                            }
-                            // Before the first /clock no input is stale.
-                            let now = sim.now().unwrap_or(i64::MIN / 2);
-                            if let Err(e) = st.accept(input, now) {
-                                if !report(io, &st, &e) {
-                                    return Ok((st.summary(), stats));
-                                }
-                            }
-                        }
-                        sim.due().map(|due| {
-                            stats.missed += (due.periods - 1) as u64;
-                            due.now_ns
-                        })
-                    }
-                };
-                let Some(now) = step_at else { continue };
-                stats.ticks += 1;
-                let trigger = match st.cfg.mode {
-                    ControlMode::Hydromechanical => st.latest_force.0,
-                    ControlMode::OpenLoop => st.latest_pressure.0,
-                };
-                if trigger != i64::MIN {
-                    stats.feedback_age.record(now - trigger);
-                }
-                let before = st.supervisor.state;
-                let c = st.step_supervised(now);
-                if !io.emit(c) {
-                    break;
-                }
-                if st.supervisor.state != before
-                    || now.saturating_sub(st.last_report_ns) >= 1_000_000_000
-                {
-                    st.last_report_ns = now;
-                    let mut r = st.latency_report();
-                    if let ControllerOutput::Diagnostic(d) = &mut r {
-                        d.values.extend(stats.values());
-                    }
-                    if !io.emit(r) {
-                        break;
-                    }
+                match next_period(&mut st, io, &mut buf, t, &mut stats, wall_clock) {
+                    Period::Closed => false,
+                    Period::NotYet => true,
+                    Period::Due(now) => real_time_step(&mut st, io, &mut stats, now),
                 }
             }
+        };
+        if !go_on {
+            break;
         }
     }
     Ok((st.summary(), stats))
+}
+
+/// One lockstep round: takes the inputs that arrived (waiting at most [`IDLE`]) and answers
+/// each trigger sample with a step, or a repeated trigger with the last command again.
+/// `false` when the inputs or outputs closed.
+fn lockstep_round(
+    st: &mut State,
+    io: &mut dyn LoopIo,
+    buf: &mut Vec<ControllerInput>,
+    wall_clock: fn() -> i64,
+) -> bool {
+    if !io.wait(IDLE, buf) {
+        return false;
+    }
+    for input in buf.drain(..) {
+        if matches!(input, ControllerInput::Clock { .. }) {
+            continue;
+        }
+        // Only the signal that triggers a step may ask for the answer again.
+        let repeat = match (&input, st.cfg.mode) {
+            (ControllerInput::SupportingForce { stamp_ns, .. }, ControlMode::Hydromechanical)
+            | (ControllerInput::Pressure { stamp_ns, .. }, ControlMode::OpenLoop) => {
+                Some(*stamp_ns) == st.last_done
+            }
+            _ => false,
+        };
+        if let Err(e) = st.accept(input, wall_clock()) {
+            if !report(io, st, &e) {
+                return false;
+            }
+            continue;
+        }
+        if repeat {
+            if let Some(c) = st.last_command.clone() {
+                if !io.emit(c) {
+                    return false;
+                }
+            }
+            continue;
+        }
+        while let Some(stamp) = st.ready() {
+            let c = st.step(stamp);
+            if !io.emit(c) {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// What waiting for the next real-time period gave.
+enum Period {
+    /// The inputs or outputs closed.
+    Closed,
+    /// No period fell due (sim time: no /clock past the next period yet).
+    NotYet,
+    /// Step now, at this time [ns].
+    Due(i64),
+}
+
+/// Waits for the next period (the wall-clock deadline, or a /clock past it) and accepts
+/// the inputs that arrived meanwhile, judged against that clock.
+fn next_period(
+    st: &mut State,
+    io: &mut dyn LoopIo,
+    buf: &mut Vec<ControllerInput>,
+    timing: &mut Timing,
+    stats: &mut LoopStats,
+    wall_clock: fn() -> i64,
+) -> Period {
+    match timing {
+        Timing::Wall(ticker) => {
+            let late = ticker.wait();
+            stats.wake_late.record(late);
+            stats.missed = ticker.missed;
+            if !io.poll(buf) {
+                return Period::Closed;
+            }
+            let now = wall_clock();
+            for input in buf.drain(..) {
+                if matches!(input, ControllerInput::Clock { .. }) {
+                    continue;
+                }
+                if let Err(e) = st.accept(input, now) {
+                    if !report(io, st, &e) {
+                        return Period::Closed;
+                    }
+                }
+            }
+            Period::Due(now)
+        }
+        Timing::Sim(sim) => {
+            if !io.wait(IDLE, buf) {
+                return Period::Closed;
+            }
+            for input in buf.drain(..) {
+                if let ControllerInput::Clock { stamp_ns } = input {
+                    sim.observe(stamp_ns);
+                    continue;
+                }
+                // Before the first /clock no input is stale.
+                let now = sim.now().unwrap_or(i64::MIN / 2);
+                if let Err(e) = st.accept(input, now) {
+                    if !report(io, st, &e) {
+                        return Period::Closed;
+                    }
+                }
+            }
+            match sim.due() {
+                Some(due) => {
+                    stats.missed += (due.periods - 1) as u64;
+                    Period::Due(due.now_ns)
+                }
+                None => Period::NotYet,
+            }
+        }
+    }
+}
+
+/// One real-time step at `now` [ns] under the latency supervisor, and its report on
+/// `/diagnostics` when the supervisor changed state or once a second. `false` when the
+/// outputs closed.
+fn real_time_step(st: &mut State, io: &mut dyn LoopIo, stats: &mut LoopStats, now: i64) -> bool {
+    stats.ticks += 1;
+    let trigger = match st.cfg.mode {
+        ControlMode::Hydromechanical => st.latest_force.0,
+        ControlMode::OpenLoop => st.latest_pressure.0,
+    };
+    if trigger != i64::MIN {
+        stats.feedback_age.record(now - trigger);
+    }
+    let before = st.supervisor.state;
+    let c = st.step_supervised(now);
+    if !io.emit(c) {
+        return false;
+    }
+    if st.supervisor.state != before || now.saturating_sub(st.last_report_ns) >= 1_000_000_000 {
+        st.last_report_ns = now;
+        let mut r = st.latency_report();
+        if let ControllerOutput::Diagnostic(d) = &mut r {
+            d.values.extend(stats.values());
+        }
+        if !io.emit(r) {
+            return false;
+        }
+    }
+    true
 }
 
 /// [`LoopIo`] on the channels of a [`ControllerIo`], for a blocking thread of a runtime.
