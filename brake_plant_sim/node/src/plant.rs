@@ -342,98 +342,151 @@ pub async fn run_with_clock(
 ) -> anyhow::Result<PlantSummary> {
     let sim_time = use_sim_time && cfg.node.mode == TimingMode::RealTime;
     let plant = Plant::new(cfg.plant_params())?;
-    let dt = cfg.integration.step;
-    let dt_ns = brake_node::timing::nanos_of_secs(dt);
-    let mut sim = SimPeriods::new(dt_ns);
-    // Sim time: periods that passed since the last step, integrated at the next one.
-    let mut sim_periods = 1;
-    let mut state = plant.initial_state();
-    let mut inputs = Inputs::new(&cfg);
-    let mut k: u64 = 0;
-    let end_ns = if cfg.node.duration > 0.0 {
-        Some(brake_node::timing::nanos_of_secs(cfg.node.duration))
-    } else {
-        None
+    let dt_ns = brake_node::timing::nanos_of_secs(cfg.integration.step);
+    let mut run = Run {
+        state: plant.initial_state(),
+        inputs: Inputs::new(&cfg),
+        k: 0,
+        last: PlantOutputs::default(),
+        timeout: std::time::Duration::from_secs_f64(cfg.node.input_timeout),
     };
-    let timeout = std::time::Duration::from_secs_f64(cfg.node.input_timeout);
+    let end_ns =
+        (cfg.node.duration > 0.0).then(|| brake_node::timing::nanos_of_secs(cfg.node.duration));
+    let mut sim = SimPeriods::new(dt_ns);
     let mut ticks = if cfg.node.mode == TimingMode::RealTime && !sim_time {
         Some(brake_node::rt::Ticks::spawn("plant ticker", dt_ns, 0)?)
     } else {
         None
     };
     let t0_wall = (io.wall_clock)();
-    let mut last = PlantOutputs::default();
     loop {
-        let mut t_ns = match cfg.node.mode {
-            TimingMode::Lockstep => k as i64 * dt_ns,
-            TimingMode::RealTime => (io.wall_clock)(),
-        };
-        if !sim_time
-            && end_ns.is_some_and(|e| {
-                (t_ns
-                    - if cfg.node.mode == TimingMode::RealTime {
-                        t0_wall
-                    } else {
-                        0
-                    })
-                    >= e
-            })
-        {
-            break;
-        }
-        if cfg.node.mode == TimingMode::Lockstep {
-            emit(&io, PlantOutput::Clock { stamp_ns: t_ns }).await?;
-            // Volatile topics drop samples sent before a reader matched: say it again.
-            let ready = |i: &Inputs| i.mu.0 >= t_ns && i.geometry.0 >= t_ns;
-            if cfg.node.wait_for_disturbance
-                && !wait_for(
-                    &mut io,
-                    &mut inputs,
-                    t_ns,
-                    ready,
-                    &[PlantOutput::Clock { stamp_ns: t_ns }],
-                    timeout,
-                    "friction and suspension",
-                )
-                .await?
-            {
-                return Ok(summary(k, &inputs, last));
-            }
-        } else if sim_time {
-            // Wait for a /clock at or past the next period; other inputs are judged
-            // against the sim clock.
-            let due = loop {
-                let Some(i) = io.inputs.recv().await else {
-                    return Ok(summary(k, &inputs, last));
-                };
-                if let PlantInput::Clock { stamp_ns } = i {
-                    sim.observe(stamp_ns);
-                    if let Some(due) = sim.due() {
-                        break due;
-                    }
-                } else if let Err(e) = inputs.accept(i, sim.now().unwrap_or(i64::MIN / 2)) {
-                    reject(&io, &e, &inputs).await?;
-                }
-            };
-            if end_ns.is_some_and(|e| due.now_ns - sim.first() >= e) {
-                break;
-            }
-            t_ns = due.now_ns;
-            sim_periods = due.periods.clamp(1, 10_000);
-        } else {
-            if let Some(t) = ticks.as_mut() {
-                if !t.next().await {
+        // When this step happens [ns], and how many periods it integrates (sim time takes
+        // every whole period that passed since the last step).
+        let (t_ns, periods) = match (cfg.node.mode, ticks.as_mut()) {
+            (TimingMode::Lockstep, _) => {
+                let t_ns = run.k as i64 * dt_ns;
+                if end_ns.is_some_and(|e| t_ns >= e)
+                    || !run.lockstep_tick(&mut io, &cfg, t_ns).await?
+                {
                     break;
                 }
+                (t_ns, 1)
             }
-            t_ns = (io.wall_clock)();
-            while let Ok(i) = io.inputs.try_recv() {
-                if let Err(e) = inputs.accept(i, t_ns) {
-                    reject(&io, &e, &inputs).await?;
+            (TimingMode::RealTime, None) => {
+                let Some(due) = run.next_clock_period(&mut io, &mut sim).await? else {
+                    break;
+                };
+                if end_ns.is_some_and(|e| due.now_ns - sim.first() >= e) {
+                    break;
                 }
+                (due.now_ns, due.periods.clamp(1, 10_000))
+            }
+            (TimingMode::RealTime, Some(ticks)) => {
+                if end_ns.is_some_and(|e| (io.wall_clock)() - t0_wall >= e) || !ticks.next().await {
+                    break;
+                }
+                let t_ns = (io.wall_clock)();
+                run.take_available(&mut io, t_ns).await?;
+                (t_ns, 1)
+            }
+        };
+        if !run.step(&mut io, &plant, &cfg, t_ns, periods).await? {
+            break;
+        }
+    }
+    if let Some(t) = &ticks {
+        tracing::info!(
+            steps = run.k,
+            missed_periods = t.missed(),
+            "real-time plant timing"
+        );
+    }
+    Ok(summary(run.k, &run.inputs, run.last))
+}
+
+/// The state of one plant run between its steps.
+struct Run {
+    state: PlantState,
+    inputs: Inputs,
+    /// Steps integrated.
+    k: u64,
+    /// Outputs of the last step taken.
+    last: PlantOutputs,
+    /// How long a lockstep wait lasts before it warns.
+    timeout: std::time::Duration,
+}
+
+impl Run {
+    /// Lockstep: announces step time `t_ns` on `/clock` and, with
+    /// `node.wait_for_disturbance`, waits for the disturbance samples of this step.
+    /// `false` when the inputs closed.
+    async fn lockstep_tick(
+        &mut self,
+        io: &mut PlantIo,
+        cfg: &PlantNodeConfig,
+        t_ns: i64,
+    ) -> anyhow::Result<bool> {
+        emit(io, PlantOutput::Clock { stamp_ns: t_ns }).await?;
+        if !cfg.node.wait_for_disturbance {
+            return Ok(true);
+        }
+        // Volatile topics drop samples sent before a reader matched: say it again.
+        wait_for(
+            io,
+            &mut self.inputs,
+            t_ns,
+            |i: &Inputs| i.mu.0 >= t_ns && i.geometry.0 >= t_ns,
+            &[PlantOutput::Clock { stamp_ns: t_ns }],
+            self.timeout,
+            "friction and suspension",
+        )
+        .await
+    }
+
+    /// Real time on sim time: takes inputs until a `/clock` at or past the next period;
+    /// other inputs are judged against the sim clock. `None` when the inputs closed.
+    async fn next_clock_period(
+        &mut self,
+        io: &mut PlantIo,
+        sim: &mut SimPeriods,
+    ) -> anyhow::Result<Option<brake_node::timing::Due>> {
+        loop {
+            let Some(i) = io.inputs.recv().await else {
+                return Ok(None);
+            };
+            if let PlantInput::Clock { stamp_ns } = i {
+                sim.observe(stamp_ns);
+                if let Some(due) = sim.due() {
+                    return Ok(Some(due));
+                }
+            } else if let Err(e) = self.inputs.accept(i, sim.now().unwrap_or(i64::MIN / 2)) {
+                reject(io, &e, &self.inputs).await?;
             }
         }
-        let pose = match plant.pose(inputs.geometry.1, inputs.geometry.2) {
+    }
+
+    /// Real time on the wall clock: takes every input that arrived since the last tick.
+    async fn take_available(&mut self, io: &mut PlantIo, t_ns: i64) -> anyhow::Result<()> {
+        while let Ok(i) = io.inputs.try_recv() {
+            if let Err(e) = self.inputs.accept(i, t_ns) {
+                reject(io, &e, &self.inputs).await?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One step at `t_ns`: publishes the outputs of the current state, waits in lockstep for
+    /// the controller's command of this step, then integrates `periods` RK4 steps. `false`
+    /// when the inputs closed.
+    async fn step(
+        &mut self,
+        io: &mut PlantIo,
+        plant: &Plant,
+        cfg: &PlantNodeConfig,
+        t_ns: i64,
+        periods: i64,
+    ) -> anyhow::Result<bool> {
+        let pose = match plant.pose(self.inputs.geometry.1, self.inputs.geometry.2) {
             Ok(p) => p,
             Err(e) => {
                 tracing::error!("linkage: {e}");
@@ -441,68 +494,49 @@ pub async fn run_with_clock(
             }
         };
         let mut u = PlantInputs {
-            spool_position: inputs.y.1,
-            friction_coefficient: inputs.mu.1,
-            suspension_travel: inputs.geometry.1,
-            arm_length_change: inputs.geometry.2,
+            spool_position: self.inputs.y.1,
+            friction_coefficient: self.inputs.mu.1,
+            suspension_travel: self.inputs.geometry.1,
+            arm_length_change: self.inputs.geometry.2,
             drive_torque: 0.0,
         };
-        let outputs = plant.outputs(&state, &u, &pose);
-        last = outputs;
-        emit(
-            &io,
-            PlantOutput::State {
-                stamp_ns: t_ns,
-                outputs,
-                inputs: u,
-                state,
-            },
-        )
-        .await?;
+        let outputs = plant.outputs(&self.state, &u, &pose);
+        self.last = outputs;
+        let published = PlantOutput::State {
+            stamp_ns: t_ns,
+            outputs,
+            inputs: u,
+            state: self.state,
+        };
+        emit(io, published.clone()).await?;
         if cfg.node.mode == TimingMode::Lockstep {
             // The controller answers with the command stamped with this step's time; it
             // ignores a repeated stamp except to repeat its answer. The tick goes out again
             // too: a controller that missed this step's force demand (its reader matched
             // the disturbance generator's writer after the sample) cannot answer until the
             // generator, seeing the tick repeated, repeats the demand.
-            let again = [
-                PlantOutput::Clock { stamp_ns: t_ns },
-                PlantOutput::State {
-                    stamp_ns: t_ns,
-                    outputs,
-                    inputs: u,
-                    state,
-                },
-            ];
+            let again = [PlantOutput::Clock { stamp_ns: t_ns }, published];
             if !wait_for(
-                &mut io,
-                &mut inputs,
+                io,
+                &mut self.inputs,
                 t_ns,
                 |i: &Inputs| i.y.0 == t_ns,
                 &again,
-                timeout,
+                self.timeout,
                 "valve_command",
             )
             .await?
             {
-                return Ok(summary(k, &inputs, last));
+                return Ok(false);
             }
-            u.spool_position = inputs.y.1;
+            u.spool_position = self.inputs.y.1;
         }
-        // Sim time integrates every whole period that passed since the last step.
-        for _ in 0..sim_periods {
-            state = plant.step(&state, &u, &pose);
-            k += 1;
+        for _ in 0..periods {
+            self.state = plant.step(&self.state, &u, &pose);
+            self.k += 1;
         }
+        Ok(true)
     }
-    if cfg.node.mode == TimingMode::RealTime {
-        tracing::info!(
-            steps = k,
-            missed_periods = ticks.as_ref().map_or(0, |t| t.missed()),
-            "real-time plant timing"
-        );
-    }
-    Ok(summary(k, &inputs, last))
 }
 
 fn summary(steps: u64, inputs: &Inputs, last: PlantOutputs) -> PlantSummary {
