@@ -93,7 +93,10 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
     let mut report = tokio::time::interval(Duration::from_secs(5));
     loop {
         tokio::select! {
-            _ = &mut io.stop => break,
+            _ = &mut io.stop => {
+                drain(&feed).await;
+                break;
+            }
             _ = pipeline.writer_stopped_wait() => break,
             r = io.updates.changed() => {
                 if r.is_err() {
@@ -128,6 +131,29 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
             summary: Box::new(summary),
         }),
         None => Ok(summary),
+    }
+}
+
+/// How long no sample may arrive before a stopping recorder closes the bag, and the
+/// longest it keeps taking samples after the stop request.
+const QUIET_FOR: Duration = Duration::from_millis(250);
+const DRAIN_FOR: Duration = Duration::from_secs(3);
+
+/// After a stop request, keeps taking samples until none arrived for [`QUIET_FOR`] (at
+/// most [`DRAIN_FOR`]): what the DDS readers already hold, and the writers' last repairs,
+/// go into the bag instead of being lost. A two-unit launch on two busy cores lost the
+/// last 70-300 steps of a unit this way when the recorder stopped 0.3 s after the plants.
+async fn drain(feed: &pipeline::Feed) {
+    let end = tokio::time::Instant::now() + DRAIN_FOR;
+    let mut seen = feed.received_total();
+    tracing::info!("stopping: taking the samples still arriving");
+    loop {
+        tokio::time::sleep(QUIET_FOR).await;
+        let now = feed.received_total();
+        if now == seen || tokio::time::Instant::now() >= end {
+            return;
+        }
+        seen = now;
     }
 }
 

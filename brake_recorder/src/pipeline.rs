@@ -95,6 +95,16 @@ pub struct Feed {
 }
 
 impl Feed {
+    /// Samples received so far on every topic (the dropped, paused and undecodable ones
+    /// included).
+    pub fn received_total(&self) -> u64 {
+        self.shared
+            .counters
+            .iter()
+            .map(|c| c.received.load(Ordering::Relaxed))
+            .sum()
+    }
+
     /// Offers one received sample of topic `topic` (index into the pipeline's topics) with
     /// its source stamp [ns]; its log time is the receive time now (wall clock, or the
     /// latest `/clock` with sim time; before the first `/clock` the source stamp).
