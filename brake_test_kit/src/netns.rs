@@ -21,6 +21,13 @@ pub fn rerun_test_in_netns(module: &str, test_name: &str) -> bool {
     rerun_test_isolated(module, test_name, &Isolation::default())
 }
 
+/// The longest an inner run may take [s]: a hung DDS test then fails (timeout's exit code
+/// 124) instead of holding CI until its own limit.
+const INNER_LIMIT_S: u32 = 600;
+
+/// Serialises the namespaced runs of one test binary.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// What else the inner run of [`rerun_test_isolated`] gets besides its own network.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Isolation<'a> {
@@ -35,6 +42,12 @@ pub fn rerun_test_isolated(module: &str, test_name: &str, iso: &Isolation) -> bo
     if inside() {
         return true;
     }
+    // One namespaced run at a time per test binary: each runs whole DDS loops, and with a
+    // package's tests in one binary libtest would otherwise run several side by side on
+    // the machine's two cores (a two-unit launch then lost a unit's last steps).
+    let _serial = SERIAL
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     let test_name = &test_path(module, test_name);
     let exe = std::env::current_exe().expect("test executable path");
     let setup = if iso.setup.is_empty() {
@@ -43,7 +56,7 @@ pub fn rerun_test_isolated(module: &str, test_name: &str, iso: &Isolation) -> bo
         format!("{}; ", iso.setup)
     };
     let script = format!(
-        "set -e; ip link set lo up; {setup}exec \"{}\" --exact {} --nocapture --test-threads 1",
+        "set -e; ip link set lo up; {setup}exec timeout -k 10 {INNER_LIMIT_S} \"{}\" --exact {} --nocapture --test-threads 1",
         exe.display(),
         test_name
     );

@@ -35,7 +35,11 @@ pub fn launch(cwd: &Path, extra: &[&str]) -> Output {
 
 /// [`launch`] with the parameter files in `params`.
 pub fn launch_with_params(cwd: &Path, params: &Path, extra: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_brake_launch"))
+    // A launch that hangs fails its test (exit 124) instead of hanging the suite; the
+    // short scenario takes seconds.
+    Command::new("timeout")
+        .args(["-k", "5", "120"])
+        .arg(env!("CARGO_BIN_EXE_brake_launch"))
         .current_dir(cwd)
         .arg("--scenario")
         .arg(scenario())
