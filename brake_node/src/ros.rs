@@ -582,15 +582,29 @@ impl RosNode {
 /// access to the writer's wait-for-acknowledgements, which would end this wait early.
 pub const FINAL_DELIVERY: Duration = Duration::from_millis(2300);
 
+/// What a node does once its core finished on its own (its scenario ended).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AtEnd {
+    /// Wait [`FINAL_DELIVERY`] for the last samples, then exit: for a node run on its own.
+    #[default]
+    Exit,
+    /// Stay up, writers alive, until SIGINT/SIGTERM: a reader that is behind (a recorder
+    /// on a loaded host) can still take and repair every sample, and whoever supervises
+    /// the run decides when it ends (the launcher stops the recorder first).
+    StayUntilSignal,
+}
+
 /// Runs a node's core until it returns or SIGINT/SIGTERM arrives, lets the task that
-/// publishes its outputs drain (at most 1 s), logs the outcome with `report`, waits
-/// [`FINAL_DELIVERY`] if the core finished on its own, and stops the node. A core error is
+/// publishes its outputs drain (at most 1 s), logs the outcome with `report`, then, if the
+/// core finished on its own, does what `at_end` says, and stops the node. A core error is
 /// returned; a signal is a clean stop.
 pub async fn run_until_signal<S>(
     name: &str,
     node: Arc<RosNode>,
     publisher: tokio::task::JoinHandle<()>,
     core: impl std::future::Future<Output = anyhow::Result<S>>,
+    at_end: AtEnd,
     report: impl FnOnce(&S),
 ) -> anyhow::Result<()> {
     let result = tokio::select! {
@@ -600,11 +614,19 @@ pub async fn run_until_signal<S>(
     let _ = tokio::time::timeout(Duration::from_secs(1), publisher).await;
     match result {
         Some(Ok(s)) => {
+            // Registered before the report, which may tell a supervisor to stop us.
+            let stop = shutdown_signal();
             report(&s);
-            // The last samples are written but perhaps not yet sent, or sent and not yet
-            // acknowledged: RustDDS sends and repairs them from its own threads, which stop
-            // with the node. (A recorder lost a unit's last two steps without this.)
-            tokio::time::sleep(FINAL_DELIVERY).await;
+            match at_end {
+                // The last samples are written but perhaps not yet sent, or sent and not
+                // yet acknowledged: RustDDS sends and repairs them from its own threads,
+                // which stop with the node.
+                AtEnd::Exit => tokio::time::sleep(FINAL_DELIVERY).await,
+                AtEnd::StayUntilSignal => {
+                    tracing::info!("{name}: run ended; staying up until SIGINT or SIGTERM");
+                    stop.await;
+                }
+            }
         }
         Some(Err(e)) => return Err(e),
         None => tracing::info!("{name} stopped by signal"),
@@ -616,20 +638,28 @@ pub async fn run_until_signal<S>(
     Ok(())
 }
 
-/// Resolves when SIGINT or SIGTERM arrives.
-pub async fn shutdown_signal() {
+/// Resolves when SIGINT or SIGTERM arrives. The watchers are registered when this is
+/// called, not when the future is first polled, so a signal in between is not missed.
+pub fn shutdown_signal() -> impl std::future::Future<Output = ()> {
     use tokio::signal::unix::{signal, SignalKind};
-    let mut term = match signal(SignalKind::terminate()) {
-        Ok(s) => s,
-        Err(e) => {
-            tracing::warn!(error = %e, "cannot watch SIGTERM; only SIGINT stops the node");
-            let _ = tokio::signal::ctrl_c().await;
-            return;
+    let int = signal(SignalKind::interrupt());
+    let term = signal(SignalKind::terminate());
+    async move {
+        match (int, term) {
+            (Ok(mut int), Ok(mut term)) => tokio::select! {
+                _ = int.recv() => tracing::info!("SIGINT: shutting down"),
+                _ = term.recv() => tracing::info!("SIGTERM: shutting down"),
+            },
+            (int, term) => {
+                let e = int
+                    .err()
+                    .or(term.err())
+                    .map(|e| e.to_string())
+                    .unwrap_or_default();
+                tracing::warn!(error = %e, "cannot watch SIGINT/SIGTERM; only Ctrl-C stops the node");
+                let _ = tokio::signal::ctrl_c().await;
+            }
         }
-    };
-    tokio::select! {
-        _ = tokio::signal::ctrl_c() => tracing::info!("SIGINT: shutting down"),
-        _ = term.recv() => tracing::info!("SIGTERM: shutting down"),
     }
 }
 

@@ -134,15 +134,19 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
     }
 }
 
-/// How long no sample may arrive before a stopping recorder closes the bag, and the
-/// longest it keeps taking samples after the stop request.
-const QUIET_FOR: Duration = Duration::from_millis(250);
-const DRAIN_FOR: Duration = Duration::from_secs(3);
+/// How long no sample may arrive before a stopping recorder closes the bag: longer than a
+/// RustDDS writer's heartbeat period while a reader is behind (0.1 s) plus a repair round.
+pub const QUIET_FOR: Duration = Duration::from_millis(500);
+/// The longest a stopping recorder keeps taking samples after the stop request: a
+/// recorder on a loaded host can be seconds behind its writers (its socket buffers hold
+/// them), and stopping it early loses those seconds.
+pub const DRAIN_FOR: Duration = Duration::from_secs(10);
 
 /// After a stop request, keeps taking samples until none arrived for [`QUIET_FOR`] (at
 /// most [`DRAIN_FOR`]): what the DDS readers already hold, and the writers' last repairs,
-/// go into the bag instead of being lost. A two-unit launch on two busy cores lost the
-/// last 70-300 steps of a unit this way when the recorder stopped 0.3 s after the plants.
+/// go into the bag instead of being lost. This needs the writers to be alive: samples that
+/// arrive after their writer left are discarded by DDS, which is why `brake_launch` keeps
+/// the nodes up (`node.at_end: stay_until_signal`) until the recorder has stopped.
 async fn drain(feed: &pipeline::Feed) {
     let end = tokio::time::Instant::now() + DRAIN_FOR;
     let mut seen = feed.received_total();

@@ -129,8 +129,8 @@ fn report_run(
     );
     for (ns, lacking) in summary.incomplete_units(&finished.steps) {
         eprintln!(
-            "brake_launch: warning: the bag lacks {lacking} of {ns}'s {} steps: its plant's \
-             last samples did not reach the recorder",
+            "brake_launch: warning: the bag lacks {lacking} of {ns}'s {} steps: samples of its \
+             plant did not reach the recorder",
             finished.steps[&ns]
         );
     }

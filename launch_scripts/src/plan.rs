@@ -6,6 +6,14 @@
 use crate::Args;
 use std::path::{Path, PathBuf};
 
+/// The nodes that end with the scenario stay up until the launcher stops them, so that it
+/// can stop the recorder first, while every writer is still there to repair a sample the
+/// recorder lacks (DDS drops samples that arrive after their writer left).
+const STAY_UNTIL_SIGNAL: &str = "stay_until_signal";
+
+/// Niceness of a recorded unit's loop nodes (the recorder keeps the launcher's).
+pub const LOOP_NICE: i32 = 10;
+
 /// Everything [`plan`] needs from outside the command line, looked up once beforehand.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Resolved {
@@ -58,6 +66,11 @@ pub struct ProcessPlan {
     pub log: PathBuf,
     /// The node's stdout: a file (the recorder's summary line) or discarded.
     pub stdout: Option<PathBuf>,
+    /// A plant's end-of-run summary (`node.summary_file`): once it exists the plant's
+    /// scenario ended; the plant stays up (`node.at_end: stay_until_signal`) until stopped.
+    pub end_summary: Option<PathBuf>,
+    /// Scheduling niceness the process starts with (0: the launcher's own).
+    pub nice: i32,
 }
 
 /// The recorder of a recorded run.
@@ -164,6 +177,13 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
             env: env.clone(),
             log,
             stdout,
+            end_summary: None,
+            // A lockstep loop has no deadline and runs as fast as the host lets it; below
+            // the recorder's priority it runs at the pace the recorder can follow, instead
+            // of overflowing the recorder's socket buffers (the kernel drops what does not
+            // fit, and a writer repairs a lost last sample only if its multicast heartbeat
+            // arrives).
+            nice: if record && ns.is_some() { LOOP_NICE } else { 0 },
         }
     };
     let recorder = record.then(|| {
@@ -202,45 +222,52 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
                 common.extend(["-r".into(), format!("/clock:={ns}/clock")]);
             }
             let with = |extra: Vec<String>| common.iter().cloned().chain(extra).collect();
-            let processes = vec![
-                process(
-                    Some(ns),
-                    Role::Controller,
-                    with(vec![
-                        "--params-file".into(),
-                        controller_params.display().to_string(),
-                        "-p".into(),
-                        "node.wait_for_demand:=true".into(),
-                    ]),
-                    None,
-                ),
-                process(
-                    Some(ns),
-                    Role::Disturbance,
-                    with(vec![
-                        "-p".into(),
-                        format!("scenario:={}", r.scenario_path.display()),
-                    ]),
-                    None,
-                ),
-                process(
-                    Some(ns),
-                    Role::Plant,
-                    with(vec![
-                        "--params-file".into(),
-                        plant_params.display().to_string(),
-                        "-p".into(),
-                        "node.wait_for_disturbance:=true".into(),
-                        "-p".into(),
-                        format!("node.duration:={}", r.duration),
-                        "-p".into(),
-                        readers.clone(),
-                        "-p".into(),
-                        every_topic.clone(),
-                    ]),
-                    None,
-                ),
-            ];
+            let controller = process(
+                Some(ns),
+                Role::Controller,
+                with(vec![
+                    "--params-file".into(),
+                    controller_params.display().to_string(),
+                    "-p".into(),
+                    "node.wait_for_demand:=true".into(),
+                ]),
+                None,
+            );
+            let disturbance = process(
+                Some(ns),
+                Role::Disturbance,
+                with(vec![
+                    "-p".into(),
+                    format!("scenario:={}", r.scenario_path.display()),
+                    "-p".into(),
+                    format!("at_end:={STAY_UNTIL_SIGNAL}"),
+                ]),
+                None,
+            );
+            let summary = log_dir.join(format!("{}_brake_plant_sim.summary.json", file_stem(ns)));
+            let mut plant = process(
+                Some(ns),
+                Role::Plant,
+                with(vec![
+                    "--params-file".into(),
+                    plant_params.display().to_string(),
+                    "-p".into(),
+                    "node.wait_for_disturbance:=true".into(),
+                    "-p".into(),
+                    format!("node.duration:={}", r.duration),
+                    "-p".into(),
+                    readers.clone(),
+                    "-p".into(),
+                    every_topic.clone(),
+                    "-p".into(),
+                    format!("node.at_end:={STAY_UNTIL_SIGNAL}"),
+                    "-p".into(),
+                    format!("node.summary_file:={}", summary.display()),
+                ]),
+                None,
+            );
+            plant.end_summary = Some(summary);
+            let processes = vec![controller, disturbance, plant];
             UnitPlan {
                 namespace: ns.clone(),
                 processes,
@@ -350,7 +377,20 @@ mod tests {
             param(&u.processes[1].args, "scenario"),
             Some("/srv/sc/short.yaml")
         );
+        // The nodes that end with the scenario stay up for the recorder; the plant says
+        // when it ended with its summary file.
+        assert_eq!(param(&plant.args, "node.at_end"), Some("stay_until_signal"));
+        assert_eq!(
+            param(&u.processes[1].args, "at_end"),
+            Some("stay_until_signal")
+        );
+        let summary = p.log_dir.join("brake_brake_plant_sim.summary.json");
+        assert_eq!(plant.end_summary.as_ref(), Some(&summary));
+        assert_eq!(param(&plant.args, "node.summary_file"), summary.to_str());
+        // The loop yields the CPU to the recorder.
+        assert!(u.processes.iter().all(|p| p.nice == LOOP_NICE));
         let rec = p.recorder.as_ref().expect("records by default");
+        assert_eq!(rec.process.nice, 0);
         assert_eq!(rec.bag, p.run_dir.join("bag"));
         assert_eq!(rec.summary, p.run_dir.join("recorder_summary.json"));
         assert_eq!(rec.process.stdout.as_ref(), Some(&rec.summary));
@@ -428,6 +468,8 @@ mod tests {
         let plant = &p.units[0].processes[2];
         assert_eq!(param(&plant.args, "node.wait_for_subscribers"), Some("1"));
         assert_eq!(param(&plant.args, "node.min_readers_per_topic"), Some("0"));
+        // Nothing to yield to.
+        assert_eq!(plant.nice, 0);
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! Starting a [`Plan`]'s processes and supervising them: when every plant has run the
-//! scenario the rest are stopped with SIGINT; when any node fails, or the launcher gets
-//! SIGINT/SIGTERM, all are stopped and the launch fails naming why.
+//! scenario (its end summary appeared), the recorder is stopped first, while every writer
+//! is still up to repair what it lacks, then the rest, with SIGINT; when any node fails,
+//! or the launcher gets SIGINT/SIGTERM, all are stopped and the launch fails naming why.
 
 use crate::plan::{Plan, ProcessPlan, Role};
 use crate::report::plant_report;
@@ -8,6 +9,8 @@ use anyhow::{bail, Context};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use std::collections::BTreeMap;
+use std::os::unix::process::CommandExt;
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -16,8 +19,6 @@ use std::time::{Duration, Instant};
 /// Head start of the recorder: each plant waits for the recorder's readers on its own
 /// topics, this covers its readers of the other nodes' topics.
 const RECORDER_HEAD_START: Duration = Duration::from_secs(1);
-/// After the last plant finished, for its last samples to reach the recorder.
-const DRAIN: Duration = Duration::from_millis(300);
 const POLL: Duration = Duration::from_millis(50);
 /// How often a long run says how far it got.
 const PROGRESS_EVERY: Duration = Duration::from_secs(10);
@@ -58,7 +59,10 @@ pub fn stop_on_signals() -> anyhow::Result<Arc<AtomicBool>> {
 struct Proc<'a> {
     plan: &'a ProcessPlan,
     child: Child,
+    /// The process has exited (or was killed).
     done: bool,
+    /// A plant whose scenario ended (reported once).
+    finished: bool,
 }
 
 fn spawn(p: &ProcessPlan) -> anyhow::Result<Child> {
@@ -69,27 +73,55 @@ fn spawn(p: &ProcessPlan) -> anyhow::Result<Child> {
         Some(path) => Stdio::from(file(path)?),
         None => Stdio::null(),
     };
-    Command::new(&p.program)
-        .args(&p.args)
+    let mut cmd = Command::new(&p.program);
+    cmd.args(&p.args)
         .envs(p.env.iter().map(|(k, v)| (k, v)))
         .stdin(Stdio::null())
         .stdout(stdout)
-        .stderr(file(&p.log)?)
-        .spawn()
+        .stderr(file(&p.log)?);
+    if p.nice != 0 {
+        let nice = p.nice;
+        // SAFETY: setpriority is async-signal-safe and touches only the child's own
+        // scheduling; it is all that runs between fork and exec here.
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::setpriority(libc::PRIO_PROCESS, 0, nice) == 0 {
+                    Ok(())
+                } else {
+                    Err(std::io::Error::last_os_error())
+                }
+            });
+        }
+    }
+    cmd.spawn()
         .with_context(|| format!("starting {} ({})", p.label, p.program.display()))
 }
 
 /// SIGINT to every running process, then waits up to `timeout` in all for them to exit and
 /// kills the rest.
 fn stop_all(procs: &mut [Proc], timeout: Duration) {
-    for p in procs.iter().filter(|p| !p.done) {
+    stop_where(procs, |_| true, timeout)
+}
+
+/// Stops the recorder alone: it takes what its readers still get (at most
+/// [`brake_recorder::DRAIN_FOR`]) before it finalises the bag, so it gets that long on top
+/// of `timeout`.
+fn stop_recorder(procs: &mut [Proc], timeout: Duration) {
+    let drain = brake_recorder::DRAIN_FOR + Duration::from_secs(1);
+    stop_where(procs, |p| p.plan.role == Role::Recorder, timeout + drain)
+}
+
+/// SIGINT to every running process `which` selects, then waits up to `timeout` in all for
+/// them to exit and kills the rest.
+fn stop_where(procs: &mut [Proc], which: impl Fn(&Proc) -> bool, timeout: Duration) {
+    for p in procs.iter().filter(|p| !p.done && which(p)) {
         // A pid that does not fit or a child already gone: nothing to stop.
         if let Ok(pid) = i32::try_from(p.child.id()) {
             let _ = kill(Pid::from_raw(pid), Signal::SIGINT);
         }
     }
     let end = Instant::now() + timeout;
-    for p in procs.iter_mut().filter(|p| !p.done) {
+    for p in procs.iter_mut().filter(|p| !p.done && which(p)) {
         loop {
             match p.child.try_wait() {
                 Ok(Some(_)) => break,
@@ -188,6 +220,7 @@ fn start_and_watch<'a>(
             plan: &rec.process,
             child,
             done: false,
+            finished: false,
         });
         let end = Instant::now() + RECORDER_HEAD_START;
         while Instant::now() < end {
@@ -206,6 +239,7 @@ fn start_and_watch<'a>(
                 plan: p,
                 child,
                 done: false,
+                finished: false,
             });
         }
         println!(
@@ -220,12 +254,10 @@ fn start_and_watch<'a>(
     loop {
         interrupted()?;
         check_exits(procs, plan, steps)?;
-        let done = procs
-            .iter()
-            .filter(|p| p.plan.role == Role::Plant && p.done)
-            .count();
+        check_ends(procs, plan, steps);
+        let done = procs.iter().filter(|p| p.finished).count();
         if done == plants {
-            std::thread::sleep(DRAIN);
+            stop_recorder(procs, stop_timeout);
             stop_all(procs, stop_timeout);
             let took = started.elapsed();
             println!(
@@ -245,8 +277,8 @@ fn start_and_watch<'a>(
     }
 }
 
-/// Marks exited processes done; a plant that succeeded finished its scenario (reported),
-/// any other exit is a failure.
+/// Marks exited processes done. A plant that exits with success has finished its scenario
+/// (reported, if its end summary was not seen first); any other exit is a failure.
 fn check_exits(
     procs: &mut [Proc],
     plan: &Plan,
@@ -269,20 +301,38 @@ fn check_exits(
                 plan.log_dir.display()
             );
         }
-        let log = std::fs::read_to_string(&p.plan.log).unwrap_or_default();
-        let r = plant_report(&log);
-        if let (Some(n), Some(ns)) = (r.steps, p.plan.label.strip_suffix("/brake_plant_sim")) {
-            steps.insert(ns.to_string(), n);
-        }
-        let reached = r
-            .sim_time()
-            .map(|t| format!(", sim time {t:.4} s of {} s", plan.duration))
-            .unwrap_or_default();
-        println!(
-            "brake_launch: {} finished{reached}: {}",
-            p.plan.label,
-            r.finished.as_deref().unwrap_or("(no summary in its log)")
-        );
+        finish(p, plan, steps);
     }
     Ok(())
+}
+
+/// Marks the plants whose end summary appeared as finished.
+fn check_ends(procs: &mut [Proc], plan: &Plan, steps: &mut BTreeMap<String, u64>) {
+    for p in procs.iter_mut().filter(|p| !p.finished) {
+        if p.plan.end_summary.as_deref().is_some_and(Path::exists) {
+            finish(p, plan, steps);
+        }
+    }
+}
+
+/// Reports a plant's end once: its steps (for the bag's completeness check) and the
+/// summary line of its log.
+fn finish(p: &mut Proc, plan: &Plan, steps: &mut BTreeMap<String, u64>) {
+    if std::mem::replace(&mut p.finished, true) {
+        return;
+    }
+    let log = std::fs::read_to_string(&p.plan.log).unwrap_or_default();
+    let r = plant_report(&log);
+    if let (Some(n), Some(ns)) = (r.steps, p.plan.label.strip_suffix("/brake_plant_sim")) {
+        steps.insert(ns.to_string(), n);
+    }
+    let reached = r
+        .sim_time()
+        .map(|t| format!(", sim time {t:.4} s of {} s", plan.duration))
+        .unwrap_or_default();
+    println!(
+        "brake_launch: {} finished{reached}: {}",
+        p.plan.label,
+        r.finished.as_deref().unwrap_or("(no summary in its log)")
+    );
 }

@@ -12,7 +12,7 @@
 use crate::{run_loop, ControllerInput, ControllerNodeConfig, ControllerOutput, LoopIo};
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
-use brake_node::ros::{reliable_qos, wall_ns, RosNode, StrictCdr};
+use brake_node::ros::{reliable_qos, wall_ns, AtEnd, RosNode, StrictCdr};
 use ros2_client::dds::rustdds::mio1;
 use ros2_client::{Publisher, Subscription};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -251,7 +251,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             .await
             .map_err(|_| anyhow::anyhow!("the controller loop thread died"))?
     };
-    brake_node::ros::run_until_signal(NODE, node, publisher, core, |s| {
+    brake_node::ros::run_until_signal(NODE, node, publisher, core, AtEnd::Exit, |s| {
         tracing::info!(
             steps = s.steps,
             accepted = s.accepted,

@@ -26,6 +26,9 @@ pub struct DisturbanceNodeConfig {
     pub publish_rate: f64,
     /// Real time: reject `brake_state` older than this [s].
     pub max_input_age: f64,
+    /// Once the scenario is run: `exit` or `stay_until_signal` (see the plant's
+    /// `node.at_end`).
+    pub at_end: brake_node::ros::AtEnd,
 }
 
 impl Default for DisturbanceNodeConfig {
@@ -36,6 +39,7 @@ impl Default for DisturbanceNodeConfig {
             mode: TimingMode::Lockstep,
             publish_rate: 1000.0,
             max_input_age: 0.05,
+            at_end: brake_node::ros::AtEnd::Exit,
         }
     }
 }

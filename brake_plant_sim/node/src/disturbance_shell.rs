@@ -104,6 +104,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         }
     });
     tracing::info!(scenario = %scenario.name, timing = ?cfg.mode, "disturbance generator running");
+    let at_end = cfg.at_end;
     let io = DisturbanceIo {
         inputs: in_rx,
         outputs: out_tx,
@@ -114,6 +115,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         node,
         publisher,
         run_with_clock(cfg, scenario, io, use_sim_time),
+        at_end,
         |n| tracing::info!(samples = n, "disturbance generator finished"),
     )
     .await

@@ -40,6 +40,14 @@ pub struct PlantNodeSettings {
     /// Reliability of `supporting_force`, `pressure` and `valve_command` (must match the
     /// controller's: a best-effort writer does not serve reliable readers).
     pub loop_qos: brake_node::ros::LoopQos,
+    /// Once `duration` is run: `exit` (after the last samples' delivery time) or
+    /// `stay_until_signal` (writers stay up for readers that are behind, until
+    /// SIGINT/SIGTERM; what `brake_launch` uses, so that it can stop the recorder first).
+    pub at_end: brake_node::ros::AtEnd,
+    /// When `duration` is run, write the run's summary (JSON: steps, accepted and rejected
+    /// inputs, last outputs in SI units) to this file; empty: none. Written whole
+    /// (temporary file, then renamed), so its presence means the scenario ended.
+    pub summary_file: String,
 }
 
 impl Default for PlantNodeSettings {
@@ -54,6 +62,8 @@ impl Default for PlantNodeSettings {
             wait_for_subscribers: 1,
             min_readers_per_topic: 0,
             loop_qos: brake_node::ros::LoopQos::Reliable,
+            at_end: brake_node::ros::AtEnd::Exit,
+            summary_file: String::new(),
         }
     }
 }
@@ -147,8 +157,8 @@ pub enum PlantOutput {
     Diagnostic(brake_node::diagnostics::Diagnostic),
 }
 
-/// How a run ended.
-#[derive(Debug, Clone, PartialEq, Default)]
+/// How a run ended (also the JSON of `node.summary_file`).
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
 pub struct PlantSummary {
     pub steps: u64,
     pub accepted: u64,

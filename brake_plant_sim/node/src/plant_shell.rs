@@ -171,11 +171,14 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     };
     tracing::info!(mode = ?cfg.node.mode, step = cfg.integration.step, substeps = cfg.integration.substeps, "plant running");
     let lockstep = cfg.node.mode == TimingMode::Lockstep;
+    let at_end = cfg.node.at_end;
+    let summary_file = cfg.node.summary_file.clone();
     brake_node::ros::run_until_signal(
         NODE,
         node,
         publisher,
         run_with_clock(cfg, io, use_sim_time),
+        at_end,
         |s| {
             tracing::info!(
                 steps = s.steps,
@@ -185,10 +188,29 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
                 supporting_force_n = s.last.supporting_force,
                 pressure_bar = s.last.pressure / 1e5,
                 "plant finished"
-            )
+            );
+            // After the log line: the launcher reads it once the file appears.
+            write_summary(&summary_file, s);
         },
     )
     .await
+}
+
+/// Writes `summary` as JSON to `path` (nothing if empty): to a temporary file first, then
+/// renamed, so that a reader never sees half of it. A failure is logged, not fatal: the
+/// run itself succeeded.
+fn write_summary(path: &str, summary: &crate::plant::PlantSummary) {
+    if path.is_empty() {
+        return;
+    }
+    let tmp = format!("{path}.partial");
+    let written = serde_json::to_vec(summary)
+        .map_err(std::io::Error::other)
+        .and_then(|json| std::fs::write(&tmp, json))
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = written {
+        tracing::warn!(path, error = %e, "cannot write the run summary (node.summary_file)");
+    }
 }
 
 /// One published topic the plant waits for: name, readers wanted, their count now, and

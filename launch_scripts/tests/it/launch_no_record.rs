@@ -44,9 +44,20 @@ fn no_record_runs_the_scenario_and_leaves_only_logs() {
         [
             "brake_brake_controller.log",
             "brake_brake_disturbance.log",
-            "brake_brake_plant_sim.log"
+            "brake_brake_plant_sim.log",
+            "brake_brake_plant_sim.summary.json"
         ]
     );
+    // The plant's end-of-run summary: every step, in SI units.
+    let summary: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(run.join("logs/brake_brake_plant_sim.summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["steps"].as_i64(), Some(scenario_steps()));
+    assert_eq!(summary["rejected"].as_u64(), Some(0));
+    assert!(summary["last"]["supporting_force"]
+        .as_f64()
+        .is_some_and(f64::is_finite));
     // The plant took every step of the scenario, as its own summary says.
     let stdout = String::from_utf8_lossy(&out.stdout);
     let steps = format!("steps={}", scenario_steps());

@@ -105,9 +105,12 @@ pub fn stamps(bag: &Path) -> BTreeMap<String, Vec<u64>> {
 }
 
 /// The unit in `ns` is complete to its last step: its `brake_state` and `supporting_force`
-/// each hold exactly one sample per plant step, stamped 0, dt, ..., (N - 1) dt. The plant
-/// publishes the state at the start of each step, so the last stamp is one step before the
-/// scenario's end time and the end itself is the N-th step's end.
+/// hold a sample for every plant step, stamped 0, dt, ..., (N - 1) dt, and nothing else.
+/// The plant publishes the state at the start of each step, so the last stamp is one step
+/// before the scenario's end time and the end itself is the N-th step's end. A stamp may
+/// appear twice: a lockstep plant that waited 0.2 s for the controller's answer says its
+/// step again (a re-announcement, same stamp and values), which the recorder keeps like any
+/// other sample; those repeats are printed.
 pub fn assert_unit_complete(stamps: &BTreeMap<String, Vec<u64>>, ns: &str) {
     let n = scenario_steps();
     let dt = step_ns();
@@ -118,14 +121,19 @@ pub fn assert_unit_complete(stamps: &BTreeMap<String, Vec<u64>>, ns: &str) {
             .unwrap_or_else(|| panic!("no {name} in the bag: {:?}", stamps.keys()));
         let mut sorted = got.clone();
         sorted.sort_unstable();
+        sorted.dedup();
+        let repeats = got.len() - sorted.len();
+        if repeats > 0 {
+            println!("{name}: {repeats} re-announced step(s)");
+        }
         assert_eq!(
-            got.len() as i64,
+            sorted.len() as i64,
             n,
-            "{name}: samples vs the scenario's steps; steps missing: {}",
+            "{name}: steps in the bag vs the scenario's steps; steps missing: {}",
             missing(&sorted, n, dt)
         );
         for (k, &t) in sorted.iter().enumerate() {
-            assert_eq!(t as i64, k as i64 * dt, "{name}: sample {k} of {n}");
+            assert_eq!(t as i64, k as i64 * dt, "{name}: step {k} of {n}");
         }
         // The fixture's duration is a whole number of steps, so the last step ends exactly
         // at the scenario's end time.
