@@ -565,14 +565,37 @@ impl RosNode {
         }
     }
 
-    /// Stops the spinner and waits for it.
-    pub async fn shutdown(mut self) {
-        self.node.stop_spinner();
-        if let Some(h) = self.spinner.take() {
+    /// Stops the spinner and waits for it. The DDS participant is kept (see
+    /// [`PARKED_PARTICIPANTS`]) until [`run_node`] has dropped the runtime and with it the
+    /// tasks that still hold publishers and subscriptions: dropped before them, its event
+    /// loop is gone and every later removal is logged as an ERROR.
+    pub async fn shutdown(self) {
+        let RosNode {
+            node,
+            _ctx,
+            _static_peers,
+            spinner,
+            diagnostics,
+            ..
+        } = self;
+        drop(diagnostics);
+        // Dropping the node tells its spinner to stop (once: a manual stop before would
+        // make the drop's own request fail on the closed channel, logged as an ERROR).
+        drop(node);
+        if let Some(h) = spinner {
             let _ = tokio::time::timeout(Duration::from_secs(2), h).await;
         }
+        drop(_static_peers);
+        PARKED_PARTICIPANTS
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .push(_ctx);
     }
 }
+
+/// ROS contexts (DDS participants) of nodes that were shut down, dropped by [`run_node`]
+/// after its runtime: the last owner of the participant must go after its entities.
+static PARKED_PARTICIPANTS: Mutex<Vec<Context>> = Mutex::new(Vec::new());
 
 /// How long a node that finished on its own keeps its DDS participant alive for the
 /// delivery of its last samples. A reliable RustDDS writer whose readers had acknowledged
@@ -694,7 +717,15 @@ where
         Ok(rt) => rt,
         Err(code) => return code,
     };
-    match rt.block_on(fut) {
+    let result = rt.block_on(fut);
+    // Tasks still holding publishers or subscriptions end here, while the participants
+    // they belong to are alive; then the participants go.
+    drop(rt);
+    PARKED_PARTICIPANTS
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+        .clear();
+    match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             tracing::error!("{e:#}");

@@ -35,7 +35,23 @@ fn run_dir_holds_a_complete_bag_logs_and_analysis() {
         "brake_brake_disturbance.log",
         "brake_brake_plant_sim.log",
     ] {
-        assert!(run.join("logs").join(log).is_file(), "{log}");
+        let path = run.join("logs").join(log);
+        let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{log}: {e}"));
+        // A normal start and stop logs no ERROR, but for two of the DDS libraries' own,
+        // which no shutdown order avoids: ros2-client's spinner declares `/clock` as
+        // builtin_interfaces/Time next to the nodes' rosgraph_msgs/Clock, and RustDDS
+        // leaves its multicast group on no interface, which a loopback-only host refuses.
+        let ours: Vec<&str> = text
+            .lines()
+            .filter(|l| l.contains(" ERROR "))
+            .filter(|l| !l.contains("Inconsistent topic update") || !l.contains("Clock_"))
+            .filter(|l| !l.contains("leave_multicast_group"))
+            .collect();
+        assert!(
+            ours.is_empty(),
+            "{log}: ERROR lines on a normal run:\n{}",
+            ours.join("\n")
+        );
     }
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(
