@@ -3,7 +3,7 @@
 //! with the latest inputs). Inputs are validated; rejected samples are counted, reported
 //! and leave the state untouched.
 
-use brake_node::diagnostics::Diagnostic;
+use brake_node::diagnostics::{Diagnostic, Level};
 use brake_node::input_guard::{InputGuard, Rejection};
 use brake_node::timing::SimPeriods;
 pub use brake_node::timing::TimingMode;
@@ -312,6 +312,8 @@ async fn wait_for(
     what: &str,
 ) -> anyhow::Result<bool> {
     let mut waited = std::time::Duration::ZERO;
+    let mut since_report = std::time::Duration::ZERO;
+    let mut stalled = false;
     while !ready(inputs) {
         match tokio::time::timeout(RESEND, io.inputs.recv()).await {
             Ok(Some(i)) => {
@@ -325,14 +327,62 @@ async fn wait_for(
                     emit(io, o.clone()).await?;
                 }
                 waited += RESEND;
-                if waited >= timeout {
-                    waited = std::time::Duration::ZERO;
-                    tracing::warn!(t = t_ns as f64 * 1e-9, "waiting for {what} of this step");
+                since_report += RESEND;
+                if since_report >= timeout {
+                    since_report = std::time::Duration::ZERO;
+                    stalled = true;
+                    let t = t_ns as f64 * 1e-9;
+                    tracing::warn!(
+                        t,
+                        waited_s = waited.as_secs_f64(),
+                        "waiting for {what} of this step"
+                    );
+                    emit(
+                        io,
+                        PlantOutput::Diagnostic(stall(Level::Error, t, waited, what)),
+                    )
+                    .await?;
                 }
             }
         }
     }
+    if stalled {
+        let t = t_ns as f64 * 1e-9;
+        tracing::info!(
+            t,
+            waited_s = waited.as_secs_f64(),
+            "lockstep resumed: {what} arrived"
+        );
+        emit(
+            io,
+            PlantOutput::Diagnostic(stall(Level::Ok, t, waited, what)),
+        )
+        .await?;
+    }
     Ok(true)
+}
+
+/// The lockstep loop's state for `/diagnostics`: ERROR while it waits longer than
+/// `node.input_timeout` for `what` of the step at `t` [s], OK once it came.
+fn stall(level: Level, t: f64, waited: std::time::Duration, what: &str) -> Diagnostic {
+    let message = if level == Level::Ok {
+        format!(
+            "lockstep resumed at t = {t} s: {what} came after {:.1} s",
+            waited.as_secs_f64()
+        )
+    } else {
+        format!(
+            "lockstep stalled at t = {t} s: waiting {:.1} s for {what} of this step",
+            waited.as_secs_f64()
+        )
+    };
+    let mut d = Diagnostic::new(level, message);
+    d.values = vec![
+        ("sim_time_s".into(), t.to_string()),
+        ("waited_s".into(), format!("{:.3}", waited.as_secs_f64())),
+        ("waiting_for".into(), what.to_string()),
+    ];
+    d
 }
 
 /// Runs the plant until `duration` is reached or the input channel closes.

@@ -8,4 +8,5 @@ mod common;
 mod disturbance_bad_inputs;
 mod lockstep_matches_in_process;
 mod lockstep_repeats_the_tick;
+mod lockstep_stall_is_reported;
 mod sim_time;
