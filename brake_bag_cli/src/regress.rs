@@ -183,6 +183,8 @@ pub async fn regress(
                 (
                     key(s, 0),
                     ControllerInput::Demand {
+                        // A bag keeps no writer: one stream of demands.
+                        writer: Default::default(),
                         stamp_ns: s,
                         force: d.force,
                     },

@@ -50,6 +50,12 @@ impl Diagnostic {
             rejected,
             "rejected sample: {e}"
         );
+        Self::rejected_quiet(e, accepted, rejected)
+    }
+
+    /// [`Self::rejected`] without the log line (the caller aggregates them, see
+    /// [`crate::ingress::RejectionLog`]).
+    pub fn rejected_quiet(e: &Rejection, accepted: u64, rejected: u64) -> Self {
         Self {
             level: Level::Warn,
             message: e.to_string(),

@@ -143,6 +143,15 @@ impl NodeClock {
         }
     }
 
+    /// A node at `now` [s] on a clock of its own, where wall stamps are not recognised
+    /// (topics without unset stamps: they are judged as stamps).
+    pub fn at(now: Option<f64>) -> Self {
+        Self {
+            now,
+            wall_when_sim: None,
+        }
+    }
+
     /// A node on sim time `now` [s] (if known), with the wall clock at `wall` [s].
     pub fn sim(now: Option<f64>, wall: f64) -> Self {
         Self {
@@ -317,7 +326,8 @@ impl InputGuard {
             Ok(_) => {
                 self.accepted += 1;
                 if let StampUse::Stamped(s) = used {
-                    if self.last_stamp.len() >= MAX_WRITERS && !self.last_stamp.contains_key(&writer)
+                    if self.last_stamp.len() >= MAX_WRITERS
+                        && !self.last_stamp.contains_key(&writer)
                     {
                         self.last_stamp.pop_first();
                     }
@@ -432,7 +442,10 @@ mod time_base_tests {
             g.judge(A, 1.8e9 + 1.0, NodeClock::wall(1.8e9)),
             Err(Rejection::Future { .. })
         ));
-        assert_eq!(ok(&mut g, A, 0.0, NodeClock::wall(1.8e9)), StampUse::AtReceipt);
+        assert_eq!(
+            ok(&mut g, A, 0.0, NodeClock::wall(1.8e9)),
+            StampUse::AtReceipt
+        );
     }
 
     #[test]

@@ -4,6 +4,7 @@
 pub mod cli;
 pub mod diagnostics;
 pub mod env;
+pub mod ingress;
 pub mod input_guard;
 pub mod names;
 pub mod param_tree;

@@ -537,6 +537,34 @@ impl RosNode {
             .map_err(|e| anyhow!("subscription on {}: {e:?}", self.resolve(topic)))
     }
 
+    /// The writer checks for a subscription to `M` on `topic`: its type name against what
+    /// discovery says each writer announced, and one writer (`single`, the one named by
+    /// `owner` or else the first seen) or many.
+    pub fn writer_check<M: brake_msgs::RosMessage>(
+        &self,
+        topic: &str,
+        single: bool,
+        owner: Option<crate::input_guard::WriterId>,
+    ) -> crate::ingress::WriterCheck {
+        let abs = self.resolve(topic);
+        let expected = MessageTypeName::new(M::PACKAGE, M::NAME).dds_msg_type();
+        let dp = self._ctx.domain_participant();
+        let lookup = Box::new(move |w: crate::input_guard::WriterId| {
+            dp.discovered_writers()
+                .into_iter()
+                .find(|d| d.publication_topic_data.key.to_bytes() == w.0)
+                .map(|d| d.publication_topic_data.type_name)
+        });
+        crate::ingress::WriterCheck {
+            types: crate::ingress::TypeCheck::new(abs.clone(), expected, lookup),
+            gate: if single {
+                crate::ingress::WriterGate::single(abs, owner)
+            } else {
+                crate::ingress::WriterGate::many(abs)
+            },
+        }
+    }
+
     /// Publishes one status on `/diagnostics`.
     pub async fn diagnose(&self, d: &crate::diagnostics::Diagnostic, stamp: brake_msgs::Time) {
         let status = DiagnosticStatus {
@@ -709,18 +737,29 @@ pub fn wall_stamp() -> brake_msgs::Time {
     brake_msgs::Time::from_nanos(wall_ns())
 }
 
-/// A node core's input type that can carry a sample that did not decode, so it is
-/// rejected and counted like any other bad sample.
+/// A node core's input type that can carry a sample that did not decode, or one refused
+/// for its writer, so it is rejected and counted like any other bad sample.
 pub trait MalformedInput: Send + 'static {
     fn malformed(topic: &str, message: String) -> Self;
+    /// A sample refused before decoding (foreign writer, wrong type).
+    fn refused(e: crate::input_guard::Rejection) -> Self;
+}
+
+/// The writer of a sample, from its `MessageInfo`.
+pub fn writer_of(info: &ros2_client::MessageInfo) -> crate::input_guard::WriterId {
+    crate::input_guard::WriterId(info.publisher_gid().to_bytes16())
 }
 
 /// The one subscription pump of the channel-driven node cores: forwards every sample of
 /// `sub` (decoded strictly, so a payload of the wrong size is an error) into `tx` as
 /// `input(msg)`, or as a malformed input naming `topic`. Ends when the core hangs up.
+///
+/// Before decoding matters, `check` judges the sample's writer: one of another type or,
+/// on a one-writer topic, a second writer is forwarded as refused.
 pub fn forward<M, I>(
     sub: Subscription<M>,
     topic: &'static str,
+    mut check: crate::ingress::WriterCheck,
     tx: tokio::sync::mpsc::Sender<I>,
     input: impl Fn(M) -> I + Send + 'static,
 ) -> tokio::task::JoinHandle<()>
@@ -733,7 +772,11 @@ where
         let mut s = Box::pin(sub.async_stream_seed(StrictCdr::new()));
         while let Some(r) = s.next().await {
             let i = match r {
-                Ok((m, _)) => input(m),
+                Ok((m, info)) => match check.check(writer_of(&info)) {
+                    Ok(()) => input(m),
+                    Err(e) => I::refused(e),
+                },
+                // RustDDS gives no writer for a sample it could not decode.
                 Err(e) => I::malformed(topic, format!("{e:?}")),
             };
             if tx.send(i).await.is_err() {

@@ -10,7 +10,8 @@ use brake_controller::valve::{
     ControlMode, ControllerParams, Feedback, OpenLoopCalibration, SpoolParams, ValveController,
 };
 use brake_node::diagnostics::{Diagnostic, Level};
-use brake_node::input_guard::{InputGuard, Rejection};
+use brake_node::ingress::RejectionLog;
+use brake_node::input_guard::{InputGuard, NodeClock, Rejection, StampUse, WriterId};
 pub use brake_node::ros::LoopQos;
 use brake_node::rt::{Histogram, RealTimeSettings, Ticker};
 use brake_node::timing::SimPeriods;
@@ -29,6 +30,13 @@ pub struct ControllerNodeSettings {
     pub wait_for_demand: bool,
     /// Reject feedback and demands older than this in real-time mode [s].
     pub max_input_age: f64,
+    /// Reject inputs stamped further than this ahead of the controller's clock [s]
+    /// (lockstep: the plant's latest step; real time: wall or sim time), without moving
+    /// any watermark. Demands stamped zero, or with wall time on sim time, apply at receipt.
+    pub max_future_stamp: f64,
+    /// Rejections are logged and reported on `/diagnostics` at most once per (topic,
+    /// reason) per this interval [s], with the count since the last report; 0 reports each.
+    pub report_interval: f64,
     /// Real time: warn when the peak feedback delay exceeds this share of the delay margin.
     pub latency_warn_fraction: f64,
     /// Real time: hold the feedforward spool position above this share (see `latency`).
@@ -49,6 +57,8 @@ impl Default for ControllerNodeSettings {
             mode: TimingMode::Lockstep,
             wait_for_demand: false,
             max_input_age: 0.05,
+            max_future_stamp: 1e-3,
+            report_interval: 1.0,
             latency_warn_fraction: 0.3,
             latency_fallback_fraction: 0.6,
             latency_recover_fraction: 0.2,
@@ -101,6 +111,16 @@ impl ControllerNodeConfig {
             self.node.max_input_age,
             Rule::Positive,
         )?;
+        check(
+            "node.max_future_stamp",
+            self.node.max_future_stamp,
+            Rule::Positive,
+        )?;
+        check(
+            "node.report_interval",
+            self.node.report_interval,
+            Rule::NonNegative,
+        )?;
         let n = &self.node;
         check(
             "node.nominal_friction_coefficient",
@@ -147,7 +167,9 @@ impl brake_params::Validate for ControllerNodeConfig {
 
 #[derive(Debug, Clone, PartialEq)]
 pub enum ControllerInput {
+    /// `force_demand`, from any of several writers (the latest valid one wins).
     Demand {
+        writer: WriterId,
         stamp_ns: i64,
         force: f64,
     },
@@ -167,6 +189,8 @@ pub enum ControllerInput {
         topic: String,
         message: String,
     },
+    /// A sample refused for its writer (a second writer on a loop topic, a wrong type).
+    Refused(Rejection),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -213,10 +237,16 @@ struct State {
     last_done: Option<i64>,
     last_command: Option<ControllerOutput>,
     steps: u64,
+    log: RejectionLog,
+    /// Writer of the demand applied, and when a change of it was last logged.
+    demand_writer: Option<WriterId>,
+    demand_writer_logged: Option<std::time::Instant>,
+    demand_writer_changes: u64,
 }
 
 impl State {
     fn new(cfg: ControllerNodeConfig) -> anyhow::Result<Self> {
+        let log = RejectionLog::new(Duration::from_secs_f64(cfg.node.report_interval));
         let age = match cfg.node.mode {
             TimingMode::Lockstep => None,
             TimingMode::RealTime => Some(cfg.node.max_input_age),
@@ -229,9 +259,12 @@ impl State {
             ),
             last_report_ns: i64::MIN,
             valve: ValveController::new(cfg.law_params())?,
-            demand: InputGuard::new("force_demand", age).with_unset_zero_stamps(),
-            force: InputGuard::new("supporting_force", age),
-            pressure: InputGuard::new("pressure", age),
+            demand: InputGuard::new("force_demand", age)
+                .with_unset_zero_stamps()
+                .with_max_future(cfg.node.max_future_stamp),
+            force: InputGuard::new("supporting_force", age)
+                .with_max_future(cfg.node.max_future_stamp),
+            pressure: InputGuard::new("pressure", age).with_max_future(cfg.node.max_future_stamp),
             cfg,
             latest_demand: (i64::MIN, 0.0),
             latest_force: (i64::MIN, 0.0),
@@ -239,21 +272,65 @@ impl State {
             last_done: None,
             last_command: None,
             steps: 0,
+            log,
+            demand_writer: None,
+            demand_writer_logged: None,
+            demand_writer_changes: 0,
         })
     }
 
-    fn accept(&mut self, input: ControllerInput, now_ns: i64) -> Result<(), Rejection> {
-        let now = now_ns as f64 * 1e-9;
+    /// The controller's clock in lockstep: the plant's latest step, as its trigger
+    /// samples say (none before the first); wall stamps are recognised against `wall_ns`.
+    fn lockstep_clock(&self, wall_ns: i64) -> (Option<i64>, NodeClock) {
+        let trigger = match self.cfg.mode {
+            ControlMode::Hydromechanical => self.latest_force.0,
+            ControlMode::OpenLoop => self.latest_pressure.0,
+        };
+        let now = (trigger != i64::MIN).then_some(trigger);
+        (now, NodeClock::sim(now.map(secs), secs(wall_ns)))
+    }
+
+    /// The clock feedback of the law `trigger_of` is judged against: in lockstep the
+    /// trigger samples are the controller's clock (their steps may be of any length), so
+    /// they are judged for order only; one writer per topic keeps a second plant out.
+    fn feedback_clock(&self, trigger_of: ControlMode, clock: NodeClock) -> NodeClock {
+        if self.cfg.node.mode == TimingMode::Lockstep && self.cfg.mode == trigger_of {
+            NodeClock::at(None)
+        } else {
+            clock
+        }
+    }
+
+    /// Validates and stores one input judged against the node's `clock`; `now_ns` is that
+    /// clock in ns, if it has a time (what an unstamped demand is taken at).
+    fn accept(
+        &mut self,
+        input: ControllerInput,
+        now_ns: Option<i64>,
+        clock: NodeClock,
+    ) -> Result<(), Rejection> {
         match input {
-            ControllerInput::Demand { stamp_ns, force } => {
-                let s = stamp_ns as f64 * 1e-9;
+            ControllerInput::Demand {
+                writer,
+                stamp_ns,
+                force,
+            } => {
+                let s = secs(stamp_ns);
                 let max = self.valve.law().params().max_demand();
-                let r = self
-                    .demand
-                    .stamp(s, now)
-                    .and_then(|_| self.demand.value("force", force, 0.0, max));
-                let f = self.demand.record(s, r)?;
-                self.latest_demand = (stamp_ns, f);
+                let r = self.demand.judge(writer, s, clock);
+                let used = *r.as_ref().unwrap_or(&StampUse::Stamped(s));
+                let r = r.and_then(|_| self.demand.value("force", force, 0.0, max));
+                let f = self.demand.record_from(writer, used, r)?;
+                let at = match used {
+                    StampUse::Stamped(_) => stamp_ns,
+                    // At receipt: the node's time, so a wall stamp cannot stand for a
+                    // demand of a step to come.
+                    // Never earlier than the demand it replaces: the lockstep wait for a
+                    // demand of this step stays satisfied.
+                    StampUse::AtReceipt => now_ns.unwrap_or(i64::MIN + 1).max(self.latest_demand.0),
+                };
+                self.latest_demand = (at, f);
+                self.note_demand_writer(writer);
             }
             ControllerInput::SupportingForce { stamp_ns, force } => {
                 let s = stamp_ns as f64 * 1e-9;
@@ -262,7 +339,8 @@ impl State {
                     self.latest_force = (stamp_ns, force);
                     return Ok(());
                 }
-                let r = self.force.stamp(s, now).and_then(|_| {
+                let c = self.feedback_clock(ControlMode::Hydromechanical, clock);
+                let r = self.force.judge(WriterId::UNKNOWN, s, c).and_then(|_| {
                     self.force
                         .value("force", force, -MAX_FEEDBACK_FORCE, MAX_FEEDBACK_FORCE)
                 });
@@ -274,10 +352,17 @@ impl State {
                 if self.cfg.node.mode == TimingMode::Lockstep && Some(stamp_ns) == self.last_done {
                     return Ok(());
                 }
-                let r = self.pressure.stamp(s, now).and_then(|_| {
-                    self.pressure
-                        .value("fluid_pressure", pressure, -1e5, MAX_PRESSURE)
-                });
+                let r = self
+                    .pressure
+                    .judge(
+                        WriterId::UNKNOWN,
+                        s,
+                        self.feedback_clock(ControlMode::OpenLoop, clock),
+                    )
+                    .and_then(|_| {
+                        self.pressure
+                            .value("fluid_pressure", pressure, -1e5, MAX_PRESSURE)
+                    });
                 let p = self.pressure.record(s, r)?;
                 self.latest_pressure = (stamp_ns, p);
             }
@@ -291,8 +376,41 @@ impl State {
                 };
                 g.record::<()>(0.0, Err(Rejection::Malformed { topic, message }))?;
             }
+            ControllerInput::Refused(e) => {
+                let g = match e.topic().rsplit('/').next().unwrap_or_default() {
+                    "force_demand" => &mut self.demand,
+                    "pressure" => &mut self.pressure,
+                    _ => &mut self.force,
+                };
+                g.count(&e);
+                return Err(e);
+            }
         }
         Ok(())
+    }
+
+    /// Logs (INFO) that the demand applied now comes from another writer: at most once a
+    /// second, with the number of changes, so writers taking turns cannot flood the log.
+    fn note_demand_writer(&mut self, writer: WriterId) {
+        if self.demand_writer == Some(writer) {
+            return;
+        }
+        let previous = self.demand_writer.replace(writer);
+        self.demand_writer_changes += 1;
+        let now = std::time::Instant::now();
+        if self
+            .demand_writer_logged
+            .is_some_and(|t| now.saturating_duration_since(t) < std::time::Duration::from_secs(1))
+        {
+            return;
+        }
+        self.demand_writer_logged = Some(now);
+        tracing::info!(
+            writer = %writer,
+            previous = %previous.map(|w| w.to_string()).unwrap_or_else(|| "none".into()),
+            changes = std::mem::take(&mut self.demand_writer_changes),
+            "force_demand: applying demands of another writer"
+        );
     }
 
     /// The stamp the lockstep loop can answer now, if any.
@@ -429,6 +547,10 @@ impl State {
     }
 }
 
+fn secs(ns: i64) -> f64 {
+    ns as f64 * 1e-9
+}
+
 fn normal_spool(c: &ControllerOutput) -> f64 {
     match c {
         ControllerOutput::Command { spool_position, .. } => *spool_position,
@@ -481,12 +603,17 @@ impl LoopStats {
     }
 }
 
-/// Reports a rejected sample on `/diagnostics` with the running counts.
-fn report(io: &mut dyn LoopIo, st: &State, e: &Rejection) -> bool {
+/// Reports a rejected sample on `/diagnostics` with the running counts: at most one log
+/// line and status per (topic, reason) per second.
+fn report(io: &mut dyn LoopIo, st: &mut State, e: &Rejection) -> bool {
     let s = st.summary();
-    io.emit(ControllerOutput::Diagnostic(Diagnostic::rejected(
-        e, s.accepted, s.rejected,
-    )))
+    match st
+        .log
+        .note(e, s.accepted, s.rejected, std::time::Instant::now())
+    {
+        Some(d) => io.emit(ControllerOutput::Diagnostic(d)),
+        None => true,
+    }
 }
 
 /// How long a blocking wait lasts before the loop looks at parameter updates again.
@@ -579,7 +706,8 @@ fn lockstep_round(
             }
             _ => false,
         };
-        if let Err(e) = st.accept(input, wall_clock()) {
+        let (now, clock) = st.lockstep_clock(wall_clock());
+        if let Err(e) = st.accept(input, now, clock) {
             if !report(io, st, &e) {
                 return false;
             }
@@ -636,7 +764,7 @@ fn next_period(
                 if matches!(input, ControllerInput::Clock { .. }) {
                     continue;
                 }
-                if let Err(e) = st.accept(input, now) {
+                if let Err(e) = st.accept(input, Some(now), NodeClock::wall(secs(now))) {
                     if !report(io, st, &e) {
                         return Period::Closed;
                     }
@@ -653,9 +781,10 @@ fn next_period(
                     sim.observe(stamp_ns);
                     continue;
                 }
-                // Before the first /clock no input is stale.
-                let now = sim.now().unwrap_or(i64::MIN / 2);
-                if let Err(e) = st.accept(input, now) {
+                // Before the first /clock no input is stale or ahead.
+                let now = sim.now();
+                let clock = NodeClock::sim(now.map(secs), secs(wall_clock()));
+                if let Err(e) = st.accept(input, now, clock) {
                     if !report(io, st, &e) {
                         return Period::Closed;
                     }

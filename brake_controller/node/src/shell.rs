@@ -12,7 +12,9 @@
 use crate::{run_loop, ControllerInput, ControllerNodeConfig, ControllerOutput, LoopIo};
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
-use brake_node::ros::{reliable_qos, wall_ns, AtEnd, RosNode, StrictCdr};
+use brake_node::ingress::WriterCheck;
+use brake_node::input_guard::WriterId;
+use brake_node::ros::{reliable_qos, wall_ns, writer_of, AtEnd, RosNode, StrictCdr};
 use ros2_client::dds::rustdds::mio1;
 use ros2_client::{Publisher, Subscription};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,15 +30,24 @@ const MAX_TAKE: usize = 256;
 /// Takes the available samples of `sub`, up to [`MAX_TAKE`], into `buf` (decode errors,
 /// including payloads of the wrong size, become `Malformed`). True if it stopped at the
 /// limit, so samples may remain.
+/// A sample whose writer `check` refuses (wrong type, second writer on a one-writer
+/// topic) becomes `Refused`.
 fn drain<M: serde::de::DeserializeOwned + 'static>(
     sub: &Subscription<M>,
     topic: &str,
+    check: &mut WriterCheck,
     buf: &mut Vec<ControllerInput>,
-    map: fn(M) -> ControllerInput,
+    map: fn(M, WriterId) -> ControllerInput,
 ) -> bool {
     for _ in 0..MAX_TAKE {
         match sub.take_seed(StrictCdr::<M>::new()) {
-            Ok(Some((m, _))) => buf.push(map(m)),
+            Ok(Some((m, info))) => {
+                let w = writer_of(&info);
+                buf.push(match check.check(w) {
+                    Ok(()) => map(m, w),
+                    Err(e) => ControllerInput::Refused(e),
+                })
+            }
             Ok(None) => return false,
             Err(e) => buf.push(ControllerInput::Malformed {
                 topic: topic.into(),
@@ -56,6 +67,8 @@ struct DdsIo {
     force: Subscription<SupportingForce>,
     pressure: Subscription<FluidPressure>,
     clock: Option<Subscription<Clock>>,
+    /// Writer checks of `demand`, `force`, `pressure`, `clock`, in that order.
+    checks: [WriterCheck; 4],
     cmd_pub: Publisher<ValveCommand>,
     frame: String,
     diagnostics: tokio::sync::mpsc::Sender<ControllerOutput>,
@@ -87,24 +100,26 @@ impl LoopIo for DdsIo {
             return false;
         }
         let mut more = false;
+        let [cd, cf, cp, cc] = &mut self.checks;
         if let Some(c) = &self.clock {
-            more |= drain(c, "/clock", buf, |m| ControllerInput::Clock {
+            more |= drain(c, "/clock", cc, buf, |m, _| ControllerInput::Clock {
                 stamp_ns: m.clock.as_nanos(),
             });
         }
-        more |= drain(&self.demand, "force_demand", buf, |m| {
+        more |= drain(&self.demand, "force_demand", cd, buf, |m, writer| {
             ControllerInput::Demand {
+                writer,
                 stamp_ns: m.header.stamp.as_nanos(),
                 force: m.force,
             }
         });
-        more |= drain(&self.force, "supporting_force", buf, |m| {
+        more |= drain(&self.force, "supporting_force", cf, buf, |m, _| {
             ControllerInput::SupportingForce {
                 stamp_ns: m.header.stamp.as_nanos(),
                 force: m.force,
             }
         });
-        more |= drain(&self.pressure, "pressure", buf, |m| {
+        more |= drain(&self.pressure, "pressure", cp, buf, |m, _| {
             ControllerInput::Pressure {
                 stamp_ns: m.header.stamp.as_nanos(),
                 pressure: m.fluid_pressure,
@@ -199,6 +214,13 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     if let Some(c) = clock.as_mut() {
         register(&poll, c, 3)?;
     }
+    // Demands may come from several writers; every loop topic and /clock from one.
+    let checks = [
+        node.writer_check::<ForceDemand>("force_demand", false, None),
+        node.writer_check::<SupportingForce>("supporting_force", true, None),
+        node.writer_check::<FluidPressure>("pressure", true, None),
+        node.writer_check::<Clock>("/clock", true, None),
+    ];
     let (diag_tx, mut diag_rx) = tokio::sync::mpsc::channel::<ControllerOutput>(256);
     let stop = Arc::new(AtomicBool::new(false));
     let mut io = DdsIo {
@@ -208,6 +230,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         force,
         pressure,
         clock,
+        checks,
         cmd_pub,
         frame: node.namespace.trim_start_matches('/').to_string(),
         diagnostics: diag_tx,

@@ -26,6 +26,9 @@ pub struct DisturbanceNodeConfig {
     pub publish_rate: f64,
     /// Real time: reject `brake_state` older than this [s].
     pub max_input_age: f64,
+    /// Rejections are logged and reported on `/diagnostics` at most once per (topic,
+    /// reason) per this interval [s], with the count since the last report; 0 reports each.
+    pub report_interval: f64,
     /// Once the scenario is run: `exit` or `stay_until_signal` (see the plant's
     /// `node.at_end`).
     pub at_end: brake_node::ros::AtEnd,
@@ -39,6 +42,7 @@ impl Default for DisturbanceNodeConfig {
             mode: TimingMode::Lockstep,
             publish_rate: 1000.0,
             max_input_age: 0.05,
+            report_interval: 1.0,
             at_end: brake_node::ros::AtEnd::Exit,
         }
     }
@@ -57,7 +61,8 @@ impl Validate for DisturbanceNodeConfig {
             self.publish_rate,
             Rule::Within(0.1, 100_000.0),
         )?;
-        check("max_input_age", self.max_input_age, Rule::Positive)
+        check("max_input_age", self.max_input_age, Rule::Positive)?;
+        check("report_interval", self.report_interval, Rule::NonNegative)
     }
 }
 
@@ -78,6 +83,8 @@ pub enum DisturbanceInput {
         topic: String,
         message: String,
     },
+    /// A sample refused for its writer (a second `/clock`, a wrong type).
+    Refused(Rejection),
 }
 
 /// What the generator sends: a sample for `friction`, `suspension` (and `force_demand`),
@@ -144,6 +151,7 @@ impl Samplers {
 struct Guards {
     clock: InputGuard,
     state: InputGuard,
+    log: brake_node::ingress::RejectionLog,
 }
 
 impl Guards {
@@ -163,13 +171,14 @@ async fn send(io: &DisturbanceIo, o: DisturbanceOutput) -> anyhow::Result<()> {
 }
 
 /// Reports a rejected sample on `/diagnostics` with the running counts.
-async fn reject(io: &DisturbanceIo, g: &Guards, e: &Rejection) -> anyhow::Result<()> {
+/// Reports a rejected sample on `/diagnostics` with the running counts: at most one log
+/// line and status per (topic, reason) per second.
+async fn reject(io: &DisturbanceIo, g: &mut Guards, e: &Rejection) -> anyhow::Result<()> {
     let (a, r) = g.totals();
-    send(
-        io,
-        DisturbanceOutput::Diagnostic(Diagnostic::rejected(e, a, r)),
-    )
-    .await
+    match g.log.note(e, a, r, std::time::Instant::now()) {
+        Some(d) => send(io, DisturbanceOutput::Diagnostic(d)).await,
+        None => Ok(()),
+    }
 }
 
 /// Validates one input; `Ok(Some(stamp))` for an accepted /clock tick, `Ok(None)` for an
@@ -219,6 +228,14 @@ fn accept(
             guard.record::<()>(0.0, Err(Rejection::Malformed { topic, message }))?;
             Ok(None)
         }
+        DisturbanceInput::Refused(e) => {
+            if e.topic().ends_with("clock") {
+                g.clock.count(&e)
+            } else {
+                g.state.count(&e)
+            }
+            Err(e)
+        }
     }
 }
 
@@ -261,6 +278,9 @@ pub async fn run_with_clock(
     let mut g = Guards {
         clock: InputGuard::new("/clock", None),
         state: InputGuard::new("brake_state", age),
+        log: brake_node::ingress::RejectionLog::new(std::time::Duration::from_secs_f64(
+            cfg.report_interval,
+        )),
     };
     let mut count = 0;
     let mut last: Option<DisturbanceSample> = None;
@@ -288,7 +308,7 @@ pub async fn run_with_clock(
                 };
                 match accept(&mut g, &mut s.ctx, i, now) {
                     Err(e) => {
-                        reject(&io, &g, &e).await?;
+                        reject(&io, &mut g, &e).await?;
                         continue;
                     }
                     Ok(None) => continue,
@@ -322,7 +342,7 @@ pub async fn run_with_clock(
                         // /clock only paces lockstep; in real time it is not an input.
                         if !matches!(i, DisturbanceInput::Clock { .. }) {
                             if let Err(e) = accept(&mut g, &mut s.ctx, i, (io.wall_clock)()) {
-                                reject(&io, &g, &e).await?;
+                                reject(&io, &mut g, &e).await?;
                             }
                         }
                         continue;
@@ -355,5 +375,9 @@ impl brake_node::ros::MalformedInput for DisturbanceInput {
             topic: topic.to_string(),
             message,
         }
+    }
+
+    fn refused(e: Rejection) -> Self {
+        DisturbanceInput::Refused(e)
     }
 }

@@ -49,20 +49,26 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let clock_sub = node.subscription::<Clock>("/clock", &qos)?;
     let state_sub = node.subscription::<BrakeState>("brake_state", &qos)?;
     let (in_tx, in_rx) = tokio::sync::mpsc::channel(1024);
-    forward(clock_sub, "/clock", in_tx.clone(), |m: Clock| {
+    let check = node.writer_check::<Clock>("/clock", true, None);
+    forward(clock_sub, "/clock", check, in_tx.clone(), |m: Clock| {
         DisturbanceInput::Clock {
             stamp_ns: m.clock.as_nanos(),
         }
     });
     let wheel_radius = brake_plant_sim::params::DiscParams::default().wheel_radius;
     // NaN and inf pass through |omega| r unchanged and are rejected by `run`.
-    forward(state_sub, "brake_state", in_tx, move |m: BrakeState| {
-        DisturbanceInput::PlantState {
+    let check = node.writer_check::<BrakeState>("brake_state", true, None);
+    forward(
+        state_sub,
+        "brake_state",
+        check,
+        in_tx,
+        move |m: BrakeState| DisturbanceInput::PlantState {
             stamp_ns: m.header.stamp.as_nanos(),
             speed: m.angular_velocity.abs() * wheel_radius,
             temperature: m.disc_temperature,
-        }
-    });
+        },
+    );
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<DisturbanceOutput>(1024);
     let frame = node.namespace.trim_start_matches('/').to_string();
     let node = Arc::new(node);

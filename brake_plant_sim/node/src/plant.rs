@@ -3,8 +3,8 @@
 //! with the latest inputs). Inputs are validated; rejected samples are counted, reported
 //! and leave the state untouched.
 
-use brake_node::diagnostics::Diagnostic;
-use brake_node::input_guard::{InputGuard, Rejection};
+use brake_node::ingress::RejectionLog;
+use brake_node::input_guard::{InputGuard, NodeClock, Rejection, StampUse, WriterId};
 use brake_node::timing::SimPeriods;
 pub use brake_node::timing::TimingMode;
 use brake_plant_sim::params::{check, ParamError, Rule};
@@ -28,6 +28,12 @@ pub struct PlantNodeSettings {
     pub input_timeout: f64,
     /// Reject inputs older than this in real-time mode [s].
     pub max_input_age: f64,
+    /// Reject inputs stamped further than this ahead of the plant's clock [s] (lockstep:
+    /// its step time; real time: wall or sim time), without moving any watermark.
+    pub max_future_stamp: f64,
+    /// Rejections are logged and reported on `/diagnostics` at most once per (topic,
+    /// reason) per this interval [s], with the count since the last report; 0 reports each.
+    pub report_interval: f64,
     /// Before the first step, wait until this many readers take `supporting_force`
     /// (lockstep: the controller, plus any recorder that must see step 0).
     pub wait_for_subscribers: u32,
@@ -50,6 +56,10 @@ pub struct PlantNodeSettings {
     pub summary_file: String,
 }
 
+/// Default lead a stamp may have over the receiving node's clock [s]: 20 periods of the
+/// default 50 us step, above the jitter of stamps taken on one host.
+pub const DEFAULT_MAX_FUTURE_STAMP: f64 = 1e-3;
+
 impl Default for PlantNodeSettings {
     fn default() -> Self {
         Self {
@@ -59,6 +69,8 @@ impl Default for PlantNodeSettings {
             duration: 0.0,
             input_timeout: 2.0,
             max_input_age: 0.05,
+            max_future_stamp: DEFAULT_MAX_FUTURE_STAMP,
+            report_interval: 1.0,
             wait_for_subscribers: 1,
             min_readers_per_topic: 0,
             loop_qos: brake_node::ros::LoopQos::Reliable,
@@ -110,6 +122,16 @@ impl PlantNodeConfig {
             "node.max_input_age",
             self.node.max_input_age,
             Rule::Positive,
+        )?;
+        check(
+            "node.max_future_stamp",
+            self.node.max_future_stamp,
+            Rule::Positive,
+        )?;
+        check(
+            "node.report_interval",
+            self.node.report_interval,
+            Rule::NonNegative,
         )
     }
 }
@@ -140,6 +162,8 @@ pub enum PlantInput {
     Clock { stamp_ns: i64 },
     /// A sample that could not be decoded.
     Malformed { topic: String, message: String },
+    /// A sample refused for its writer (a second writer, a wrong type).
+    Refused(Rejection),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -185,6 +209,7 @@ struct Inputs {
     y: (i64, f64),
     mu: (i64, f64),
     geometry: (i64, f64, f64),
+    log: RejectionLog,
 }
 
 impl Inputs {
@@ -194,30 +219,34 @@ impl Inputs {
             TimingMode::RealTime => Some(cfg.node.max_input_age),
         };
         Self {
-            valve: InputGuard::new("valve_command", age),
-            friction: InputGuard::new("friction", age),
-            suspension: InputGuard::new("suspension", age),
+            valve: InputGuard::new("valve_command", age).with_max_future(cfg.node.max_future_stamp),
+            friction: InputGuard::new("friction", age).with_max_future(cfg.node.max_future_stamp),
+            suspension: InputGuard::new("suspension", age)
+                .with_max_future(cfg.node.max_future_stamp),
             clock: InputGuard::new("/clock", None),
             y: (i64::MIN, 0.0),
             mu: (i64::MIN, cfg.node.initial_friction_coefficient),
             geometry: (i64::MIN, 0.0, 0.0),
+            log: RejectionLog::new(std::time::Duration::from_secs_f64(cfg.node.report_interval)),
         }
     }
 
-    /// Validates and stores one sample; `now_ns` is the node's current time.
-    fn accept(&mut self, input: PlantInput, now_ns: i64) -> Result<(), Rejection> {
-        let now = now_ns as f64 * 1e-9;
+    /// Validates and stores one sample; `now_ns` is the node's current time, if it has one
+    /// (sim time before the first `/clock` has none).
+    fn accept(&mut self, input: PlantInput, now_ns: Option<i64>) -> Result<(), Rejection> {
+        let clock = NodeClock::at(now_ns.map(|t| t as f64 * 1e-9));
+        let w = WriterId::UNKNOWN;
         match input {
             PlantInput::Valve {
                 stamp_ns,
                 spool_position,
             } => {
                 let s = stamp_ns as f64 * 1e-9;
-                let r = self.valve.stamp(s, now).and_then(|_| {
+                let r = self.valve.judge(w, s, clock).and_then(|_| {
                     self.valve
                         .value("spool_position", spool_position, -MAX_SPOOL, MAX_SPOOL)
                 });
-                let y = self.valve.record(s, r)?;
+                let y = self.valve.record_from(w, StampUse::Stamped(s), r)?;
                 self.y = (stamp_ns, y);
             }
             PlantInput::Friction {
@@ -225,11 +254,11 @@ impl Inputs {
                 friction_coefficient,
             } => {
                 let s = stamp_ns as f64 * 1e-9;
-                let r = self.friction.stamp(s, now).and_then(|_| {
+                let r = self.friction.judge(w, s, clock).and_then(|_| {
                     self.friction
                         .value("friction_coefficient", friction_coefficient, 0.0, 1.0)
                 });
-                let mu = self.friction.record(s, r)?;
+                let mu = self.friction.record_from(w, StampUse::Stamped(s), r)?;
                 self.mu = (stamp_ns, mu);
             }
             PlantInput::Suspension {
@@ -240,7 +269,7 @@ impl Inputs {
                 let s = stamp_ns as f64 * 1e-9;
                 let g = &self.suspension;
                 let r = g
-                    .stamp(s, now)
+                    .judge(w, s, clock)
                     .and_then(|_| {
                         g.value(
                             "suspension_travel",
@@ -253,7 +282,7 @@ impl Inputs {
                         g.value("arm_length_change", arm_length_change, -MAX_ARM, MAX_ARM)
                             .map(|dx| (dy, dx))
                     });
-                let (dy, dx) = self.suspension.record(s, r)?;
+                let (dy, dx) = self.suspension.record_from(w, StampUse::Stamped(s), r)?;
                 self.geometry = (stamp_ns, dy, dx);
             }
             // Time, not a sample: the real-time loop consumes it before `accept`.
@@ -266,6 +295,16 @@ impl Inputs {
                     _ => &mut self.valve,
                 };
                 guard.record::<()>(0.0, Err(Rejection::Malformed { topic, message }))?;
+            }
+            PlantInput::Refused(e) => {
+                let guard = match e.topic().rsplit('/').next().unwrap_or_default() {
+                    "friction" => &mut self.friction,
+                    "suspension" => &mut self.suspension,
+                    "clock" => &mut self.clock,
+                    _ => &mut self.valve,
+                };
+                guard.count(&e);
+                return Err(e);
             }
         }
         Ok(())
@@ -295,9 +334,13 @@ async fn emit(io: &PlantIo, o: PlantOutput) -> anyhow::Result<()> {
         .map_err(|_| anyhow::anyhow!("output channel closed"))
 }
 
-async fn reject(io: &PlantIo, e: &Rejection, inputs: &Inputs) -> anyhow::Result<()> {
+/// Reports a rejection: at most one log line and status per (topic, reason) per second.
+async fn reject(io: &PlantIo, e: &Rejection, inputs: &mut Inputs) -> anyhow::Result<()> {
     let (a, r) = inputs.totals();
-    emit(io, PlantOutput::Diagnostic(Diagnostic::rejected(e, a, r))).await
+    match inputs.log.note(e, a, r, std::time::Instant::now()) {
+        Some(d) => emit(io, PlantOutput::Diagnostic(d)).await,
+        None => Ok(()),
+    }
 }
 
 /// Lockstep wait: takes inputs until `ready`, sending the outputs `again` every [`RESEND`]
@@ -315,7 +358,7 @@ async fn wait_for(
     while !ready(inputs) {
         match tokio::time::timeout(RESEND, io.inputs.recv()).await {
             Ok(Some(i)) => {
-                if let Err(e) = inputs.accept(i, t_ns) {
+                if let Err(e) = inputs.accept(i, Some(t_ns)) {
                     reject(io, &e, inputs).await?;
                 }
             }
@@ -469,8 +512,8 @@ impl Run {
                 if let Some(due) = sim.due() {
                     return Ok(Some(due));
                 }
-            } else if let Err(e) = self.inputs.accept(i, sim.now().unwrap_or(i64::MIN / 2)) {
-                reject(io, &e, &self.inputs).await?;
+            } else if let Err(e) = self.inputs.accept(i, sim.now()) {
+                reject(io, &e, &mut self.inputs).await?;
             }
         }
     }
@@ -478,8 +521,8 @@ impl Run {
     /// Real time on the wall clock: takes every input that arrived since the last tick.
     async fn take_available(&mut self, io: &mut PlantIo, t_ns: i64) -> anyhow::Result<()> {
         while let Ok(i) = io.inputs.try_recv() {
-            if let Err(e) = self.inputs.accept(i, t_ns) {
-                reject(io, &e, &self.inputs).await?;
+            if let Err(e) = self.inputs.accept(i, Some(t_ns)) {
+                reject(io, &e, &mut self.inputs).await?;
             }
         }
         Ok(())
@@ -565,5 +608,9 @@ impl brake_node::ros::MalformedInput for PlantInput {
             topic: topic.to_string(),
             message,
         }
+    }
+
+    fn refused(e: Rejection) -> Self {
+        PlantInput::Refused(e)
     }
 }

@@ -72,29 +72,34 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let (in_tx, in_rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
     if use_sim_time && cfg.node.mode == TimingMode::RealTime {
         let clock_sub = node.subscription::<Clock>("/clock", &qos)?;
-        forward(clock_sub, "/clock", in_tx.clone(), |m: Clock| {
+        let check = node.writer_check::<Clock>("/clock", true, None);
+        forward(clock_sub, "/clock", check, in_tx.clone(), |m: Clock| {
             PlantInput::Clock {
                 stamp_ns: m.clock.as_nanos(),
             }
         });
     }
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<PlantOutput>(1024);
+    let check = node.writer_check::<ValveCommand>("valve_command", true, None);
     forward(
         valve_sub,
         "valve_command",
+        check,
         in_tx.clone(),
         |m: ValveCommand| PlantInput::Valve {
             stamp_ns: m.header.stamp.as_nanos(),
             spool_position: m.spool_position,
         },
     );
-    forward(mu_sub, "friction", in_tx.clone(), |m: Friction| {
+    let check = node.writer_check::<Friction>("friction", true, None);
+    forward(mu_sub, "friction", check, in_tx.clone(), |m: Friction| {
         PlantInput::Friction {
             stamp_ns: m.header.stamp.as_nanos(),
             friction_coefficient: m.friction_coefficient,
         }
     });
-    forward(geo_sub, "suspension", in_tx, |m: Suspension| {
+    let check = node.writer_check::<Suspension>("suspension", true, None);
+    forward(geo_sub, "suspension", check, in_tx, |m: Suspension| {
         PlantInput::Suspension {
             stamp_ns: m.header.stamp.as_nanos(),
             suspension_travel: m.suspension_travel,

@@ -21,7 +21,9 @@ struct Harness {
     _updates: watch::Sender<ControllerNodeConfig>,
 }
 
-fn start(cfg: ControllerNodeConfig) -> Harness {
+fn start(mut cfg: ControllerNodeConfig) -> Harness {
+    // Each rejection is looked at on its own here, so each must be reported.
+    cfg.node.report_interval = 0.0;
     let (tx, inputs) = mpsc::channel(64);
     let (outputs, rx) = mpsc::channel(64);
     let (utx, updates) = watch::channel(cfg.clone());
@@ -79,6 +81,7 @@ async fn every_kind_of_bad_sample_is_rejected_and_leaves_the_state_untouched() {
     use ControllerInput::*;
     h.expect_rejection(
         Demand {
+            writer: Default::default(),
             stamp_ns: 0,
             force: f64::NAN,
         },
@@ -87,6 +90,7 @@ async fn every_kind_of_bad_sample_is_rejected_and_leaves_the_state_untouched() {
     .await;
     h.expect_rejection(
         Demand {
+            writer: Default::default(),
             stamp_ns: 0,
             force: f64::INFINITY,
         },
@@ -95,6 +99,7 @@ async fn every_kind_of_bad_sample_is_rejected_and_leaves_the_state_untouched() {
     .await;
     h.expect_rejection(
         Demand {
+            writer: Default::default(),
             stamp_ns: 0,
             force: -5.0,
         },
@@ -103,6 +108,7 @@ async fn every_kind_of_bad_sample_is_rejected_and_leaves_the_state_untouched() {
     .await;
     h.expect_rejection(
         Demand {
+            writer: Default::default(),
             stamp_ns: 0,
             force: 1e9,
         },
@@ -161,6 +167,7 @@ async fn every_kind_of_bad_sample_is_rejected_and_leaves_the_state_untouched() {
     // Good samples after all that: the controller answers exactly as a fresh one would.
     let mut reference = ValveController::new(cfg.law_params()).unwrap();
     h.send(Demand {
+        writer: Default::default(),
         stamp_ns: 0,
         force: 1570.8,
     })

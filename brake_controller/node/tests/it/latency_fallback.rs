@@ -65,6 +65,8 @@ async fn delay_near_the_margin_falls_back_and_recovers() {
     let mut cfg = ControllerNodeConfig::default();
     cfg.node.mode = TimingMode::RealTime;
     cfg.node.max_input_age = 1.0;
+    // The fake clock moves to a sample's instant only after the sample arrived.
+    cfg.node.max_future_stamp = 1.0;
     cfg.integration.step = 0.0002;
     let margin = estimate(&cfg.law_params(), DEMAND, 0.38).unwrap();
     assert!(
@@ -85,6 +87,7 @@ async fn delay_near_the_margin_falls_back_and_recovers() {
         },
     ));
     tx.send(ControllerInput::Demand {
+        writer: Default::default(),
         stamp_ns: 0,
         force: DEMAND,
     })

@@ -30,7 +30,8 @@ impl Drop for Proc {
 
 fn controller(args: &[&str], log: &std::path::Path) -> Proc {
     let f = std::fs::File::create(log).unwrap();
-    let mut a = vec!["--ros-args"];
+    // Every rejection reported on its own: the tests count them.
+    let mut a = vec!["--ros-args", "-p", "node.report_interval:=0.0"];
     for x in args {
         a.push("-p");
         a.push(x);

@@ -70,6 +70,7 @@ async fn real_time_mode_follows_the_sim_clock() {
     // Inputs stamped in sim time are fresh against the sim clock (against the wall clock
     // they would be 995 s old and rejected).
     tx.send(ControllerInput::Demand {
+        writer: Default::default(),
         stamp_ns: t0,
         force: 1570.8,
     })

@@ -14,6 +14,7 @@ use crate::common::{clock, next};
 async fn bad_samples_are_rejected_and_the_state_stays_on_the_good_ones() {
     let mut cfg = PlantNodeConfig::default();
     cfg.node.duration = 2.0 * cfg.integration.step; // two lockstep steps
+    cfg.node.report_interval = 0.0; // every rejection reported, to be checked one by one
     let (tx, inputs) = mpsc::channel(64);
     let (outputs, mut rx) = mpsc::channel(64);
     let task = tokio::spawn(run(

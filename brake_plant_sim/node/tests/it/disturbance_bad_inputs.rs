@@ -34,7 +34,9 @@ struct Harness {
     task: tokio::task::JoinHandle<anyhow::Result<u64>>,
 }
 
-fn start(cfg: DisturbanceNodeConfig) -> Harness {
+fn start(mut cfg: DisturbanceNodeConfig) -> Harness {
+    // Each rejection is looked at on its own here, so each must be reported.
+    cfg.report_interval = 0.0;
     let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
     let (tx, inputs) = mpsc::channel(64);
     let (outputs, rx) = mpsc::channel(64);

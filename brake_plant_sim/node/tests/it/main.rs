@@ -6,6 +6,11 @@ mod bad_inputs;
 #[allow(dead_code)]
 mod common;
 mod disturbance_bad_inputs;
+mod ingress_rig;
 mod lockstep_matches_in_process;
 mod lockstep_repeats_the_tick;
+mod rejection_flood;
+mod second_writer;
 mod sim_time;
+mod wall_stamped_demand;
+mod wrong_type;

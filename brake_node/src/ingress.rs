@@ -1,0 +1,317 @@
+//! Who may write a node's input topics, and how rejections are reported without flooding:
+//! one writer per loop topic ([`WriterGate`]), the writer's announced type name
+//! ([`TypeCheck`]), and at most one log line and one `/diagnostics` status per
+//! (topic, reason) per second ([`RejectionLog`]).
+
+use crate::diagnostics::{Diagnostic, Level};
+use crate::input_guard::{Rejection, WriterId};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// Who may write a topic.
+#[derive(Debug, Clone, PartialEq)]
+pub enum WriterGate {
+    /// One writer at a time: the one named, else the first seen. Loop topics, where a
+    /// second writer would take the brake over unnoticed.
+    Single {
+        topic: String,
+        owner: Option<WriterId>,
+    },
+    /// Any number of writers (demands): the latest valid sample wins.
+    Many {
+        topic: String,
+        last: Option<WriterId>,
+    },
+}
+
+impl WriterGate {
+    /// One writer: `owner` if named (a parameter), else the first one seen.
+    pub fn single(topic: impl Into<String>, owner: Option<WriterId>) -> Self {
+        WriterGate::Single {
+            topic: topic.into(),
+            owner,
+        }
+    }
+
+    pub fn many(topic: impl Into<String>) -> Self {
+        WriterGate::Many {
+            topic: topic.into(),
+            last: None,
+        }
+    }
+
+    /// Admits a sample of `writer`, or says it is a foreign writer's.
+    pub fn admit(&mut self, writer: WriterId) -> Result<(), Rejection> {
+        match self {
+            WriterGate::Single { topic, owner } => match owner {
+                None => {
+                    tracing::info!(topic = %topic, writer = %writer, "taking this topic from its first writer");
+                    *owner = Some(writer);
+                    Ok(())
+                }
+                Some(o) if *o == writer => Ok(()),
+                Some(o) => Err(Rejection::ForeignWriter {
+                    topic: topic.clone(),
+                    writer,
+                    owner: *o,
+                }),
+            },
+            // The node core logs a change of the writer whose demand it applies.
+            WriterGate::Many { last, .. } => {
+                *last = Some(writer);
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Parses a writer GUID parameter: 32 hex digits (as the diagnostics print it); empty is
+/// "none named".
+pub fn parse_writer_id(s: &str) -> Result<Option<WriterId>, String> {
+    let s = s.trim();
+    if s.is_empty() {
+        return Ok(None);
+    }
+    let hex: String = s.chars().filter(|c| *c != ':' && *c != '.').collect();
+    if hex.len() != 32 || !hex.chars().all(|c| c.is_ascii_hexdigit()) {
+        return Err(format!("writer GUID `{s}` is not 32 hex digits"));
+    }
+    let mut b = [0u8; 16];
+    for (i, x) in b.iter_mut().enumerate() {
+        *x = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16).map_err(|e| e.to_string())?;
+    }
+    Ok(Some(WriterId(b)))
+}
+
+/// Refuses writers whose announced DDS type name differs from the reader's (RustDDS
+/// matches on the topic name only). Verdicts are cached per writer.
+pub struct TypeCheck {
+    topic: String,
+    expected: String,
+    /// The announced type name of a writer, from discovery; `None` if not (yet) known.
+    lookup: Box<dyn Fn(WriterId) -> Option<String> + Send>,
+    verdicts: BTreeMap<WriterId, Option<String>>,
+}
+
+impl TypeCheck {
+    /// `expected`: the DDS type name the reader was created with
+    /// (`pkg::msg::dds_::Type_`).
+    pub fn new(
+        topic: impl Into<String>,
+        expected: impl Into<String>,
+        lookup: Box<dyn Fn(WriterId) -> Option<String> + Send>,
+    ) -> Self {
+        Self {
+            topic: topic.into(),
+            expected: expected.into(),
+            lookup,
+            verdicts: BTreeMap::new(),
+        }
+    }
+
+    /// `Err` if `writer` announced another type. A writer discovery does not know (yet) is
+    /// looked up again at its next sample.
+    pub fn check(&mut self, writer: WriterId) -> Result<(), Rejection> {
+        let v = match self.verdicts.get(&writer) {
+            Some(v) => v.clone(),
+            None => {
+                let Some(announced) = (self.lookup)(writer) else {
+                    return Ok(());
+                };
+                let v = (announced != self.expected).then_some(announced);
+                if self.verdicts.len() < 1024 {
+                    self.verdicts.insert(writer, v.clone());
+                }
+                v
+            }
+        };
+        match v {
+            None => Ok(()),
+            Some(announced) => Err(Rejection::WrongType {
+                topic: self.topic.clone(),
+                writer,
+                announced,
+                expected: self.expected.clone(),
+            }),
+        }
+    }
+}
+
+/// Everything a sample pump checks about the writer before decoding matters.
+pub struct WriterCheck {
+    pub types: TypeCheck,
+    pub gate: WriterGate,
+}
+
+impl WriterCheck {
+    pub fn check(&mut self, writer: WriterId) -> Result<(), Rejection> {
+        self.types.check(writer)?;
+        self.gate.admit(writer)
+    }
+}
+
+#[derive(Debug, Default)]
+struct Entry {
+    last: Option<Instant>,
+    /// Rejections since the last line.
+    pending: u64,
+}
+
+/// Aggregates rejections: at most one log line and one `/diagnostics` status per
+/// (topic, reason) per `window`, each with the count since the last one.
+#[derive(Debug)]
+pub struct RejectionLog {
+    window: Duration,
+    entries: BTreeMap<(String, &'static str), Entry>,
+}
+
+impl Default for RejectionLog {
+    fn default() -> Self {
+        Self::new(Duration::from_secs(1))
+    }
+}
+
+impl RejectionLog {
+    pub fn new(window: Duration) -> Self {
+        Self {
+            window,
+            entries: BTreeMap::new(),
+        }
+    }
+
+    /// Notes one rejection at `now`; returns the status to publish, if this (topic,
+    /// reason) is due, after logging it (WARN; ERROR for a wrong writer or type).
+    pub fn note(
+        &mut self,
+        e: &Rejection,
+        accepted: u64,
+        rejected: u64,
+        now: Instant,
+    ) -> Option<Diagnostic> {
+        let key = (e.topic().to_string(), e.kind());
+        if !self.entries.contains_key(&key) && self.entries.len() >= 256 {
+            // Topics are few; a bound all the same, so no input can grow this.
+            self.entries.pop_first();
+        }
+        let entry = self.entries.entry(key).or_default();
+        entry.pending += 1;
+        if entry
+            .last
+            .is_some_and(|l| now.saturating_duration_since(l) < self.window)
+        {
+            return None;
+        }
+        let count = std::mem::take(&mut entry.pending);
+        entry.last = Some(now);
+        let mut d = Diagnostic::rejected_quiet(e, accepted, rejected);
+        d.values
+            .push(("count_since_last_report".into(), count.to_string()));
+        if e.is_setup_fault() {
+            d.level = Level::Error;
+            tracing::error!(
+                reason = e.kind(),
+                count,
+                accepted,
+                rejected,
+                "rejected sample: {e}"
+            );
+        } else {
+            tracing::warn!(
+                reason = e.kind(),
+                count,
+                accepted,
+                rejected,
+                "rejected sample: {e}"
+            );
+        }
+        Some(d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn nan(topic: &str) -> Rejection {
+        Rejection::NotFinite {
+            topic: topic.into(),
+            field: "force",
+            value: f64::NAN,
+        }
+    }
+
+    #[test]
+    fn one_report_per_topic_and_reason_per_window_with_the_count() {
+        let mut log = RejectionLog::default();
+        let t0 = Instant::now();
+        assert!(log.note(&nan("a"), 0, 1, t0).is_some());
+        let mut shown = 0;
+        for i in 1..10_000u64 {
+            let t = t0 + Duration::from_micros(100 * i);
+            if log.note(&nan("a"), 0, i + 1, t).is_some() {
+                shown += 1;
+            }
+        }
+        // 10 000 rejections over 1 s: the first at once, one more at the window's end.
+        assert!(shown <= 1, "{shown}");
+        // Another topic or reason has its own window.
+        assert!(log.note(&nan("b"), 0, 1, t0).is_some());
+        let d = log
+            .note(&nan("a"), 0, 1, t0 + Duration::from_secs(2))
+            .expect("due again");
+        let count = d
+            .values
+            .iter()
+            .find(|(k, _)| k == "count_since_last_report")
+            .map(|(_, v)| v.parse::<u64>().unwrap())
+            .unwrap();
+        assert!(count >= 9_000, "{count}");
+    }
+
+    #[test]
+    fn a_second_writer_is_refused_and_named() {
+        let a = WriterId([1; 16]);
+        let b = WriterId([2; 16]);
+        let mut g = WriterGate::single("valve_command", None);
+        assert!(g.admit(a).is_ok());
+        let e = g.admit(b).unwrap_err();
+        assert!(e.to_string().contains(&b.to_string()), "{e}");
+        assert!(e.is_setup_fault());
+        assert!(g.admit(a).is_ok());
+        // A named owner wins over the first seen.
+        let mut g = WriterGate::single("valve_command", Some(b));
+        assert!(g.admit(a).is_err());
+        assert!(g.admit(b).is_ok());
+        let mut m = WriterGate::many("force_demand");
+        assert!(m.admit(a).is_ok() && m.admit(b).is_ok() && m.admit(a).is_ok());
+    }
+
+    #[test]
+    fn a_writer_of_another_type_is_refused_whatever_it_sends() {
+        let good = WriterId([1; 16]);
+        let bad = WriterId([2; 16]);
+        let mut t = TypeCheck::new(
+            "supporting_force",
+            "brake_msgs::msg::dds_::SupportingForce_",
+            Box::new(move |w| {
+                Some(if w == bad {
+                    "brake_msgs::msg::dds_::ForceDemand_".into()
+                } else {
+                    "brake_msgs::msg::dds_::SupportingForce_".into()
+                })
+            }),
+        );
+        assert!(t.check(good).is_ok());
+        let e = t.check(bad).unwrap_err();
+        assert!(e.to_string().contains("ForceDemand_"), "{e}");
+        assert_eq!(e.kind(), "wrong_type");
+    }
+
+    #[test]
+    fn writer_ids_parse_as_printed() {
+        let w = WriterId([0xab; 16]);
+        assert_eq!(parse_writer_id(&w.to_string()), Ok(Some(w)));
+        assert_eq!(parse_writer_id(""), Ok(None));
+        assert!(parse_writer_id("xyz").is_err());
+    }
+}

@@ -1,0 +1,255 @@
+//! A lockstep run of plant, controller and disturbance generator (as in
+//! `lockstep_matches_in_process`) with a test node beside it that records F_S and
+//! `/diagnostics` and, once the loop is under way, lets a fault inject samples from its
+//! own (second) writers.
+
+use brake_msgs::standard::DiagnosticArray;
+use brake_msgs::SupportingForce;
+use brake_node::env::{DiscoveryConfig, DiscoveryRange};
+use brake_node::ros::{make_context, reliable_qos};
+use brake_plant_sim::scenario::Scenario;
+use brake_test_kit::netns::sibling_binary;
+use futures::StreamExt;
+use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions};
+use std::collections::BTreeMap;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub const SCENARIO: &str = "
+name: ingress_check
+duration: 0.1
+demand: {ramp: {start_time: 0.0, duration: 0.02, from: 0.0, to: 1570.8}}
+friction: {sinusoid: {offset: 0.36, amplitude: 0.02, frequency: 50.0}}
+suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.004, frequency: 30.0}}
+arm_length_change: {ramp: {start_time: 0.0, duration: 0.1, from: 0.0, to: 0.003}}
+";
+pub const STEPS: usize = 2000;
+
+struct Procs(Vec<Child>);
+impl Drop for Procs {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn spawn(bin: &str, args: &[&str], log: &std::path::Path) -> Child {
+    let f = std::fs::File::create(log).unwrap();
+    Command::new(sibling_binary(bin))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {bin}: {e}"))
+}
+
+/// What a run gave.
+pub struct Outcome {
+    /// F_S per step stamp [ns] from the plant (sim stamps only) [N].
+    pub force: BTreeMap<i64, f64>,
+    /// Every `/diagnostics` status: (level, message, values joined).
+    pub diagnostics: Vec<(u8, String, String)>,
+    /// The in-process reference F_S per step [N].
+    pub reference: Vec<f64>,
+    /// Each node's log.
+    pub logs: BTreeMap<&'static str, String>,
+}
+
+/// A fault: called with the test node before the loop starts (so its writers match in
+/// time); the future it returns is started once `after_steps` steps were seen and runs
+/// beside the recording until the run ends.
+pub type Fault =
+    Box<dyn FnOnce(&mut Node) -> std::pin::Pin<Box<dyn std::future::Future<Output = ()> + Send>>>;
+
+/// Runs the loop and injects `fault` once `after_steps` steps were seen.
+pub fn run(tag: &str, after_steps: usize, fault: Fault, extra_controller: &[&str]) -> Outcome {
+    let dir = std::env::temp_dir().join(format!("brake_ingress_{tag}_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario_path = dir.join("scenario.yaml");
+    std::fs::write(&scenario_path, SCENARIO).unwrap();
+    let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
+    let reference = brake_controller::split_loop::split_trace(
+        Default::default(),
+        Default::default(),
+        &scenario,
+    )
+    .unwrap()
+    .supporting_force;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let (force, diagnostics) = rt.block_on(async {
+        let (ctx, _) = make_context(&DiscoveryConfig {
+            domain_id: 0,
+            range: DiscoveryRange::Subnet,
+            static_peers: vec![],
+        })
+        .unwrap();
+        let mut node = ctx
+            .new_node(
+                NodeName::new("/brake", "ingress_test").unwrap(),
+                NodeOptions::new().enable_rosout(false),
+            )
+            .unwrap();
+        let topic = node
+            .create_topic(
+                &Name::new("/brake", "supporting_force").unwrap(),
+                MessageTypeName::new("brake_msgs", "SupportingForce"),
+                &reliable_qos(),
+            )
+            .unwrap();
+        let sub = node
+            .create_subscription::<SupportingForce>(&topic, None)
+            .unwrap();
+        let dtopic = node
+            .create_topic(
+                &Name::new("/", "diagnostics").unwrap(),
+                MessageTypeName::new("diagnostic_msgs", "DiagnosticArray"),
+                &reliable_qos(),
+            )
+            .unwrap();
+        let dsub = node
+            .create_subscription::<DiagnosticArray>(&dtopic, None)
+            .unwrap();
+        let diags = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let d2 = diags.clone();
+        let dtask = tokio::spawn(async move {
+            let mut s = Box::pin(dsub.async_stream());
+            while let Some(Ok((m, _))) = s.next().await {
+                for st in m.status {
+                    let v = st
+                        .values
+                        .iter()
+                        .map(|kv| format!("{}={}", kv.key, kv.value))
+                        .collect::<Vec<_>>()
+                        .join(" ");
+                    d2.lock().unwrap().push((st.level, st.message, v));
+                }
+            }
+        });
+        let fault = fault;
+        let sc = scenario_path.to_str().unwrap();
+        let mut cargs = vec!["--ros-args", "-p", "node.wait_for_demand:=true"];
+        cargs.extend_from_slice(extra_controller);
+        let _procs = Procs(vec![
+            spawn("brake_controller", &cargs, &dir.join("controller.log")),
+            spawn(
+                "brake_disturbance",
+                &["--ros-args", "-p", &format!("scenario:={sc}")],
+                &dir.join("disturbance.log"),
+            ),
+            spawn(
+                "brake_plant_sim",
+                &[
+                    "--ros-args",
+                    "-p",
+                    "node.wait_for_disturbance:=true",
+                    "-p",
+                    "node.duration:=0.1",
+                    "-p",
+                    "node.wait_for_subscribers:=2",
+                ],
+                &dir.join("plant.log"),
+            ),
+        ]);
+        let mut fault = Some(fault(&mut node));
+        let mut injector = None;
+        let mut got = BTreeMap::new();
+        let mut stream = Box::pin(sub.async_stream());
+        let deadline = Instant::now() + Duration::from_secs(120);
+        while got.len() < STEPS && Instant::now() < deadline {
+            match tokio::time::timeout(Duration::from_secs(10), stream.next()).await {
+                Ok(Some(Ok((m, _)))) => {
+                    let t = m.header.stamp.as_nanos();
+                    // The rogue writers' wall stamps are not steps of this run.
+                    if t < 1_000_000_000 {
+                        got.insert(t, m.force);
+                    }
+                }
+                Ok(Some(Err(_))) => {}
+                _ => break,
+            }
+            if got.len() >= after_steps {
+                if let Some(f) = fault.take() {
+                    injector = Some(tokio::spawn(f));
+                }
+            }
+        }
+        // Let the last statuses arrive.
+        tokio::time::sleep(Duration::from_millis(1500)).await;
+        if let Some(i) = injector {
+            i.abort();
+        }
+        dtask.abort();
+        let d = diags.lock().unwrap().clone();
+        (got, d)
+    });
+    let logs = ["plant", "controller", "disturbance"]
+        .into_iter()
+        .map(|n| {
+            (
+                n,
+                std::fs::read_to_string(dir.join(format!("{n}.log"))).unwrap_or_default(),
+            )
+        })
+        .collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    Outcome {
+        force,
+        diagnostics,
+        reference,
+        logs,
+    }
+}
+
+impl Outcome {
+    pub fn tail(&self) -> String {
+        self.logs
+            .iter()
+            .map(|(n, l)| {
+                let t: Vec<_> = l.lines().rev().take(12).collect();
+                format!("--- {n}\n{}", t.join("\n"))
+            })
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    /// Every step arrived and the final F_S is within `rel` of the undisturbed run.
+    pub fn assert_final_within(&self, rel: f64) {
+        assert_eq!(self.force.len(), STEPS, "steps seen\n{}", self.tail());
+        let last = *self.force.values().last().unwrap();
+        let r = *self.reference.last().unwrap();
+        assert!(r > 1000.0, "the reference run applied the brake: {r}");
+        assert!(
+            (last - r).abs() <= rel * r,
+            "final F_S {last} N vs undisturbed {r} N\n{}",
+            self.tail()
+        );
+    }
+}
+
+/// A publisher of `M` on `/brake/<topic>` announcing type `pkg/msg/ty`.
+pub fn publisher<M: serde::Serialize>(
+    node: &mut Node,
+    topic: &str,
+    pkg: &str,
+    ty: &str,
+) -> ros2_client::Publisher<M> {
+    let t = node
+        .create_topic(
+            &Name::new("/brake", topic).unwrap(),
+            MessageTypeName::new(pkg, ty),
+            &reliable_qos(),
+        )
+        .unwrap();
+    node.create_publisher(&t, None).unwrap()
+}
+
+/// The writer GUID as the nodes print it.
+pub fn guid_text<M: serde::Serialize>(p: &ros2_client::Publisher<M>) -> String {
+    brake_node::input_guard::WriterId(p.guid().to_bytes()).to_string()
+}
