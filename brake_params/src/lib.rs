@@ -1,6 +1,7 @@
 //! Parameter loading and validation shared by the model crates, the node shells, the
 //! recorder and the tools.
 //!
+//! * [`file`]: capped reading of regular files ([`read_text_capped`], [`TEXT_FILE_CAP`]).
 //! * [`rule`]: what a numeric parameter must satisfy ([`Rule`], [`check`]) and the error
 //!   that names the dotted parameter and its value ([`ParamError`]); the [`Validate`] trait
 //!   every config struct implements.
@@ -11,10 +12,13 @@
 //! validate their parameters without depending on any ROS plumbing, and the plumbing can
 //! load parameters without depending on the physics.
 
+pub mod file;
 pub mod load;
 pub mod rule;
 
 pub use load::{
-    from_value, load_ros_parameters, load_yaml, node_entry_applies, read_file, ConfigError,
+    from_value, load_ros_parameters, load_yaml, node_entry_applies, parse_value, read_file, ConfigError,
+    MAX_YAML_NODES,
 };
+pub use file::{read_bytes_capped, read_text_capped, ReadError, TEXT_FILE_CAP};
 pub use rule::{check, check_all, join, ParamError, Rule, Validate};
