@@ -4,6 +4,7 @@
 //! fields in declaration order, so the order is part of the wire format). The `.msg` texts
 //! are embedded for MCAP schemas. SI units, as documented in the .msg files.
 
+pub mod cdr_string;
 pub mod standard;
 
 use serde::{Deserialize, Serialize};
@@ -19,6 +20,8 @@ pub struct Time {
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Header {
     pub stamp: Time,
+    /// At most [`cdr_string::MAX_FRAME_ID_BYTES`] bytes; NUL-terminated on the wire.
+    #[serde(deserialize_with = "cdr_string::frame_id")]
     pub frame_id: String,
 }
 

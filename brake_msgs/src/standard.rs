@@ -24,7 +24,9 @@ pub struct Clock {
 /// `diagnostic_msgs/msg/KeyValue`.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct KeyValue {
+    #[serde(deserialize_with = "crate::cdr_string::text")]
     pub key: String,
+    #[serde(deserialize_with = "crate::cdr_string::text")]
     pub value: String,
 }
 
@@ -33,8 +35,11 @@ pub struct KeyValue {
 pub struct DiagnosticStatus {
     /// OK = 0, WARN = 1, ERROR = 2, STALE = 3 (`byte`).
     pub level: u8,
+    #[serde(deserialize_with = "crate::cdr_string::text")]
     pub name: String,
+    #[serde(deserialize_with = "crate::cdr_string::text")]
     pub message: String,
+    #[serde(deserialize_with = "crate::cdr_string::text")]
     pub hardware_id: String,
     pub values: Vec<KeyValue>,
 }

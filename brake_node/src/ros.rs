@@ -183,8 +183,7 @@ fn split_use_sim_time(
     name: &str,
     source: &str,
 ) -> anyhow::Result<(String, Option<bool>)> {
-    let mut root: serde_yaml_ng::Value =
-        serde_yaml_ng::from_str(text).with_context(|| format!("parsing {source}"))?;
+    let mut root = brake_params::parse_value(text, source)?;
     let mut found = None;
     let mut changed = false;
     if let Some(map) = root.as_mapping_mut() {

@@ -76,7 +76,20 @@ pub struct SampleContext {
     pub temperature: f64,
 }
 
+/// Most `[t, value]` points one `steps` or `piecewise` profile may have: a 100 s profile at
+/// 1 ms resolution. Lookup is a binary search, so the bound is about memory and load time.
+pub const MAX_PROFILE_POINTS: usize = 100_000;
+
 fn check_points(prefix: &str, points: &[[f64; 2]]) -> Result<(), ParamError> {
+    if points.len() > MAX_PROFILE_POINTS {
+        return Err(ParamError::Inconsistent {
+            field: join(prefix, "points"),
+            message: format!(
+                "{} points is more than the limit of {MAX_PROFILE_POINTS}",
+                points.len()
+            ),
+        });
+    }
     if points.is_empty() {
         return Err(ParamError::Inconsistent {
             field: join(prefix, "points"),

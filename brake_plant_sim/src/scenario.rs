@@ -17,6 +17,12 @@ use serde::{Deserialize, Serialize};
 /// Largest supporting-force demand a scenario may ask for [N] (far above any real brake).
 pub const MAX_DEMAND: f64 = 1e6;
 
+/// Most time-series samples a run may record (`duration / record_period`): 4 million
+/// samples of the 13 recorded f64 columns are about 420 MB, and 4000 s at the default
+/// 1 ms. The check comes before anything is allocated, so a long run with a tiny period
+/// fails as a validation error instead of aborting on allocation failure.
+pub const MAX_RECORD_SAMPLES: f64 = 4e6;
+
 /// Rig motor on the disc (inertia mode).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
@@ -79,6 +85,17 @@ impl Validate for Scenario {
             self.record_period,
             Rule::Within(1e-7, 10.0),
         )?;
+        let samples = self.duration / self.record_period;
+        if samples > MAX_RECORD_SAMPLES {
+            return Err(ParamError::Inconsistent {
+                field: "record_period".into(),
+                message: format!(
+                    "duration {} s / record_period {} s = {samples:.3e} recorded samples, \
+                     more than the limit of {MAX_RECORD_SAMPLES:.0}; raise record_period",
+                    self.duration, self.record_period
+                ),
+            });
+        }
         self.demand.validate_within("demand", 0.0, MAX_DEMAND)?;
         self.friction.validate_within("friction", 0.0, 1.0)?;
         self.suspension_travel
@@ -124,5 +141,40 @@ impl Scenario {
             drive: Drive::None,
             record_period: default_record_period(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const BASE: &str = "name: t\ndemand: {constant: {value: 1000.0}}\nfriction: {constant: {value: 0.38}}\n";
+
+    #[test]
+    fn a_long_run_at_a_tiny_record_period_is_refused_by_its_sample_count() {
+        // Both values are inside their own ranges; together they ask for 1e10 samples.
+        let text = format!("{BASE}duration: 1000.0\nrecord_period: 1.0e-7\n");
+        let e = Scenario::from_yaml(&text, "long.yaml").unwrap_err().to_string();
+        assert!(e.starts_with("long.yaml: parameter `record_period`"), "{e}");
+        assert!(e.contains("1.000e10 recorded samples"), "{e}");
+        assert!(e.contains("limit of 4000000"), "{e}");
+        // At the limit itself the scenario is accepted.
+        let text = format!("{BASE}duration: 4000.0\nrecord_period: 1.0e-3\n");
+        Scenario::from_yaml(&text, "ok.yaml").unwrap();
+    }
+
+    #[test]
+    fn a_piecewise_profile_over_the_point_limit_is_refused() {
+        let n = crate::disturbance::MAX_PROFILE_POINTS + 1;
+        let points: Vec<String> = (0..n).map(|i| format!("[{i}, 0.3]")).collect();
+        let text = format!(
+            "name: t\nduration: 1.0\ndemand: {{constant: {{value: 1.0}}}}\nfriction: {{piecewise: {{points: [{}]}}}}\n",
+            points.join(", ")
+        );
+        let e = Scenario::from_yaml(&text, "pw.yaml").unwrap_err().to_string();
+        assert!(
+            e.contains("friction.piecewise.points") && e.contains("100001 points"),
+            "{e}"
+        );
     }
 }

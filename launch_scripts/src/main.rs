@@ -77,8 +77,7 @@ fn seconds(s: &str) -> Result<f64, String> {
 fn resolve(args: &Args) -> anyhow::Result<(plan::Resolved, Scenario)> {
     let share = locate::find_share_dir(&locate::search_starts());
     let scenario_path = locate::scenario_path(&args.scenario, share.as_deref())?;
-    let text = std::fs::read_to_string(&scenario_path)
-        .with_context(|| format!("reading {}", scenario_path.display()))?;
+    let text = brake_params::read_file(&scenario_path)?;
     let scenario = Scenario::from_yaml(&text, &scenario_path.display().to_string())?;
     let params_dir = locate::params_dir(args.params_dir.as_deref(), share.as_deref())?;
     let resolved = plan::Resolved {

@@ -33,8 +33,7 @@ pub struct RecorderSummary {
 impl RecorderSummary {
     /// Parses the summary the recorder left in `path`; `log` is named when it left none.
     pub fn read(path: &Path, log: &Path) -> anyhow::Result<Self> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let text = brake_params::read_text_capped(path, brake_params::TEXT_FILE_CAP)?;
         let line = text.lines().rev().find(|l| !l.trim().is_empty());
         let Some(line) = line else {
             anyhow::bail!(

@@ -315,13 +315,18 @@ fn check_ends(procs: &mut [Proc], plan: &Plan, steps: &mut BTreeMap<String, u64>
     }
 }
 
+/// Largest node log read back for the report [bytes] (64 MiB): a plant logs a few kB per
+/// run; a log far larger is a node stuck in an error loop, not worth loading.
+const LOG_READ_CAP: u64 = 64 << 20;
+
 /// Reports a plant's end once: its steps (for the bag's completeness check) and the
 /// summary line of its log.
 fn finish(p: &mut Proc, plan: &Plan, steps: &mut BTreeMap<String, u64>) {
     if std::mem::replace(&mut p.finished, true) {
         return;
     }
-    let log = std::fs::read_to_string(&p.plan.log).unwrap_or_default();
+    // A log past the cap is skipped like a missing one: the report then lacks the step count.
+    let log = brake_params::read_text_capped(&p.plan.log, LOG_READ_CAP).unwrap_or_default();
     let r = plant_report(&log);
     if let (Some(n), Some(ns)) = (r.steps, p.plan.label.strip_suffix("/brake_plant_sim")) {
         steps.insert(ns.to_string(), n);

@@ -195,6 +195,21 @@ pub struct ControllerSummary {
     pub rejected: u64,
 }
 
+/// Demands below this are a release [N]. A real demand is hundreds of newtons or more
+/// (50 bar is about 1.6 kN); a demand under 1 N is rounding noise or a denormal from the
+/// sender, and the valve law turned even 5e-324 N into an engaged brake (F_S about 6 N).
+pub const RELEASE_BELOW_DEMAND: f64 = 1.0;
+
+/// The demand the controller acts on for an accepted `ForceDemand.force` [N]: zero below
+/// [`RELEASE_BELOW_DEMAND`], else the value itself.
+pub fn effective_demand(force: f64) -> f64 {
+    if force < RELEASE_BELOW_DEMAND {
+        0.0
+    } else {
+        force
+    }
+}
+
 /// Largest supporting force or pressure accepted as plausible feedback [N] / [Pa].
 const MAX_FEEDBACK_FORCE: f64 = 1e6;
 const MAX_PRESSURE: f64 = 1e9;
@@ -253,7 +268,7 @@ impl State {
                     .stamp(s, now)
                     .and_then(|_| self.demand.value("force", force, 0.0, max));
                 let f = self.demand.record(s, r)?;
-                self.latest_demand = (stamp_ns, f);
+                self.latest_demand = (stamp_ns, effective_demand(f));
             }
             ControllerInput::SupportingForce { stamp_ns, force } => {
                 let s = stamp_ns as f64 * 1e-9;
@@ -767,4 +782,20 @@ pub async fn run_with_clock(
     })
     .await
     .map_err(|e| anyhow::anyhow!("controller loop thread: {e}"))?
+}
+
+#[cfg(test)]
+mod demand_mapping_tests {
+    use super::*;
+
+    #[test]
+    fn denormal_and_sub_newton_demands_are_a_release() {
+        for f in [5e-324, f64::MIN_POSITIVE, 1e-9, 0.999_999] {
+            assert_eq!(effective_demand(f), 0.0, "{f:e}");
+        }
+        assert_eq!(effective_demand(0.0), 0.0);
+        for f in [1.0, 1570.8] {
+            assert_eq!(effective_demand(f), f);
+        }
+    }
 }

@@ -8,4 +8,5 @@ mod common;
 mod disturbance_bad_inputs;
 mod lockstep_matches_in_process;
 mod lockstep_repeats_the_tick;
+mod params_file_bounds;
 mod sim_time;
