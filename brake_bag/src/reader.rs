@@ -1,6 +1,9 @@
 //! Reading a bag: a bag directory (`<name>_0.mcap`, `<name>_1.mcap`, ... in split order) or
-//! a bare `.mcap` file. Files are memory-mapped, so a large bag costs address space, not RAM;
-//! chunks are decompressed one at a time while iterating.
+//! a bare `.mcap` file. Files are read through ordinary reads, a chunk at a time, so a large
+//! bag costs neither RAM nor a mapping. A memory map was faster to write against but a file
+//! truncated while mapped (a recorder or a user rewriting it during `brake_bag play`)
+//! kills the process with SIGBUS on the next access; a read past the new end just returns
+//! end-of-file, which ends the iteration with an error naming the file.
 //!
 //! Every file is checked when the bag is opened: not MCAP, cut short (no footer: the
 //! recorder was killed or the disk filled) and damaged summaries are reported with the path,
@@ -77,9 +80,12 @@ impl BagInfo {
 
 struct McapFile {
     path: PathBuf,
-    map: memmap2::Mmap,
+    /// Size when the bag was opened [bytes]; reading stops there.
+    len: u64,
     /// Read once when the file is checked.
     summary: Option<mcap::Summary>,
+    /// Profile of the header record (`ros2` for rosbag2 bags).
+    profile: Option<String>,
 }
 
 /// An opened, checked bag.
@@ -127,19 +133,121 @@ pub fn bag_files(path: &Path) -> Result<Vec<PathBuf>, BagError> {
     Ok(files)
 }
 
-/// Maps one file and checks its magic, footer and summary.
+/// Opens one file and checks its magic, footer and summary, reading only its head and the
+/// summary section at its end.
 fn open_checked(path: &Path) -> Result<McapFile, BagError> {
+    use std::os::unix::fs::FileExt;
     let file = std::fs::File::open(path).map_err(|e| io_err(path, e))?;
-    // SAFETY: the map is read-only; a bag must not be truncated by another process while it
-    // is open (the recorder only appends to files it has not finished, which fail the check
-    // below as truncated anyway).
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| io_err(path, e))?;
-    let summary = check(path, &map)?;
+    let meta = file.metadata().map_err(|e| io_err(path, e))?;
+    if !meta.is_file() {
+        return Err(BagError::NotABag {
+            path: path.to_path_buf(),
+            message: "not a regular file".into(),
+        });
+    }
+    let len = meta.len();
+    let mut head = vec![0u8; len.min(HEAD_BYTES) as usize];
+    file.read_exact_at(&mut head, 0)
+        .map_err(|e| io_err(path, e))?;
+    if !head.starts_with(MAGIC) {
+        return Err(BagError::NotMcap {
+            path: path.to_path_buf(),
+        });
+    }
+    let truncated = |message: &str| BagError::Truncated {
+        path: path.to_path_buf(),
+        len,
+        message: message.to_string(),
+    };
+    let tail_len = (FOOTER_RECORD_LEN + MAGIC.len()) as u64;
+    if len < MAGIC.len() as u64 + tail_len {
+        return Err(truncated(
+            "the file ends without the MCAP footer (recording was cut short)",
+        ));
+    }
+    // The footer check wants start magic, footer record and end magic in one buffer.
+    let mut ends = MAGIC.to_vec();
+    ends.resize(MAGIC.len() + tail_len as usize, 0);
+    file.read_exact_at(&mut ends[MAGIC.len()..], len - tail_len)
+        .map_err(|e| io_err(path, e))?;
+    if !ends.ends_with(MAGIC) {
+        return Err(truncated(
+            "the file ends without the MCAP footer (recording was cut short)",
+        ));
+    }
+    mcap::read::footer(&ends).map_err(|e| BagError::Corrupt {
+        path: path.to_path_buf(),
+        message: format!("footer: {e}"),
+    })?;
+    let summary = read_summary(&file, len).map_err(|e| BagError::Corrupt {
+        path: path.to_path_buf(),
+        message: format!("summary section: {e}"),
+    })?;
     Ok(McapFile {
         path: path.to_path_buf(),
-        map,
+        len,
         summary,
+        profile: header_profile(&head),
     })
+}
+
+/// Bytes of a file's start read at open: the magic and the header record with its profile.
+const HEAD_BYTES: u64 = 4096;
+
+/// Footer record: opcode, length, summary start, summary offset start, summary CRC.
+const FOOTER_RECORD_LEN: usize = 1 + 8 + 8 + 8 + 4;
+
+/// [`mcap::Summary::read`] on a file instead of a buffer: only the summary section is read.
+fn read_summary(file: &std::fs::File, len: u64) -> mcap::McapResult<Option<mcap::Summary>> {
+    use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    use std::io::{Read, Seek};
+    let mut f = file;
+    let mut reader =
+        SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(len));
+    while let Some(event) = reader.next_event() {
+        match event? {
+            SummaryReadEvent::ReadRequest(n) => {
+                let read = f.read(reader.insert(n))?;
+                reader.notify_read(read);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let pos = f.seek(to)?;
+                reader.notify_seeked(pos);
+            }
+        }
+    }
+    Ok(reader.finish())
+}
+
+/// The messages of one file of the bag, read from its start up to its length at open. An
+/// error names the file; one that shrank meanwhile is reported as truncated with both sizes.
+fn file_messages(
+    f: &McapFile,
+) -> Box<dyn Iterator<Item = Result<mcap::Message<'static>, BagError>>> {
+    use std::io::Read;
+    let path = f.path.clone();
+    let opened_len = f.len;
+    let file = match std::fs::File::open(&path) {
+        Ok(file) => file,
+        Err(e) => return Box::new(std::iter::once(Err(io_err(&path, e)))),
+    };
+    let source = std::io::BufReader::with_capacity(1 << 16, file.take(opened_len));
+    Box::new(stream(source, false).map(move |r| {
+        r.map_err(|e| {
+            let now = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+            if now < opened_len {
+                BagError::Truncated {
+                    path: path.clone(),
+                    len: now,
+                    message: format!(
+                        "the file shrank from {opened_len} to {now} bytes while it was read ({e})"
+                    ),
+                }
+            } else {
+                corrupt(&path, e)
+            }
+        })
+    }))
 }
 
 /// Classifies what is wrong with an MCAP byte buffer, if anything; else its summary
@@ -191,10 +299,7 @@ impl BagReader {
         let mut failed = false;
         self.files
             .iter()
-            .flat_map(|f| {
-                let path = f.path.clone();
-                stream(&f.map, false).map(move |r| r.map_err(|e| corrupt(&path, e)))
-            })
+            .flat_map(file_messages)
             .map(|r| {
                 r.map(|m| BagMessage {
                     topic: m.channel.topic.clone(),
@@ -246,7 +351,7 @@ impl BagReader {
                 }
             }
             if i == 0 {
-                profile = header_profile(&f.map).unwrap_or_default();
+                profile = f.profile.clone().unwrap_or_default();
             }
         }
         for m in self.messages() {
@@ -274,7 +379,7 @@ impl BagReader {
         }
         Ok(BagInfo {
             files: self.files(),
-            size_bytes: self.files.iter().map(|f| f.map.len() as u64).sum(),
+            size_bytes: self.files.iter().map(|f| f.len).sum(),
             profile,
             compression,
             topics,
@@ -289,15 +394,12 @@ impl BagReader {
 /// cannot make the reader allocate without bound.
 pub const RECORD_LENGTH_LIMIT: usize = 256 << 20;
 
-/// Streams the messages of one MCAP buffer, decompressing one chunk at a time and checking
+/// Streams the messages of one MCAP source, decompressing one chunk at a time and checking
 /// each chunk's CRC before yielding from it. `unfinished` accepts a file without its end
 /// magic (what a killed writer leaves).
-pub(crate) fn stream(
-    buf: &[u8],
-    unfinished: bool,
-) -> mcap::io::MessageReader<std::io::Cursor<&[u8]>> {
+pub(crate) fn stream<R: std::io::Read>(source: R, unfinished: bool) -> mcap::io::MessageReader<R> {
     mcap::io::MessageReader::new_with_options(
-        std::io::Cursor::new(buf),
+        source,
         mcap::sans_io::LinearReaderOptions::default()
             .with_skip_end_magic(unfinished)
             .with_prevalidate_chunk_crcs(true)
@@ -312,11 +414,14 @@ fn corrupt(path: &Path, e: mcap::McapError) -> BagError {
     }
 }
 
-/// The profile string of the file's header record.
-fn header_profile(buf: &[u8]) -> Option<String> {
-    let first = mcap::read::LinearReader::new(buf).ok()?.next()?.ok()?;
-    match first {
-        mcap::records::Record::Header(h) => Some(h.profile),
-        _ => None,
+/// The profile string of the header record at the start of `head` (magic, opcode 0x01,
+/// u64 record length, u32 string length, string).
+fn header_profile(head: &[u8]) -> Option<String> {
+    let rec = head.get(MAGIC.len()..)?;
+    if *rec.first()? != 0x01 {
+        return None;
     }
+    let n = u32::from_le_bytes(rec.get(9..13)?.try_into().ok()?) as usize;
+    let s = rec.get(13..13usize.checked_add(n)?)?;
+    String::from_utf8(s.to_vec()).ok()
 }

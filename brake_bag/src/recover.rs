@@ -44,7 +44,7 @@ pub fn recover(input: &Path, output_dir: &Path) -> Result<RecoverReport, BagErro
         if !buf.starts_with(mcap::MAGIC) {
             return Err(BagError::NotMcap { path: path.clone() });
         }
-        for m in crate::reader::stream(&buf, true) {
+        for m in crate::reader::stream(std::io::Cursor::new(&buf[..]), true) {
             let m = match m {
                 Ok(m) => m,
                 Err(e) => {

@@ -122,7 +122,10 @@ mod tests {
     fn a_frame_id_without_its_terminator_is_refused() {
         // RustDDS's decoder alone would return "brake_unit_" (the last byte dropped).
         let e = decode(&force_demand(12, b"brake_unit_0")).unwrap_err();
-        assert!(e.contains("without its NUL terminator (last byte 0x30)"), "{e}");
+        assert!(
+            e.contains("without its NUL terminator (last byte 0x30)"),
+            "{e}"
+        );
         let e = decode(&force_demand(0, b"")).unwrap_err();
         assert!(e.contains("without its NUL terminator (length 0)"), "{e}");
         let e = decode(&force_demand(4, b"a\0b\0")).unwrap_err();

@@ -16,9 +16,9 @@ pub mod file;
 pub mod load;
 pub mod rule;
 
-pub use load::{
-    from_value, load_ros_parameters, load_yaml, node_entry_applies, parse_value, read_file, ConfigError,
-    MAX_YAML_NODES,
-};
 pub use file::{read_bytes_capped, read_text_capped, ReadError, TEXT_FILE_CAP};
+pub use load::{
+    from_value, load_ros_parameters, load_yaml, node_entry_applies, parse_value, read_file,
+    ConfigError, MAX_YAML_NODES,
+};
 pub use rule::{check, check_all, join, ParamError, Rule, Validate};

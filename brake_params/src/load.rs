@@ -269,7 +269,10 @@ pub fn load_ros_parameters<T: DeserializeOwned + Validate>(
 /// [`TEXT_FILE_CAP`](crate::file::TEXT_FILE_CAP); devices, FIFOs and directories are
 /// refused before reading. The error names the path.
 pub fn read_file(path: &std::path::Path) -> Result<String, ConfigError> {
-    Ok(crate::file::read_text_capped(path, crate::file::TEXT_FILE_CAP)?)
+    Ok(crate::file::read_text_capped(
+        path,
+        crate::file::TEXT_FILE_CAP,
+    )?)
 }
 
 #[cfg(test)]
@@ -287,10 +290,20 @@ mod tests {
         assert!(text.len() < 10_000);
         let e = parse_value(&text, "bomb.yaml").unwrap_err();
         assert!(
-            matches!(e, ConfigError::TooManyNodes { limit: MAX_YAML_NODES, .. }),
+            matches!(
+                e,
+                ConfigError::TooManyNodes {
+                    limit: MAX_YAML_NODES,
+                    ..
+                }
+            ),
             "{e}"
         );
-        assert!(e.to_string().starts_with("bomb.yaml: more than 1000000 YAML values"), "{e}");
+        assert!(
+            e.to_string()
+                .starts_with("bomb.yaml: more than 1000000 YAML values"),
+            "{e}"
+        );
     }
 
     #[test]

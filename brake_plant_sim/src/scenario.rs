@@ -148,13 +148,16 @@ impl Scenario {
 mod tests {
     use super::*;
 
-    const BASE: &str = "name: t\ndemand: {constant: {value: 1000.0}}\nfriction: {constant: {value: 0.38}}\n";
+    const BASE: &str =
+        "name: t\ndemand: {constant: {value: 1000.0}}\nfriction: {constant: {value: 0.38}}\n";
 
     #[test]
     fn a_long_run_at_a_tiny_record_period_is_refused_by_its_sample_count() {
         // Both values are inside their own ranges; together they ask for 1e10 samples.
         let text = format!("{BASE}duration: 1000.0\nrecord_period: 1.0e-7\n");
-        let e = Scenario::from_yaml(&text, "long.yaml").unwrap_err().to_string();
+        let e = Scenario::from_yaml(&text, "long.yaml")
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("long.yaml: parameter `record_period`"), "{e}");
         assert!(e.contains("1.000e10 recorded samples"), "{e}");
         assert!(e.contains("limit of 4000000"), "{e}");
@@ -171,7 +174,9 @@ mod tests {
             "name: t\nduration: 1.0\ndemand: {{constant: {{value: 1.0}}}}\nfriction: {{piecewise: {{points: [{}]}}}}\n",
             points.join(", ")
         );
-        let e = Scenario::from_yaml(&text, "pw.yaml").unwrap_err().to_string();
+        let e = Scenario::from_yaml(&text, "pw.yaml")
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("friction.piecewise.points") && e.contains("100001 points"),
             "{e}"

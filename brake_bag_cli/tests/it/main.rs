@@ -6,5 +6,6 @@ mod bad_bags_give_clear_errors;
 mod common;
 mod controller_against_recorded_plant;
 mod play_selection_and_pace;
+mod play_truncated_bag;
 mod record_replay_record;
 mod regress_reproduces_a_recorded_run;

@@ -9,7 +9,10 @@ use std::process::Command;
 fn children_max_rss() -> u64 {
     // SAFETY: getrusage only writes into the struct it is given.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    assert_eq!(unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru) }, 0);
+    assert_eq!(
+        unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru) },
+        0
+    );
     ru.ru_maxrss as u64 * 1024
 }
 
@@ -67,11 +70,18 @@ fn device_sparse_gigabyte_and_fifo_params_files_are_refused_by_name() {
     std::fs::remove_file(&big).unwrap();
 
     let fifo = dir.path().join("params_pipe");
-    assert!(Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
     // With no writer, opening the FIFO would block forever: it must be refused unopened.
     let (code, err) = run_with_params_file(&fifo);
     assert_ne!(code, 0, "{err}");
-    assert!(err.contains("is a FIFO (named pipe), not a regular file"), "{err}");
+    assert!(
+        err.contains("is a FIFO (named pipe), not a regular file"),
+        "{err}"
+    );
 
     // Reading /dev/zero or the sparse file would have taken GBs; the node binary itself
     // needs a few tens of MB.
