@@ -16,6 +16,8 @@ pub enum WriterGate {
     Single {
         topic: String,
         owner: Option<WriterId>,
+        /// The owner was named by a parameter: it is never handed over.
+        named: bool,
     },
     /// Any number of writers (demands): the latest valid sample wins.
     Many {
@@ -29,7 +31,20 @@ impl WriterGate {
     pub fn single(topic: impl Into<String>, owner: Option<WriterId>) -> Self {
         WriterGate::Single {
             topic: topic.into(),
+            named: owner.is_some(),
             owner,
+        }
+    }
+
+    /// True for a single-writer topic whose owner a parameter named.
+    pub fn owner_named(&self) -> bool {
+        matches!(self, WriterGate::Single { named: true, .. })
+    }
+
+    /// Makes `writer` the owner of a single-writer topic.
+    pub fn hand_over(&mut self, writer: WriterId) {
+        if let WriterGate::Single { owner, .. } = self {
+            *owner = Some(writer);
         }
     }
 
@@ -43,7 +58,7 @@ impl WriterGate {
     /// Admits a sample of `writer`, or says it is a foreign writer's.
     pub fn admit(&mut self, writer: WriterId) -> Result<(), Rejection> {
         match self {
-            WriterGate::Single { topic, owner } => match owner {
+            WriterGate::Single { topic, owner, .. } => match owner {
                 None => {
                     tracing::info!(topic = %topic, writer = %writer, "taking this topic from its first writer");
                     *owner = Some(writer);
@@ -137,16 +152,64 @@ impl TypeCheck {
     }
 }
 
+impl TypeCheck {
+    /// True if `writer` was announced in discovery once and is no longer: it left (a clean
+    /// stop disposes it at once, a crashed node's writers go when its lease runs out). A
+    /// writer never seen in discovery does not count as gone.
+    pub fn has_left(&mut self, writer: WriterId) -> bool {
+        self.verdicts.contains_key(&writer) && (self.lookup)(writer).is_none()
+    }
+}
+
 /// Everything a sample pump checks about the writer before decoding matters.
 pub struct WriterCheck {
     pub types: TypeCheck,
     pub gate: WriterGate,
+    /// When the owner's presence was last looked up: a flood from a foreign writer must
+    /// not turn into a discovery scan per sample.
+    pub last_owner_lookup: Option<Instant>,
 }
 
+/// How often a foreign writer's samples make the pump ask whether the owner has left.
+const OWNER_LOOKUP_EVERY: Duration = Duration::from_millis(100);
+
 impl WriterCheck {
+    pub fn new(types: TypeCheck, gate: WriterGate) -> Self {
+        Self {
+            types,
+            gate,
+            last_owner_lookup: None,
+        }
+    }
+
+    /// The type check, then the writer gate. A loop topic whose first writer has left is
+    /// handed to the next writer (a restarted node gets its topic back, WARN logged); a
+    /// writer named by a parameter is never replaced.
     pub fn check(&mut self, writer: WriterId) -> Result<(), Rejection> {
         self.types.check(writer)?;
-        self.gate.admit(writer)
+        match self.gate.admit(writer) {
+            Err(Rejection::ForeignWriter { topic, owner, .. }) if self.may_take_over(owner) => {
+                tracing::warn!(topic = %topic, writer = %writer, left = %owner, "the topic's writer left; taking it from the next one");
+                self.gate.hand_over(writer);
+                Ok(())
+            }
+            r => r,
+        }
+    }
+
+    fn may_take_over(&mut self, owner: WriterId) -> bool {
+        if self.gate.owner_named() {
+            return false;
+        }
+        let now = Instant::now();
+        if self
+            .last_owner_lookup
+            .is_some_and(|t| now.duration_since(t) < OWNER_LOOKUP_EVERY)
+        {
+            return false;
+        }
+        self.last_owner_lookup = Some(now);
+        self.types.has_left(owner)
     }
 }
 
@@ -305,6 +368,47 @@ mod tests {
         let e = t.check(bad).unwrap_err();
         assert!(e.to_string().contains("ForceDemand_"), "{e}");
         assert_eq!(e.kind(), "wrong_type");
+    }
+
+    #[test]
+    fn a_loop_topic_passes_to_the_next_writer_only_once_its_owner_left() {
+        use std::sync::{Arc, Mutex};
+        let first = WriterId([1; 16]);
+        let restarted = WriterId([2; 16]);
+        // What discovery knows: both writers at first, then the first one has left.
+        let known = Arc::new(Mutex::new(vec![first, restarted]));
+        let k = known.clone();
+        let types = || {
+            let k = k.clone();
+            TypeCheck::new(
+                "valve_command",
+                "brake_msgs::msg::dds_::ValveCommand_",
+                Box::new(move |w| {
+                    k.lock()
+                        .unwrap()
+                        .contains(&w)
+                        .then(|| "brake_msgs::msg::dds_::ValveCommand_".to_string())
+                }),
+            )
+        };
+        let mut c = WriterCheck::new(types(), WriterGate::single("valve_command", None));
+        assert!(c.check(first).is_ok());
+        // Both present: the second writer is foreign.
+        assert_eq!(c.check(restarted).unwrap_err().kind(), "foreign_writer");
+        known.lock().unwrap().retain(|w| *w != first);
+        // Looked up at most every 100 ms: wait for the next look.
+        std::thread::sleep(OWNER_LOOKUP_EVERY);
+        assert!(c.check(restarted).is_ok(), "the owner left: handed over");
+        assert!(c.check(restarted).is_ok());
+        // The old owner (should it write again) is now the foreign one.
+        known.lock().unwrap().push(first);
+        assert_eq!(c.check(first).unwrap_err().kind(), "foreign_writer");
+        // A named owner is never replaced, gone or not.
+        let mut named = WriterCheck::new(types(), WriterGate::single("valve_command", Some(first)));
+        assert!(named.check(first).is_ok());
+        known.lock().unwrap().retain(|w| *w != first);
+        std::thread::sleep(OWNER_LOOKUP_EVERY);
+        assert!(named.check(restarted).is_err());
     }
 
     #[test]

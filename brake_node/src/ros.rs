@@ -554,14 +554,14 @@ impl RosNode {
                 .find(|d| d.publication_topic_data.key.to_bytes() == w.0)
                 .map(|d| d.publication_topic_data.type_name)
         });
-        crate::ingress::WriterCheck {
-            types: crate::ingress::TypeCheck::new(abs.clone(), expected, lookup),
-            gate: if single {
+        crate::ingress::WriterCheck::new(
+            crate::ingress::TypeCheck::new(abs.clone(), expected, lookup),
+            if single {
                 crate::ingress::WriterGate::single(abs, owner)
             } else {
                 crate::ingress::WriterGate::many(abs)
             },
-        }
+        )
     }
 
     /// Publishes one status on `/diagnostics`.
