@@ -42,8 +42,17 @@ fn recorder_started_after_the_loop_records_from_step_zero() {
     assert_eq!(steps, 1000, "0.05 s at 50 us");
     let s = summary(&stdout, &log);
     let topics = &s["topics"];
-    let count = |t: &str| topics[t]["written"].as_u64().unwrap_or(0);
-    // One sample per step on each plant topic, all of them.
+    // Every step on each plant topic, from step 0: the stamps 0, dt, ..., (steps - 1) dt.
+    // A stamp may come twice: a lockstep plant that waited 0.2 s for an answer (a loaded
+    // host) says its step again, and the recorder keeps that sample like any other.
+    let mut stamps: std::collections::BTreeMap<String, Vec<u64>> = Default::default();
+    let reader = brake_bag::reader::BagReader::open(&bag).expect("the bag opens");
+    for m in reader.messages() {
+        let m = m.expect("a readable message");
+        stamps.entry(m.topic).or_default().push(m.publish_time);
+    }
+    let dt = 50_000u64;
+    let want: Vec<u64> = (0..steps).map(|k| k * dt).collect();
     for t in [
         "/brake/supporting_force",
         "/brake/pressure",
@@ -55,7 +64,16 @@ fn recorder_started_after_the_loop_records_from_step_zero() {
             Some(0),
             "{t} lost in transport: {s}"
         );
-        assert_eq!(count(t), steps, "{t}: {s}");
+        let mut got = stamps.get(t).cloned().unwrap_or_default();
+        got.sort_unstable();
+        let all = got.len();
+        got.dedup();
+        assert_eq!(got, want, "{t}: the steps in the bag: {s}");
+        assert!(
+            all - got.len() <= 5,
+            "{t}: {} repeated steps: {s}",
+            all - got.len()
+        );
     }
     println!("late recorder: {}", s["topics"]);
     let _ = std::fs::remove_dir_all(&dir);
