@@ -349,6 +349,19 @@ impl InputGuard {
     }
 }
 
+/// The input settings every node core shares (`node.max_input_age`,
+/// `node.max_future_stamp`, `node.report_interval`, all in seconds), checked one way.
+pub fn check_input_settings(
+    max_input_age: f64,
+    max_future_stamp: f64,
+    report_interval: f64,
+) -> Result<(), brake_params::ParamError> {
+    use brake_params::{check, Rule};
+    check("node.max_input_age", max_input_age, Rule::Positive)?;
+    check("node.max_future_stamp", max_future_stamp, Rule::Positive)?;
+    check("node.report_interval", report_interval, Rule::NonNegative)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

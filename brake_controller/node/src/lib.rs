@@ -106,20 +106,10 @@ impl ControllerNodeConfig {
     pub fn validate(&self) -> Result<(), ParamError> {
         self.law_params().validate()?;
         self.integration.validate("integration")?;
-        check(
-            "node.max_input_age",
+        brake_node::input_guard::check_input_settings(
             self.node.max_input_age,
-            Rule::Positive,
-        )?;
-        check(
-            "node.max_future_stamp",
             self.node.max_future_stamp,
-            Rule::Positive,
-        )?;
-        check(
-            "node.report_interval",
             self.node.report_interval,
-            Rule::NonNegative,
         )?;
         let n = &self.node;
         check(

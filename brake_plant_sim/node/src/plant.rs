@@ -119,20 +119,10 @@ impl PlantNodeConfig {
             self.node.input_timeout,
             Rule::Positive,
         )?;
-        check(
-            "node.max_input_age",
+        brake_node::input_guard::check_input_settings(
             self.node.max_input_age,
-            Rule::Positive,
-        )?;
-        check(
-            "node.max_future_stamp",
             self.node.max_future_stamp,
-            Rule::Positive,
-        )?;
-        check(
-            "node.report_interval",
             self.node.report_interval,
-            Rule::NonNegative,
         )
     }
 }
@@ -375,55 +365,35 @@ async fn wait_for(
                 if since_report >= timeout {
                     since_report = std::time::Duration::ZERO;
                     stalled = true;
-                    let t = t_ns as f64 * 1e-9;
-                    tracing::warn!(
-                        t,
-                        waited_s = waited.as_secs_f64(),
-                        "waiting for {what} of this step"
-                    );
-                    emit(
-                        io,
-                        PlantOutput::Diagnostic(stall(Level::Error, t, waited, what)),
-                    )
-                    .await?;
+                    let d = stall(Level::Error, t_ns, waited, what);
+                    emit(io, PlantOutput::Diagnostic(d)).await?;
                 }
             }
         }
     }
     if stalled {
-        let t = t_ns as f64 * 1e-9;
-        tracing::info!(
-            t,
-            waited_s = waited.as_secs_f64(),
-            "lockstep resumed: {what} arrived"
-        );
-        emit(
-            io,
-            PlantOutput::Diagnostic(stall(Level::Ok, t, waited, what)),
-        )
-        .await?;
+        let d = stall(Level::Ok, t_ns, waited, what);
+        emit(io, PlantOutput::Diagnostic(d)).await?;
     }
     Ok(true)
 }
 
-/// The lockstep loop's state for `/diagnostics`: ERROR while it waits longer than
-/// `node.input_timeout` for `what` of the step at `t` [s], OK once it came.
-fn stall(level: Level, t: f64, waited: std::time::Duration, what: &str) -> Diagnostic {
+/// The lockstep loop's state for `/diagnostics` (also logged): ERROR while it waits
+/// longer than `node.input_timeout` for `what` of the step at `t_ns`, OK once it came.
+fn stall(level: Level, t_ns: i64, waited: std::time::Duration, what: &str) -> Diagnostic {
+    let t = t_ns as f64 * 1e-9;
+    let waited_s = waited.as_secs_f64();
     let message = if level == Level::Ok {
-        format!(
-            "lockstep resumed at t = {t} s: {what} came after {:.1} s",
-            waited.as_secs_f64()
-        )
+        tracing::info!(t, waited_s, "lockstep resumed: {what} arrived");
+        format!("lockstep resumed at t = {t} s: {what} came after {waited_s:.1} s")
     } else {
-        format!(
-            "lockstep stalled at t = {t} s: waiting {:.1} s for {what} of this step",
-            waited.as_secs_f64()
-        )
+        tracing::warn!(t, waited_s, "waiting for {what} of this step");
+        format!("lockstep stalled at t = {t} s: waiting {waited_s:.1} s for {what} of this step")
     };
     let mut d = Diagnostic::new(level, message);
     d.values = vec![
         ("sim_time_s".into(), t.to_string()),
-        ("waited_s".into(), format!("{:.3}", waited.as_secs_f64())),
+        ("waited_s".into(), format!("{waited_s:.3}")),
         ("waiting_for".into(), what.to_string()),
     ];
     d
