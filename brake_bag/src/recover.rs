@@ -40,11 +40,9 @@ pub fn recover(input: &Path, output_dir: &Path) -> Result<RecoverReport, BagErro
         last_log_time: 0,
     };
     for path in &files {
-        let buf = std::fs::read(path).map_err(|e| BagError::io(path, e))?;
-        if !buf.starts_with(mcap::MAGIC) {
-            return Err(BagError::NotMcap { path: path.clone() });
-        }
-        for m in crate::reader::stream(std::io::Cursor::new(&buf[..]), true) {
+        let (file, len) = open_unfinished(path)?;
+        let source = std::io::BufReader::with_capacity(1 << 16, std::io::Read::take(&file, len));
+        for m in crate::reader::stream(source, true) {
             let m = match m {
                 Ok(m) => m,
                 Err(e) => {
@@ -71,8 +69,7 @@ pub fn recover(input: &Path, output_dir: &Path) -> Result<RecoverReport, BagErro
             *report.topics.entry(m.channel.topic.clone()).or_default() += 1;
             report.last_log_time = report.last_log_time.max(m.log_time);
         }
-        if crate::reader::check(path, &buf).is_err() && report.damaged.iter().all(|d| &d.0 != path)
-        {
+        if !ends_with_magic(&file, len) && report.damaged.iter().all(|d| &d.0 != path) {
             report
                 .damaged
                 .push((path.clone(), "no footer: the file was not finished".into()));
@@ -80,4 +77,36 @@ pub fn recover(input: &Path, output_dir: &Path) -> Result<RecoverReport, BagErro
     }
     writer.finish()?;
     Ok(report)
+}
+
+/// Opens one file of a bag to recover: a regular file that starts with the MCAP magic.
+/// It is streamed, never read whole, so a bag of any size recovers in bounded memory.
+fn open_unfinished(path: &Path) -> Result<(std::fs::File, u64), BagError> {
+    use std::os::unix::fs::FileExt;
+    let file = std::fs::File::open(path).map_err(|e| BagError::io(path, e))?;
+    let meta = file.metadata().map_err(|e| BagError::io(path, e))?;
+    if !meta.is_file() {
+        return Err(BagError::NotABag {
+            path: path.to_path_buf(),
+            message: "not a regular file".into(),
+        });
+    }
+    let mut head = [0u8; 8];
+    if meta.len() < head.len() as u64
+        || file.read_exact_at(&mut head, 0).is_err()
+        || !head.starts_with(mcap::MAGIC)
+    {
+        return Err(BagError::NotMcap {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok((file, meta.len()))
+}
+
+/// A finished MCAP file ends with the magic after its footer.
+fn ends_with_magic(file: &std::fs::File, len: u64) -> bool {
+    use std::os::unix::fs::FileExt;
+    const N: u64 = 8;
+    let mut tail = [0u8; N as usize];
+    len >= 2 * N && file.read_exact_at(&mut tail, len - N).is_ok() && tail[..] == mcap::MAGIC[..]
 }

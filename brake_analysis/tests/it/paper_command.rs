@@ -130,6 +130,27 @@ fn bad_command_lines_fail_cleanly() {
         &["simulate", "--scenario", &bad, "--out", "/tmp/unused.csv"],
         "friction",
     );
+    // Values inside each field's range whose product would allocate 1e10 samples: refused
+    // before any allocation, with the count named (this used to abort with rc 134).
+    let (_huge, huge) = tmp("huge.yaml");
+    std::fs::write(
+        &huge,
+        "name: huge\nduration: 1000.0\nrecord_period: 1.0e-7\n\
+         demand: {constant: {value: 1000.0}}\nfriction: {constant: {value: 0.38}}\n",
+    )
+    .unwrap();
+    let (_csv_dir, csv) = tmp("huge.csv");
+    fails_with(
+        &[
+            "simulate",
+            "--scenario",
+            huge.to_str().unwrap(),
+            "--out",
+            csv.to_str().unwrap(),
+        ],
+        "1.000e10 recorded samples",
+    );
+    assert!(!csv.exists(), "a refused scenario wrote {}", csv.display());
     let (_tmp, out) = tmp("unwritable");
     std::fs::write(&out, "a file, not a directory").unwrap();
     let o = out.join("sub");

@@ -16,36 +16,21 @@
 //! `BRAKE_BENCH_SPIN` (spin before each deadline [s], default 0),
 //! `BRAKE_BENCH_LOCKSTEP_STEPS` (default 5000).
 
+mod common;
+
 use brake_msgs::standard::{Clock, DiagnosticArray};
 use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
-use brake_node::env::{DiscoveryConfig, DiscoveryRange};
-use brake_node::ros::{make_context, reliable_qos, LoopQos};
+use brake_node::ros::{reliable_qos, LoopQos};
 use brake_node::rt::{monotonic_ns, RealTimeSettings, Ticker};
-use ros2_client::dds::rustdds::mio1;
-use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, Subscription};
+use common::{bench_node, env_f64, pct, reader_thread, spawn, topic};
+use ros2_client::Node;
 use std::collections::HashMap;
 use std::net::UdpSocket;
-use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const PERIOD_NS: i64 = 500_000;
-
-fn pct(v: &mut [f64], p: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v[((v.len() - 1) as f64 * p).round() as usize]
-}
-
-fn env_f64(name: &str, default: f64) -> f64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(default)
-}
 
 fn udp_floor(n: usize, rt: &RealTimeSettings) -> Vec<f64> {
     let server = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -78,108 +63,6 @@ fn udp_floor(n: usize, rt: &RealTimeSettings) -> Vec<f64> {
         })
     };
     h.join().unwrap()
-}
-
-struct Kill(Child);
-impl Drop for Kill {
-    fn drop(&mut self) {
-        // SIGTERM first: the nodes log their summaries on a clean stop.
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.0.id().to_string()])
-            .status();
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(3) {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn node_args(extra: &[String]) -> Vec<String> {
-    let mut a = vec!["--ros-args".to_string()];
-    for e in extra {
-        a.push("-p".into());
-        a.push(e.clone());
-    }
-    a
-}
-
-fn spawn(bin: &str, extra: &[String], log: &str) -> Kill {
-    let f = std::fs::File::create(log).unwrap();
-    Kill(
-        Command::new(bin)
-            .args(node_args(extra))
-            .stdout(Stdio::null())
-            .stderr(f)
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {bin}: {e}")),
-    )
-}
-
-fn bench_node(name: &str) -> (ros2_client::Context, Node) {
-    let (ctx, _) = make_context(&DiscoveryConfig {
-        domain_id: 0,
-        range: DiscoveryRange::Localhost,
-        static_peers: vec![],
-    })
-    .unwrap();
-    let mut node = ctx
-        .new_node(
-            NodeName::new("/brake", name).unwrap(),
-            NodeOptions::new().enable_rosout(false),
-        )
-        .unwrap();
-    // The spinner keeps the node's view of the graph (matched readers) up to date.
-    let spinner = node.spinner().unwrap();
-    std::thread::spawn(move || {
-        let rt = tokio::runtime::Builder::new_current_thread()
-            .enable_all()
-            .build()
-            .unwrap();
-        if let Err(e) = rt.block_on(spinner.spin()) {
-            eprintln!("dds_loop: bench node spinner stopped: {e:?}");
-        }
-    });
-    (ctx, node)
-}
-
-fn topic(
-    node: &mut Node,
-    ns: &str,
-    n: &str,
-    pkg: &str,
-    ty: &str,
-    q: &ros2_client::QosProfile,
-) -> ros2_client::dds::rustdds::Topic {
-    node.create_topic(&Name::new(ns, n).unwrap(), MessageTypeName::new(pkg, ty), q)
-        .unwrap()
-}
-
-/// Calls `f` with every sample of `sub` on a thread woken by the reader, until `stop`.
-fn reader_thread<M: serde::de::DeserializeOwned + Send + 'static>(
-    mut sub: Subscription<M>,
-    stop: Arc<AtomicBool>,
-    rt: RealTimeSettings,
-    mut f: impl FnMut(M) + Send + 'static,
-) -> std::thread::JoinHandle<()> {
-    std::thread::spawn(move || {
-        rt.apply_to_current_thread();
-        let mut poll = mio1::Poll::new().unwrap();
-        poll.registry()
-            .register(&mut sub, mio1::Token(0), mio1::Interest::READABLE)
-            .unwrap();
-        let mut events = mio1::Events::with_capacity(4);
-        while !stop.load(Ordering::Relaxed) {
-            let _ = poll.poll(&mut events, Some(Duration::from_millis(50)));
-            while let Ok(Some((m, _))) = sub.take() {
-                f(m);
-            }
-        }
-    })
 }
 
 fn stamp(ns: i64) -> Time {
@@ -278,35 +161,7 @@ fn main() {
         println!("dds_loop: bench");
         return;
     }
-    if !brake_test_kit::netns::inside() {
-        // The plant binary lives in another package: build it next to this bench's profile.
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let ok = std::env::var_os("BRAKE_BENCH_NO_BUILD").is_some()
-            || Command::new(cargo)
-                .args([
-                    "build",
-                    "--release",
-                    "-p",
-                    "brake_plant_sim_node",
-                    "--bin",
-                    "brake_plant_sim",
-                ])
-                .status()
-                .is_ok_and(|s| s.success());
-        assert!(ok, "building brake_plant_sim for the lockstep phase failed");
-        let exe = std::env::current_exe().unwrap();
-        let st = Command::new("unshare")
-            .args([
-                "-n",
-                "sh",
-                "-c",
-                &format!("ip link set lo up && exec \"{}\" --bench", exe.display()),
-            ])
-            .env(brake_test_kit::netns::IN_NETNS, "1")
-            .status()
-            .expect("unshare -n");
-        std::process::exit(st.code().unwrap_or(1));
-    }
+    common::enter_private_netns();
     let seconds = env_f64("BRAKE_BENCH_SECONDS", 10.0);
     let fifo = env_f64("BRAKE_BENCH_FIFO", 0.0) as i64;
     let spin = env_f64("BRAKE_BENCH_SPIN", 0.0);

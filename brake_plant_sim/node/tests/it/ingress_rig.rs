@@ -55,21 +55,49 @@ pub struct Outcome {
     pub reference: Vec<f64>,
     /// Each node's log.
     pub logs: BTreeMap<&'static str, String>,
+    /// Steps the run has.
+    pub steps: usize,
 }
 
 /// A fault: called with the test node before the loop starts (so its writers match in
 /// time); the future it returns is started once `after_steps` steps were seen and runs
-/// beside the recording until the run ends.
+/// beside the recording until it ends (awaited for at most 30 s after the run).
 pub type Fault =
     Box<dyn FnOnce(&mut Node) -> std::pin::Pin<Box<dyn std::future::Future<Output = ()> + Send>>>;
 
-/// Runs the loop and injects `fault` once `after_steps` steps were seen.
+/// Runs the loop of [`SCENARIO`] and injects `fault` once `after_steps` steps were seen.
 pub fn run(tag: &str, after_steps: usize, fault: Fault, extra_controller: &[&str]) -> Outcome {
+    run_scenario(
+        tag,
+        Loop {
+            scenario: SCENARIO,
+            duration: 0.1,
+            extra_controller,
+            extra_plant: &[],
+        },
+        after_steps,
+        fault,
+    )
+}
+
+/// The loop a fault is injected into.
+pub struct Loop<'a> {
+    /// Scenario YAML the disturbance generator plays.
+    pub scenario: &'a str,
+    /// The plant's `node.duration` [s]; the run has duration / 50 us steps.
+    pub duration: f64,
+    pub extra_controller: &'a [&'a str],
+    pub extra_plant: &'a [&'a str],
+}
+
+/// Runs `lp` and injects `fault` once `after_steps` steps were seen.
+pub fn run_scenario(tag: &str, lp: Loop<'_>, after_steps: usize, fault: Fault) -> Outcome {
+    let steps = (lp.duration / 50e-6).round() as usize;
     let dir = std::env::temp_dir().join(format!("brake_ingress_{tag}_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let scenario_path = dir.join("scenario.yaml");
-    std::fs::write(&scenario_path, SCENARIO).unwrap();
-    let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
+    std::fs::write(&scenario_path, lp.scenario).unwrap();
+    let scenario = Scenario::from_yaml(lp.scenario, "inline").unwrap();
     let reference = brake_controller::split_loop::split_trace(
         Default::default(),
         Default::default(),
@@ -134,7 +162,18 @@ pub fn run(tag: &str, after_steps: usize, fault: Fault, extra_controller: &[&str
         let fault = fault;
         let sc = scenario_path.to_str().unwrap();
         let mut cargs = vec!["--ros-args", "-p", "node.wait_for_demand:=true"];
-        cargs.extend_from_slice(extra_controller);
+        cargs.extend_from_slice(lp.extra_controller);
+        let duration = format!("node.duration:={}", lp.duration);
+        let mut pargs = vec![
+            "--ros-args",
+            "-p",
+            "node.wait_for_disturbance:=true",
+            "-p",
+            &duration,
+            "-p",
+            "node.wait_for_subscribers:=2",
+        ];
+        pargs.extend_from_slice(lp.extra_plant);
         let _procs = Procs(vec![
             spawn("brake_controller", &cargs, &dir.join("controller.log")),
             spawn(
@@ -142,32 +181,22 @@ pub fn run(tag: &str, after_steps: usize, fault: Fault, extra_controller: &[&str
                 &["--ros-args", "-p", &format!("scenario:={sc}")],
                 &dir.join("disturbance.log"),
             ),
-            spawn(
-                "brake_plant_sim",
-                &[
-                    "--ros-args",
-                    "-p",
-                    "node.wait_for_disturbance:=true",
-                    "-p",
-                    "node.duration:=0.1",
-                    "-p",
-                    "node.wait_for_subscribers:=2",
-                ],
-                &dir.join("plant.log"),
-            ),
+            spawn("brake_plant_sim", &pargs, &dir.join("plant.log")),
         ]);
         let mut fault = Some(fault(&mut node));
         let mut injector = None;
         let mut got = BTreeMap::new();
+        let mut plant = None;
         let mut stream = Box::pin(sub.async_stream());
         let deadline = Instant::now() + Duration::from_secs(120);
-        while got.len() < STEPS && Instant::now() < deadline {
+        while got.len() < steps && Instant::now() < deadline {
             match tokio::time::timeout(Duration::from_secs(10), stream.next()).await {
-                Ok(Some(Ok((m, _)))) => {
-                    let t = m.header.stamp.as_nanos();
-                    // The rogue writers' wall stamps are not steps of this run.
-                    if t < 1_000_000_000 {
-                        got.insert(t, m.force);
+                Ok(Some(Ok((m, info)))) => {
+                    // The plant is the first writer seen (the faults start later); a
+                    // rogue writer's samples are not steps of this run.
+                    let w = brake_node::ros::writer_of(&info);
+                    if *plant.get_or_insert(w) == w {
+                        got.insert(m.header.stamp.as_nanos(), m.force);
                     }
                 }
                 Ok(Some(Err(_))) => {}
@@ -181,8 +210,15 @@ pub fn run(tag: &str, after_steps: usize, fault: Fault, extra_controller: &[&str
         }
         // Let the last statuses arrive.
         tokio::time::sleep(Duration::from_millis(1500)).await;
-        if let Some(i) = injector {
-            i.abort();
+        // A fault that ends on its own is awaited (at most 30 s), so what it saw is
+        // complete; one still running then is stopped.
+        if let Some(mut i) = injector {
+            if tokio::time::timeout(Duration::from_secs(30), &mut i)
+                .await
+                .is_err()
+            {
+                i.abort();
+            }
         }
         dtask.abort();
         let d = diags.lock().unwrap().clone();
@@ -203,6 +239,7 @@ pub fn run(tag: &str, after_steps: usize, fault: Fault, extra_controller: &[&str
         diagnostics,
         reference,
         logs,
+        steps,
     }
 }
 
@@ -220,7 +257,7 @@ impl Outcome {
 
     /// Every step arrived and the final F_S is within `rel` of the undisturbed run.
     pub fn assert_final_within(&self, rel: f64) {
-        assert_eq!(self.force.len(), STEPS, "steps seen\n{}", self.tail());
+        assert_eq!(self.force.len(), self.steps, "steps seen\n{}", self.tail());
         let last = *self.force.values().last().unwrap();
         let r = *self.reference.last().unwrap();
         assert!(r > 1000.0, "the reference run applied the brake: {r}");

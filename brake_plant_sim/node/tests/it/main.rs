@@ -11,6 +11,7 @@ mod lockstep_matches_in_process;
 mod lockstep_repeats_the_tick;
 mod lockstep_stall_is_reported;
 mod params_file_bounds;
+mod rclpy_faults;
 mod rejection_flood;
 mod second_writer;
 mod sim_time;

@@ -41,10 +41,13 @@ fn a_flood_of_rejected_samples_gives_about_one_line_per_second() {
         .lines()
         .filter(|l| l.contains("rejected sample") && l.contains("not_finite"))
         .count();
-    let counted: u64 = out
+    let statuses: Vec<_> = out
         .diagnostics
         .iter()
         .filter(|(_, m, _)| m.contains("force_demand") && m.contains("not a finite"))
+        .collect();
+    let counted: u64 = statuses
+        .iter()
         .filter_map(|(_, _, v)| {
             v.split(' ')
                 .find_map(|kv| kv.strip_prefix("count_since_last_report="))
@@ -62,6 +65,13 @@ fn a_flood_of_rejected_samples_gives_about_one_line_per_second() {
     assert!(
         (1..=bound).contains(&lines),
         "{lines} log lines for {counted} rejections (bound {bound})\n{}",
+        out.tail()
+    );
+    // ... and as many `/diagnostics` statuses.
+    assert!(
+        (1..=bound).contains(&statuses.len()),
+        "{} statuses for {counted} rejections (bound {bound})\n{}",
+        statuses.len(),
         out.tail()
     );
     out.assert_final_within(0.01);
