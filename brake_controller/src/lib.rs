@@ -1,5 +1,7 @@
 //! Hydromechanical brake-torque controller of the railway disc brake.
 //!
+//! * [`admission`]: the checks a parameter set must pass before a node runs it (RK4
+//!   stability of the spool, command range, pilot limit, closed-loop stability and delay margin).
 //! * [`valve`]: the main-valve spool force balance (eq. 3, spring term corrected), the set
 //!   force `F_S,set = p_set A_valve`, the bidirectional capture of F_S (figs. 11, 12) and
 //!   the open-loop baseline (a conventional pressure-controlled brake).
@@ -12,6 +14,7 @@
 //!
 //! Pure and deterministic: no I/O, no clock; time enters as `t` and `dt`.
 
+pub mod admission;
 pub mod closed_loop;
 pub mod envelope;
 pub mod linear;

@@ -428,6 +428,11 @@ impl Default for IntegrationParams {
     }
 }
 
+/// Largest |spool_position| of a `valve_command` the plant accepts [m]: 100 times the
+/// default 0.5 mm stroke, so any real spool (strokes up to `spool.stroke`'s 50 mm limit)
+/// fits, while a diverged law is refused. The controller checks its own output against it.
+pub const MAX_VALVE_COMMAND: f64 = 0.05;
+
 /// Above this RK4 step the pad contact and hydraulic stiffness make RK4 unstable [s].
 pub const MAX_STABLE_RK4_STEP: f64 = 150e-6;
 

@@ -16,7 +16,7 @@ pub use brake_node::ros::LoopQos;
 use brake_node::rt::{Histogram, RealTimeSettings, Ticker};
 use brake_node::timing::SimPeriods;
 pub use brake_node::timing::TimingMode;
-use brake_plant_sim::params::{check, IntegrationParams, ParamError, Rule};
+use brake_plant_sim::params::{check, IntegrationParams, ParamError, Rule, MAX_VALVE_COMMAND};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
 use tokio::sync::{mpsc, watch};
@@ -68,6 +68,10 @@ impl Default for ControllerNodeSettings {
         }
     }
 }
+
+/// Smallest delay margin of the loop, in exchange periods (see
+/// [`ControllerNodeConfig::admission_settings`]).
+pub const MIN_DELAY_MARGIN_PERIODS: f64 = 1.5;
 
 /// The controller node's `ros__parameters`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -137,7 +141,25 @@ impl ControllerNodeConfig {
             .map_err(|message| ParamError::Inconsistent {
                 field: "node.realtime".into(),
                 message,
-            })
+            })?;
+        brake_controller::admission::admit(&self.law_params(), &self.admission_settings())
+            .map(|_| ())
+    }
+
+    /// What [`brake_controller::admission::admit`] checks this config against. The minimum
+    /// delay margin is 1.5 exchange periods: a sampled loop delays F_S by one period (the
+    /// command answers the last sample and is held for a period) plus half a period of
+    /// zero-order hold of the feedback, so with less margin the lockstep loop, which no
+    /// latency supervisor watches, is unstable even without transport delay. In real time
+    /// the supervisor also needs `delay margin * latency_fallback_fraction` above one
+    /// period to close the loop at all; below that it holds the feedforward position, which
+    /// is safe, so that is not refused.
+    pub fn admission_settings(&self) -> brake_controller::admission::AdmissionSettings {
+        brake_controller::admission::AdmissionSettings {
+            rk4_step: self.integration.rk4_step(),
+            nominal_friction_coefficient: self.node.nominal_friction_coefficient,
+            min_delay_margin: MIN_DELAY_MARGIN_PERIODS * self.integration.step,
+        }
     }
 
     fn latency_limits(&self) -> latency::LatencyLimits {
@@ -207,6 +229,9 @@ pub struct ControllerSummary {
     pub steps: u64,
     pub accepted: u64,
     pub rejected: u64,
+    /// Steps whose law output was not finite or beyond the plant's valve_command limit
+    /// (replaced by the safe-fallback position, never published).
+    pub invalid_outputs: u64,
 }
 
 /// Demands below this are a release [N]. A real demand is hundreds of newtons or more
@@ -247,6 +272,21 @@ struct State {
     demand_writer: Option<WriterId>,
     demand_writer_logged: Option<std::time::Instant>,
     demand_writer_changes: u64,
+    /// The law's output check: in fallback since an invalid output, their count, the
+    /// count since the last log line and when that was written.
+    output_fallback: bool,
+    invalid_outputs: u64,
+    invalid_unlogged: u64,
+    invalid_logged: Option<std::time::Instant>,
+    /// Spool position of the last valid command [m].
+    last_valid_spool: Option<f64>,
+    /// Statuses to publish after the step's command.
+    pending: Vec<ControllerOutput>,
+}
+
+/// A spool command the plant accepts: finite and within its valve_command limit [m].
+fn valid_spool(y: f64) -> bool {
+    y.is_finite() && y.abs() <= MAX_VALVE_COMMAND
 }
 
 impl State {
@@ -281,6 +321,12 @@ impl State {
             demand_writer: None,
             demand_writer_logged: None,
             demand_writer_changes: 0,
+            output_fallback: false,
+            invalid_outputs: 0,
+            invalid_unlogged: 0,
+            invalid_logged: None,
+            last_valid_spool: None,
+            pending: Vec::new(),
         })
     }
 
@@ -451,14 +497,115 @@ impl State {
             ControlMode::Hydromechanical => brake_msgs::ValveCommand::MODE_HYDROMECHANICAL,
             ControlMode::OpenLoop => brake_msgs::ValveCommand::MODE_OPEN_LOOP,
         };
-        let c = ControllerOutput::Command {
-            stamp_ns,
-            spool_position: s.position,
-            set_force: self.valve.law().set_force(demand),
-            mode,
+        let set_force = self.valve.law().set_force(demand);
+        let c = if valid_spool(s.position) && s.velocity.is_finite() && set_force.is_finite() {
+            if self.output_fallback {
+                self.leave_output_fallback(stamp_ns);
+            }
+            self.last_valid_spool = Some(s.position);
+            ControllerOutput::Command {
+                stamp_ns,
+                spool_position: s.position,
+                set_force,
+                mode,
+            }
+        } else {
+            // Never publish it: hold a safe position and restart the spool there, so a NaN
+            // does not stay in the integrator.
+            let y = self.hold_position(demand);
+            self.valve.set_state(brake_controller::valve::SpoolState {
+                position: y,
+                velocity: 0.0,
+            });
+            self.note_invalid_output(stamp_ns, s.position, set_force);
+            ControllerOutput::Command {
+                stamp_ns,
+                spool_position: y,
+                set_force: if set_force.is_finite() {
+                    set_force
+                } else {
+                    0.0
+                },
+                mode: brake_msgs::ValveCommand::MODE_SAFE_FALLBACK,
+            }
         };
         self.last_command = Some(c.clone());
         c
+    }
+
+    /// Where the spool is held when the law's output is invalid: the nominal plant's
+    /// feedforward position for the demand (the latency fallback's), the release position
+    /// for zero demand, else the last valid command, else centred.
+    fn hold_position(&mut self, demand: f64) -> f64 {
+        let law = self.valve.law();
+        let candidate = if demand > 0.0 {
+            self.supervisor
+                .estimate_for(demand)
+                .filter(|e| (e.demand - demand).abs() <= 0.05 * demand.max(10.0))
+                .map(|e| e.feedforward_spool)
+        } else {
+            Some(law.static_position(0.0, 0.0))
+        };
+        candidate
+            .filter(|y| valid_spool(*y))
+            .or(self.last_valid_spool)
+            .unwrap_or(0.0)
+    }
+
+    /// Counts an invalid law output and reports it: one ERROR log line and `/diagnostics`
+    /// status when the fallback starts, then at most one a second with the count.
+    fn note_invalid_output(&mut self, stamp_ns: i64, spool: f64, set_force: f64) {
+        self.invalid_outputs += 1;
+        self.invalid_unlogged += 1;
+        let now = std::time::Instant::now();
+        let due = !self.output_fallback
+            || self
+                .invalid_logged
+                .is_none_or(|t| now.saturating_duration_since(t) >= Duration::from_secs(1));
+        self.output_fallback = true;
+        if !due {
+            return;
+        }
+        self.invalid_logged = Some(now);
+        let count = std::mem::take(&mut self.invalid_unlogged);
+        let message = format!(
+            "control law output invalid at step time {:.6} s: spool position {spool:e} m              (valve_command accepts finite values within +-{MAX_VALVE_COMMAND} m), set force              {set_force:e} N; holding the safe-fallback spool position",
+            secs(stamp_ns)
+        );
+        tracing::error!(
+            count_since_last_report = count,
+            total = self.invalid_outputs,
+            "{message}"
+        );
+        self.pending.push(ControllerOutput::Diagnostic(Diagnostic {
+            level: Level::Error,
+            message,
+            values: vec![
+                ("spool_position".into(), format!("{spool:e}")),
+                ("step_time_s".into(), format!("{:.6}", secs(stamp_ns))),
+                ("count_since_last_report".into(), count.to_string()),
+                ("invalid_outputs".into(), self.invalid_outputs.to_string()),
+            ],
+        }));
+    }
+
+    fn leave_output_fallback(&mut self, stamp_ns: i64) {
+        self.output_fallback = false;
+        let message = format!(
+            "control law output valid again at step time {:.6} s: loop closed",
+            secs(stamp_ns)
+        );
+        tracing::info!(total = self.invalid_outputs, "{message}");
+        self.pending.push(ControllerOutput::Diagnostic(Diagnostic {
+            level: Level::Ok,
+            message,
+            values: vec![("invalid_outputs".into(), self.invalid_outputs.to_string())],
+        }));
+    }
+
+    /// Publishes the statuses the last step left; `false` when the outputs closed.
+    fn flush(&mut self, io: &mut dyn LoopIo) -> bool {
+        self.pending.drain(..).all(|o| io.emit(o))
     }
 
     /// Real-time step: the law, unless the feedback delay has come too close to the delay
@@ -533,6 +680,20 @@ impl State {
         let spool = self.valve.state();
         self.valve = ValveController::new(cfg.law_params())?;
         self.valve.set_state(spool);
+        if self.output_fallback || !valid_spool(spool.position) || !spool.velocity.is_finite() {
+            // Start the new law from its own static position for the current signals.
+            let law = self.valve.law();
+            let fb = Feedback {
+                supporting_force: self.latest_force.1,
+                pressure: self.latest_pressure.1,
+            };
+            let y =
+                law.static_position(law.set_force(self.latest_demand.1), law.feedback_force(&fb));
+            self.valve.set_state(brake_controller::valve::SpoolState {
+                position: if valid_spool(y) { y } else { 0.0 },
+                velocity: 0.0,
+            });
+        }
         self.supervisor = latency::LatencySupervisor::new(
             cfg.law_params(),
             cfg.latency_limits(),
@@ -548,6 +709,7 @@ impl State {
             steps: self.steps,
             accepted: g.iter().map(|g| g.accepted).sum(),
             rejected: g.iter().map(|g| g.rejected_total()).sum(),
+            invalid_outputs: self.invalid_outputs,
         }
     }
 }
@@ -728,7 +890,7 @@ fn lockstep_round(
         }
         while let Some(stamp) = st.ready() {
             let c = st.step(stamp);
-            if !io.emit(c) {
+            if !io.emit(c) || !st.flush(io) {
                 return false;
             }
         }
@@ -820,7 +982,7 @@ fn real_time_step(st: &mut State, io: &mut dyn LoopIo, stats: &mut LoopStats, no
     }
     let before = st.supervisor.state;
     let c = st.step_supervised(now);
-    if !io.emit(c) {
+    if !io.emit(c) || !st.flush(io) {
         return false;
     }
     if st.supervisor.state != before || now.saturating_sub(st.last_report_ns) >= 1_000_000_000 {
@@ -916,5 +1078,93 @@ mod demand_mapping_tests {
         for f in [1.0, 1570.8] {
             assert_eq!(effective_demand(f), f);
         }
+    }
+}
+
+#[cfg(test)]
+mod output_check_tests {
+    use super::*;
+    use brake_controller::valve::SpoolState;
+    use brake_msgs::ValveCommand;
+
+    fn command(c: &ControllerOutput) -> (f64, u8) {
+        match c {
+            ControllerOutput::Command {
+                spool_position,
+                mode,
+                ..
+            } => (*spool_position, *mode),
+            other => panic!("not a command: {other:?}"),
+        }
+    }
+
+    fn errors(st: &mut State) -> Vec<Diagnostic> {
+        st.pending
+            .drain(..)
+            .filter_map(|o| match o {
+                ControllerOutput::Diagnostic(d) => Some(d),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// A spool state gone NaN (or beyond the plant's limit) is never published: the step
+    /// holds the feedforward position in MODE_SAFE_FALLBACK with an ERROR status, restarts
+    /// the spool there, and the next valid output closes the loop again.
+    #[test]
+    fn an_invalid_law_output_is_held_safe_reported_and_recovers() {
+        let mut st = State::new(ControllerNodeConfig::default()).unwrap();
+        let demand = 1570.8;
+        st.latest_demand = (0, demand);
+        st.latest_force = (50_000, 1500.0);
+        let (y0, mode) = command(&st.step(50_000));
+        assert_eq!(mode, ValveCommand::MODE_HYDROMECHANICAL);
+        assert!(valid_spool(y0) && errors(&mut st).is_empty());
+        let feedforward = latency::estimate(&st.cfg.law_params(), demand, 0.38)
+            .unwrap()
+            .feedforward_spool;
+        for (k, bad) in [f64::NAN, 1.0, f64::INFINITY].into_iter().enumerate() {
+            let t = 100_000 + 100_000 * k as i64;
+            st.valve.set_state(SpoolState {
+                position: bad,
+                velocity: 0.0,
+            });
+            st.latest_force = (t, 1500.0);
+            let (y, mode) = command(&st.step(t));
+            assert_eq!(mode, ValveCommand::MODE_SAFE_FALLBACK, "{bad}");
+            assert_eq!(y, feedforward, "{bad}");
+            assert_eq!(st.valve.state().position, feedforward);
+            let d = errors(&mut st);
+            assert_eq!(d.len(), 1, "{bad}: {d:?}");
+            assert_eq!(d[0].level, Level::Error);
+            assert!(d[0].message.contains("spool position"), "{}", d[0].message);
+            assert_eq!(st.summary().invalid_outputs, k as u64 + 1);
+            // The law runs again from the held position: valid, so the loop closes.
+            st.latest_force = (t + 50_000, 1500.0);
+            let (y, mode) = command(&st.step(t + 50_000));
+            assert_eq!(mode, ValveCommand::MODE_HYDROMECHANICAL, "{bad}");
+            assert!(valid_spool(y) && (y - feedforward).abs() < 1e-4, "{y}");
+            let d = errors(&mut st);
+            assert!(d.len() == 1 && d[0].level == Level::Ok, "{d:?}");
+        }
+    }
+
+    /// Invalid outputs in a row log once, then at most once a second.
+    #[test]
+    fn repeated_invalid_outputs_are_reported_once_a_second() {
+        let mut st = State::new(ControllerNodeConfig::default()).unwrap();
+        for k in 1..=100 {
+            st.valve.set_state(SpoolState {
+                position: f64::NAN,
+                velocity: 0.0,
+            });
+            st.latest_force = (k * 50_000, 0.0);
+            let (y, mode) = command(&st.step(k * 50_000));
+            assert_eq!(mode, ValveCommand::MODE_SAFE_FALLBACK);
+            // Zero demand: held at the release position.
+            assert!((y + 10.0 / 520e3).abs() < 1e-12, "{y}");
+        }
+        assert_eq!(errors(&mut st).len(), 1);
+        assert_eq!(st.summary().invalid_outputs, 100);
     }
 }

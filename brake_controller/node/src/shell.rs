@@ -279,6 +279,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             steps = s.steps,
             accepted = s.accepted,
             rejected = s.rejected,
+            invalid_outputs = s.invalid_outputs,
             "controller finished"
         )
     })

@@ -186,7 +186,7 @@ pub struct PlantSummary {
 const RESEND: std::time::Duration = std::time::Duration::from_millis(200);
 
 /// Limits on inputs [m], matching the spool stroke and linkage ranges with margin.
-const MAX_SPOOL: f64 = 0.05;
+const MAX_SPOOL: f64 = brake_plant_sim::params::MAX_VALVE_COMMAND;
 const MAX_TRAVEL: f64 = 0.1;
 const MAX_ARM: f64 = 0.05;
 
