@@ -113,6 +113,15 @@ fn rk4_headroom(z: Complex<f64>) -> f64 {
     lo
 }
 
+/// A parameter value as written in a message: plain within 1e-3..1e7, else exponent form.
+fn num(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e7).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:.4e}")
+    }
+}
+
 fn fmt_c(z: Complex<f64>) -> String {
     if z.im == 0.0 {
         format!("{:.4e}", z.re)
@@ -155,14 +164,19 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
                         "spool.moving_mass = {} kg, stiffness {} N/m, damping {} N s/m ({what}): \
                          spool eigenvalue {} 1/s times the RK4 step integration.step / \
                          integration.substeps = {h:e} s is {}, outside RK4's stability region \
-                         (|R(h lambda)| = {r:.3e} > 1; the region ends at -2.785 on the real axis \
+                         (|R(h lambda)| = {} > 1; the region ends at -2.785 on the real axis \
                          and at +-2.828i on the imaginary axis); raise integration.substeps or \
                          bring the spool values back",
-                        sp.moving_mass,
-                        k,
-                        d,
+                        num(sp.moving_mass),
+                        num(k),
+                        num(d),
                         fmt_c(lambda),
                         fmt_c(z),
+                        if r.is_finite() {
+                            format!("{r:.3e}")
+                        } else {
+                            "overflow".into()
+                        },
                     ),
                 });
             }
@@ -180,9 +194,10 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
             field: "spool.max_set_pressure".into(),
             message: format!(
                 "spool.max_set_pressure = {} Pa on spool.set_piston_diameter = {} m is a set force \
-                 of {max_set:e} N; with no feedback the spool then rests at {y_max:e} m, beyond the \
-                 +-{MAX_VALVE_COMMAND} m the plant accepts as valve_command",
-                sp.max_set_pressure, sp.set_piston_diameter
+                 of {max_set:.4e} N; with no feedback the spool then rests at {y_max:.4e} m, beyond \
+                 the +-{MAX_VALVE_COMMAND} m the plant accepts as valve_command",
+                num(sp.max_set_pressure),
+                num(sp.set_piston_diameter)
             ),
         });
     }
@@ -190,9 +205,9 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
         return Err(ParamError::Inconsistent {
             field: "spool.release_bias_force".into(),
             message: format!(
-                "spool.release_bias_force = {} N moves the released spool to {y_min:e} m, beyond \
-                 the +-{MAX_VALVE_COMMAND} m the plant accepts as valve_command",
-                sp.release_bias_force
+                "spool.release_bias_force = {} N moves the released spool to {y_min:.4e} m, \
+                 beyond the +-{MAX_VALVE_COMMAND} m the plant accepts as valve_command",
+                num(sp.release_bias_force)
             ),
         });
     }
@@ -209,7 +224,8 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
                 "spool.max_set_pressure = {} Pa lets the pilot set demands up to {max_demand:.1} N, \
                  above the {physical_force_limit:.1} N the nominal plant can produce at all \
                  (friction coefficient 1, full supply pressure {} Pa on the piston)",
-                sp.max_set_pressure, hyd.supply_pressure
+                num(sp.max_set_pressure),
+                num(hyd.supply_pressure)
             ),
         });
     }
@@ -243,7 +259,7 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
                 "with the nominal plant at mu = {mu} the loop holds no demand (largest \
                  controllable demand {limit:.3} N): spool.spring_stiffness = {} N/m leaves too \
                  little loop gain",
-                sp.spring_stiffness
+                num(sp.spring_stiffness)
             ),
         });
     }
@@ -279,8 +295,8 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
                      spool's viscous friction spool.damping = {} N s/m is the loop's phase lead \
                      and must outweigh m_v C_H K_Q k_b (spool.moving_mass = {} kg)",
                     fmt_c(*p),
-                    sp.damping,
-                    sp.moving_mass
+                    num(sp.damping),
+                    num(sp.moving_mass)
                 )),
             });
         }
@@ -366,6 +382,9 @@ mod tests {
         with(|p| p.spool.moving_mass = 0.5).unwrap();
         with(|p| p.spool.damping = 1000.0).unwrap();
         with(|p| p.spool.max_set_pressure = 100e5).unwrap();
+        // Ten times the damping (tests/interop/rclpy_closed_loop.py sets it live): a slow
+        // spool, RK4 still stable at 50 us (h lambda = -2.44 with the end stop).
+        with(|p| p.spool.damping = 16_500.0).unwrap();
     }
 
     #[test]

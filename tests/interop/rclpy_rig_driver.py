@@ -15,11 +15,14 @@ has a time constant c_f / K_y = 0.1 s. Checks, in order:
    (publish of supporting_force -> arrival of that stamp's valve_command, p50 and max).
 Prints one line per check, "ALL OK" on success, exits 1 on the first failure.
 
-Run inside a loopback-only network namespace with only the controller up, exchanging
-every 5 ms (the Rust plant must NOT run: it would publish the same topics); the
-controller validates its -p overrides together, so their order does not matter.
-  unshare -n sh -c 'ip link set lo up; cd /work/main; B=target/debug;
-    $B/brake_controller --ros-args -p integration.substeps:=50 -p integration.step:=0.005 > /tmp/c.log 2>&1 &
+Run inside a loopback-only network namespace with only the controller up (the Rust plant
+must NOT run: it would publish the same topics). The controller answers each rig step
+with a 1 ms spool step: its admission check refuses a 5 ms exchange period, which is
+longer than the nominal plant's delay margin; with the rig's 0.1 s time constant the
+slower spool in rig time does not matter. The controller validates its -p overrides
+together, so their order does not matter.
+  unshare -n sh -c 'ip link set lo up; B=target/debug;
+    $B/brake_controller --ros-args -p integration.substeps:=10 -p integration.step:=0.001 > /tmp/c.log 2>&1 &
     C=$!; . ./.ros2_env/env.sh; timeout 60 python tests/interop/rclpy_rig_driver.py; r=$?;
     kill -INT $C; wait; exit $r'
 """
@@ -36,7 +39,7 @@ from brake_msgs.msg import ForceDemand, SupportingForce, ValveCommand
 
 NS = "/brake"
 DEMAND_N = 1570.8  # 50 bar set pressure on A_valve = pi (10 mm)^2
-DT = 0.005  # rig step = controller exchange period [s]
+DT = 0.005  # rig step [s]
 K_Y = 5.2e6  # rig gain dF_S/dt per spool position [N/(m s)]
 A_PISTON = 5.0e-4  # F_S -> pressure [m^2]
 TOLERANCE = 0.01  # 1 % of the demand

@@ -1168,3 +1168,38 @@ mod output_check_tests {
         assert_eq!(st.summary().invalid_outputs, 100);
     }
 }
+
+#[cfg(test)]
+mod admission_tests {
+    use super::*;
+
+    /// The shipped parameter file and the defaults pass the admission check with the node's
+    /// settings; the loop check takes a few ms (a `ros2 param set` runs it).
+    #[test]
+    fn shipped_file_and_defaults_are_admitted() {
+        let text = include_str!("../../../launch_scripts/params/brake_controller.yaml");
+        let cfg: ControllerNodeConfig =
+            brake_params::load_ros_parameters(text, "brake_controller", "brake_controller.yaml")
+                .unwrap();
+        cfg.validate().unwrap();
+        let d = ControllerNodeConfig::default();
+        let t = std::time::Instant::now();
+        let a =
+            brake_controller::admission::admit(&d.law_params(), &d.admission_settings()).unwrap();
+        println!("admission of the defaults in {:?}: {a:?}", t.elapsed());
+        assert!((d.admission_settings().min_delay_margin - 75e-6).abs() < 1e-12);
+    }
+
+    /// A 5 ms exchange period is longer than the nominal loop's delay margin: refused.
+    #[test]
+    fn an_exchange_period_beyond_the_delay_margin_is_refused() {
+        let mut cfg = ControllerNodeConfig::default();
+        cfg.integration.step = 0.005;
+        cfg.integration.substeps = 50;
+        let e = cfg.validate().unwrap_err().to_string();
+        assert!(e.contains("delay margin"), "{e}");
+        cfg.integration.step = 0.001;
+        cfg.integration.substeps = 10;
+        cfg.validate().unwrap();
+    }
+}

@@ -2,6 +2,7 @@
 //! links once per package.
 
 mod bad_inputs;
+mod bad_params;
 mod latency_fallback;
 mod over_the_wire;
 mod ros2_interop;

@@ -88,6 +88,32 @@ fn rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters() {
     }
 }
 
+/// `ros2 param set`s that once stalled the loop for good (spool.moving_mass 1e-3 and
+/// 1e-300, spring_stiffness 1e12, max_set_pressure 1e30, damping 0) are refused naming the
+/// parameter, leave the old value and a loop that still holds the demand
+/// (tests/interop/rclpy_param_admission.py).
+#[test]
+fn rclpy_param_sets_that_would_break_the_loop_are_refused() {
+    if !brake_test_kit::netns::inside() {
+        ensure_ros2_env();
+    }
+    if !rerun_test_in_netns(
+        module_path!(),
+        "rclpy_param_sets_that_would_break_the_loop_are_refused",
+    ) {
+        return;
+    }
+    let d = tmp("admission");
+    let logs = vec![d.join("plant.log"), d.join("controller.log")];
+    let _nodes = Nodes(vec![
+        start("brake_plant_sim", &[], &logs[0]),
+        start("brake_controller", &[], &logs[1]),
+    ]);
+    let out = python("tests/interop/rclpy_param_admission.py", &logs);
+    assert_eq!(out.matches("refused: ").count(), 5, "{out}");
+    assert!(out.contains("accepted: "), "{out}");
+}
+
 #[test]
 fn cyclone_dds_as_an_independent_vendor_drives_the_rust_loop() {
     if !brake_test_kit::netns::inside() {
@@ -122,15 +148,17 @@ fn rclpy_rig_driver_closes_the_loop_through_the_rust_controller() {
     }
     let d = tmp("rig");
     let logs = vec![d.join("controller.log")];
-    // The rig steps every 5 ms: the controller's exchange period must match it.
+    // The rig steps every 5 ms. A 5 ms exchange period is refused (the nominal plant's
+    // delay margin is about 1.5 ms), so the spool advances 1 ms per rig step: that only
+    // slows the spool in rig time, the rig's 0.1 s time constant still dominates.
     let _nodes = Nodes(vec![start(
         "brake_controller",
         &[
             "--ros-args",
             "-p",
-            "integration.step:=0.005",
+            "integration.step:=0.001",
             "-p",
-            "integration.substeps:=50",
+            "integration.substeps:=10",
         ],
         &logs[0],
     )]);

@@ -1,0 +1,72 @@
+//! Parameter values that would break the loop end the controller at start-up with an exit
+//! code and a message naming the parameter, from `-p` and from a `--params-file` alike
+//! (the admission check of `brake_controller::admission` runs in the config's validate).
+
+use brake_test_kit::netns::rerun_test_in_netns;
+use std::process::Command;
+
+/// Runs the controller binary with `args`; returns (exit code, stderr).
+fn run(args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_brake_controller"))
+        .args(args)
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    // An exit code, not a signal: the error path ran to the end.
+    let code = out
+        .status
+        .code()
+        .unwrap_or_else(|| panic!("killed by a signal: {:?}\n{stderr}", out.status));
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    (code, stderr)
+}
+
+#[test]
+fn unstable_spool_values_end_the_controller_naming_the_parameter() {
+    if rerun_test_in_netns(
+        module_path!(),
+        "unstable_spool_values_end_the_controller_naming_the_parameter",
+    ) {
+        return;
+    }
+    let cases = [
+        (
+            "spool.moving_mass",
+            "1e-3",
+            "outside RK4's stability region",
+        ),
+        (
+            "spool.spring_stiffness",
+            "1e12",
+            "outside RK4's stability region",
+        ),
+        ("spool.max_set_pressure", "1e30", "valve_command"),
+        ("spool.damping", "0.0", "the closed loop is unstable"),
+    ];
+    let dir = std::env::temp_dir().join(format!("brake_bad_params_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, value, reason) in cases {
+        let (code, err) = run(&["--ros-args", "-p", &format!("{name}:={value}")]);
+        assert_ne!(code, 0, "-p {name}:={value}\n{err}");
+        assert!(
+            err.contains(name) && err.contains(reason),
+            "-p {name}:={value}\n{err}"
+        );
+
+        let (group, field) = name.split_once('.').unwrap();
+        let file = dir.join(format!("{field}.yaml"));
+        std::fs::write(
+            &file,
+            format!("/**:\n  ros__parameters:\n    {group}:\n      {field}: {value}\n"),
+        )
+        .unwrap();
+        let (code, err) = run(&["--ros-args", "--params-file", file.to_str().unwrap()]);
+        assert_ne!(code, 0, "--params-file {name}: {value}\n{err}");
+        assert!(
+            err.contains(name) && err.contains(reason),
+            "--params-file {name}: {value}\n{err}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
