@@ -69,6 +69,35 @@ impl Default for ControllerNodeSettings {
     }
 }
 
+/// The last admission check and its verdict. A `ros2 param set` validates the same config
+/// twice (the validator on a trial copy, then the set itself) and node start-up sets every
+/// declared parameter to its current value once: all of these hit this cache instead of
+/// solving the loop again (up to about 1 s in an unoptimised build).
+type AdmissionKey = (
+    ControllerParams,
+    brake_controller::admission::AdmissionSettings,
+);
+static LAST_ADMISSION: std::sync::Mutex<Option<(AdmissionKey, Result<(), ParamError>)>> =
+    std::sync::Mutex::new(None);
+
+fn admit_cached(
+    law: ControllerParams,
+    settings: brake_controller::admission::AdmissionSettings,
+) -> Result<(), ParamError> {
+    let key = (law, settings);
+    let mut last = LAST_ADMISSION
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    if let Some((k, verdict)) = last.as_ref() {
+        if *k == key {
+            return verdict.clone();
+        }
+    }
+    let verdict = brake_controller::admission::admit(&key.0, &key.1).map(|_| ());
+    *last = Some((key, verdict.clone()));
+    verdict
+}
+
 /// Smallest delay margin of the loop, in exchange periods (see
 /// [`ControllerNodeConfig::admission_settings`]).
 pub const MIN_DELAY_MARGIN_PERIODS: f64 = 1.5;
@@ -142,8 +171,7 @@ impl ControllerNodeConfig {
                 field: "node.realtime".into(),
                 message,
             })?;
-        brake_controller::admission::admit(&self.law_params(), &self.admission_settings())
-            .map(|_| ())
+        admit_cached(self.law_params(), self.admission_settings())
     }
 
     /// What [`brake_controller::admission::admit`] checks this config against. The minimum
