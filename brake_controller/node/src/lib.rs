@@ -1177,6 +1177,39 @@ mod output_check_tests {
         }
     }
 
+    /// A reconfigure while in the fallback starts the new law from its static position, so
+    /// a NaN left in the spool state cannot survive it.
+    #[test]
+    fn a_reconfigure_in_the_fallback_restarts_the_spool_from_its_static_position() {
+        let mut st = State::new(ControllerNodeConfig::default()).unwrap();
+        st.latest_demand = (0, 1570.8);
+        st.latest_force = (50_000, 1500.0);
+        st.valve.set_state(SpoolState {
+            position: f64::NAN,
+            velocity: f64::NAN,
+        });
+        let (_, mode) = command(&st.step(50_000));
+        assert_eq!(mode, ValveCommand::MODE_SAFE_FALLBACK);
+        st.valve.set_state(SpoolState {
+            position: f64::NAN,
+            velocity: 0.0,
+        });
+        let mut cfg = ControllerNodeConfig::default();
+        cfg.spool.damping = 1600.0;
+        st.reconfigure(cfg).unwrap();
+        let law = st.valve.law();
+        let fb = Feedback {
+            supporting_force: 1500.0,
+            pressure: 0.0,
+        };
+        let y = law.static_position(law.set_force(1570.8), law.feedback_force(&fb));
+        assert_eq!(st.valve.state().position, y);
+        st.latest_force = (100_000, 1500.0);
+        let (y1, mode) = command(&st.step(100_000));
+        assert_eq!(mode, ValveCommand::MODE_HYDROMECHANICAL);
+        assert!(valid_spool(y1));
+    }
+
     /// Invalid outputs in a row log once, then at most once a second.
     #[test]
     fn repeated_invalid_outputs_are_reported_once_a_second() {
