@@ -113,6 +113,11 @@ fn rk4_headroom(z: Complex<f64>) -> f64 {
     lo
 }
 
+/// `x <= max`, false if either is NaN (every check here refuses what it cannot compare).
+fn at_most(x: f64, max: f64) -> bool {
+    x <= max
+}
+
 /// A parameter value as written in a message: plain within 1e-3..1e7, else exponent form.
 fn num(v: f64) -> String {
     if v == 0.0 || (1e-3..1e7).contains(&v.abs()) {
@@ -156,8 +161,8 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
         for lambda in spring_mass_eigenvalues(sp.moving_mass, d, k) {
             let z = lambda * h;
             let r = rk4_amplification(z);
-            // `!(r <= 1)` also refuses NaN (an eigenvalue that overflowed).
-            if !(r <= 1.0) {
+            // `at_most` is false for NaN: an eigenvalue that overflowed is refused too.
+            if !at_most(r, 1.0) {
                 return Err(ParamError::Inconsistent {
                     field: fields.into(),
                     message: format!(
@@ -189,7 +194,7 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
     let max_set = sp.max_set_pressure * sp.set_area();
     let y_max = law.static_position(max_set, 0.0);
     let y_min = law.static_position(0.0, 0.0);
-    if !(y_max.abs() <= MAX_VALVE_COMMAND) {
+    if !at_most(y_max.abs(), MAX_VALVE_COMMAND) {
         return Err(ParamError::Inconsistent {
             field: "spool.max_set_pressure".into(),
             message: format!(
@@ -201,7 +206,7 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
             ),
         });
     }
-    if !(y_min.abs() <= MAX_VALVE_COMMAND) {
+    if !at_most(y_min.abs(), MAX_VALVE_COMMAND) {
         return Err(ParamError::Inconsistent {
             field: "spool.release_bias_force".into(),
             message: format!(
@@ -217,7 +222,7 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
     let physical_force_limit = OpenLoopCalibration::from_plant(&nominal, 1.0)
         .demand_for(hyd.supply_pressure - hyd.tank_pressure);
     let max_demand = params.max_demand();
-    if !(max_demand <= physical_force_limit) {
+    if !at_most(max_demand, physical_force_limit) {
         return Err(ParamError::Inconsistent {
             field: "spool.max_set_pressure".into(),
             message: format!(
@@ -252,7 +257,7 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
             message: format!("no demand limit with the nominal plant: {e}"),
         })?
         .max_demand();
-    if !(limit >= 1.0) {
+    if !at_most(1.0, limit) {
         return Err(ParamError::Inconsistent {
             field: loop_fields.into(),
             message: format!(
@@ -284,7 +289,7 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
             .iter()
             .map(|p| -p.re / p.norm())
             .fold(f64::INFINITY, f64::min);
-        if let Some(p) = poles.iter().find(|p| !(p.re < 0.0)) {
+        if let Some(p) = poles.iter().find(|p| !at_most(p.re, -f64::MIN_POSITIVE)) {
             // The spool's viscous friction is the loop's phase lead: in the reduced model
             // a2 a1 - a3 a0 = d (m_v K_P^2 + d K_P C_H + c_f C_H^2) - m_v C_H K_Q k_b, so a
             // spool with too little damping d is an oscillator the F_S feedback excites.
@@ -301,7 +306,7 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
             });
         }
         let m = margins(|f| full.loop_gain(f), 0.01, 20_000.0);
-        if !(m.delay_margin >= s.min_delay_margin) {
+        if !at_most(s.min_delay_margin, m.delay_margin) {
             return Err(ParamError::Inconsistent {
                 field: loop_fields.into(),
                 message: at(&format!(
