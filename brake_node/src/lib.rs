@@ -3,6 +3,7 @@
 
 pub mod cli;
 pub mod diagnostics;
+pub mod driver;
 pub mod env;
 pub mod ingress;
 pub mod input_guard;

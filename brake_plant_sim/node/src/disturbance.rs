@@ -3,8 +3,8 @@
 //! `publish_rate` samples per second of wall time since start.
 
 use brake_node::diagnostics::{Diagnostic, Level};
+use brake_node::driver::{LoopIo, Now, Pace, Period, Taken};
 use brake_node::input_guard::{InputGuard, Rejection};
-use brake_node::timing::SimPeriods;
 use brake_params::Validate;
 use brake_plant_sim::disturbance::{ProfileSampler, SampleContext};
 use brake_plant_sim::params::{check, ParamError, Rule};
@@ -163,21 +163,122 @@ impl Guards {
     }
 }
 
-async fn send(io: &DisturbanceIo, o: DisturbanceOutput) -> anyhow::Result<()> {
-    io.outputs
-        .send(o)
-        .await
-        .map_err(|_| anyhow::anyhow!("output channel closed"))
+/// The disturbance generator's core, without I/O: validated `/clock` ticks and plant
+/// states in ([`DisturbanceCore::accept`]), one sample of the scenario out per
+/// [`DisturbanceCore::step`]. Time comes in as parameters.
+pub struct DisturbanceCore {
+    samplers: Samplers,
+    guards: Guards,
+    publish_demand: bool,
+    /// The last sample published, repeated for a repeated lockstep tick.
+    last: Option<DisturbanceSample>,
+    /// The latest accepted `/clock` tick not yet taken [ns].
+    tick: Option<i64>,
+    /// Samples published.
+    count: u64,
 }
 
-/// Reports a rejected sample on `/diagnostics` with the running counts.
-/// Reports a rejected sample on `/diagnostics` with the running counts: at most one log
-/// line and status per (topic, reason) per second.
-async fn reject(io: &DisturbanceIo, g: &mut Guards, e: &Rejection) -> anyhow::Result<()> {
-    let (a, r) = g.totals();
-    match g.log.note(e, a, r, std::time::Instant::now()) {
-        Some(d) => send(io, DisturbanceOutput::Diagnostic(d)).await,
-        None => Ok(()),
+impl DisturbanceCore {
+    pub fn new(cfg: &DisturbanceNodeConfig, scenario: &Scenario) -> Self {
+        let age = match cfg.mode {
+            TimingMode::Lockstep => None,
+            TimingMode::RealTime => Some(cfg.max_input_age),
+        };
+        Self {
+            samplers: Samplers {
+                friction: scenario.friction.sampler(),
+                dy: scenario.suspension_travel.sampler(),
+                dx: scenario.arm_length_change.sampler(),
+                demand: scenario.demand.sampler(),
+                ctx: SampleContext {
+                    speed: 0.0,
+                    temperature: 293.15,
+                },
+            },
+            guards: Guards {
+                clock: InputGuard::new("/clock", None),
+                state: InputGuard::new("brake_state", age),
+                log: brake_node::ingress::RejectionLog::new(std::time::Duration::from_secs_f64(
+                    cfg.report_interval,
+                )),
+            },
+            publish_demand: cfg.publish_demand,
+            last: None,
+            tick: None,
+            count: 0,
+        }
+    }
+
+    /// Validates one input judged against the node's time `now_ns` [ns]: a plant state
+    /// sets the sampling context, an accepted `/clock` is kept for [`Self::take_tick`].
+    pub fn accept(&mut self, input: DisturbanceInput, now_ns: i64) -> Result<(), Rejection> {
+        if let Some(t) = accept(&mut self.guards, &mut self.samplers.ctx, input, now_ns)? {
+            self.tick = Some(t);
+        }
+        Ok(())
+    }
+
+    /// The accepted `/clock` tick [ns] since the last call, if any.
+    pub fn take_tick(&mut self) -> Option<i64> {
+        self.tick.take()
+    }
+
+    /// The sample of scenario time `t` [s], stamped `stamp_ns` [ns], or an ERROR status if
+    /// the scenario left its range there (then nothing is published).
+    pub fn step(&mut self, stamp_ns: i64, t: f64) -> DisturbanceOutput {
+        match self.samplers.sample(stamp_ns, t, self.publish_demand) {
+            Ok(x) => {
+                self.last = Some(x.clone());
+                self.count += 1;
+                DisturbanceOutput::Sample(x)
+            }
+            Err(message) => {
+                tracing::error!("{message}");
+                DisturbanceOutput::Diagnostic(Diagnostic::new(Level::Error, message))
+            }
+        }
+    }
+
+    /// Lockstep: the answer to the tick `stamp_ns` [ns] (scenario time = sim time); a tick
+    /// the plant repeats because it still waits on it gets the same sample again.
+    pub fn answer(&mut self, stamp_ns: i64) -> DisturbanceOutput {
+        match &self.last {
+            Some(l) if l.stamp_ns == stamp_ns => {
+                self.count += 1;
+                DisturbanceOutput::Sample(l.clone())
+            }
+            _ => self.step(stamp_ns, stamp_ns as f64 * 1e-9),
+        }
+    }
+
+    /// Notes a rejection at `now` (a wall instant); the status to publish, if due.
+    pub fn note_rejection(&mut self, e: &Rejection, now: std::time::Instant) -> Option<Diagnostic> {
+        let (a, r) = self.guards.totals();
+        self.guards.log.note(e, a, r, now)
+    }
+
+    /// Samples published so far (repeats included).
+    pub fn samples(&self) -> u64 {
+        self.count
+    }
+}
+
+/// The generator's view of a [`LoopIo`].
+pub type DisturbanceLoopIo<'a> = dyn LoopIo<DisturbanceInput, DisturbanceOutput> + 'a;
+
+/// Accepts `input` at `now_ns` and reports a rejection; `false` when the outputs closed.
+fn take(
+    core: &mut DisturbanceCore,
+    io: &mut DisturbanceLoopIo<'_>,
+    input: DisturbanceInput,
+    now_ns: i64,
+) -> bool {
+    match core.accept(input, now_ns) {
+        Ok(()) => true,
+        Err(e) => match core.note_rejection(&e, std::time::Instant::now()) {
+            Some(d) => io.emit(DisturbanceOutput::Diagnostic(d)),
+            None => true,
+        },
     }
 }
 
@@ -253,120 +354,104 @@ pub async fn run(
 pub async fn run_with_clock(
     cfg: DisturbanceNodeConfig,
     scenario: Scenario,
-    mut io: DisturbanceIo,
+    io: DisturbanceIo,
     use_sim_time: bool,
 ) -> anyhow::Result<u64> {
-    let sim_rt = use_sim_time && cfg.mode == TimingMode::RealTime;
-    let period_ns = brake_node::timing::nanos_of_secs(1.0 / cfg.publish_rate);
-    // Real time on sim time: sample periods on /clock; inputs are judged against the
-    // latest accepted clock.
-    let mut sim = SimPeriods::new(period_ns);
-    let mut s = Samplers {
-        friction: scenario.friction.sampler(),
-        dy: scenario.suspension_travel.sampler(),
-        dx: scenario.arm_length_change.sampler(),
-        demand: scenario.demand.sampler(),
-        ctx: SampleContext {
-            speed: 0.0,
-            temperature: 293.15,
-        },
-    };
-    let age = match cfg.mode {
-        TimingMode::Lockstep => None,
-        TimingMode::RealTime => Some(cfg.max_input_age),
-    };
-    let mut g = Guards {
-        clock: InputGuard::new("/clock", None),
-        state: InputGuard::new("brake_state", age),
-        log: brake_node::ingress::RejectionLog::new(std::time::Duration::from_secs_f64(
-            cfg.report_interval,
-        )),
-    };
-    let mut count = 0;
-    let mut last: Option<DisturbanceSample> = None;
-    let t0 = (io.wall_clock)();
-    // Wall-clock real time: ticks on absolute deadlines (tokio's timer has 1 ms granularity).
-    let mut ticks = if cfg.mode == TimingMode::RealTime && !sim_rt {
-        Some(brake_node::rt::Ticks::spawn(
-            "disturbance ticker",
-            period_ns,
-            0,
-        )?)
-    } else {
-        None
-    };
-    loop {
-        let sample = match (cfg.mode, sim_rt) {
-            (TimingMode::Lockstep, _) | (TimingMode::RealTime, true) => {
-                let Some(i) = io.inputs.recv().await else {
-                    break;
-                };
-                let now = if sim_rt {
-                    sim.now().unwrap_or(i64::MIN / 2)
-                } else {
-                    (io.wall_clock)()
-                };
-                match accept(&mut g, &mut s.ctx, i, now) {
-                    Err(e) => {
-                        reject(&io, &mut g, &e).await?;
-                        continue;
-                    }
-                    Ok(None) => continue,
-                    // Real time on sim time: one sample per period of the clock.
-                    Ok(Some(stamp_ns)) if sim_rt => {
-                        sim.observe(stamp_ns);
-                        if sim.due().is_none() {
-                            continue;
-                        }
-                        s.sample(stamp_ns, stamp_ns as f64 * 1e-9, cfg.publish_demand)
-                    }
-                    Ok(Some(stamp_ns)) => match &last {
-                        // The plant repeats a tick it is still waiting on: repeat the answer.
-                        Some(l) if l.stamp_ns == stamp_ns => Ok(l.clone()),
-                        _ => s.sample(stamp_ns, stamp_ns as f64 * 1e-9, cfg.publish_demand),
-                    },
+    let DisturbanceIo {
+        inputs,
+        outputs,
+        wall_clock,
+    } = io;
+    brake_node::driver::run_on_channels("disturbance", inputs, outputs, move |io| {
+        Ok(drive(&cfg, &scenario, io, wall_clock, use_sim_time))
+    })
+    .await
+}
+
+/// How long a wait for inputs lasts before the loop looks again.
+const IDLE: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// Runs the generator's core on `io` on the calling thread until the inputs or outputs
+/// close; returns the samples published. Lockstep answers each `/clock` tick; real time
+/// samples `publish_rate` times per second of wall time since start (a
+/// [`brake_node::rt::Ticker`] on this thread) or of `/clock`.
+pub fn drive(
+    cfg: &DisturbanceNodeConfig,
+    scenario: &Scenario,
+    io: &mut DisturbanceLoopIo<'_>,
+    wall_clock: fn() -> i64,
+    use_sim_time: bool,
+) -> u64 {
+    let mut core = DisturbanceCore::new(cfg, scenario);
+    match cfg.mode {
+        TimingMode::Lockstep => lockstep(&mut core, io, wall_clock),
+        TimingMode::RealTime => real_time(cfg, &mut core, io, wall_clock, use_sim_time),
+    }
+    core.samples()
+}
+
+/// Lockstep: one sample per accepted `/clock` tick, stamped with it.
+fn lockstep(core: &mut DisturbanceCore, io: &mut DisturbanceLoopIo<'_>, wall_clock: fn() -> i64) {
+    let mut buf = Vec::with_capacity(64);
+    while io.wait(IDLE, &mut buf) {
+        for i in buf.drain(..) {
+            if !take(core, io, i, wall_clock()) {
+                return;
+            }
+            if let Some(stamp_ns) = core.take_tick() {
+                let o = core.answer(stamp_ns);
+                if !io.emit(o) {
+                    return;
                 }
-            }
-            (TimingMode::RealTime, false) => {
-                let Some(ticks) = ticks.as_mut() else { break };
-                tokio::select! {
-                    ticked = ticks.next() => {
-                        if !ticked {
-                            break;
-                        }
-                        let now = (io.wall_clock)();
-                        s.sample(now, (now - t0) as f64 * 1e-9, cfg.publish_demand)
-                    }
-                    i = io.inputs.recv() => {
-                        let Some(i) = i else { break };
-                        // /clock only paces lockstep; in real time it is not an input.
-                        if !matches!(i, DisturbanceInput::Clock { .. }) {
-                            if let Err(e) = accept(&mut g, &mut s.ctx, i, (io.wall_clock)()) {
-                                reject(&io, &mut g, &e).await?;
-                            }
-                        }
-                        continue;
-                    }
-                }
-            }
-        };
-        match sample {
-            Ok(x) => {
-                last = Some(x.clone());
-                send(&io, DisturbanceOutput::Sample(x)).await?;
-                count += 1;
-            }
-            Err(message) => {
-                tracing::error!("{message}");
-                send(
-                    &io,
-                    DisturbanceOutput::Diagnostic(Diagnostic::new(Level::Error, message)),
-                )
-                .await?;
             }
         }
     }
-    Ok(count)
+}
+
+fn real_time(
+    cfg: &DisturbanceNodeConfig,
+    core: &mut DisturbanceCore,
+    io: &mut DisturbanceLoopIo<'_>,
+    wall_clock: fn() -> i64,
+    use_sim_time: bool,
+) {
+    let period_ns = brake_node::timing::nanos_of_secs(1.0 / cfg.publish_rate);
+    let mut pace = Pace::new(period_ns, 0, use_sim_time).each_clock();
+    let mut left = Vec::with_capacity(64);
+    let t0 = wall_clock();
+    loop {
+        let period = pace.next(io, &mut left, IDLE, wall_clock, |io, i, now| match now {
+            // /clock only paces lockstep and sim time; on the wall clock it is not an input.
+            Now::Wall(_) if matches!(i, DisturbanceInput::Clock { .. }) => Taken::Taken,
+            Now::Wall(t) => {
+                if take(core, io, i, t) {
+                    Taken::Taken
+                } else {
+                    Taken::Stop
+                }
+            }
+            // Sim time: inputs are judged against the latest accepted clock; a /clock
+            // is validated before it paces the samples.
+            Now::Sim { now_ns, .. } => {
+                if !take(core, io, i, now_ns.unwrap_or(i64::MIN / 2)) {
+                    return Taken::Stop;
+                }
+                match core.take_tick() {
+                    Some(t) => Taken::Clock(t),
+                    None => Taken::Taken,
+                }
+            }
+        });
+        let o = match period {
+            Period::Closed => return,
+            Period::NotYet => continue,
+            Period::Due { now_ns, .. } if use_sim_time => core.step(now_ns, now_ns as f64 * 1e-9),
+            Period::Due { now_ns, .. } => core.step(now_ns, (now_ns - t0) as f64 * 1e-9),
+        };
+        if !io.emit(o) {
+            return;
+        }
+    }
 }
 
 impl brake_node::ros::MalformedInput for DisturbanceInput {

@@ -4,10 +4,11 @@
 //! and leave the state untouched.
 
 use brake_node::diagnostics::{Diagnostic, Level};
+use brake_node::driver::{LoopIo, Pace, Period, Taken};
 use brake_node::ingress::RejectionLog;
 use brake_node::input_guard::{InputGuard, NodeClock, Rejection, StampUse, WriterId};
-use brake_node::timing::SimPeriods;
 pub use brake_node::timing::TimingMode;
+use brake_plant_sim::linkage::{LinkageError, LinkagePose};
 use brake_plant_sim::params::{check, ParamError, Rule};
 use brake_plant_sim::plant::{Plant, PlantInputs, PlantOutputs, PlantState};
 use brake_plant_sim::PlantParams;
@@ -310,6 +311,120 @@ impl Inputs {
     }
 }
 
+/// The plant node's core, without I/O: validated inputs in ([`PlantCore::accept`]), the
+/// outputs of a step ([`PlantCore::publish`]) and its integration ([`PlantCore::step`]).
+/// Time comes in as parameters; the drivers below decide when each is called.
+///
+/// A step has two halves, not one `step(now) -> outputs`: in lockstep the outputs of the
+/// current state go out first and the integration waits for the controller's answer to
+/// them.
+pub struct PlantCore {
+    plant: Plant,
+    state: PlantState,
+    inputs: Inputs,
+    /// Steps integrated.
+    k: u64,
+    /// Outputs of the last step published.
+    last: PlantOutputs,
+    /// Inputs and pose of the step published last: what [`PlantCore::step`] integrates.
+    held: Option<(PlantInputs, LinkagePose)>,
+}
+
+impl PlantCore {
+    pub fn new(cfg: &PlantNodeConfig) -> Result<Self, ParamError> {
+        let plant = Plant::new(cfg.plant_params())?;
+        Ok(Self {
+            state: plant.initial_state(),
+            plant,
+            inputs: Inputs::new(cfg),
+            k: 0,
+            last: PlantOutputs::default(),
+            held: None,
+        })
+    }
+
+    /// Validates and stores one sample judged against the node's time `now_ns` [ns], if it
+    /// has one (sim time before the first `/clock` has none).
+    pub fn accept(&mut self, input: PlantInput, now_ns: Option<i64>) -> Result<(), Rejection> {
+        self.inputs.accept(input, now_ns)
+    }
+
+    /// Whether the `friction` and `suspension` samples of the step at `t_ns` arrived.
+    pub fn has_disturbance_of(&self, t_ns: i64) -> bool {
+        self.inputs.mu.0 >= t_ns && self.inputs.geometry.0 >= t_ns
+    }
+
+    /// Whether the controller's `valve_command` of the step at `t_ns` arrived.
+    pub fn has_command_of(&self, t_ns: i64) -> bool {
+        self.inputs.y.0 == t_ns
+    }
+
+    /// The outputs of the current state at `t_ns` [ns] with the latest inputs, which are
+    /// held for the next [`PlantCore::step`]. A linkage pose out of range is logged and
+    /// the neutral pose used.
+    pub fn publish(&mut self, t_ns: i64) -> Result<PlantOutput, LinkageError> {
+        let (dy, dx) = (self.inputs.geometry.1, self.inputs.geometry.2);
+        let pose = match self.plant.pose(dy, dx) {
+            Ok(p) => p,
+            Err(e) => {
+                tracing::error!("linkage: {e}");
+                self.plant.pose(0.0, 0.0)?
+            }
+        };
+        let u = PlantInputs {
+            spool_position: self.inputs.y.1,
+            friction_coefficient: self.inputs.mu.1,
+            suspension_travel: dy,
+            arm_length_change: dx,
+            drive_torque: 0.0,
+        };
+        let outputs = self.plant.outputs(&self.state, &u, &pose);
+        self.last = outputs;
+        self.held = Some((u, pose));
+        Ok(PlantOutput::State {
+            stamp_ns: t_ns,
+            outputs,
+            inputs: u,
+            state: self.state,
+        })
+    }
+
+    /// Integrates `periods` RK4 steps from the state last published, with the inputs held
+    /// then and the spool position of the latest command (in lockstep: the answer to that
+    /// step). Nothing before the first [`PlantCore::publish`].
+    pub fn step(&mut self, periods: i64) {
+        let Some((mut u, pose)) = self.held else {
+            return;
+        };
+        u.spool_position = self.inputs.y.1;
+        for _ in 0..periods {
+            self.state = self.plant.step(&self.state, &u, &pose);
+            self.k += 1;
+        }
+    }
+
+    /// Steps integrated so far.
+    pub fn steps(&self) -> u64 {
+        self.k
+    }
+
+    /// Notes a rejection at `now` (a wall instant); the status to publish, if due.
+    pub fn note_rejection(&mut self, e: &Rejection, now: std::time::Instant) -> Option<Diagnostic> {
+        let (a, r) = self.inputs.totals();
+        self.inputs.log.note(e, a, r, now)
+    }
+
+    pub fn summary(&self) -> PlantSummary {
+        let (accepted, rejected) = self.inputs.totals();
+        PlantSummary {
+            steps: self.k,
+            accepted,
+            rejected,
+            last: self.last,
+        }
+    }
+}
+
 /// The channels a plant node runs on.
 pub struct PlantIo {
     pub inputs: mpsc::Receiver<PlantInput>,
@@ -318,76 +433,132 @@ pub struct PlantIo {
     pub wall_clock: fn() -> i64,
 }
 
-async fn emit(io: &PlantIo, o: PlantOutput) -> anyhow::Result<()> {
-    io.outputs
-        .send(o)
-        .await
-        .map_err(|_| anyhow::anyhow!("output channel closed"))
-}
+/// The plant's view of a [`LoopIo`].
+pub type PlantLoopIo<'a> = dyn LoopIo<PlantInput, PlantOutput> + 'a;
 
-/// Reports a rejection: at most one log line and status per (topic, reason) per second.
-async fn reject(io: &PlantIo, e: &Rejection, inputs: &mut Inputs) -> anyhow::Result<()> {
-    let (a, r) = inputs.totals();
-    match inputs.log.note(e, a, r, std::time::Instant::now()) {
-        Some(d) => emit(io, PlantOutput::Diagnostic(d)).await,
-        None => Ok(()),
+fn emit(io: &mut PlantLoopIo<'_>, o: PlantOutput) -> anyhow::Result<()> {
+    if io.emit(o) {
+        Ok(())
+    } else {
+        Err(anyhow::anyhow!("output channel closed"))
     }
 }
 
-/// Lockstep wait: takes inputs until `ready`, sending the outputs `again` every [`RESEND`]
-/// and warning every `timeout`. Returns `false` when the input channel closed.
-async fn wait_for(
-    io: &mut PlantIo,
-    inputs: &mut Inputs,
+/// Accepts `input` at `now_ns` and reports a rejection.
+fn take(
+    core: &mut PlantCore,
+    io: &mut PlantLoopIo<'_>,
+    input: PlantInput,
+    now_ns: Option<i64>,
+) -> anyhow::Result<()> {
+    match core.accept(input, now_ns) {
+        Ok(()) => Ok(()),
+        Err(e) => match core.note_rejection(&e, std::time::Instant::now()) {
+            Some(d) => emit(io, PlantOutput::Diagnostic(d)),
+            None => Ok(()),
+        },
+    }
+}
+
+/// Where the lockstep loop waits, for its stall report.
+struct Awaited<'a> {
     t_ns: i64,
-    ready: impl Fn(&Inputs) -> bool,
+    /// What is awaited, as the stall report names it.
+    what: &'a str,
+    /// The topics it comes on, whose writers the report names.
+    topics: &'a [&'a str],
+}
+
+/// Lockstep wait: takes inputs until `ready`, sending the outputs `again` every [`RESEND`]
+/// without input (volatile topics drop samples sent before a reader matched) and reporting
+/// a stall every `timeout`. `false` when the inputs closed.
+fn wait_for(
+    core: &mut PlantCore,
+    io: &mut PlantLoopIo<'_>,
+    at: Awaited<'_>,
+    ready: impl Fn(&PlantCore) -> bool,
     again: &[PlantOutput],
     timeout: std::time::Duration,
-    what: &str,
+    writers: &WritersOf,
 ) -> anyhow::Result<bool> {
     let mut waited = std::time::Duration::ZERO;
     let mut since_report = std::time::Duration::ZERO;
     let mut stalled = false;
-    while !ready(inputs) {
-        match tokio::time::timeout(RESEND, io.inputs.recv()).await {
-            Ok(Some(i)) => {
-                if let Err(e) = inputs.accept(i, Some(t_ns)) {
-                    reject(io, &e, inputs).await?;
-                }
+    let mut buf = Vec::new();
+    while !ready(core) {
+        if !io.wait(RESEND, &mut buf) {
+            return Ok(false);
+        }
+        if buf.is_empty() {
+            for o in again {
+                emit(io, o.clone())?;
             }
-            Ok(None) => return Ok(false),
-            Err(_) => {
-                for o in again {
-                    emit(io, o.clone()).await?;
-                }
-                waited += RESEND;
-                since_report += RESEND;
-                if since_report >= timeout {
-                    since_report = std::time::Duration::ZERO;
-                    stalled = true;
-                    let d = stall(Level::Error, t_ns, waited, what);
-                    emit(io, PlantOutput::Diagnostic(d)).await?;
-                }
+            waited += RESEND;
+            since_report += RESEND;
+            if since_report >= timeout {
+                since_report = std::time::Duration::ZERO;
+                stalled = true;
+                let from = writers_named(writers, at.topics);
+                let d = stall(Level::Error, at.t_ns, waited, at.what, from.as_deref());
+                emit(io, PlantOutput::Diagnostic(d))?;
             }
+        }
+        for i in buf.drain(..) {
+            take(core, io, i, Some(at.t_ns))?;
         }
     }
     if stalled {
-        let d = stall(Level::Ok, t_ns, waited, what);
-        emit(io, PlantOutput::Diagnostic(d)).await?;
+        let d = stall(Level::Ok, at.t_ns, waited, at.what, None);
+        emit(io, PlantOutput::Diagnostic(d))?;
     }
     Ok(true)
 }
 
+/// The writers the shell sees on a topic (the name as the plant subscribes it), as
+/// printable ids; what a stall report says the plant is waiting on. Tests on channels have
+/// none.
+pub type WritersOf = Option<Box<dyn Fn(&str) -> Vec<String> + Send>>;
+
+/// `topic: writer, writer; topic: no matched writer` for `topics`, if the shell can say.
+fn writers_named(writers: &WritersOf, topics: &[&str]) -> Option<String> {
+    let w = writers.as_ref()?;
+    let parts: Vec<String> = topics
+        .iter()
+        .map(|t| {
+            let ids = w(t);
+            if ids.is_empty() {
+                format!("{t}: no matched writer")
+            } else {
+                format!("{t}: {}", ids.join(", "))
+            }
+        })
+        .collect();
+    Some(parts.join("; "))
+}
+
 /// The lockstep loop's state for `/diagnostics` (also logged): ERROR while it waits
-/// longer than `node.input_timeout` for `what` of the step at `t_ns`, OK once it came.
-fn stall(level: Level, t_ns: i64, waited: std::time::Duration, what: &str) -> Diagnostic {
+/// longer than `node.input_timeout` for `what` of the step at `t_ns` (from the writers
+/// `from`, if known), OK once it came.
+fn stall(
+    level: Level,
+    t_ns: i64,
+    waited: std::time::Duration,
+    what: &str,
+    from: Option<&str>,
+) -> Diagnostic {
     let t = t_ns as f64 * 1e-9;
     let waited_s = waited.as_secs_f64();
     let message = if level == Level::Ok {
         tracing::info!(t, waited_s, "lockstep resumed: {what} arrived");
         format!("lockstep resumed at t = {t} s: {what} came after {waited_s:.1} s")
     } else {
-        tracing::warn!(t, waited_s, "waiting for {what} of this step");
+        let from_s = from.unwrap_or("unknown");
+        tracing::warn!(
+            t,
+            waited_s,
+            writers = from_s,
+            "waiting for {what} of this step"
+        );
         format!("lockstep stalled at t = {t} s: waiting {waited_s:.1} s for {what} of this step")
     };
     let mut d = Diagnostic::new(level, message);
@@ -396,6 +567,9 @@ fn stall(level: Level, t_ns: i64, waited: std::time::Duration, what: &str) -> Di
         ("waited_s".into(), format!("{waited_s:.3}")),
         ("waiting_for".into(), what.to_string()),
     ];
+    if let Some(f) = from {
+        d.values.push(("writers".into(), f.to_string()));
+    }
     d
 }
 
@@ -411,216 +585,165 @@ pub async fn run(cfg: PlantNodeConfig, io: PlantIo) -> anyhow::Result<PlantSumma
 /// the time master there).
 pub async fn run_with_clock(
     cfg: PlantNodeConfig,
-    mut io: PlantIo,
+    io: PlantIo,
     use_sim_time: bool,
 ) -> anyhow::Result<PlantSummary> {
-    let sim_time = use_sim_time && cfg.node.mode == TimingMode::RealTime;
-    let plant = Plant::new(cfg.plant_params())?;
+    run_with_writers(cfg, io, use_sim_time, None).await
+}
+
+/// [`run_with_clock`], with the shell's view of the writers of a topic for the lockstep
+/// stall report.
+pub async fn run_with_writers(
+    cfg: PlantNodeConfig,
+    io: PlantIo,
+    use_sim_time: bool,
+    writers: WritersOf,
+) -> anyhow::Result<PlantSummary> {
+    let PlantIo {
+        inputs,
+        outputs,
+        wall_clock,
+    } = io;
+    brake_node::driver::run_on_channels("plant", inputs, outputs, move |io| {
+        drive(cfg, io, wall_clock, use_sim_time, writers)
+    })
+    .await
+}
+
+/// Runs the plant's core on `io` on the calling thread until `duration` is reached or the
+/// inputs close: the lockstep driver, or real time on the wall clock or `/clock`.
+pub fn drive(
+    cfg: PlantNodeConfig,
+    io: &mut PlantLoopIo<'_>,
+    wall_clock: fn() -> i64,
+    use_sim_time: bool,
+    writers: WritersOf,
+) -> anyhow::Result<PlantSummary> {
+    let mut core = PlantCore::new(&cfg)?;
+    match cfg.node.mode {
+        TimingMode::Lockstep => lockstep(&cfg, &mut core, io, &writers)?,
+        TimingMode::RealTime => real_time(&cfg, &mut core, io, wall_clock, use_sim_time)?,
+    }
+    Ok(core.summary())
+}
+
+fn end_ns(cfg: &PlantNodeConfig) -> Option<i64> {
+    (cfg.node.duration > 0.0).then(|| brake_node::timing::nanos_of_secs(cfg.node.duration))
+}
+
+/// Lockstep: the plant is the time master. Each step announces its time on `/clock`,
+/// waits (with `node.wait_for_disturbance`) for that step's disturbance samples, publishes
+/// its outputs and waits for the controller's command stamped with the step, then
+/// integrates one period.
+fn lockstep(
+    cfg: &PlantNodeConfig,
+    core: &mut PlantCore,
+    io: &mut PlantLoopIo<'_>,
+    writers: &WritersOf,
+) -> anyhow::Result<()> {
     let dt_ns = brake_node::timing::nanos_of_secs(cfg.integration.step);
-    let mut run = Run {
-        state: plant.initial_state(),
-        inputs: Inputs::new(&cfg),
-        k: 0,
-        last: PlantOutputs::default(),
-        timeout: std::time::Duration::from_secs_f64(cfg.node.input_timeout),
-    };
-    let end_ns =
-        (cfg.node.duration > 0.0).then(|| brake_node::timing::nanos_of_secs(cfg.node.duration));
-    let mut sim = SimPeriods::new(dt_ns);
-    let mut ticks = if cfg.node.mode == TimingMode::RealTime && !sim_time {
-        Some(brake_node::rt::Ticks::spawn("plant ticker", dt_ns, 0)?)
-    } else {
-        None
-    };
-    let t0_wall = (io.wall_clock)();
+    let end = end_ns(cfg);
+    let timeout = std::time::Duration::from_secs_f64(cfg.node.input_timeout);
     loop {
-        // When this step happens [ns], and how many periods it integrates (sim time takes
-        // every whole period that passed since the last step).
-        let (t_ns, periods) = match (cfg.node.mode, ticks.as_mut()) {
-            (TimingMode::Lockstep, _) => {
-                let t_ns = run.k as i64 * dt_ns;
-                if end_ns.is_some_and(|e| t_ns >= e)
-                    || !run.lockstep_tick(&mut io, &cfg, t_ns).await?
-                {
-                    break;
-                }
-                (t_ns, 1)
+        let t_ns = core.steps() as i64 * dt_ns;
+        if end.is_some_and(|e| t_ns >= e) {
+            return Ok(());
+        }
+        let tick = PlantOutput::Clock { stamp_ns: t_ns };
+        emit(io, tick.clone())?;
+        if cfg.node.wait_for_disturbance {
+            let at = Awaited {
+                t_ns,
+                what: "friction and suspension",
+                topics: &["friction", "suspension"],
+            };
+            let ready = |c: &PlantCore| c.has_disturbance_of(t_ns);
+            if !wait_for(core, io, at, ready, &[tick.clone()], timeout, writers)? {
+                return Ok(());
             }
-            (TimingMode::RealTime, None) => {
-                let Some(due) = run.next_clock_period(&mut io, &mut sim).await? else {
-                    break;
-                };
-                if end_ns.is_some_and(|e| due.now_ns - sim.first() >= e) {
-                    break;
-                }
-                (due.now_ns, due.periods.clamp(1, 10_000))
-            }
-            (TimingMode::RealTime, Some(ticks)) => {
-                if end_ns.is_some_and(|e| (io.wall_clock)() - t0_wall >= e) || !ticks.next().await {
-                    break;
-                }
-                let t_ns = (io.wall_clock)();
-                run.take_available(&mut io, t_ns).await?;
-                (t_ns, 1)
-            }
+        }
+        let published = core.publish(t_ns)?;
+        emit(io, published.clone())?;
+        // The controller answers with the command stamped with this step's time; it
+        // ignores a repeated stamp except to repeat its answer. The tick goes out again
+        // too: a controller that missed this step's force demand (its reader matched
+        // the disturbance generator's writer after the sample) cannot answer until the
+        // generator, seeing the tick repeated, repeats the demand.
+        let at = Awaited {
+            t_ns,
+            what: "valve_command",
+            topics: &["valve_command"],
         };
-        if !run.step(&mut io, &plant, &cfg, t_ns, periods).await? {
+        let ready = |c: &PlantCore| c.has_command_of(t_ns);
+        if !wait_for(core, io, at, ready, &[tick, published], timeout, writers)? {
+            return Ok(());
+        }
+        core.step(1);
+    }
+}
+
+/// How long a sim-time wait for `/clock` lasts before the loop looks again.
+const IDLE: std::time::Duration = std::time::Duration::from_millis(100);
+
+/// Real time: one step per period of the wall clock (a [`brake_node::rt::Ticker`] on this
+/// thread) or of `/clock`, with the inputs that arrived meanwhile judged against that
+/// time. Sim time integrates every whole period that passed (at most 10 000).
+fn real_time(
+    cfg: &PlantNodeConfig,
+    core: &mut PlantCore,
+    io: &mut PlantLoopIo<'_>,
+    wall_clock: fn() -> i64,
+    use_sim_time: bool,
+) -> anyhow::Result<()> {
+    let dt_ns = brake_node::timing::nanos_of_secs(cfg.integration.step);
+    let end = end_ns(cfg);
+    let mut pace = Pace::new(dt_ns, 0, use_sim_time).each_clock();
+    let mut buf = Vec::with_capacity(64);
+    let t0_wall = wall_clock();
+    let mut failed = None;
+    loop {
+        if !use_sim_time && end.is_some_and(|e| wall_clock() - t0_wall >= e) {
             break;
         }
+        let period = pace.next(io, &mut buf, IDLE, wall_clock, |io, i, now| {
+            if let PlantInput::Clock { stamp_ns } = i {
+                return Taken::Clock(stamp_ns);
+            }
+            match take(core, io, i, now.ns()) {
+                Ok(()) => Taken::Taken,
+                Err(e) => {
+                    failed = Some(e);
+                    Taken::Stop
+                }
+            }
+        });
+        let (t_ns, periods) = match period {
+            Period::Closed => break,
+            Period::NotYet => continue,
+            Period::Due {
+                now_ns, periods, ..
+            } => (now_ns, periods),
+        };
+        if let Some(first) = pace.sim_start() {
+            if end.is_some_and(|e| t_ns - first >= e) {
+                break;
+            }
+        }
+        let published = core.publish(t_ns)?;
+        emit(io, published)?;
+        core.step(periods.clamp(1, 10_000));
     }
-    if let Some(t) = &ticks {
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    if !use_sim_time {
         tracing::info!(
-            steps = run.k,
-            missed_periods = t.missed(),
+            steps = core.steps(),
+            missed_periods = pace.wall_missed(),
             "real-time plant timing"
         );
     }
-    Ok(summary(run.k, &run.inputs, run.last))
-}
-
-/// The state of one plant run between its steps.
-struct Run {
-    state: PlantState,
-    inputs: Inputs,
-    /// Steps integrated.
-    k: u64,
-    /// Outputs of the last step taken.
-    last: PlantOutputs,
-    /// How long a lockstep wait lasts before it warns.
-    timeout: std::time::Duration,
-}
-
-impl Run {
-    /// Lockstep: announces step time `t_ns` on `/clock` and, with
-    /// `node.wait_for_disturbance`, waits for the disturbance samples of this step.
-    /// `false` when the inputs closed.
-    async fn lockstep_tick(
-        &mut self,
-        io: &mut PlantIo,
-        cfg: &PlantNodeConfig,
-        t_ns: i64,
-    ) -> anyhow::Result<bool> {
-        emit(io, PlantOutput::Clock { stamp_ns: t_ns }).await?;
-        if !cfg.node.wait_for_disturbance {
-            return Ok(true);
-        }
-        // Volatile topics drop samples sent before a reader matched: say it again.
-        wait_for(
-            io,
-            &mut self.inputs,
-            t_ns,
-            |i: &Inputs| i.mu.0 >= t_ns && i.geometry.0 >= t_ns,
-            &[PlantOutput::Clock { stamp_ns: t_ns }],
-            self.timeout,
-            "friction and suspension",
-        )
-        .await
-    }
-
-    /// Real time on sim time: takes inputs until a `/clock` at or past the next period;
-    /// other inputs are judged against the sim clock. `None` when the inputs closed.
-    async fn next_clock_period(
-        &mut self,
-        io: &mut PlantIo,
-        sim: &mut SimPeriods,
-    ) -> anyhow::Result<Option<brake_node::timing::Due>> {
-        loop {
-            let Some(i) = io.inputs.recv().await else {
-                return Ok(None);
-            };
-            if let PlantInput::Clock { stamp_ns } = i {
-                sim.observe(stamp_ns);
-                if let Some(due) = sim.due() {
-                    return Ok(Some(due));
-                }
-            } else if let Err(e) = self.inputs.accept(i, sim.now()) {
-                reject(io, &e, &mut self.inputs).await?;
-            }
-        }
-    }
-
-    /// Real time on the wall clock: takes every input that arrived since the last tick.
-    async fn take_available(&mut self, io: &mut PlantIo, t_ns: i64) -> anyhow::Result<()> {
-        while let Ok(i) = io.inputs.try_recv() {
-            if let Err(e) = self.inputs.accept(i, Some(t_ns)) {
-                reject(io, &e, &mut self.inputs).await?;
-            }
-        }
-        Ok(())
-    }
-
-    /// One step at `t_ns`: publishes the outputs of the current state, waits in lockstep for
-    /// the controller's command of this step, then integrates `periods` RK4 steps. `false`
-    /// when the inputs closed.
-    async fn step(
-        &mut self,
-        io: &mut PlantIo,
-        plant: &Plant,
-        cfg: &PlantNodeConfig,
-        t_ns: i64,
-        periods: i64,
-    ) -> anyhow::Result<bool> {
-        let pose = match plant.pose(self.inputs.geometry.1, self.inputs.geometry.2) {
-            Ok(p) => p,
-            Err(e) => {
-                tracing::error!("linkage: {e}");
-                plant.pose(0.0, 0.0)?
-            }
-        };
-        let mut u = PlantInputs {
-            spool_position: self.inputs.y.1,
-            friction_coefficient: self.inputs.mu.1,
-            suspension_travel: self.inputs.geometry.1,
-            arm_length_change: self.inputs.geometry.2,
-            drive_torque: 0.0,
-        };
-        let outputs = plant.outputs(&self.state, &u, &pose);
-        self.last = outputs;
-        let published = PlantOutput::State {
-            stamp_ns: t_ns,
-            outputs,
-            inputs: u,
-            state: self.state,
-        };
-        emit(io, published.clone()).await?;
-        if cfg.node.mode == TimingMode::Lockstep {
-            // The controller answers with the command stamped with this step's time; it
-            // ignores a repeated stamp except to repeat its answer. The tick goes out again
-            // too: a controller that missed this step's force demand (its reader matched
-            // the disturbance generator's writer after the sample) cannot answer until the
-            // generator, seeing the tick repeated, repeats the demand.
-            let again = [PlantOutput::Clock { stamp_ns: t_ns }, published];
-            if !wait_for(
-                io,
-                &mut self.inputs,
-                t_ns,
-                |i: &Inputs| i.y.0 == t_ns,
-                &again,
-                self.timeout,
-                "valve_command",
-            )
-            .await?
-            {
-                return Ok(false);
-            }
-            u.spool_position = self.inputs.y.1;
-        }
-        for _ in 0..periods {
-            self.state = plant.step(&self.state, &u, &pose);
-            self.k += 1;
-        }
-        Ok(true)
-    }
-}
-
-fn summary(steps: u64, inputs: &Inputs, last: PlantOutputs) -> PlantSummary {
-    let (accepted, rejected) = inputs.totals();
-    PlantSummary {
-        steps,
-        accepted,
-        rejected,
-        last,
-    }
+    Ok(())
 }
 
 impl brake_node::ros::MalformedInput for PlantInput {
