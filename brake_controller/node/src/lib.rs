@@ -10,11 +10,12 @@ use brake_controller::valve::{
     ControlMode, ControllerParams, Feedback, OpenLoopCalibration, SpoolParams, ValveController,
 };
 use brake_node::diagnostics::{Diagnostic, Level};
+pub use brake_node::driver::LoopIo;
+use brake_node::driver::{Now, Pace, Period, Taken};
 use brake_node::ingress::RejectionLog;
 use brake_node::input_guard::{InputGuard, NodeClock, Rejection, StampUse, WriterId};
 pub use brake_node::ros::LoopQos;
-use brake_node::rt::{Histogram, RealTimeSettings, Ticker};
-use brake_node::timing::SimPeriods;
+use brake_node::rt::{Histogram, RealTimeSettings};
 pub use brake_node::timing::TimingMode;
 use brake_plant_sim::params::{check, IntegrationParams, ParamError, Rule};
 use serde::{Deserialize, Serialize};
@@ -563,18 +564,10 @@ fn normal_spool(c: &ControllerOutput) -> f64 {
     }
 }
 
-/// What the controller loop runs on: its inputs and outputs, without async. The DDS shell
+/// What the controller loop runs on: [`LoopIo`] on its inputs and outputs. The DDS shell
 /// implements it on subscriptions it `take`s from directly (no async stream, no extra
-/// thread hop); [`run`] implements it on channels for tests.
-pub trait LoopIo {
-    /// Waits at most `timeout` for inputs and appends every one available to `buf`; returns
-    /// `false` when the inputs are closed and the loop must stop.
-    fn wait(&mut self, timeout: Duration, buf: &mut Vec<ControllerInput>) -> bool;
-    /// Appends every input available now to `buf` without blocking; `false` as in `wait`.
-    fn poll(&mut self, buf: &mut Vec<ControllerInput>) -> bool;
-    /// Sends one output; `false` when the outputs are closed.
-    fn emit(&mut self, o: ControllerOutput) -> bool;
-}
+/// thread hop); [`run`] uses [`brake_node::driver::ChannelIo`] for tests.
+pub type ControllerLoopIo<'a> = dyn LoopIo<ControllerInput, ControllerOutput> + 'a;
 
 /// Loop timing measured in real-time mode, reported on `/diagnostics` once a second.
 #[derive(Debug, Clone, Default)]
@@ -610,40 +603,28 @@ impl LoopStats {
 
 /// Reports a rejected sample on `/diagnostics` with the running counts: at most one log
 /// line and status per (topic, reason) per second.
-fn report(io: &mut dyn LoopIo, st: &mut State, e: &Rejection) -> bool {
+fn report(io: &mut ControllerLoopIo<'_>, st: &mut State, e: &Rejection) -> bool {
     let s = st.summary();
-    match st
-        .log
-        .note(e, s.accepted, s.rejected, std::time::Instant::now())
-    {
-        Some(d) => io.emit(ControllerOutput::Diagnostic(d)),
-        None => true,
-    }
+    let counts = (s.accepted, s.rejected);
+    brake_node::driver::report(io, &mut st.log, counts, e, ControllerOutput::Diagnostic)
 }
 
 /// How long a blocking wait lasts before the loop looks at parameter updates again.
 const IDLE: Duration = Duration::from_millis(100);
-
-/// Real-time timing: wall-clock deadlines on a [`Ticker`], or `/clock` with `use_sim_time`.
-enum Timing {
-    Wall(Ticker),
-    /// Sim time: periods on `/clock`.
-    Sim(SimPeriods),
-}
 
 /// Runs the controller loop on the calling thread until the inputs close: lockstep (one
 /// step per trigger sample, answered at once) or real time (one step per period, with the
 /// newest inputs). Meant for a dedicated thread; see [`LoopIo`].
 pub fn run_loop(
     cfg: ControllerNodeConfig,
-    io: &mut dyn LoopIo,
+    io: &mut ControllerLoopIo<'_>,
     mut updates: watch::Receiver<ControllerNodeConfig>,
     wall_clock: fn() -> i64,
     use_sim_time: bool,
 ) -> anyhow::Result<(ControllerSummary, LoopStats)> {
     let mut st = State::new(cfg)?;
     let mut stats = LoopStats::default();
-    let mut timing: Option<Timing> = None;
+    let mut timing: Option<Pace> = None;
     let mut buf = Vec::with_capacity(64);
     let how = st.cfg.node.realtime.apply_to_current_thread();
     tracing::info!("controller loop thread: {how}");
@@ -663,20 +644,15 @@ pub fn run_loop(
             TimingMode::Lockstep => lockstep_round(&mut st, io, &mut buf, wall_clock),
             TimingMode::RealTime => {
                 let period_ns = brake_node::timing::nanos_of_secs(st.cfg.integration.step);
+                // A backlog of /clock readings is one late step, not a burst of them.
                 let t = timing.get_or_insert_with(|| {
-                    if use_sim_time {
-                        Timing::Sim(SimPeriods::new(period_ns))
-                    } else {
-                        Timing::Wall(Ticker::new(
-                            period_ns,
-                            brake_node::timing::nanos_of_secs(st.cfg.node.realtime.spin),
-                        ))
-                    }
+                    let spin_ns = brake_node::timing::nanos_of_secs(st.cfg.node.realtime.spin);
+                    Pace::new(period_ns, spin_ns, use_sim_time)
                 });
                 match next_period(&mut st, io, &mut buf, t, &mut stats, wall_clock) {
                     Period::Closed => false,
                     Period::NotYet => true,
-                    Period::Due(now) => real_time_step(&mut st, io, &mut stats, now),
+                    Period::Due { now_ns, .. } => real_time_step(&mut st, io, &mut stats, now_ns),
                 }
             }
         };
@@ -692,7 +668,7 @@ pub fn run_loop(
 /// `false` when the inputs or outputs closed.
 fn lockstep_round(
     st: &mut State,
-    io: &mut dyn LoopIo,
+    io: &mut ControllerLoopIo<'_>,
     buf: &mut Vec<ControllerInput>,
     wall_clock: fn() -> i64,
 ) -> bool {
@@ -736,80 +712,52 @@ fn lockstep_round(
     true
 }
 
-/// What waiting for the next real-time period gave.
-enum Period {
-    /// The inputs or outputs closed.
-    Closed,
-    /// No period fell due (sim time: no /clock past the next period yet).
-    NotYet,
-    /// Step now, at this time [ns].
-    Due(i64),
-}
-
 /// Waits for the next period (the wall-clock deadline, or a /clock past it) and accepts
 /// the inputs that arrived meanwhile, judged against that clock.
 fn next_period(
     st: &mut State,
-    io: &mut dyn LoopIo,
+    io: &mut ControllerLoopIo<'_>,
     buf: &mut Vec<ControllerInput>,
-    timing: &mut Timing,
+    pace: &mut Pace,
     stats: &mut LoopStats,
     wall_clock: fn() -> i64,
 ) -> Period {
-    match timing {
-        Timing::Wall(ticker) => {
-            let late = ticker.wait();
+    let period = pace.next(io, buf, IDLE, wall_clock, |io, input, now| {
+        if let ControllerInput::Clock { stamp_ns } = input {
+            return Taken::Clock(stamp_ns);
+        }
+        let (now_ns, clock) = match now {
+            Now::Wall(t) => (Some(t), NodeClock::wall(secs(t))),
+            Now::Sim { now_ns, wall_ns } => {
+                (now_ns, NodeClock::sim(now_ns.map(secs), secs(wall_ns)))
+            }
+        };
+        match st.accept(input, now_ns, clock) {
+            Err(e) if !report(io, st, &e) => Taken::Stop,
+            _ => Taken::Taken,
+        }
+    });
+    if let Period::Due {
+        missed, late_ns, ..
+    } = period
+    {
+        if let Some(late) = late_ns {
             stats.wake_late.record(late);
-            stats.missed = ticker.missed;
-            if !io.poll(buf) {
-                return Period::Closed;
-            }
-            let now = wall_clock();
-            for input in buf.drain(..) {
-                if matches!(input, ControllerInput::Clock { .. }) {
-                    continue;
-                }
-                if let Err(e) = st.accept(input, Some(now), NodeClock::wall(secs(now))) {
-                    if !report(io, st, &e) {
-                        return Period::Closed;
-                    }
-                }
-            }
-            Period::Due(now)
         }
-        Timing::Sim(sim) => {
-            if !io.wait(IDLE, buf) {
-                return Period::Closed;
-            }
-            for input in buf.drain(..) {
-                if let ControllerInput::Clock { stamp_ns } = input {
-                    sim.observe(stamp_ns);
-                    continue;
-                }
-                // Before the first /clock no input is stale or ahead.
-                let now = sim.now();
-                let clock = NodeClock::sim(now.map(secs), secs(wall_clock()));
-                if let Err(e) = st.accept(input, now, clock) {
-                    if !report(io, st, &e) {
-                        return Period::Closed;
-                    }
-                }
-            }
-            match sim.due() {
-                Some(due) => {
-                    stats.missed += (due.periods - 1) as u64;
-                    Period::Due(due.now_ns)
-                }
-                None => Period::NotYet,
-            }
-        }
+        stats.missed += missed;
     }
+    period
 }
 
 /// One real-time step at `now` [ns] under the latency supervisor, and its report on
 /// `/diagnostics` when the supervisor changed state or once a second. `false` when the
 /// outputs closed.
-fn real_time_step(st: &mut State, io: &mut dyn LoopIo, stats: &mut LoopStats, now: i64) -> bool {
+fn real_time_step(
+    st: &mut State,
+    io: &mut ControllerLoopIo<'_>,
+    stats: &mut LoopStats,
+    now: i64,
+) -> bool {
     stats.ticks += 1;
     let trigger = match st.cfg.mode {
         ControlMode::Hydromechanical => st.latest_force.0,
@@ -836,41 +784,6 @@ fn real_time_step(st: &mut State, io: &mut dyn LoopIo, stats: &mut LoopStats, no
     true
 }
 
-/// [`LoopIo`] on the channels of a [`ControllerIo`], for a blocking thread of a runtime.
-struct ChannelIo {
-    inputs: mpsc::Receiver<ControllerInput>,
-    outputs: mpsc::Sender<ControllerOutput>,
-    rt: tokio::runtime::Handle,
-}
-
-impl LoopIo for ChannelIo {
-    fn wait(&mut self, timeout: Duration, buf: &mut Vec<ControllerInput>) -> bool {
-        let first = self
-            .rt
-            .block_on(async { tokio::time::timeout(timeout, self.inputs.recv()).await });
-        match first {
-            Ok(Some(i)) => buf.push(i),
-            Ok(None) => return false,
-            Err(_) => return true,
-        }
-        self.poll(buf)
-    }
-
-    fn poll(&mut self, buf: &mut Vec<ControllerInput>) -> bool {
-        loop {
-            match self.inputs.try_recv() {
-                Ok(i) => buf.push(i),
-                Err(mpsc::error::TryRecvError::Empty) => return true,
-                Err(mpsc::error::TryRecvError::Disconnected) => return !buf.is_empty(),
-            }
-        }
-    }
-
-    fn emit(&mut self, o: ControllerOutput) -> bool {
-        self.outputs.blocking_send(o).is_ok()
-    }
-}
-
 /// Runs the controller until its input channel closes: [`run_loop`] on a blocking thread,
 /// fed and drained through the channels of `io`, on the wall clock.
 pub async fn run(cfg: ControllerNodeConfig, io: ControllerIo) -> anyhow::Result<ControllerSummary> {
@@ -884,23 +797,16 @@ pub async fn run_with_clock(
     io: ControllerIo,
     use_sim_time: bool,
 ) -> anyhow::Result<ControllerSummary> {
-    let rt = tokio::runtime::Handle::current();
     let ControllerIo {
         inputs,
         outputs,
         updates,
         wall_clock,
     } = io;
-    let mut chan = ChannelIo {
-        inputs,
-        outputs,
-        rt,
-    };
-    tokio::task::spawn_blocking(move || {
-        run_loop(cfg, &mut chan, updates, wall_clock, use_sim_time).map(|(s, _)| s)
+    brake_node::driver::run_on_channels("controller", inputs, outputs, move |chan| {
+        run_loop(cfg, chan, updates, wall_clock, use_sim_time).map(|(s, _)| s)
     })
     .await
-    .map_err(|e| anyhow::anyhow!("controller loop thread: {e}"))?
 }
 
 #[cfg(test)]

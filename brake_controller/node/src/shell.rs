@@ -78,7 +78,7 @@ struct DdsIo {
     backlog: bool,
 }
 
-impl LoopIo for DdsIo {
+impl LoopIo<ControllerInput, ControllerOutput> for DdsIo {
     fn wait(&mut self, timeout: Duration, buf: &mut Vec<ControllerInput>) -> bool {
         // Readiness is edge-triggered; `poll` below drains every reader either way.
         let timeout = if self.backlog {
