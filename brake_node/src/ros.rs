@@ -536,6 +536,34 @@ impl RosNode {
             .map_err(|e| anyhow!("subscription on {}: {e:?}", self.resolve(topic)))
     }
 
+    /// A lookup of the writers discovery knows on a topic (named as this node subscribes
+    /// it, resolved with its namespace and remaps), as GUIDs in hex: who a node waiting for
+    /// a sample is waiting on. Discovered, not necessarily matched (a writer of an
+    /// incompatible QoS is listed too); ros2-client keeps its matched writers private.
+    /// Each call copies the discovery database: meant for occasional reports.
+    pub fn writer_lookup(&self) -> Box<dyn Fn(&str) -> Vec<String> + Send> {
+        let (ns, name, remaps) = (
+            self.namespace.clone(),
+            self.name.clone(),
+            self.remaps.clone(),
+        );
+        let dp = self._ctx.domain_participant();
+        Box::new(move |topic: &str| {
+            let dds = format!(
+                "rt{}",
+                names::resolve_with_remaps(&ns, &name, topic, &remaps)
+            );
+            dp.discovered_writers()
+                .into_iter()
+                .filter(|d| d.publication_topic_data.topic_name == dds)
+                .map(|d| {
+                    crate::input_guard::WriterId(d.publication_topic_data.key.to_bytes())
+                        .to_string()
+                })
+                .collect()
+        })
+    }
+
     /// The writer checks for a subscription to `M` on `topic`: its type name against what
     /// discovery says each writer announced, and one writer (`single`, the one named by
     /// `owner` or else the first seen) or many.

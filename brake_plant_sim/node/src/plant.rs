@@ -559,7 +559,13 @@ fn stall(
             writers = from_s,
             "waiting for {what} of this step"
         );
-        format!("lockstep stalled at t = {t} s: waiting {waited_s:.1} s for {what} of this step")
+        let mut m = format!(
+            "lockstep stalled at t = {t} s: waiting {waited_s:.1} s for {what} of this step"
+        );
+        if let Some(f) = from {
+            m.push_str(&format!(" (writers: {f})"));
+        }
+        m
     };
     let mut d = Diagnostic::new(level, message);
     d.values = vec![

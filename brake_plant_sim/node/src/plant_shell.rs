@@ -2,10 +2,13 @@
 //! `pressure` (sensor_msgs/FluidPressure), `brake_state` and, in lockstep, `/clock`;
 //! subscribes `valve_command`, `friction`, `suspension`. Default namespace `/brake`.
 
-use crate::plant::{run_with_clock, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode};
+use crate::plant::{
+    run_with_writers, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode,
+};
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{BrakeState, Friction, Header, SupportingForce, Suspension, Time, ValveCommand};
 use brake_node::ros::{forward, reliable_qos, shutdown_signal, wall_ns, RosNode};
+use ros2_client::{Publisher, Subscription};
 use std::sync::{Arc, Mutex};
 
 const NODE: &str = "brake_plant_sim";
@@ -27,6 +30,19 @@ pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
 };
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
+    let (mut node, cfg, use_sim_time) = configure(args)?;
+    let (writers, readers) = open_topics(&mut node, &cfg)?;
+    if !wait_for_readers(writers.wanted(&cfg, &node.node)).await {
+        return Ok(());
+    }
+    let follow_clock = use_sim_time && cfg.node.mode == TimingMode::RealTime;
+    let inputs = forward_inputs(&mut node, readers, follow_clock)?;
+    run(node, writers, inputs, cfg, use_sim_time).await
+}
+
+/// Parse and configure: the arguments, the parameter file and `-p` overrides (refused if
+/// invalid), and the node itself, whose model parameters are frozen while it runs.
+fn configure(args: Vec<String>) -> anyhow::Result<(RosNode, PlantNodeConfig, bool)> {
     let start = brake_node::ros::startup_from(args)?;
     let tree = brake_node::ros::load_params::<PlantNodeConfig>(&start, NODE)?;
     let cfg = tree.config().clone();
@@ -35,142 +51,193 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let frozen = tree
         .frozen("plant parameters are fixed while the node runs; restart it with the new value");
     let (tx, _rx) = tokio::sync::watch::channel(cfg.clone());
-    let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
+    let node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
+    Ok((node, cfg, use_sim_time))
+}
+
+/// The plant's writers.
+struct Writers {
+    clock: Publisher<Clock>,
+    force: Publisher<SupportingForce>,
+    pressure: Publisher<FluidPressure>,
+    state: Publisher<BrakeState>,
+}
+
+/// The plant's readers (`/clock` is made with the forwarding, only when followed).
+struct Readers {
+    valve: Subscription<ValveCommand>,
+    friction: Subscription<Friction>,
+    suspension: Subscription<Suspension>,
+}
+
+/// Node and topics: the writers and readers of the plant, on the QoS of its settings.
+fn open_topics(node: &mut RosNode, cfg: &PlantNodeConfig) -> anyhow::Result<(Writers, Readers)> {
     let qos = reliable_qos();
     let fast = cfg.node.loop_qos.profile();
-    let clock_pub = node.publisher::<Clock>("/clock", &qos)?;
-    let fs_pub = node.publisher::<SupportingForce>("supporting_force", &fast)?;
-    let p_pub = node.publisher::<FluidPressure>("pressure", &fast)?;
-    let state_pub = node.publisher::<BrakeState>("brake_state", &qos)?;
-    let valve_sub = node.subscription::<ValveCommand>("valve_command", &fast)?;
-    let mu_sub = node.subscription::<Friction>("friction", &qos)?;
-    let geo_sub = node.subscription::<Suspension>("suspension", &qos)?;
+    let writers = Writers {
+        clock: node.publisher::<Clock>("/clock", &qos)?,
+        force: node.publisher::<SupportingForce>("supporting_force", &fast)?,
+        pressure: node.publisher::<FluidPressure>("pressure", &fast)?,
+        state: node.publisher::<BrakeState>("brake_state", &qos)?,
+    };
+    let readers = Readers {
+        valve: node.subscription::<ValveCommand>("valve_command", &fast)?,
+        friction: node.subscription::<Friction>("friction", &qos)?,
+        suspension: node.subscription::<Suspension>("suspension", &qos)?,
+    };
+    Ok((writers, readers))
+}
 
-    // Readers wanted before the first step, per published topic; topics nobody waits for
-    // are left out, so they are never counted.
-    {
+impl Writers {
+    /// Readers wanted before the first step, per published topic; topics nobody waits for
+    /// are left out, so they are never counted.
+    fn wanted<'a>(&'a self, cfg: &PlantNodeConfig, n: &'a ros2_client::Node) -> Vec<Wanted<'a>> {
         let every = cfg.node.min_readers_per_topic as usize;
-        let n = &node.node;
-        let wanted: Vec<Wanted> = vec![
-            wanted(
-                "supporting_force",
-                (cfg.node.wait_for_subscribers as usize).max(every),
-                &fs_pub,
-                n,
-            ),
-            wanted("pressure", every, &p_pub, n),
-            wanted("brake_state", every, &state_pub, n),
-            wanted("/clock", every, &clock_pub, n),
+        let first = (cfg.node.wait_for_subscribers as usize).max(every);
+        vec![
+            wanted("supporting_force", first, &self.force, n),
+            wanted("pressure", every, &self.pressure, n),
+            wanted("brake_state", every, &self.state, n),
+            wanted("/clock", every, &self.clock, n),
         ]
         .into_iter()
         .filter(|(_, w, _, _)| *w > 0)
-        .collect();
-        if !wait_for_readers(wanted).await {
-            return Ok(());
+        .collect()
+    }
+
+    /// Publishes one output of the core.
+    async fn publish(&self, node: &RosNode, frame: &str, o: PlantOutput) {
+        match o {
+            PlantOutput::Clock { stamp_ns } => {
+                let clock = Time::from_nanos(stamp_ns);
+                let _ = self.clock.async_publish(Clock { clock }).await;
+            }
+            PlantOutput::State {
+                stamp_ns,
+                outputs,
+                inputs,
+                state,
+            } => {
+                let header = Header {
+                    stamp: Time::from_nanos(stamp_ns),
+                    frame_id: frame.to_string(),
+                };
+                let _ = self
+                    .force
+                    .async_publish(SupportingForce {
+                        header: header.clone(),
+                        force: outputs.supporting_force,
+                    })
+                    .await;
+                let _ = self
+                    .pressure
+                    .async_publish(FluidPressure {
+                        header: header.clone(),
+                        fluid_pressure: outputs.pressure,
+                        variance: 0.0,
+                    })
+                    .await;
+                let msg = BrakeState {
+                    header,
+                    pressure: outputs.pressure,
+                    normal_force: outputs.normal_force,
+                    friction_force: outputs.friction_force,
+                    supporting_force: outputs.supporting_force,
+                    brake_torque: outputs.brake_torque,
+                    friction_coefficient: inputs.friction_coefficient,
+                    alpha: outputs.alpha,
+                    spool_position: inputs.spool_position,
+                    piston_position: state.piston_position,
+                    piston_velocity: state.piston_velocity,
+                    angular_velocity: state.angular_velocity,
+                    disc_temperature: state.disc_temperature,
+                    suspension_travel: inputs.suspension_travel,
+                    arm_length_change: inputs.arm_length_change,
+                };
+                let _ = self.state.async_publish(msg).await;
+            }
+            PlantOutput::Diagnostic(d) => node.diagnose(&d, brake_node::ros::wall_stamp()).await,
         }
     }
-    let (in_tx, in_rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
-    if use_sim_time && cfg.node.mode == TimingMode::RealTime {
-        let clock_sub = node.subscription::<Clock>("/clock", &qos)?;
+}
+
+/// Pumps the readers (and `/clock` when the plant follows it) into one channel, each behind
+/// its writer check (one writer per topic).
+fn forward_inputs(
+    node: &mut RosNode,
+    readers: Readers,
+    follow_clock: bool,
+) -> anyhow::Result<tokio::sync::mpsc::Receiver<PlantInput>> {
+    let (tx, rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
+    if follow_clock {
+        let clock_sub = node.subscription::<Clock>("/clock", &reliable_qos())?;
         let check = node.writer_check::<Clock>("/clock", true, None);
-        forward(clock_sub, "/clock", check, in_tx.clone(), |m: Clock| {
+        forward(clock_sub, "/clock", check, tx.clone(), |m: Clock| {
             PlantInput::Clock {
                 stamp_ns: m.clock.as_nanos(),
             }
         });
     }
-    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<PlantOutput>(1024);
     let check = node.writer_check::<ValveCommand>("valve_command", true, None);
     forward(
-        valve_sub,
+        readers.valve,
         "valve_command",
         check,
-        in_tx.clone(),
+        tx.clone(),
         |m: ValveCommand| PlantInput::Valve {
             stamp_ns: m.header.stamp.as_nanos(),
             spool_position: m.spool_position,
         },
     );
     let check = node.writer_check::<Friction>("friction", true, None);
-    forward(mu_sub, "friction", check, in_tx.clone(), |m: Friction| {
-        PlantInput::Friction {
+    forward(
+        readers.friction,
+        "friction",
+        check,
+        tx.clone(),
+        |m: Friction| PlantInput::Friction {
             stamp_ns: m.header.stamp.as_nanos(),
             friction_coefficient: m.friction_coefficient,
-        }
-    });
+        },
+    );
     let check = node.writer_check::<Suspension>("suspension", true, None);
-    forward(geo_sub, "suspension", check, in_tx, |m: Suspension| {
-        PlantInput::Suspension {
+    forward(
+        readers.suspension,
+        "suspension",
+        check,
+        tx,
+        |m: Suspension| PlantInput::Suspension {
             stamp_ns: m.header.stamp.as_nanos(),
             suspension_travel: m.suspension_travel,
             arm_length_change: m.arm_length_change,
-        }
-    });
+        },
+    );
+    Ok(rx)
+}
+
+/// Run and summary: the core on `inputs` with a task publishing its outputs, until the
+/// duration is run (then `node.at_end`) or a signal; the summary is logged and written to
+/// `node.summary_file`.
+async fn run(
+    node: RosNode,
+    writers: Writers,
+    inputs: tokio::sync::mpsc::Receiver<PlantInput>,
+    cfg: PlantNodeConfig,
+    use_sim_time: bool,
+) -> anyhow::Result<()> {
     let frame = node.namespace.trim_start_matches('/').to_string();
+    // Who the lockstep loop waits on, for its stall report.
+    let writers_of = Some(node.writer_lookup());
     let node = Arc::new(node);
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<PlantOutput>(1024);
     let publisher_node = node.clone();
     let publisher = tokio::spawn(async move {
         while let Some(o) = out_rx.recv().await {
-            match o {
-                PlantOutput::Clock { stamp_ns } => {
-                    let _ = clock_pub
-                        .async_publish(Clock {
-                            clock: Time::from_nanos(stamp_ns),
-                        })
-                        .await;
-                }
-                PlantOutput::State {
-                    stamp_ns,
-                    outputs,
-                    inputs,
-                    state,
-                } => {
-                    let header = Header {
-                        stamp: Time::from_nanos(stamp_ns),
-                        frame_id: frame.clone(),
-                    };
-                    let _ = fs_pub
-                        .async_publish(SupportingForce {
-                            header: header.clone(),
-                            force: outputs.supporting_force,
-                        })
-                        .await;
-                    let _ = p_pub
-                        .async_publish(FluidPressure {
-                            header: header.clone(),
-                            fluid_pressure: outputs.pressure,
-                            variance: 0.0,
-                        })
-                        .await;
-                    let msg = BrakeState {
-                        header,
-                        pressure: outputs.pressure,
-                        normal_force: outputs.normal_force,
-                        friction_force: outputs.friction_force,
-                        supporting_force: outputs.supporting_force,
-                        brake_torque: outputs.brake_torque,
-                        friction_coefficient: inputs.friction_coefficient,
-                        alpha: outputs.alpha,
-                        spool_position: inputs.spool_position,
-                        piston_position: state.piston_position,
-                        piston_velocity: state.piston_velocity,
-                        angular_velocity: state.angular_velocity,
-                        disc_temperature: state.disc_temperature,
-                        suspension_travel: inputs.suspension_travel,
-                        arm_length_change: inputs.arm_length_change,
-                    };
-                    let _ = state_pub.async_publish(msg).await;
-                }
-                PlantOutput::Diagnostic(d) => {
-                    publisher_node
-                        .diagnose(&d, brake_node::ros::wall_stamp())
-                        .await;
-                }
-            }
+            writers.publish(&publisher_node, &frame, o).await;
         }
     });
     let io = PlantIo {
-        inputs: in_rx,
+        inputs,
         outputs: out_tx,
         wall_clock: wall_ns,
     };
@@ -182,7 +249,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         NODE,
         node,
         publisher,
-        run_with_clock(cfg, io, use_sim_time),
+        run_with_writers(cfg, io, use_sim_time, writers_of),
         at_end,
         |s| {
             tracing::info!(

@@ -1,10 +1,13 @@
 //! A lockstep plant that waits longer than `node.input_timeout` for a step's
 //! `valve_command` says so on `/diagnostics` as an ERROR naming the sim time and the input
 //! it waits for, and reports OK once the command came and the loop went on. Drives
-//! `run(config, io)` through its channels.
+//! `run(config, io)` through its channels; the report names the writers of the awaited
+//! topic when the shell can list them.
 
 use brake_node::diagnostics::Level;
-use brake_plant_sim_node::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput};
+use brake_plant_sim_node::plant::{
+    run, run_with_writers, PlantInput, PlantIo, PlantNodeConfig, PlantOutput,
+};
 use tokio::sync::mpsc;
 
 use crate::common::clock;
@@ -81,4 +84,52 @@ async fn a_stalled_lockstep_loop_reports_error_then_ok() {
         .unwrap()
         .unwrap();
     assert_eq!(summary.steps, 2);
+}
+
+/// The stall report names who the plant waits on: the writers the shell sees on the awaited
+/// topic, or that there is none.
+#[tokio::test]
+async fn the_stall_report_names_the_writers_of_the_awaited_topic() {
+    for (writers, expected) in [
+        (
+            vec!["0f".repeat(16)],
+            format!("valve_command: {}", "0f".repeat(16)),
+        ),
+        (vec![], "valve_command: no matched writer".to_string()),
+    ] {
+        let mut cfg = PlantNodeConfig::default();
+        cfg.node.duration = cfg.integration.step;
+        cfg.node.input_timeout = 0.2;
+        let (tx, inputs) = mpsc::channel(64);
+        let (outputs, mut rx) = mpsc::channel(1024);
+        let lookup = move |topic: &str| {
+            assert_eq!(topic, "valve_command", "asked for the awaited topic");
+            writers.clone()
+        };
+        let task = tokio::spawn(run_with_writers(
+            cfg,
+            PlantIo {
+                inputs,
+                outputs,
+                wall_clock: clock,
+            },
+            false,
+            Some(Box::new(lookup)),
+        ));
+        let stalled = next_diagnostic(&mut rx).await;
+        assert_eq!(stalled.level, Level::Error, "{stalled:?}");
+        let named = stalled
+            .values
+            .iter()
+            .find(|(k, _)| k == "writers")
+            .map(|(_, v)| v.as_str());
+        assert_eq!(named, Some(expected.as_str()), "{stalled:?}");
+        drop(tx);
+        let summary = tokio::time::timeout(std::time::Duration::from_secs(10), task)
+            .await
+            .expect("the plant ends once its inputs close")
+            .unwrap()
+            .unwrap();
+        assert_eq!(summary.steps, 0, "no command, no step");
+    }
 }
