@@ -351,6 +351,10 @@ fn from_ros(v: &ParameterValue) -> Option<ParamValue> {
     })
 }
 
+/// The writers on a topic (as a node names it), as printable GUIDs: see
+/// [`RosNode::writer_lookup`].
+pub type WriterLookup = Box<dyn Fn(&str) -> Vec<String> + Send>;
+
 /// A running node: context, node, spinner, resolved names.
 pub struct RosNode {
     pub name: String,
@@ -541,7 +545,7 @@ impl RosNode {
     /// a sample is waiting on. Discovered, not necessarily matched (a writer of an
     /// incompatible QoS is listed too); ros2-client keeps its matched writers private.
     /// Each call copies the discovery database: meant for occasional reports.
-    pub fn writer_lookup(&self) -> Box<dyn Fn(&str) -> Vec<String> + Send> {
+    pub fn writer_lookup(&self) -> WriterLookup {
         let (ns, name, remaps) = (
             self.namespace.clone(),
             self.name.clone(),

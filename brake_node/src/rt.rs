@@ -223,53 +223,6 @@ impl Ticker {
     }
 }
 
-/// The ticks of an async real-time core: a thread of its own sleeps to the absolute
-/// deadlines of a [`Ticker`] and hands each tick over (tokio's timer has 1 ms granularity).
-/// A tick the core is too busy to take is dropped and counted as missed, so the core
-/// never bursts to catch up.
-pub struct Ticks {
-    rx: tokio::sync::mpsc::Receiver<()>,
-    missed: std::sync::Arc<std::sync::atomic::AtomicU64>,
-}
-
-impl Ticks {
-    /// Starts the ticker thread `name` with a period of `period_ns` [ns]; it ends when the
-    /// `Ticks` is dropped.
-    pub fn spawn(name: &str, period_ns: i64, spin_ns: i64) -> std::io::Result<Self> {
-        use std::sync::atomic::Ordering;
-        use tokio::sync::mpsc::error::TrySendError;
-        let (tx, rx) = tokio::sync::mpsc::channel::<()>(1);
-        let missed = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
-        let m = missed.clone();
-        std::thread::Builder::new()
-            .name(name.into())
-            .spawn(move || {
-                let mut t = Ticker::new(period_ns, spin_ns);
-                let mut dropped = 0;
-                loop {
-                    t.wait();
-                    match tx.try_send(()) {
-                        Ok(()) => {}
-                        Err(TrySendError::Full(_)) => dropped += 1,
-                        Err(TrySendError::Closed(_)) => return,
-                    }
-                    m.store(t.missed + dropped, Ordering::Relaxed);
-                }
-            })?;
-        Ok(Self { rx, missed })
-    }
-
-    /// Waits for the next tick; `false` if the ticker thread is gone.
-    pub async fn next(&mut self) -> bool {
-        self.rx.recv().await.is_some()
-    }
-
-    /// Periods that passed without a tick taken.
-    pub fn missed(&self) -> u64 {
-        self.missed.load(std::sync::atomic::Ordering::Relaxed)
-    }
-}
-
 /// Latency histogram in 1 us bins up to 100 ms (fixed memory; larger values only count
 /// towards the maximum and the overflow bin).
 #[derive(Debug, Clone)]

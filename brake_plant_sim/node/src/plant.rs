@@ -517,7 +517,7 @@ fn wait_for(
 /// The writers the shell sees on a topic (the name as the plant subscribes it), as
 /// printable ids; what a stall report says the plant is waiting on. Tests on channels have
 /// none.
-pub type WritersOf = Option<Box<dyn Fn(&str) -> Vec<String> + Send>>;
+pub type WritersOf = Option<brake_node::ros::WriterLookup>;
 
 /// `topic: writer, writer; topic: no matched writer` for `topics`, if the shell can say.
 fn writers_named(writers: &WritersOf, topics: &[&str]) -> Option<String> {
@@ -664,7 +664,15 @@ fn lockstep(
                 topics: &["friction", "suspension"],
             };
             let ready = |c: &PlantCore| c.has_disturbance_of(t_ns);
-            if !wait_for(core, io, at, ready, &[tick.clone()], timeout, writers)? {
+            if !wait_for(
+                core,
+                io,
+                at,
+                ready,
+                std::slice::from_ref(&tick),
+                timeout,
+                writers,
+            )? {
                 return Ok(());
             }
         }
