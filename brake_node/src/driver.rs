@@ -14,6 +14,8 @@ use crate::ingress::RejectionLog;
 use crate::input_guard::Rejection;
 use crate::rt::Ticker;
 use crate::timing::SimPeriods;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::mpsc;
 
@@ -34,10 +36,23 @@ pub struct ChannelIo<I, O> {
     pub inputs: mpsc::Receiver<I>,
     pub outputs: mpsc::Sender<O>,
     pub rt: tokio::runtime::Handle,
+    /// Set when whoever awaits the loop gave up on it (a signal dropped the node's core
+    /// future): the loop then ends within one wait, dropping its output sender, so that the
+    /// shell's publisher task ends and the node can shut down in order.
+    pub stop: Arc<AtomicBool>,
+}
+
+impl<I, O> ChannelIo<I, O> {
+    fn stopped(&self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
 }
 
 impl<I, O> LoopIo<I, O> for ChannelIo<I, O> {
     fn wait(&mut self, timeout: Duration, buf: &mut Vec<I>) -> bool {
+        if self.stopped() {
+            return false;
+        }
         let first = self
             .rt
             .block_on(async { tokio::time::timeout(timeout, self.inputs.recv()).await });
@@ -50,6 +65,9 @@ impl<I, O> LoopIo<I, O> for ChannelIo<I, O> {
     }
 
     fn poll(&mut self, buf: &mut Vec<I>) -> bool {
+        if self.stopped() {
+            return false;
+        }
         loop {
             match self.inputs.try_recv() {
                 Ok(i) => buf.push(i),
@@ -61,12 +79,13 @@ impl<I, O> LoopIo<I, O> for ChannelIo<I, O> {
     }
 
     fn emit(&mut self, o: O) -> bool {
-        self.outputs.blocking_send(o).is_ok()
+        !self.stopped() && self.outputs.blocking_send(o).is_ok()
     }
 }
 
 /// Runs the synchronous loop `f` on a blocking thread of the current runtime with a
 /// [`ChannelIo`] on `inputs` and `outputs`: how each node's async `run` drives its core.
+/// Dropping the returned future tells the loop to stop (see [`ChannelIo::stop`]).
 pub async fn run_on_channels<I, O, R>(
     name: &'static str,
     inputs: mpsc::Receiver<I>,
@@ -78,10 +97,19 @@ where
     O: Send + 'static,
     R: Send + 'static,
 {
+    struct StopOnDrop(Arc<AtomicBool>);
+    impl Drop for StopOnDrop {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::Relaxed);
+        }
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let _stop_on_drop = StopOnDrop(stop.clone());
     let mut io = ChannelIo {
         inputs,
         outputs,
         rt: tokio::runtime::Handle::current(),
+        stop,
     };
     tokio::task::spawn_blocking(move || f(&mut io))
         .await
@@ -416,5 +444,27 @@ mod tests {
         assert_eq!(due, vec![0, 10, 20], "one period per clock reaching it");
         // The sample after the 10 ns clock is judged against it, not against 20 ns.
         assert!(seen.contains(&(-1, Some(10))), "{seen:?}");
+    }
+
+    #[tokio::test]
+    async fn dropping_the_run_stops_the_loop_and_drops_its_outputs() {
+        let (_tx, inputs) = mpsc::channel::<i64>(4);
+        let (outputs, mut rx) = mpsc::channel::<i64>(4);
+        let run = run_on_channels("test", inputs, outputs, |io| {
+            // Inputs stay open: only the stop ends this loop.
+            let mut buf = Vec::new();
+            while io.wait(Duration::from_millis(10), &mut buf) {}
+            Ok(())
+        });
+        // Dropped unfinished, as `run_until_signal` drops a node's core on a signal.
+        assert!(tokio::time::timeout(Duration::from_millis(50), run)
+            .await
+            .is_err());
+        let closed = tokio::time::timeout(Duration::from_secs(10), rx.recv()).await;
+        assert_eq!(
+            closed.ok(),
+            Some(None),
+            "the loop ended and dropped its sender"
+        );
     }
 }

@@ -466,3 +466,39 @@ impl brake_node::ros::MalformedInput for DisturbanceInput {
         DisturbanceInput::Refused(e)
     }
 }
+
+#[cfg(test)]
+mod core_tests {
+    use super::*;
+
+    const SCENARIO: &str = "
+name: core
+duration: 1.0
+demand: {constant: {value: 1000.0}}
+friction: {constant: {value: 0.38}}
+suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.004, frequency: 30.0}}
+arm_length_change: {constant: {value: 0.0}}
+";
+
+    #[test]
+    fn a_repeated_tick_gets_the_same_sample_and_a_new_one_a_new_sample() {
+        let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
+        let mut core = DisturbanceCore::new(&DisturbanceNodeConfig::default(), &scenario);
+        let mut answer = |core: &mut DisturbanceCore, t: i64| {
+            core.accept(DisturbanceInput::Clock { stamp_ns: t }, 0)
+                .unwrap();
+            let tick = core.take_tick().expect("an accepted tick");
+            match core.answer(tick) {
+                DisturbanceOutput::Sample(x) => x,
+                other => panic!("{other:?}"),
+            }
+        };
+        let first = answer(&mut core, 5_000_000);
+        assert_eq!(first.stamp_ns, 5_000_000);
+        assert_eq!(answer(&mut core, 5_000_000), first);
+        let next = answer(&mut core, 6_000_000);
+        assert_ne!(next.suspension_travel, first.suspension_travel);
+        assert_eq!(core.samples(), 3);
+        assert_eq!(core.take_tick(), None, "a tick is taken once");
+    }
+}

@@ -772,3 +772,58 @@ impl brake_node::ros::MalformedInput for PlantInput {
         PlantInput::Refused(e)
     }
 }
+
+#[cfg(test)]
+mod core_tests {
+    use super::*;
+
+    fn valve(stamp_ns: i64, spool_position: f64) -> PlantInput {
+        PlantInput::Valve {
+            stamp_ns,
+            spool_position,
+        }
+    }
+
+    #[test]
+    fn one_step_of_three_periods_is_three_steps_of_one() {
+        let cfg = PlantNodeConfig::default();
+        let dt = nanos(&cfg);
+        let mut once = PlantCore::new(&cfg).unwrap();
+        let mut thrice = PlantCore::new(&cfg).unwrap();
+        for c in [&mut once, &mut thrice] {
+            c.accept(valve(0, 1e-3), Some(0)).unwrap();
+        }
+        once.publish(0).unwrap();
+        once.step(3);
+        for k in 0..3 {
+            thrice.publish(k * dt).unwrap();
+            thrice.step(1);
+        }
+        assert_eq!(once.steps(), 3);
+        assert_eq!(once.state, thrice.state, "bit-identical integration");
+    }
+
+    #[test]
+    fn the_step_integrates_the_command_answering_the_published_outputs() {
+        let cfg = PlantNodeConfig::default();
+        let mut core = PlantCore::new(&cfg).unwrap();
+        core.step(1);
+        assert_eq!(core.steps(), 0, "nothing to integrate before a publish");
+        core.publish(0).unwrap();
+        assert!(!core.has_command_of(0));
+        core.accept(valve(0, 2e-3), Some(0)).unwrap();
+        assert!(core.has_command_of(0));
+        let before = core.state;
+        core.step(1);
+        assert_ne!(core.state, before);
+        // A command outside the spool stroke is refused and counted; the state is kept.
+        let e = core.accept(valve(nanos(&cfg), 1.0), Some(nanos(&cfg)));
+        assert!(e.is_err(), "{e:?}");
+        let s = core.summary();
+        assert_eq!((s.steps, s.accepted, s.rejected), (1, 1, 1));
+    }
+
+    fn nanos(cfg: &PlantNodeConfig) -> i64 {
+        brake_node::timing::nanos_of_secs(cfg.integration.step)
+    }
+}
