@@ -484,7 +484,7 @@ arm_length_change: {constant: {value: 0.0}}
     fn a_repeated_tick_gets_the_same_sample_and_a_new_one_a_new_sample() {
         let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
         let mut core = DisturbanceCore::new(&DisturbanceNodeConfig::default(), &scenario);
-        let mut answer = |core: &mut DisturbanceCore, t: i64| {
+        let answer = |core: &mut DisturbanceCore, t: i64| {
             core.accept(DisturbanceInput::Clock { stamp_ns: t }, 0)
                 .unwrap();
             let tick = core.take_tick().expect("an accepted tick");
