@@ -633,7 +633,7 @@ impl State {
     }
 
     /// Publishes the statuses the last step left; `false` when the outputs closed.
-    fn flush(&mut self, io: &mut dyn LoopIo) -> bool {
+    fn flush(&mut self, io: &mut ControllerLoopIo<'_>) -> bool {
         self.pending.drain(..).all(|o| io.emit(o))
     }
 
