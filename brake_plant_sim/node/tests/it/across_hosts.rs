@@ -10,7 +10,8 @@
 //!    loop closes.
 
 use brake_test_kit::netns::{sibling_binary, TestHosts};
-use std::path::{Path, PathBuf};
+use brake_test_kit::nodes::{scratch, Procs, Scratch};
+use std::path::Path;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
@@ -22,13 +23,12 @@ friction: {constant: {value: 0.38}}
 ";
 
 struct Run {
-    dir: PathBuf,
+    dir: Scratch,
 }
 
 impl Run {
     fn new(tag: &str) -> Self {
-        let dir = std::env::temp_dir().join(format!("brake_{tag}_{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = scratch(tag);
         std::fs::write(dir.join("scenario.yaml"), SCENARIO).unwrap();
         Run { dir }
     }
@@ -64,7 +64,7 @@ impl Run {
         limit: Duration,
     ) -> Option<String> {
         let sc = format!("scenario:={}", self.dir.join("scenario.yaml").display());
-        let mut others = [
+        let others = Procs::from(vec![
             self.spawn(
                 hosts,
                 ctrl_host,
@@ -81,7 +81,7 @@ impl Run {
                 ctrl_env,
                 "disturbance.log",
             ),
-        ];
+        ]);
         let mut plant = self.spawn(
             hosts,
             plant_host,
@@ -108,10 +108,7 @@ impl Run {
             }
             std::thread::sleep(Duration::from_millis(50));
         };
-        for c in &mut others {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
+        drop(others);
         let log = read(&self.dir.join("plant.log"));
         let status = status?;
         assert!(status.success(), "plant failed:\n{}", tail(&log));
@@ -122,12 +119,6 @@ impl Run {
                 .unwrap_or_else(|| panic!("plant summary missing:\n{}", tail(&log)))
                 .to_string(),
         )
-    }
-}
-
-impl Drop for Run {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
 

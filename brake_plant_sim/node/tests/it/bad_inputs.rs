@@ -5,26 +5,17 @@
 
 use brake_node::diagnostics::{Diagnostic, Level};
 use brake_plant_sim::plant::{Plant, PlantInputs};
-use brake_plant_sim_node::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput};
-use tokio::sync::mpsc;
+use brake_plant_sim_node::plant::{run, PlantInput, PlantNodeConfig, PlantOutput};
 
-use crate::common::{clock, next};
+use crate::common::{next, plant_io};
 
 #[tokio::test]
 async fn bad_samples_are_rejected_and_the_state_stays_on_the_good_ones() {
     let mut cfg = PlantNodeConfig::default();
     cfg.node.duration = 2.0 * cfg.integration.step; // two lockstep steps
     cfg.node.report_interval = 0.0; // every rejection reported, to be checked one by one
-    let (tx, inputs) = mpsc::channel(64);
-    let (outputs, mut rx) = mpsc::channel(64);
-    let task = tokio::spawn(run(
-        cfg.clone(),
-        PlantIo {
-            inputs,
-            outputs,
-            wall_clock: clock,
-        },
-    ));
+    let (tx, mut rx, io) = plant_io(64);
+    let task = tokio::spawn(run(cfg.clone(), io));
     assert_eq!(next(&mut rx).await, PlantOutput::Clock { stamp_ns: 0 });
     let PlantOutput::State {
         stamp_ns: 0,

@@ -5,14 +5,14 @@
 
 use brake_msgs::standard::DiagnosticArray;
 use brake_msgs::SupportingForce;
-use brake_node::env::{DiscoveryConfig, DiscoveryRange};
-use brake_node::ros::{make_context, reliable_qos};
+use brake_node::env::DiscoveryRange;
+use brake_node::ros::reliable_qos;
 use brake_plant_sim::scenario::Scenario;
-use brake_test_kit::netns::sibling_binary;
+use brake_test_kit::dds::{runtime, test_node};
+use brake_test_kit::nodes::{scratch, spawn_node, Procs};
 use futures::StreamExt;
-use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions};
+use ros2_client::{MessageTypeName, Name, Node};
 use std::collections::BTreeMap;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 pub const SCENARIO: &str = "
@@ -24,26 +24,6 @@ suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.004, frequency: 30.0}}
 arm_length_change: {ramp: {start_time: 0.0, duration: 0.1, from: 0.0, to: 0.003}}
 ";
 pub const STEPS: usize = 2000;
-
-struct Procs(Vec<Child>);
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn spawn(bin: &str, args: &[&str], log: &std::path::Path) -> Child {
-    let f = std::fs::File::create(log).unwrap();
-    Command::new(sibling_binary(bin))
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(f)
-        .spawn()
-        .unwrap_or_else(|e| panic!("starting {bin}: {e}"))
-}
 
 /// What a run gave.
 pub struct Outcome {
@@ -93,8 +73,7 @@ pub struct Loop<'a> {
 /// Runs `lp` and injects `fault` once `after_steps` steps were seen.
 pub fn run_scenario(tag: &str, lp: Loop<'_>, after_steps: usize, fault: Fault) -> Outcome {
     let steps = (lp.duration / 50e-6).round() as usize;
-    let dir = std::env::temp_dir().join(format!("brake_ingress_{tag}_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch(&format!("ingress_{tag}"));
     let scenario_path = dir.join("scenario.yaml");
     std::fs::write(&scenario_path, lp.scenario).unwrap();
     let scenario = Scenario::from_yaml(lp.scenario, "inline").unwrap();
@@ -105,24 +84,8 @@ pub fn run_scenario(tag: &str, lp: Loop<'_>, after_steps: usize, fault: Fault) -
     )
     .unwrap()
     .supporting_force;
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let (force, diagnostics) = rt.block_on(async {
-        let (ctx, _) = make_context(&DiscoveryConfig {
-            domain_id: 0,
-            range: DiscoveryRange::Subnet,
-            static_peers: vec![],
-        })
-        .unwrap();
-        let mut node = ctx
-            .new_node(
-                NodeName::new("/brake", "ingress_test").unwrap(),
-                NodeOptions::new().enable_rosout(false),
-            )
-            .unwrap();
+    let (force, diagnostics) = runtime().block_on(async {
+        let (_ctx, mut node) = test_node("ingress_test", DiscoveryRange::Subnet);
         let topic = node
             .create_topic(
                 &Name::new("/brake", "supporting_force").unwrap(),
@@ -174,14 +137,14 @@ pub fn run_scenario(tag: &str, lp: Loop<'_>, after_steps: usize, fault: Fault) -
             "node.wait_for_subscribers:=2",
         ];
         pargs.extend_from_slice(lp.extra_plant);
-        let _procs = Procs(vec![
-            spawn("brake_controller", &cargs, &dir.join("controller.log")),
-            spawn(
+        let _procs = Procs::from(vec![
+            spawn_node("brake_controller", &cargs, &dir.join("controller.log")),
+            spawn_node(
                 "brake_disturbance",
                 &["--ros-args", "-p", &format!("scenario:={sc}")],
                 &dir.join("disturbance.log"),
             ),
-            spawn("brake_plant_sim", &pargs, &dir.join("plant.log")),
+            spawn_node("brake_plant_sim", &pargs, &dir.join("plant.log")),
         ]);
         let mut fault = Some(fault(&mut node));
         let mut injector = None;
@@ -233,7 +196,6 @@ pub fn run_scenario(tag: &str, lp: Loop<'_>, after_steps: usize, fault: Fault) -
             )
         })
         .collect();
-    let _ = std::fs::remove_dir_all(&dir);
     Outcome {
         force,
         diagnostics,

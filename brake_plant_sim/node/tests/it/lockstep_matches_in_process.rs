@@ -4,14 +4,15 @@
 //! namespace with only loopback.
 
 use brake_msgs::SupportingForce;
-use brake_node::env::{DiscoveryConfig, DiscoveryRange};
-use brake_node::ros::{make_context, reliable_qos};
+use brake_node::env::DiscoveryRange;
+use brake_node::ros::reliable_qos;
 use brake_plant_sim::scenario::Scenario;
-use brake_test_kit::netns::{rerun_test_in_netns, sibling_binary};
+use brake_test_kit::dds::{runtime, test_node};
+use brake_test_kit::netns::rerun_test_in_netns;
+use brake_test_kit::nodes::{scratch, spawn_node, Procs};
 use futures::StreamExt;
-use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions};
+use ros2_client::{MessageTypeName, Name};
 use std::collections::BTreeMap;
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 const SCENARIO: &str = "
@@ -23,26 +24,6 @@ suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.004, frequency: 30.0}}
 arm_length_change: {ramp: {start_time: 0.0, duration: 0.1, from: 0.0, to: 0.003}}
 ";
 
-struct Procs(Vec<Child>);
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn spawn(bin: &str, args: &[&str], log: &std::path::Path) -> Child {
-    let f = std::fs::File::create(log).unwrap();
-    Command::new(sibling_binary(bin))
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(f)
-        .spawn()
-        .unwrap_or_else(|e| panic!("starting {bin}: {e}"))
-}
-
 #[test]
 fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
     if !rerun_test_in_netns(
@@ -51,8 +32,7 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
     ) {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("brake_lockstep_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch("lockstep");
     let scenario_path = dir.join("scenario.yaml");
     std::fs::write(&scenario_path, SCENARIO).unwrap();
     let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
@@ -64,24 +44,8 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
     .unwrap();
     assert_eq!(reference.len(), 2000);
 
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let got: BTreeMap<i64, f64> = rt.block_on(async {
-        let (ctx, _) = make_context(&DiscoveryConfig {
-            domain_id: 0,
-            range: DiscoveryRange::Subnet,
-            static_peers: vec![],
-        })
-        .unwrap();
-        let mut node = ctx
-            .new_node(
-                NodeName::new("/brake", "lockstep_recorder").unwrap(),
-                NodeOptions::new().enable_rosout(false),
-            )
-            .unwrap();
+    let got: BTreeMap<i64, f64> = runtime().block_on(async {
+        let (_ctx, mut node) = test_node("lockstep_recorder", DiscoveryRange::Subnet);
         let topic = node
             .create_topic(
                 &Name::new("/brake", "supporting_force").unwrap(),
@@ -93,18 +57,18 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
             .create_subscription::<SupportingForce>(&topic, None)
             .unwrap();
         let sc = scenario_path.to_str().unwrap();
-        let _procs = Procs(vec![
-            spawn(
+        let _procs = Procs::from(vec![
+            spawn_node(
                 "brake_controller",
                 &["--ros-args", "-p", "node.wait_for_demand:=true"],
                 &dir.join("controller.log"),
             ),
-            spawn(
+            spawn_node(
                 "brake_disturbance",
                 &["--ros-args", "-p", &format!("scenario:={sc}")],
                 &dir.join("disturbance.log"),
             ),
-            spawn(
+            spawn_node(
                 "brake_plant_sim",
                 &[
                     "--ros-args",
@@ -179,5 +143,4 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
         "lockstep: {} steps, worst relative difference {worst:e}",
         got.len()
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -5,26 +5,17 @@
 //! resending the outputs alone left such a start-up waiting for ever. Drives
 //! `run(config, io)` through its channels.
 
-use brake_plant_sim_node::plant::{run, PlantInput, PlantIo, PlantNodeConfig, PlantOutput};
-use tokio::sync::mpsc;
+use brake_plant_sim_node::plant::{run, PlantInput, PlantNodeConfig, PlantOutput};
 
-use crate::common::{clock, next};
+use crate::common::{next, plant_io};
 
 #[tokio::test]
 async fn waiting_for_the_valve_command_repeats_the_tick_and_the_outputs() {
     let mut cfg = PlantNodeConfig::default();
     cfg.node.wait_for_disturbance = true;
     cfg.node.duration = 2.0 * cfg.integration.step;
-    let (tx, inputs) = mpsc::channel(64);
-    let (outputs, mut rx) = mpsc::channel(64);
-    let task = tokio::spawn(run(
-        cfg,
-        PlantIo {
-            inputs,
-            outputs,
-            wall_clock: clock,
-        },
-    ));
+    let (tx, mut rx, io) = plant_io(64);
+    let task = tokio::spawn(run(cfg, io));
     assert_eq!(next(&mut rx).await, PlantOutput::Clock { stamp_ns: 0 });
     tx.send(PlantInput::Friction {
         stamp_ns: 0,

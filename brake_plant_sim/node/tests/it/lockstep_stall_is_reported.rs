@@ -6,11 +6,11 @@
 
 use brake_node::diagnostics::Level;
 use brake_plant_sim_node::plant::{
-    run, run_with_writers, PlantInput, PlantIo, PlantNodeConfig, PlantOutput,
+    run, run_with_writers, PlantInput, PlantNodeConfig, PlantOutput,
 };
 use tokio::sync::mpsc;
 
-use crate::common::clock;
+use crate::common::plant_io;
 
 /// The next diagnostic the plant emits (skipping its repeated tick and outputs).
 async fn next_diagnostic(
@@ -33,16 +33,8 @@ async fn a_stalled_lockstep_loop_reports_error_then_ok() {
     cfg.node.duration = 2.0 * cfg.integration.step;
     // Two resend intervals (0.2 s each): short, so the test waits little.
     cfg.node.input_timeout = 0.4;
-    let (tx, inputs) = mpsc::channel(64);
-    let (outputs, mut rx) = mpsc::channel(1024);
-    let task = tokio::spawn(run(
-        cfg,
-        PlantIo {
-            inputs,
-            outputs,
-            wall_clock: clock,
-        },
-    ));
+    let (tx, mut rx, io) = plant_io(1024);
+    let task = tokio::spawn(run(cfg, io));
     let stalled = next_diagnostic(&mut rx).await;
     assert_eq!(stalled.level, Level::Error, "{stalled:?}");
     assert!(
@@ -100,22 +92,12 @@ async fn the_stall_report_names_the_writers_of_the_awaited_topic() {
         let mut cfg = PlantNodeConfig::default();
         cfg.node.duration = cfg.integration.step;
         cfg.node.input_timeout = 0.2;
-        let (tx, inputs) = mpsc::channel(64);
-        let (outputs, mut rx) = mpsc::channel(1024);
+        let (tx, mut rx, io) = plant_io(1024);
         let lookup = move |topic: &str| {
             assert_eq!(topic, "valve_command", "asked for the awaited topic");
             writers.clone()
         };
-        let task = tokio::spawn(run_with_writers(
-            cfg,
-            PlantIo {
-                inputs,
-                outputs,
-                wall_clock: clock,
-            },
-            false,
-            Some(Box::new(lookup)),
-        ));
+        let task = tokio::spawn(run_with_writers(cfg, io, false, Some(Box::new(lookup))));
         let stalled = next_diagnostic(&mut rx).await;
         assert_eq!(stalled.level, Level::Error, "{stalled:?}");
         let named = stalled

@@ -4,10 +4,12 @@
 //! clock, and judges input ages against it. Drives `run_with_clock` through its channels.
 
 use brake_plant_sim_node::plant::{
-    run_with_clock, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode,
+    run_with_clock, PlantInput, PlantNodeConfig, PlantOutput, TimingMode,
 };
 use std::time::Duration;
 use tokio::sync::mpsc;
+
+use crate::common::plant_io;
 
 /// A wall clock 1000 s away from the sim times used here.
 fn wall() -> i64 {
@@ -35,17 +37,9 @@ async fn real_time_plant_follows_the_sim_clock() {
     cfg.node.mode = TimingMode::RealTime;
     cfg.integration.step = 0.001;
     cfg.integration.substeps = 20;
-    let (tx, inputs) = mpsc::channel(64);
-    let (outputs, mut rx) = mpsc::channel(1024);
-    let task = tokio::spawn(run_with_clock(
-        cfg,
-        PlantIo {
-            inputs,
-            outputs,
-            wall_clock: wall,
-        },
-        true,
-    ));
+    let (tx, mut rx, mut io) = plant_io(1024);
+    io.wall_clock = wall;
+    let task = tokio::spawn(run_with_clock(cfg, io, true));
     let t0 = 7_000 * MS;
     let (s, _) = states_within(&mut rx, Duration::from_millis(100)).await;
     assert!(s.is_empty(), "stepped without a clock: {s:?}");

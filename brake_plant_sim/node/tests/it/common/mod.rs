@@ -1,6 +1,6 @@
 //! Helpers for the plant tests that drive `run(config, io)` through its channels.
 
-use brake_plant_sim_node::plant::PlantOutput;
+use brake_plant_sim_node::plant::{PlantInput, PlantIo, PlantOutput};
 use tokio::sync::mpsc;
 
 /// A wall clock stopped at 0 (lockstep time comes from the steps, not the wall).
@@ -14,4 +14,23 @@ pub async fn next(rx: &mut mpsc::Receiver<PlantOutput>) -> PlantOutput {
         .await
         .expect("plant answered")
         .expect("open")
+}
+
+/// A plant's channels: the sender of its inputs (capacity 64), the receiver of its outputs
+/// (capacity `out_capacity`) and the [`PlantIo`] to hand to `run`, on the stopped [`clock`].
+pub fn plant_io(
+    out_capacity: usize,
+) -> (
+    mpsc::Sender<PlantInput>,
+    mpsc::Receiver<PlantOutput>,
+    PlantIo,
+) {
+    let (tx, inputs) = mpsc::channel(64);
+    let (outputs, rx) = mpsc::channel(out_capacity);
+    let io = PlantIo {
+        inputs,
+        outputs,
+        wall_clock: clock,
+    };
+    (tx, rx, io)
 }
