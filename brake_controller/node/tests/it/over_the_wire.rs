@@ -10,25 +10,19 @@
 
 use brake_msgs::standard::{Clock, DiagnosticArray};
 use brake_msgs::{Header, SupportingForce, Time, ValveCommand};
-use brake_node::env::{DiscoveryConfig, DiscoveryRange};
-use brake_node::ros::{make_context, reliable_qos};
+use brake_node::env::DiscoveryRange;
+use brake_node::ros::reliable_qos;
+use brake_test_kit::dds::{runtime, spin};
 use brake_test_kit::netns::rerun_test_in_netns;
+use brake_test_kit::nodes::{scratch, Procs};
 use futures::StreamExt;
-use ros2_client::{Context, MessageTypeName, Name, Node, NodeName, NodeOptions};
+use ros2_client::{Context, MessageTypeName, Name, Node};
 use serde::Serialize;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-struct Proc(Child);
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn controller(args: &[&str], log: &std::path::Path) -> Proc {
+fn controller(args: &[&str], log: &std::path::Path) -> Procs {
     let f = std::fs::File::create(log).unwrap();
     // Every rejection reported on its own: the tests count them.
     let mut a = vec!["--ros-args", "-p", "node.report_interval:=0.0"];
@@ -36,34 +30,19 @@ fn controller(args: &[&str], log: &std::path::Path) -> Proc {
         a.push("-p");
         a.push(x);
     }
-    Proc(
-        Command::new(env!("CARGO_BIN_EXE_brake_controller"))
-            .args(&a)
-            .env("RUST_LOG", "info,rustdds=error")
-            .stdout(Stdio::null())
-            .stderr(f)
-            .spawn()
-            .expect("starting brake_controller"),
-    )
+    Procs::from(vec![Command::new(env!("CARGO_BIN_EXE_brake_controller"))
+        .args(&a)
+        .env("RUST_LOG", "info,rustdds=error")
+        .stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .expect("starting brake_controller")])
 }
 
+/// The test's node, spun (the tests wait for matched readers).
 fn test_node(name: &str) -> (Context, Node) {
-    let (ctx, _) = make_context(&DiscoveryConfig {
-        domain_id: 0,
-        range: DiscoveryRange::Localhost,
-        static_peers: vec![],
-    })
-    .unwrap();
-    let mut node = ctx
-        .new_node(
-            NodeName::new("/brake", name).unwrap(),
-            NodeOptions::new().enable_rosout(false),
-        )
-        .unwrap();
-    let spinner = node.spinner().unwrap();
-    tokio::spawn(async move {
-        let _ = spinner.spin().await;
-    });
+    let (ctx, mut node) = brake_test_kit::dds::test_node(name, DiscoveryRange::Localhost);
+    spin(&mut node);
     (ctx, node)
 }
 
@@ -143,12 +122,9 @@ fn wrong_size_payloads_are_rejected_and_the_controller_keeps_running() {
     ) {
         return;
     }
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let log = std::env::temp_dir().join(format!("brake_wire_{}.log", std::process::id()));
+    let rt = runtime();
+    let dir = scratch("wire");
+    let log = dir.join("controller.log");
     let _c = controller(&[], &log);
     rt.block_on(async {
         let (_ctx, mut node) = test_node("wire_test");
@@ -281,12 +257,9 @@ fn real_time_controller_with_use_sim_time_steps_on_clock() {
     ) {
         return;
     }
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    let log = std::env::temp_dir().join(format!("brake_simtime_{}.log", std::process::id()));
+    let rt = runtime();
+    let dir = scratch("simtime");
+    let log = dir.join("controller.log");
     let _c = controller(
         &[
             "node.mode:=real_time",

@@ -3,33 +3,9 @@
 //! and the Cyclone DDS Python binding, against the Rust nodes, inside a private network
 //! namespace with only loopback. The Python scripts in `tests/interop/` hold the checks.
 
-use brake_test_kit::netns::{rerun_test_in_netns, sibling_binary};
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-
-/// Installs the Python ROS 2 environment (a fast no-op once done).
-fn ensure_ros2_env() {
-    brake_test_kit::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
-}
-
-struct Nodes(Vec<Child>);
-impl Drop for Nodes {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn start(bin: &str, args: &[&str], log: &Path) -> Child {
-    Command::new(sibling_binary(bin))
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(log).unwrap())
-        .spawn()
-        .unwrap_or_else(|e| panic!("starting {bin}: {e}"))
-}
+use brake_test_kit::netns::rerun_test_in_netns_with_ros2_env;
+use brake_test_kit::nodes::{scratch, spawn_node, Procs};
+use std::path::PathBuf;
 
 /// Runs a Python check with the ROS 2 environment sourced; returns its stdout.
 fn python(script: &str, logs: &[PathBuf]) -> String {
@@ -57,30 +33,21 @@ fn python(script: &str, logs: &[PathBuf]) -> String {
     stdout
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("brake_interop_{}_{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 #[test]
 /// Also checks that live `ros2 param set`s change what the controller commands
 /// (tests/interop/rclpy_closed_loop.py, check 4).
 fn rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters() {
-    if !brake_test_kit::netns::inside() {
-        ensure_ros2_env();
-    }
-    if !rerun_test_in_netns(
+    if !rerun_test_in_netns_with_ros2_env(
         module_path!(),
         "rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters",
     ) {
         return;
     }
-    let d = tmp("rclpy");
+    let d = scratch("interop_rclpy");
     let logs = vec![d.join("plant.log"), d.join("controller.log")];
-    let _nodes = Nodes(vec![
-        start("brake_plant_sim", &[], &logs[0]),
-        start("brake_controller", &[], &logs[1]),
+    let _nodes = Procs::from(vec![
+        spawn_node("brake_plant_sim", &[], &logs[0]),
+        spawn_node("brake_controller", &[], &logs[1]),
     ]);
     let out = python("tests/interop/rclpy_closed_loop.py", &logs);
     for check in ["graph:", "loop:", "params:", "damping:", "mode:"] {
@@ -94,20 +61,17 @@ fn rclpy_drives_the_rust_loop_sees_its_graph_and_sets_its_parameters() {
 /// (tests/interop/rclpy_param_admission.py).
 #[test]
 fn rclpy_param_sets_that_would_break_the_loop_are_refused() {
-    if !brake_test_kit::netns::inside() {
-        ensure_ros2_env();
-    }
-    if !rerun_test_in_netns(
+    if !rerun_test_in_netns_with_ros2_env(
         module_path!(),
         "rclpy_param_sets_that_would_break_the_loop_are_refused",
     ) {
         return;
     }
-    let d = tmp("admission");
+    let d = scratch("interop_admission");
     let logs = vec![d.join("plant.log"), d.join("controller.log")];
-    let _nodes = Nodes(vec![
-        start("brake_plant_sim", &[], &logs[0]),
-        start("brake_controller", &[], &logs[1]),
+    let _nodes = Procs::from(vec![
+        spawn_node("brake_plant_sim", &[], &logs[0]),
+        spawn_node("brake_controller", &[], &logs[1]),
     ]);
     let out = python("tests/interop/rclpy_param_admission.py", &logs);
     assert_eq!(out.matches("refused: ").count(), 5, "{out}");
@@ -116,20 +80,17 @@ fn rclpy_param_sets_that_would_break_the_loop_are_refused() {
 
 #[test]
 fn cyclone_dds_as_an_independent_vendor_drives_the_rust_loop() {
-    if !brake_test_kit::netns::inside() {
-        ensure_ros2_env();
-    }
-    if !rerun_test_in_netns(
+    if !rerun_test_in_netns_with_ros2_env(
         module_path!(),
         "cyclone_dds_as_an_independent_vendor_drives_the_rust_loop",
     ) {
         return;
     }
-    let d = tmp("cyclone");
+    let d = scratch("interop_cyclone");
     let logs = vec![d.join("plant.log"), d.join("controller.log")];
-    let _nodes = Nodes(vec![
-        start("brake_plant_sim", &[], &logs[0]),
-        start("brake_controller", &[], &logs[1]),
+    let _nodes = Procs::from(vec![
+        spawn_node("brake_plant_sim", &[], &logs[0]),
+        spawn_node("brake_controller", &[], &logs[1]),
     ]);
     let out = python("tests/interop/cyclonedds_closed_loop.py", &logs);
     assert!(out.contains("xcdr:") && out.contains("loop:"));
@@ -137,21 +98,18 @@ fn cyclone_dds_as_an_independent_vendor_drives_the_rust_loop() {
 
 #[test]
 fn rclpy_rig_driver_closes_the_loop_through_the_rust_controller() {
-    if !brake_test_kit::netns::inside() {
-        ensure_ros2_env();
-    }
-    if !rerun_test_in_netns(
+    if !rerun_test_in_netns_with_ros2_env(
         module_path!(),
         "rclpy_rig_driver_closes_the_loop_through_the_rust_controller",
     ) {
         return;
     }
-    let d = tmp("rig");
+    let d = scratch("interop_rig");
     let logs = vec![d.join("controller.log")];
     // The rig steps every 5 ms. A 5 ms exchange period is refused (the nominal plant's
     // delay margin is about 1.5 ms), so the spool advances 1 ms per rig step: that only
     // slows the spool in rig time, the rig's 0.1 s time constant still dominates.
-    let _nodes = Nodes(vec![start(
+    let _nodes = Procs::from(vec![spawn_node(
         "brake_controller",
         &[
             "--ros-args",
