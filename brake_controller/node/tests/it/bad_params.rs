@@ -24,7 +24,7 @@ fn run(args: &[&str]) -> (i32, String) {
 
 #[test]
 fn unstable_spool_values_end_the_controller_naming_the_parameter() {
-    if rerun_test_in_netns(
+    if !rerun_test_in_netns(
         module_path!(),
         "unstable_spool_values_end_the_controller_naming_the_parameter",
     ) {
@@ -44,8 +44,7 @@ fn unstable_spool_values_end_the_controller_naming_the_parameter() {
         ("spool.max_set_pressure", "1e30", "valve_command"),
         ("spool.damping", "0.0", "the closed loop is unstable"),
     ];
-    let dir = std::env::temp_dir().join(format!("brake_bad_params_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = brake_test_kit::nodes::scratch("bad_params");
     for (name, value, reason) in cases {
         let (code, err) = run(&["--ros-args", "-p", &format!("{name}:={value}")]);
         assert_ne!(code, 0, "-p {name}:={value}\n{err}");
@@ -68,5 +67,4 @@ fn unstable_spool_values_end_the_controller_naming_the_parameter() {
             "--params-file {name}: {value}\n{err}"
         );
     }
-    std::fs::remove_dir_all(&dir).unwrap();
 }
