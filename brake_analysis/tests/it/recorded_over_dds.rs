@@ -7,9 +7,10 @@
 
 use brake_bag::{decode_cdr, BagReader};
 use brake_msgs::{BrakeState, ForceDemand};
-use brake_test_kit::netns::{rerun_test_in_netns, sibling_binary};
+use brake_test_kit::netns::rerun_test_in_netns;
+use brake_test_kit::nodes::{scratch, spawn_node, Procs};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 /// Released, 10 bar, then 50 bar (1 bar = 31.4159 N of F_S,set): the second step is the
@@ -23,21 +24,6 @@ friction: {constant: {value: 0.38}}
 const FROM: f64 = 314.159;
 const TO: f64 = 1570.796;
 
-/// Kills the processes still running when dropped, so a failing test leaves none behind.
-struct Procs(Vec<Child>);
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-fn log(dir: &Path, name: &str) -> std::fs::File {
-    std::fs::File::create(dir.join(format!("{name}.log"))).unwrap()
-}
-
 fn tail(dir: &Path, name: &str) -> String {
     let s = std::fs::read_to_string(dir.join(format!("{name}.log"))).unwrap_or_default();
     let lines: Vec<&str> = s.lines().collect();
@@ -47,14 +33,11 @@ fn tail(dir: &Path, name: &str) -> String {
     )
 }
 
+/// Starts `bin` with ROS arguments `args`, logging to `dir/<bin>.log`.
 fn node(dir: &Path, bin: &str, args: &[&str]) -> Child {
-    Command::new(sibling_binary(bin))
-        .arg("--ros-args")
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(log(dir, bin))
-        .spawn()
-        .unwrap_or_else(|e| panic!("starting {bin}: {e}"))
+    let mut a = vec!["--ros-args"];
+    a.extend_from_slice(args);
+    spawn_node(bin, &a, &dir.join(format!("{bin}.log")))
 }
 
 /// Records the scenario in lockstep into `dir/bag`.
@@ -62,7 +45,7 @@ fn record(dir: &Path) -> std::path::PathBuf {
     let scenario = dir.join("scenario.yaml");
     std::fs::write(&scenario, SCENARIO).unwrap();
     let bag = dir.join("bag");
-    let mut recorder = Procs(vec![node(
+    let mut recorder = Procs::from(vec![node(
         dir,
         "brake_recorder",
         &["-p", &format!("output:={}", bag.display())],
@@ -70,7 +53,7 @@ fn record(dir: &Path) -> std::path::PathBuf {
     // The plant waits for the recorder's brake_state reader; the recorder's readers of the
     // other nodes' topics need a head start to match before the first message.
     std::thread::sleep(Duration::from_secs(1));
-    let _others = Procs(vec![
+    let _others = Procs::from(vec![
         node(
             dir,
             "brake_controller",
@@ -82,7 +65,7 @@ fn record(dir: &Path) -> std::path::PathBuf {
             &["-p", &format!("scenario:={}", scenario.display())],
         ),
     ]);
-    let mut plant = Procs(vec![node(
+    let mut plant = Procs::from(vec![node(
         dir,
         "brake_plant_sim",
         &[
@@ -214,7 +197,7 @@ fn bag_command_figures_match_the_raw_samples_of_a_dds_recording() {
     ) {
         return;
     }
-    let tmp = tempfile::tempdir().unwrap();
+    let tmp = scratch("analysis_dds");
     let dir = tmp.path();
     let bag = record(dir);
     let out = dir.join("report");
