@@ -95,5 +95,4 @@ fn full_disk_stops_recording_and_keeps_what_was_written() {
             );
         }
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

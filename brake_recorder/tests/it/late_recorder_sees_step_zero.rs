@@ -76,5 +76,4 @@ fn recorder_started_after_the_loop_records_from_step_zero() {
         );
     }
     println!("late recorder: {}", s["topics"]);
-    let _ = std::fs::remove_dir_all(&dir);
 }

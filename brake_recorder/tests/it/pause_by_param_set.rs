@@ -69,5 +69,4 @@ fn paused_parameter_toggles_recording_and_paused_samples_are_received_not_writte
         Some(30),
         "{v}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -3,6 +3,7 @@
 //! decode every message with counts equal to the recorder's summary.
 
 use brake_test_kit::netns::{rerun_test_in_netns_with_ros2_env, sibling_binary};
+use brake_test_kit::nodes::Procs;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -21,9 +22,7 @@ fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
     ) {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("brake_record_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = crate::common::scratch("record");
     let scenario = dir.join("scenario.yaml");
     std::fs::write(&scenario, SCENARIO).unwrap();
     let bag = dir.join("run");
@@ -34,7 +33,7 @@ fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
         .stderr(log("recorder.log"))
         .spawn()
         .unwrap();
-    let mut others = vec![
+    let others = Procs::from(vec![
         Command::new(sibling_binary("brake_controller"))
             .args(["--ros-args", "-p", "node.wait_for_demand:=true"])
             .stderr(log("controller.log"))
@@ -49,7 +48,7 @@ fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
             .stderr(log("disturbance.log"))
             .spawn()
             .unwrap(),
-    ];
+    ]);
     let mut plant = Command::new(sibling_binary("brake_plant_sim"))
         .args([
             "--ros-args",
@@ -77,10 +76,7 @@ fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
     std::thread::sleep(Duration::from_millis(500));
     let (status, stdout) = crate::common::stop_recorder(recorder);
     let status = status.expect("the recorder did not stop within 20 s of SIGINT");
-    for c in &mut others {
-        let _ = c.kill();
-        let _ = c.wait();
-    }
+    drop(others);
     let rec_log = std::fs::read_to_string(dir.join("recorder.log")).unwrap_or_default();
     assert!(
         ok,
@@ -134,5 +130,4 @@ fn recorder_bags_a_lockstep_run_that_third_party_readers_decode() {
         }
     }
     println!("recorded: {summary}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

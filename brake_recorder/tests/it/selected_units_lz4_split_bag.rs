@@ -103,5 +103,4 @@ fn selected_units_with_lz4_and_size_split_decode_in_both_readers() {
     }
     assert_eq!(seen, total);
     println!("{} files, {total} messages: {}", files.len(), s["topics"]);
-    let _ = std::fs::remove_dir_all(&dir);
 }

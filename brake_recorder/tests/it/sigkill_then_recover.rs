@@ -103,5 +103,4 @@ fn sigkill_mid_run_loses_at_most_the_last_flush_period() {
             w[0]
         );
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -47,9 +47,7 @@ fn clock(ns: u64) -> Vec<u8> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn sim_time_log_times_follow_clock_and_split_files_hold_everything() {
-    let dir = std::env::temp_dir().join(format!("brake_rec_simtime_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = crate::common::scratch("simtime");
     let bag = dir.join("sim");
     let cfg = RecorderConfig {
         output: bag.display().to_string(),
@@ -123,5 +121,4 @@ async fn sim_time_log_times_follow_clock_and_split_files_hold_everything() {
     let yaml = std::fs::read_to_string(bag.join("metadata.yaml")).unwrap();
     assert!(yaml.contains("  message_count: 2002\n"), "{yaml}");
     assert_eq!(yaml.matches("- path: sim_").count(), summary.files.len());
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -44,5 +44,4 @@ fn unwritable_output_stops_with_an_error_naming_the_path() {
         assert!(!bag.exists());
         println!("{}: {}", bag.display(), log.lines().last().unwrap_or(""));
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

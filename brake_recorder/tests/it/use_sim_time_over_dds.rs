@@ -64,5 +64,4 @@ fn use_sim_time_stamps_log_times_from_clock() {
         .map(|t| t["written"].as_u64().unwrap())
         .sum();
     assert_eq!(n, written);
-    let _ = std::fs::remove_dir_all(&dir);
 }

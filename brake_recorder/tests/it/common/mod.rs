@@ -3,16 +3,14 @@
 //! mount table for disk tests, and the third-party readers.
 
 use brake_test_kit::netns::sibling_binary;
-use std::path::{Path, PathBuf};
+use brake_test_kit::nodes::{Procs, Scratch};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// A scratch directory for one test.
-pub fn scratch(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("brake_rec_{tag}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+/// A scratch directory for one test, kept if the test fails.
+pub fn scratch(tag: &str) -> Scratch {
+    brake_test_kit::nodes::scratch(&format!("rec_{tag}"))
 }
 
 pub fn log(dir: &Path, name: &str) -> std::fs::File {
@@ -27,7 +25,8 @@ pub fn read_log(dir: &Path, name: &str) -> String {
 /// mu ramp), started after the recorder so it sees every sample.
 pub struct Loop {
     pub plant: Child,
-    pub others: Vec<Child>,
+    /// Controller and disturbance generator, killed at the latest when the loop is dropped.
+    pub others: Procs,
 }
 
 pub fn start_loop(dir: &Path, duration: f64) -> Loop {
@@ -90,7 +89,10 @@ pub fn start_loop_with(dir: &Path, duration: f64, ns: Option<&str>, plant_params
         .stderr(log(dir, "plant.log"))
         .spawn()
         .unwrap();
-    Loop { plant, others }
+    Loop {
+        plant,
+        others: others.into(),
+    }
 }
 
 impl Loop {
@@ -117,10 +119,7 @@ impl Loop {
     pub fn stop(mut self) {
         let _ = self.plant.kill();
         let _ = self.plant.wait();
-        for c in &mut self.others {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
+        drop(self.others);
     }
 }
 
