@@ -105,12 +105,14 @@ pub fn params_dir(arg: Option<&Path>, share: Option<&Path>) -> anyhow::Result<Pa
 mod tests {
     use super::*;
 
-    /// A fresh directory tree for one test.
-    fn tree(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("brake_locate_{tag}_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
+    /// A fresh directory tree for one test (removed on drop) and its path.
+    fn tree(tag: &str) -> (tempfile::TempDir, PathBuf) {
+        let d = tempfile::Builder::new()
+            .prefix(&format!("brake_locate_{tag}_"))
+            .tempdir()
+            .unwrap();
+        let p = d.path().to_path_buf();
+        (d, p)
     }
 
     fn checkout(root: &Path) -> PathBuf {
@@ -127,25 +129,23 @@ mod tests {
 
     #[test]
     fn share_dir_is_found_above_an_installed_binary() {
-        let root = tree("above");
+        let (_root_dir, root) = tree("above");
         let share = checkout(&root);
         let bin = root.join("target/release");
         std::fs::create_dir_all(&bin).unwrap();
         assert_eq!(find_share_dir(&[bin]), Some(share.clone()));
         // A start outside any checkout falls through to the next one.
-        let elsewhere = tree("elsewhere");
+        let (_elsewhere_dir, elsewhere) = tree("elsewhere");
         assert_eq!(
             find_share_dir(&[elsewhere.clone(), root.clone()]),
             Some(share)
         );
         assert_eq!(find_share_dir(std::slice::from_ref(&elsewhere)), None);
-        let _ = std::fs::remove_dir_all(root);
-        let _ = std::fs::remove_dir_all(elsewhere);
     }
 
     #[test]
     fn scenario_names_resolve_in_the_share_dir_and_errors_say_what_to_pass() {
-        let root = tree("scen");
+        let (_root_dir, root) = tree("scen");
         let share = checkout(&root);
         assert_eq!(
             scenario_path("paper", Some(&share)).unwrap(),
@@ -164,12 +164,11 @@ mod tests {
             scenario_path("x/missing.yaml", Some(&share)).unwrap_err()
         );
         assert!(e.contains("x/missing.yaml does not exist"), "{e}");
-        let _ = std::fs::remove_dir_all(root);
     }
 
     #[test]
     fn params_dir_needs_both_files_and_names_the_option() {
-        let root = tree("params");
+        let (_root_dir, root) = tree("params");
         let share = checkout(&root);
         assert_eq!(
             params_dir(None, Some(&share)).unwrap(),
@@ -186,6 +185,5 @@ mod tests {
             e.contains("brake_controller.yaml is missing") && e.contains("--params-dir"),
             "{e}"
         );
-        let _ = std::fs::remove_dir_all(root);
     }
 }

@@ -126,8 +126,8 @@ mod tests {
 
     #[test]
     fn the_recorders_summary_line_parses_into_counts() {
-        let dir = std::env::temp_dir().join(format!("brake_report_{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
         let p = dir.join("summary.json");
         std::fs::write(
             &p,
@@ -170,7 +170,6 @@ mod tests {
             RecorderSummary::read(&p, Path::new("rec.log")).unwrap_err()
         );
         assert!(e.contains("summary.json"), "{e}");
-        let _ = std::fs::remove_dir_all(dir);
     }
 
     #[test]

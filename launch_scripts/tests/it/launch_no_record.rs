@@ -68,5 +68,4 @@ fn no_record_runs_the_scenario_and_leaves_only_logs() {
     );
     assert!(!stdout.contains("brake_recorder"), "{stdout}");
     println!("{stdout}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -77,5 +77,4 @@ fn run_dir_holds_a_complete_bag_logs_and_analysis() {
         "the refused run overwrote the first run's log"
     );
     println!("{stdout}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -54,5 +54,4 @@ fn a_failing_node_stops_the_launch_and_is_named() {
         "{:?}",
         started.elapsed()
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -75,5 +75,4 @@ fn sigint_stops_every_node() {
         "{:?}",
         stamps.iter().map(|(k, v)| (k, v.len())).collect::<Vec<_>>()
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -49,5 +49,4 @@ fn two_units_each_record_every_step() {
         "nothing outside the run directory"
     );
     println!("{stdout}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -19,12 +19,9 @@ pub fn params_dir() -> PathBuf {
     manifest_dir().join("params")
 }
 
-/// A fresh, empty scratch directory for one test.
-pub fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("brake_launch_{tag}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh, empty scratch directory for one test, kept if the test fails.
+pub fn scratch(tag: &str) -> brake_test_kit::nodes::Scratch {
+    brake_test_kit::nodes::scratch(&format!("launch_{tag}"))
 }
 
 /// Runs `brake_launch` in `cwd` on the short scenario with the shipped parameters plus
