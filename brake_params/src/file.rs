@@ -103,10 +103,12 @@ pub fn read_text_capped(path: &Path, cap: u64) -> Result<String, ReadError> {
 mod tests {
     use super::*;
 
-    fn temp_dir(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("brake_params_{tag}_{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
-        d
+    /// A directory of the test's own, removed on drop (also when the test panics).
+    fn temp_dir(tag: &str) -> tempfile::TempDir {
+        tempfile::Builder::new()
+            .prefix(&format!("brake_params_{tag}_"))
+            .tempdir()
+            .unwrap()
     }
 
     #[test]
@@ -124,7 +126,8 @@ mod tests {
 
     #[test]
     fn directory_and_fifo_are_refused_without_blocking() {
-        let d = temp_dir("fifo");
+        let tmp = temp_dir("fifo");
+        let d = tmp.path();
         let e = read_text_capped(&d, TEXT_FILE_CAP).unwrap_err();
         assert!(e.to_string().contains("directory"), "{e}");
         let fifo = d.join("pipe");
@@ -136,12 +139,12 @@ mod tests {
         // Opening it would block forever with no writer: the check must come first.
         let e = read_text_capped(&fifo, TEXT_FILE_CAP).unwrap_err();
         assert!(e.to_string().contains("FIFO"), "{e}");
-        std::fs::remove_dir_all(&d).unwrap();
     }
 
     #[test]
     fn a_file_over_the_cap_is_refused_with_its_size_and_the_cap() {
-        let d = temp_dir("cap");
+        let tmp = temp_dir("cap");
+        let d = tmp.path();
         let f = d.join("big.yaml");
         std::fs::write(&f, vec![b'a'; 101]).unwrap();
         let e = read_text_capped(&f, 100).unwrap_err();
@@ -159,6 +162,5 @@ mod tests {
             read_text_capped(&f, 100),
             Err(ReadError::NotUtf8 { offset: 0, .. })
         ));
-        std::fs::remove_dir_all(&d).unwrap();
     }
 }
