@@ -128,7 +128,7 @@ mod tests {
     fn directory_and_fifo_are_refused_without_blocking() {
         let tmp = temp_dir("fifo");
         let d = tmp.path();
-        let e = read_text_capped(&d, TEXT_FILE_CAP).unwrap_err();
+        let e = read_text_capped(d, TEXT_FILE_CAP).unwrap_err();
         assert!(e.to_string().contains("directory"), "{e}");
         let fifo = d.join("pipe");
         let st = std::process::Command::new("mkfifo")
