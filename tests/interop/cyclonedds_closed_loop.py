@@ -17,8 +17,8 @@ little endian) data, which is what RustDDS speaks. Checks, in order:
    1 % of the demand for 100 consecutive samples (30 s limit).
 Prints one line per check, "ALL OK" on success, exits 1 on the first failure.
 
-Run inside a loopback-only network namespace with the plant and controller up:
-  unshare -n sh -c 'ip link set lo up; cd /work/main; B=target/debug;
+Run inside a loopback-only network namespace with the plant and controller up, from the checkout:
+  unshare -n sh -c 'ip link set lo up; B=target/debug;
     $B/brake_plant_sim > /tmp/p.log 2>&1 & P=$!; $B/brake_controller > /tmp/c.log 2>&1 & C=$!;
     . ./.ros2_env/env.sh; timeout 60 python tests/interop/cyclonedds_closed_loop.py; r=$?;
     kill -INT $P $C; wait; exit $r'
