@@ -1,25 +1,37 @@
 //! What a flood of rejected samples costs the loop, measured side by side in one run
 //! inside a private network namespace (loopback only).
 //!
-//! Each round runs the lockstep loop (plant and controller processes, default
-//! parameters, a constant 1570.8 N demand) twice: undisturbed, then with a second writer
-//! in this process publishing `ForceDemand { force: NaN }` on absolute 0.1 ms deadlines
-//! (10 kHz) from the loop's first step to its last. Every flood sample is rejected by the
-//! controller. Per run: the loop's steps per second (the plant's `/clock` arrivals), the
-//! controller's log lines about rejected samples, and its `/diagnostics` arrays. The table
-//! gives the medians over the rounds and the flood/undisturbed ratio of the rates.
+//! Each round runs the loop (plant and controller processes, default parameters, a
+//! constant 1570.8 N demand) in both timing modes, each twice: undisturbed, then with a
+//! second writer publishing `ForceDemand { force: NaN }` on absolute 0.1 ms deadlines
+//! (10 kHz) from the loop's first step to its last. The flood's writer has a DDS
+//! participant of its own (as a second program on the network would), so the bench's
+//! measuring readers do not share its event loop. Every flood sample is rejected by the
+//! controller. Per run: the loop's rate (the controller's `valve_command` arrivals per
+//! second at a best-effort reader, which cannot slow the writer; one command per step in
+//! both modes), the controller's log lines about rejected samples, its `/diagnostics`
+//! arrays and, in real time, its missed periods. The table gives the medians over the
+//! rounds and the flood/undisturbed ratio of the rates per mode.
+//!
+//! - **lockstep**: the plant waits for each answer, so the rate is the loop's throughput;
+//!   it is bounded by the CPU the loop's processes get next to the flood's sender and
+//!   receiver on the same cores.
+//! - **real time** (2 kHz, 0.5 ms exchange period): the nodes tick on wall-clock
+//!   deadlines; the rate is how many of them the controller keeps under the flood.
 //!
 //! `cargo bench -p brake_controller_node --bench rejection_flood`. Environment:
-//! `BRAKE_BENCH_ROUNDS` (default 3), `BRAKE_BENCH_FLOOD_STEPS` (loop steps per run,
-//! default 30 000, about 10 s of wall time), `BRAKE_BENCH_FLOOD_HZ` (default 10 000).
+//! `BRAKE_BENCH_ROUNDS` (default 3), `BRAKE_BENCH_FLOOD_STEPS` (lockstep steps per run,
+//! default 30 000, about 10-40 s of wall time), `BRAKE_BENCH_FLOOD_SECONDS` (real-time
+//! seconds per run, default 10), `BRAKE_BENCH_FLOOD_HZ` (default 10 000),
+//! `BRAKE_BENCH_FLOOD_MODES` (`lockstep,real_time`).
 //! The flood's own sender shares the machine's cores with the loop, so the figure is an
 //! upper bound on what the rejections themselves cost.
 
 mod common;
 
-use brake_msgs::standard::{Clock, DiagnosticArray};
-use brake_msgs::{ForceDemand, Header};
-use brake_node::ros::reliable_qos;
+use brake_msgs::standard::DiagnosticArray;
+use brake_msgs::{ForceDemand, Header, ValveCommand};
+use brake_node::ros::{latest_qos, reliable_qos};
 use brake_node::rt::{RealTimeSettings, Ticker};
 use common::{bench_node, env_f64, pct, reader_thread, spawn, topic};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -27,6 +39,35 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const DEMAND_N: f64 = 1570.8;
+/// Real-time exchange period [s] (2 kHz, as in the `dds_loop` bench).
+const RT_STEP_S: f64 = 0.0005;
+
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    Lockstep,
+    RealTime,
+}
+
+impl Mode {
+    fn name(self) -> &'static str {
+        match self {
+            Mode::Lockstep => "lockstep",
+            Mode::RealTime => "real_time",
+        }
+    }
+
+    /// Parameters of both loop nodes in this mode.
+    fn args(self) -> Vec<String> {
+        match self {
+            Mode::Lockstep => vec![],
+            Mode::RealTime => vec![
+                "node.mode:=real_time".into(),
+                format!("integration.step:={RT_STEP_S}"),
+                "integration.substeps:=10".into(),
+            ],
+        }
+    }
+}
 
 /// One run's figures.
 struct Run {
@@ -35,26 +76,31 @@ struct Run {
     flood_seconds: f64,
     log_lines: usize,
     diagnostics_arrays: u64,
+    /// Real time: the controller's missed periods in its last report (cumulative).
+    missed_periods: f64,
 }
 
-fn run(tag: &str, steps: u64, flood_hz: f64, logs: &std::path::Path) -> Run {
+/// One run of `mode` for `length` (lockstep steps, or real-time seconds), flooded at
+/// `flood_hz` (0: undisturbed).
+fn run(tag: &str, mode: Mode, length: f64, flood_hz: f64, logs: &std::path::Path) -> Run {
+    let tag = format!("{}_{tag}", mode.name());
     let (_ctx, mut node) = bench_node(&format!("bench_flood_{tag}"));
     let stop = Arc::new(AtomicBool::new(false));
     let arrivals: Arc<Mutex<Vec<Instant>>> = Default::default();
-    let ct = topic(
+    let vt = topic(
         &mut node,
-        "/",
-        "clock",
-        "rosgraph_msgs",
-        "Clock",
-        &reliable_qos(),
+        "/brake",
+        "valve_command",
+        "brake_msgs",
+        "ValveCommand",
+        &latest_qos(),
     );
     let a = arrivals.clone();
-    let clock_reader = reader_thread(
-        node.create_subscription::<Clock>(&ct, None).unwrap(),
+    let command_reader = reader_thread(
+        node.create_subscription::<ValveCommand>(&vt, None).unwrap(),
         stop.clone(),
         RealTimeSettings::default(),
-        move |_m: Clock| a.lock().unwrap().push(Instant::now()),
+        move |_m: ValveCommand| a.lock().unwrap().push(Instant::now()),
     );
     let dt = topic(
         &mut node,
@@ -65,18 +111,26 @@ fn run(tag: &str, steps: u64, flood_hz: f64, logs: &std::path::Path) -> Run {
         &reliable_qos(),
     );
     let arrays = Arc::new(AtomicU64::new(0));
-    let n = arrays.clone();
+    let missed = Arc::new(Mutex::new(f64::NAN));
+    let (n, m2) = (arrays.clone(), missed.clone());
     let diag_reader = reader_thread(
         node.create_subscription::<DiagnosticArray>(&dt, None)
             .unwrap(),
         stop.clone(),
         RealTimeSettings::default(),
         move |m: DiagnosticArray| {
-            if m.status
+            let mine: Vec<_> = m
+                .status
                 .iter()
-                .any(|s| s.name.ends_with("/brake_controller"))
-            {
+                .filter(|s| s.name.ends_with("/brake_controller"))
+                .collect();
+            if !mine.is_empty() {
                 n.fetch_add(1, Ordering::Relaxed);
+            }
+            for s in mine {
+                if let Some(v) = s.values.iter().find(|k| k.key == "missed_periods") {
+                    *m2.lock().unwrap() = v.value.parse().unwrap_or(f64::NAN);
+                }
             }
         },
     );
@@ -91,17 +145,30 @@ fn run(tag: &str, steps: u64, flood_hz: f64, logs: &std::path::Path) -> Run {
     let demand = node
         .create_publisher::<ForceDemand>(&demand_topic, None)
         .unwrap();
-    let flood = node
-        .create_publisher::<ForceDemand>(&demand_topic, None)
+    // The flood comes from a participant of its own, like a second program.
+    let (_flood_ctx, mut flood_node) = bench_node(&format!("bench_flood_sender_{tag}"));
+    let flood_topic = topic(
+        &mut flood_node,
+        "/brake",
+        "force_demand",
+        "brake_msgs",
+        "ForceDemand",
+        &reliable_qos(),
+    );
+    let flood = flood_node
+        .create_publisher::<ForceDemand>(&flood_topic, None)
         .unwrap();
     let controller_log = logs.join(format!("{tag}_controller.log"));
     let _controller = spawn(
         env!("CARGO_BIN_EXE_brake_controller"),
-        &[],
+        &mode.args(),
         &controller_log.to_string_lossy(),
     );
     let t = Instant::now();
-    while demand.get_subscription_count(&node) == 0 && t.elapsed() < Duration::from_secs(20) {
+    while (demand.get_subscription_count(&node) == 0
+        || flood.get_subscription_count(&flood_node) == 0)
+        && t.elapsed() < Duration::from_secs(20)
+    {
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(200));
@@ -109,13 +176,19 @@ fn run(tag: &str, steps: u64, flood_hz: f64, logs: &std::path::Path) -> Run {
         header: Header::default(),
         force: DEMAND_N,
     });
+    let duration_s = match mode {
+        Mode::Lockstep => length * 50e-6,
+        Mode::RealTime => length,
+    };
+    let mut plant_args = mode.args();
+    plant_args.push(format!("node.duration:={duration_s}"));
     let plant_bin = brake_test_kit::netns::sibling_binary("brake_plant_sim");
     let mut plant = spawn(
         &plant_bin.to_string_lossy(),
-        &[format!("node.duration:={}", steps as f64 * 50e-6)],
+        &plant_args,
         &logs.join(format!("{tag}_plant.log")).to_string_lossy(),
     );
-    // The flood starts with the loop's first step and ends with the plant.
+    // The flood starts with the loop's first command and ends with the plant.
     let t = Instant::now();
     while arrivals.lock().unwrap().is_empty() && t.elapsed() < Duration::from_secs(30) {
         std::thread::sleep(Duration::from_millis(1));
@@ -144,15 +217,24 @@ fn run(tag: &str, steps: u64, flood_hz: f64, logs: &std::path::Path) -> Run {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+    // In real time the controller goes on commanding after the plant has left: only the
+    // commands up to the plant's end count.
+    let end = Instant::now();
     flood_stop.store(true, Ordering::Relaxed);
     let (flood_sent, flood_seconds) = sender.map_or((0, 0.0), |h| h.join().unwrap());
     // The last aggregated report comes one report interval (1 s) after the flood.
     std::thread::sleep(Duration::from_millis(1500));
     stop.store(true, Ordering::Relaxed);
-    clock_reader.join().unwrap();
+    command_reader.join().unwrap();
     diag_reader.join().unwrap();
     drop(_controller);
-    let a = arrivals.lock().unwrap();
+    let a: Vec<Instant> = arrivals
+        .lock()
+        .unwrap()
+        .iter()
+        .copied()
+        .filter(|&t| t <= end)
+        .collect();
     let steps_per_s = if a.len() > 100 {
         (a.len() - 1) as f64 / (a[a.len() - 1] - a[0]).as_secs_f64()
     } else {
@@ -163,12 +245,14 @@ fn run(tag: &str, steps: u64, flood_hz: f64, logs: &std::path::Path) -> Run {
         .lines()
         .filter(|l| l.contains("rejected sample"))
         .count();
+    let missed_periods = *missed.lock().unwrap();
     Run {
         steps_per_s,
         flood_sent,
         flood_seconds,
         log_lines,
         diagnostics_arrays: arrays.load(Ordering::Relaxed),
+        missed_periods,
     }
 }
 
@@ -179,52 +263,80 @@ fn main() {
     }
     common::enter_private_netns();
     let rounds = env_f64("BRAKE_BENCH_ROUNDS", 3.0).max(1.0) as usize;
-    let steps = env_f64("BRAKE_BENCH_FLOOD_STEPS", 30_000.0) as u64;
+    let steps = env_f64("BRAKE_BENCH_FLOOD_STEPS", 30_000.0);
+    let seconds = env_f64("BRAKE_BENCH_FLOOD_SECONDS", 10.0);
     let hz = env_f64("BRAKE_BENCH_FLOOD_HZ", 10_000.0);
+    let modes: Vec<Mode> = std::env::var("BRAKE_BENCH_FLOOD_MODES")
+        .unwrap_or_else(|_| "lockstep,real_time".into())
+        .split(',')
+        .filter_map(|m| match m.trim() {
+            "lockstep" => Some(Mode::Lockstep),
+            "real_time" => Some(Mode::RealTime),
+            _ => None,
+        })
+        .collect();
     let logs = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("rejection_flood");
     std::fs::create_dir_all(&logs).unwrap();
     println!(
-        "rejection_flood: {rounds} rounds of {steps} lockstep steps, undisturbed then under a {hz} Hz NaN-demand flood; node logs in {}",
+        "rejection_flood: {rounds} rounds of {steps} lockstep steps / {seconds} s of real time, undisturbed then under a {hz} Hz NaN-demand flood; node logs in {}",
         logs.display()
     );
-    let (mut calm, mut flooded) = (Vec::new(), Vec::new());
+    let mut results: Vec<(Mode, Vec<Run>, Vec<Run>)> =
+        modes.iter().map(|&m| (m, Vec::new(), Vec::new())).collect();
     for r in 0..rounds {
-        calm.push(run(&format!("calm{r}"), steps, 0.0, &logs));
-        flooded.push(run(&format!("flood{r}"), steps, hz, &logs));
-        let (c, f) = (calm.last().unwrap(), flooded.last().unwrap());
-        println!(
-            "round {r}: {:.0} -> {:.0} steps/s; flood {} samples in {:.1} s ({:.0} Hz), {} log lines, {} diagnostics arrays (undisturbed: {} lines, {} arrays)",
-            c.steps_per_s,
-            f.steps_per_s,
-            f.flood_sent,
-            f.flood_seconds,
-            f.flood_sent as f64 / f.flood_seconds.max(1e-9),
-            f.log_lines,
-            f.diagnostics_arrays,
-            c.log_lines,
-            c.diagnostics_arrays,
-        );
+        for (mode, calm, flooded) in results.iter_mut() {
+            let length = match mode {
+                Mode::Lockstep => steps,
+                Mode::RealTime => seconds,
+            };
+            calm.push(run(&format!("calm{r}"), *mode, length, 0.0, &logs));
+            flooded.push(run(&format!("flood{r}"), *mode, length, hz, &logs));
+            let (c, f) = (calm.last().unwrap(), flooded.last().unwrap());
+            println!(
+                "round {r} {}: {:.0} -> {:.0} steps/s; flood {} samples in {:.1} s ({:.0} Hz), {} log lines, {} diagnostics arrays, missed periods {} (undisturbed: {} lines, {} arrays, missed {})",
+                mode.name(),
+                c.steps_per_s,
+                f.steps_per_s,
+                f.flood_sent,
+                f.flood_seconds,
+                f.flood_sent as f64 / f.flood_seconds.max(1e-9),
+                f.log_lines,
+                f.diagnostics_arrays,
+                f.missed_periods,
+                c.log_lines,
+                c.diagnostics_arrays,
+                c.missed_periods,
+            );
+        }
     }
     let med = |v: &[Run], f: fn(&Run) -> f64| pct(&mut v.iter().map(f).collect::<Vec<_>>(), 0.5);
-    let (c, f) = (
-        med(&calm, |r| r.steps_per_s),
-        med(&flooded, |r| r.steps_per_s),
-    );
-    println!("\n| run | steps/s (median) | flood rate [Hz] | flood length [s] | controller log lines | controller /diagnostics arrays |");
-    println!("|---|---|---|---|---|---|");
-    for (name, v) in [("undisturbed", &calm), ("flooded", &flooded)] {
+    println!("\n| mode | run | steps/s (median) | flood rate [Hz] | flood length [s] | controller log lines | controller /diagnostics arrays | missed periods |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for (mode, calm, flooded) in &results {
+        for (name, v) in [("undisturbed", calm), ("flooded", flooded)] {
+            println!(
+                "| {} | {name} | {:.0} | {:.0} | {:.1} | {:.0} | {:.0} | {:.0} |",
+                mode.name(),
+                med(v, |r| r.steps_per_s),
+                med(v, |r| r.flood_sent as f64 / r.flood_seconds.max(1e-9)),
+                med(v, |r| r.flood_seconds),
+                med(v, |r| r.log_lines as f64),
+                med(v, |r| r.diagnostics_arrays as f64),
+                med(v, |r| r.missed_periods),
+            );
+        }
+    }
+    println!();
+    for (mode, calm, flooded) in &results {
+        let (c, f) = (
+            med(calm, |r| r.steps_per_s),
+            med(flooded, |r| r.steps_per_s),
+        );
         println!(
-            "| {name} | {:.0} | {:.0} | {:.1} | {:.0} | {:.0} |",
-            med(v, |r| r.steps_per_s),
-            med(v, |r| r.flood_sent as f64 / r.flood_seconds.max(1e-9)),
-            med(v, |r| r.flood_seconds),
-            med(v, |r| r.log_lines as f64),
-            med(v, |r| r.diagnostics_arrays as f64),
+            "{}: flooded / undisturbed loop rate: {:.3} (drop {:.1} %)",
+            mode.name(),
+            f / c,
+            100.0 * (1.0 - f / c)
         );
     }
-    println!(
-        "\nflooded / undisturbed loop rate: {:.3} (drop {:.1} %)",
-        f / c,
-        100.0 * (1.0 - f / c)
-    );
 }
