@@ -9,6 +9,8 @@
 //!   scenario runner that records time series.
 //! * [`envelope`]: the supporting force the supply can deliver at a given mu and alpha, and
 //!   the demand limit that follows from it.
+//! * [`friction_estimate`]: mu at the operating point from the measured pressure and F_S
+//!   (for the delay margin the real-time supervisor compares with).
 //! * [`linear`]: operating points, numerical linearisation, the corrected third-order
 //!   transfer function (docs/model.md, "Linearised loop"), Routh-Hurwitz, Bode, margins and delay margin.
 //!
@@ -17,6 +19,7 @@
 pub mod admission;
 pub mod closed_loop;
 pub mod envelope;
+pub mod friction_estimate;
 pub mod linear;
 pub mod split_loop;
 pub mod valve;
