@@ -36,7 +36,8 @@ pub fn estimate_friction(
     if !pressure.is_finite() || !supporting_force.is_finite() {
         return None;
     }
-    let normal_force = ((pressure * cal.piston_area - cal.clearance_force) * cal.contact_gain).max(0.0);
+    let normal_force =
+        ((pressure * cal.piston_area - cal.clearance_force) * cal.contact_gain).max(0.0);
     if normal_force < MIN_NORMAL_FORCE || supporting_force <= 0.0 {
         return None;
     }
@@ -72,7 +73,13 @@ mod tests {
         // Released: pressure below the clearance force.
         assert_eq!(estimate_friction(&cal, 0.5e5, 10.0), None);
         assert_eq!(estimate_friction(&cal, 100e5, -5.0), None);
-        assert_eq!(estimate_friction(&cal, 100e5, 1e6), Some(PLAUSIBLE_FRICTION.1));
-        assert_eq!(estimate_friction(&cal, 100e5, 1.0), Some(PLAUSIBLE_FRICTION.0));
+        assert_eq!(
+            estimate_friction(&cal, 100e5, 1e6),
+            Some(PLAUSIBLE_FRICTION.1)
+        );
+        assert_eq!(
+            estimate_friction(&cal, 100e5, 1.0),
+            Some(PLAUSIBLE_FRICTION.0)
+        );
     }
 }

@@ -38,12 +38,26 @@ pub struct ControllerNodeSettings {
     /// Rejections are logged and reported on `/diagnostics` at most once per (topic,
     /// reason) per this interval [s], with the count since the last report; 0 reports each.
     pub report_interval: f64,
-    /// Real time: warn when the peak feedback delay exceeds this share of the delay margin.
+    /// Real time: warn when the window's p99 effective feedback delay (age + half a
+    /// period of hold, see `latency`) exceeds this share of the delay margin [1].
     pub latency_warn_fraction: f64,
-    /// Real time: hold the feedforward spool position above this share (see `latency`).
+    /// Real time: hold the feedforward spool position when that p99 exceeds this share [1].
     pub latency_fallback_fraction: f64,
-    /// Real time: close the loop again after one second below this share.
+    /// Real time: close the loop again when that p99 is below this share [1] (hysteresis).
     pub latency_recover_fraction: f64,
+    /// Real time: length of the window of recent delays the state and `/diagnostics` are
+    /// judged on [s].
+    pub latency_window: f64,
+    /// Real time: the plant counts as lost when the feedback the law uses
+    /// (`supporting_force`, open loop `pressure`) is older than this, or was never received
+    /// this long after start [s]; the controller then stops publishing `valve_command`.
+    pub feedback_lost_age: f64,
+    /// Real time: apply `emergency_demand` when no `force_demand` was accepted for this
+    /// long (never received counts from start) [s]; 0 = off, the demand holds for ever.
+    pub demand_deadman: f64,
+    /// Demand applied when the deadman expires [N] (limited: a full application at low
+    /// adhesion slides the wheel).
+    pub emergency_demand: f64,
     /// Friction coefficient of the nominal plant the delay margin is computed for [1].
     pub nominal_friction_coefficient: f64,
     /// Reliability of `supporting_force`, `pressure` and `valve_command`.
@@ -60,9 +74,13 @@ impl Default for ControllerNodeSettings {
             max_input_age: 0.05,
             max_future_stamp: 1e-3,
             report_interval: 1.0,
-            latency_warn_fraction: 0.3,
-            latency_fallback_fraction: 0.6,
-            latency_recover_fraction: 0.2,
+            latency_warn_fraction: 0.75,
+            latency_fallback_fraction: 0.9,
+            latency_recover_fraction: 0.7,
+            latency_window: 1.0,
+            feedback_lost_age: 0.1,
+            demand_deadman: 0.0,
+            emergency_demand: DEFAULT_EMERGENCY_DEMAND,
             nominal_friction_coefficient: 0.38,
             loop_qos: LoopQos::Reliable,
             realtime: RealTimeSettings::default(),
@@ -98,6 +116,10 @@ fn admit_cached(
     *last = Some((key, verdict.clone()));
     verdict
 }
+
+/// Default `node.emergency_demand` [N]: 50 bar of set pressure on the 20 mm pilot piston,
+/// a service application, a third of the pilot's 150 bar range.
+pub const DEFAULT_EMERGENCY_DEMAND: f64 = 1570.8;
 
 /// Smallest delay margin of the loop, in exchange periods (see
 /// [`ControllerNodeConfig::admission_settings`]).
@@ -166,6 +188,26 @@ impl ControllerNodeConfig {
             n.latency_fallback_fraction,
             Rule::Within(n.latency_warn_fraction, 1.0),
         )?;
+        check(
+            "node.latency_window",
+            n.latency_window,
+            Rule::Within(0.01, 60.0),
+        )?;
+        check(
+            "node.feedback_lost_age",
+            n.feedback_lost_age,
+            Rule::Within(1e-3, 60.0),
+        )?;
+        check(
+            "node.demand_deadman",
+            n.demand_deadman,
+            Rule::Within(0.0, 3600.0),
+        )?;
+        check(
+            "node.emergency_demand",
+            n.emergency_demand,
+            Rule::Within(0.0, self.law_params().max_demand()),
+        )?;
         n.realtime
             .validate("node.realtime")
             .map_err(|message| ParamError::Inconsistent {
@@ -196,6 +238,7 @@ impl ControllerNodeConfig {
             warn: self.node.latency_warn_fraction,
             fallback: self.node.latency_fallback_fraction,
             recover: self.node.latency_recover_fraction,
+            window: self.node.latency_window,
         }
     }
 }
@@ -311,6 +354,43 @@ struct State {
     last_valid_spool: Option<f64>,
     /// Statuses to publish after the step's command.
     pending: Vec<ControllerOutput>,
+    /// Real time: the first tick [ns] (what "never received" ages count from).
+    started_ns: Option<i64>,
+    /// Real time: when the last demand was accepted, on the node's clock [ns].
+    demand_received_ns: Option<i64>,
+    /// Real time: the demand the deadman applies instead of the last one [N].
+    demand_override: Option<f64>,
+    /// Real time: the feedback's health at the last tick.
+    health: FeedbackHealth,
+    /// Real time: age of the feedback at the last tick [s].
+    feedback_age: f64,
+}
+
+/// The feedback the law acts on, judged each real-time tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum FeedbackHealth {
+    Fresh,
+    /// Never received, or older than the delay margin at the operating point: the
+    /// feedforward fallback. `age` [s] counts from start when never received.
+    Stale {
+        age: f64,
+        never: bool,
+    },
+    /// Older than `node.feedback_lost_age` (or never received that long): not commanding.
+    Lost {
+        age: f64,
+        never: bool,
+    },
+}
+
+impl FeedbackHealth {
+    fn kind(&self) -> u8 {
+        match self {
+            FeedbackHealth::Fresh => 0,
+            FeedbackHealth::Stale { .. } => 1,
+            FeedbackHealth::Lost { .. } => 2,
+        }
+    }
 }
 
 /// A spool command the plant accepts: finite and within its valve_command limit [m].
@@ -356,6 +436,11 @@ impl State {
             invalid_logged: None,
             last_valid_spool: None,
             pending: Vec::new(),
+            started_ns: None,
+            demand_received_ns: None,
+            demand_override: None,
+            health: FeedbackHealth::Fresh,
+            feedback_age: 0.0,
         })
     }
 
@@ -410,6 +495,9 @@ impl State {
                     StampUse::AtReceipt => now_ns.unwrap_or(i64::MIN + 1).max(self.latest_demand.0),
                 };
                 self.latest_demand = (at, effective_demand(f));
+                if let Some(t) = now_ns {
+                    self.demand_received_ns = Some(t);
+                }
                 self.note_demand_writer(writer);
             }
             ControllerInput::SupportingForce { stamp_ns, force } => {
@@ -513,7 +601,8 @@ impl State {
             supporting_force: self.latest_force.1,
             pressure: self.latest_pressure.1,
         };
-        let demand = self.latest_demand.1;
+        // The deadman's emergency demand, set only in real time: lockstep runs the last demand.
+        let demand = self.demand_override.unwrap_or(self.latest_demand.1);
         let s = self.valve.step(
             demand,
             &fb,
@@ -570,7 +659,6 @@ impl State {
         let candidate = if demand > 0.0 {
             self.supervisor
                 .estimate_for(demand)
-                .filter(|e| (e.demand - demand).abs() <= 0.05 * demand.max(10.0))
                 .map(|e| e.feedforward_spool)
         } else {
             Some(law.static_position(0.0, 0.0))
@@ -637,69 +725,213 @@ impl State {
         self.pending.drain(..).all(|o| io.emit(o))
     }
 
-    /// Real-time step: the law, unless the feedback delay has come too close to the delay
-    /// margin, in which case the spool is held at the model's feedforward position.
-    fn step_supervised(&mut self, now_ns: i64) -> ControllerOutput {
-        let trigger = match self.cfg.mode {
-            ControlMode::Hydromechanical => self.latest_force.0,
-            ControlMode::OpenLoop => self.latest_pressure.0,
-        };
-        // Age of the feedback acted on, plus the hold of one exchange period.
-        let age = if trigger == i64::MIN {
-            0.0
-        } else {
-            (now_ns - trigger).max(0) as f64 * 1e-9
-        };
-        let delay = age + self.cfg.integration.step;
-        let demand = self.latest_demand.1;
-        let state = self.supervisor.observe(delay, now_ns, demand);
-        let normal = self.step(now_ns);
-        match (state, self.supervisor.estimate_for(demand)) {
-            (latency::LatencyState::Fallback, Some(e)) => {
-                let y = if demand > 0.0 {
-                    e.feedforward_spool
-                } else {
-                    normal_spool(&normal)
-                };
+    /// The topic the law feeds back and the stamp of its latest accepted sample.
+    fn feedback_topic(&self) -> (&'static str, i64) {
+        match self.cfg.mode {
+            ControlMode::Hydromechanical => ("supporting_force", self.latest_force.0),
+            ControlMode::OpenLoop => ("pressure", self.latest_pressure.0),
+        }
+    }
+
+    /// Real-time step at `now_ns`: the law, unless the feedback is stale (never received,
+    /// or older than the delay margin at the operating point) or the window of recent
+    /// delays has come too close to the margin, in which case the spool is held at the
+    /// model's feedforward position; `None` (no command) when the plant is lost.
+    fn step_supervised(&mut self, now_ns: i64) -> Option<ControllerOutput> {
+        let started = *self.started_ns.get_or_insert(now_ns);
+        let n = &self.cfg.node;
+        let since = |t: i64| now_ns.saturating_sub(t).max(0) as f64 * 1e-9;
+        // A demand is a setpoint and holds; only a configured deadman replaces it.
+        self.demand_override = (n.demand_deadman > 0.0
+            && since(self.demand_received_ns.unwrap_or(started)) > n.demand_deadman)
+            .then_some(n.emergency_demand);
+        let demand = self.demand_override.unwrap_or(self.latest_demand.1);
+        let (_, stamp) = self.feedback_topic();
+        let never = stamp == i64::MIN;
+        let age = since(if never { started } else { stamp });
+        self.feedback_age = age;
+        if age > n.feedback_lost_age {
+            if !matches!(self.health, FeedbackHealth::Lost { .. }) {
+                // Resume from the feedforward position when the plant is back, not from
+                // wherever the law drifted without feedback.
+                let y = self.hold_position(demand);
                 self.valve.set_state(brake_controller::valve::SpoolState {
                     position: y,
                     velocity: 0.0,
                 });
-                let c = ControllerOutput::Command {
-                    stamp_ns: now_ns,
-                    spool_position: y,
-                    set_force: self.valve.law().set_force(demand),
-                    mode: brake_msgs::ValveCommand::MODE_SAFE_FALLBACK,
-                };
-                self.last_command = Some(c.clone());
-                c
             }
-            _ => normal,
+            self.health = FeedbackHealth::Lost { age, never };
+            self.last_command = None;
+            return None;
         }
+        // mu from the measured pressure and F_S, while both are as fresh as the lost age.
+        let fresh = |t: i64| t != i64::MIN && since(t) <= n.feedback_lost_age;
+        let mu = (fresh(self.latest_force.0) && fresh(self.latest_pressure.0))
+            .then(|| {
+                brake_controller::friction_estimate::estimate_friction(
+                    &self.cfg.open_loop,
+                    self.latest_pressure.1,
+                    self.latest_force.1,
+                )
+            })
+            .flatten();
+        let period = self.cfg.integration.step;
+        let state = self.supervisor.observe(age, period, now_ns, demand, mu);
+        let stale = never
+            || self
+                .supervisor
+                .margin()
+                .is_some_and(|m| latency::effective_delay(age, period) > m);
+        self.health = if stale {
+            FeedbackHealth::Stale { age, never }
+        } else {
+            FeedbackHealth::Fresh
+        };
+        let normal = self.step(now_ns);
+        if state != latency::LatencyState::Fallback && !stale {
+            return Some(normal);
+        }
+        let y = self.hold_position(demand);
+        self.valve.set_state(brake_controller::valve::SpoolState {
+            position: y,
+            velocity: 0.0,
+        });
+        let c = ControllerOutput::Command {
+            stamp_ns: now_ns,
+            spool_position: y,
+            set_force: self.valve.law().set_force(demand),
+            mode: brake_msgs::ValveCommand::MODE_SAFE_FALLBACK,
+        };
+        self.last_command = Some(c.clone());
+        Some(c)
     }
 
-    /// The `/diagnostics` status of the latency supervision.
+    /// What the supervision report is about; a change of it is reported at once.
+    fn supervision_key(&self) -> (latency::LatencyState, u8, bool) {
+        (
+            self.supervisor.state,
+            self.health.kind(),
+            self.demand_override.is_some(),
+        )
+    }
+
+    /// The `/diagnostics` status of the real-time supervision: feedback health, latency
+    /// state and the deadman, worst level first, with the window's figures.
     fn latency_report(&mut self) -> ControllerOutput {
+        let (topic, _) = self.feedback_topic();
+        let period = self.cfg.integration.step;
         let s = &self.supervisor;
-        let margin = self
-            .supervisor
-            .estimate
-            .map_or(f64::NAN, |e| e.delay_margin);
-        let (level, message) = match s.state {
-            latency::LatencyState::Normal => (Level::Ok, "feedback delay within limits"),
-            latency::LatencyState::Warning => (Level::Warn, "feedback delay approaching the delay margin"),
-            latency::LatencyState::Fallback => (Level::Error, "feedback delay too close to the delay margin: holding the feedforward spool position"),
+        let margin = s.margin().unwrap_or(f64::NAN);
+        let mu = s.friction();
+        let ms = |x: f64| format!("{:.3}", x * 1e3);
+        let aged = |age: f64, never: bool| {
+            if never {
+                format!("never received ({age:.3} s since start)")
+            } else {
+                format!("{} ms old", ms(age))
+            }
         };
+        let mut parts: Vec<(Level, String)> = Vec::new();
+        match self.health {
+            FeedbackHealth::Lost { age, never } => parts.push((
+                Level::Error,
+                format!(
+                    "plant lost: {topic} {} (node.feedback_lost_age {} s): not commanding the valve",
+                    aged(age, never),
+                    self.cfg.node.feedback_lost_age
+                ),
+            )),
+            FeedbackHealth::Stale { age, never } => parts.push((
+                Level::Error,
+                format!(
+                    "{topic} {}: beyond the {} ms delay margin at mu {mu:.2} (effective delay {} ms); holding the feedforward spool position",
+                    aged(age, never),
+                    ms(margin),
+                    ms(latency::effective_delay(age, period)),
+                ),
+            )),
+            FeedbackHealth::Fresh => {}
+        }
+        if !matches!(self.health, FeedbackHealth::Lost { .. }) {
+            let d = s.delay_stats();
+            match s.state {
+                latency::LatencyState::Normal => {}
+                latency::LatencyState::Warning => parts.push((
+                    Level::Warn,
+                    format!(
+                        "feedback delay approaching the delay margin: p99 {} ms of {} ms",
+                        ms(d.p99),
+                        ms(margin)
+                    ),
+                )),
+                latency::LatencyState::Fallback => parts.push((
+                    Level::Error,
+                    format!(
+                        "feedback delay too close to the delay margin (p99 {} ms of {} ms over the last {} s): holding the feedforward spool position",
+                        ms(d.p99),
+                        ms(margin),
+                        self.cfg.node.latency_window
+                    ),
+                )),
+            }
+        }
+        if let Some(e) = self.demand_override {
+            parts.push((
+                Level::Error,
+                format!(
+                    "force_demand: none accepted for over node.demand_deadman = {} s: applying the emergency demand {e} N",
+                    self.cfg.node.demand_deadman
+                ),
+            ));
+        }
+        let level = parts.iter().map(|p| p.0).max().unwrap_or(Level::Ok);
+        let message = if parts.is_empty() {
+            "feedback fresh, delay within limits".to_string()
+        } else {
+            parts
+                .into_iter()
+                .map(|p| p.1)
+                .collect::<Vec<_>>()
+                .join("; ")
+        };
+        let (age_ms, never) = match self.health {
+            FeedbackHealth::Fresh => (ms(self.feedback_age), false),
+            FeedbackHealth::Stale { age, never } | FeedbackHealth::Lost { age, never } => {
+                (ms(age), never)
+            }
+        };
+        let d = s.delay_stats();
+        let a = s.age_stats();
         ControllerOutput::Diagnostic(Diagnostic {
             level,
-            message: message.to_string(),
+            message,
             values: vec![
+                ("feedback_topic".into(), topic.into()),
+                ("feedback_age_ms".into(), age_ms),
+                ("feedback_never_received".into(), never.to_string()),
+                ("feedback_delay_ms".into(), ms(s.last_delay)),
+                ("delay_p50_ms".into(), ms(d.p50)),
+                ("delay_p99_ms".into(), ms(d.p99)),
+                ("delay_max_ms".into(), ms(d.max)),
+                ("feedback_age_p50_ms".into(), ms(a.p50)),
+                ("feedback_age_p99_ms".into(), ms(a.p99)),
+                ("feedback_age_max_ms".into(), ms(a.max)),
+                ("window_ticks".into(), s.window_len().to_string()),
+                ("delay_margin_ms".into(), ms(margin)),
+                ("friction_estimate".into(), format!("{mu:.3}")),
                 (
-                    "feedback_delay_ms".into(),
-                    format!("{:.3}", s.last_delay * 1e3),
+                    "friction_source".into(),
+                    if s.friction_estimated() {
+                        "estimated"
+                    } else {
+                        "nominal"
+                    }
+                    .into(),
                 ),
-                ("peak_delay_ms".into(), format!("{:.3}", s.peak() * 1e3)),
-                ("delay_margin_ms".into(), format!("{:.3}", margin * 1e3)),
+                (
+                    "demand_n".into(),
+                    format!("{}", self.demand_override.unwrap_or(self.latest_demand.1)),
+                ),
             ],
         })
     }
@@ -747,13 +979,6 @@ fn secs(ns: i64) -> f64 {
     ns as f64 * 1e-9
 }
 
-fn normal_spool(c: &ControllerOutput) -> f64 {
-    match c {
-        ControllerOutput::Command { spool_position, .. } => *spool_position,
-        ControllerOutput::Diagnostic { .. } => 0.0,
-    }
-}
-
 /// What the controller loop runs on: [`LoopIo`] on its inputs and outputs. The DDS shell
 /// implements it on subscriptions it `take`s from directly (no async stream, no extra
 /// thread hop); [`run`] uses [`brake_node::driver::ChannelIo`] for tests.
@@ -762,7 +987,8 @@ pub type ControllerLoopIo<'a> = dyn LoopIo<ControllerInput, ControllerOutput> + 
 /// Loop timing measured in real-time mode, reported on `/diagnostics` once a second.
 #[derive(Debug, Clone, Default)]
 pub struct LoopStats {
-    /// Age of the feedback each step acted on (step time minus the sample's stamp) [ns].
+    /// Age of the feedback each step acted on (step time minus the sample's stamp) [ns],
+    /// since start (`/diagnostics` reports the recent window's instead).
     pub feedback_age: Histogram,
     /// How late each tick woke after its deadline [ns] (wall clock only).
     pub wake_late: Histogram,
@@ -775,13 +1001,10 @@ impl LoopStats {
     /// The figures as `/diagnostics` key/values (times in ms).
     pub fn values(&self) -> Vec<(String, String)> {
         let ms = |ns: i64| format!("{:.4}", ns as f64 * 1e-6);
-        let a = &self.feedback_age;
+        // The feedback age's figures come from the supervisor's recent window instead.
         vec![
             ("ticks".into(), self.ticks.to_string()),
             ("missed_periods".into(), self.missed.to_string()),
-            ("feedback_age_p50_ms".into(), ms(a.quantile_ns(0.5))),
-            ("feedback_age_p99_ms".into(), ms(a.quantile_ns(0.99))),
-            ("feedback_age_max_ms".into(), ms(a.max_ns())),
             (
                 "wake_late_p99_ms".into(),
                 ms(self.wake_late.quantile_ns(0.99)),
@@ -956,15 +1179,29 @@ fn real_time_step(
     if trigger != i64::MIN {
         stats.feedback_age.record(now - trigger);
     }
-    let before = st.supervisor.state;
-    let c = st.step_supervised(now);
-    if !io.emit(c) || !st.flush(io) {
+    let before = st.supervision_key();
+    // No command while the plant is lost: the plant's own watchdog takes over when
+    // valve_command stops (docs/fail_safe.md, "Controller side").
+    if let Some(c) = st.step_supervised(now) {
+        if !io.emit(c) {
+            return false;
+        }
+    }
+    if !st.flush(io) {
         return false;
     }
-    if st.supervisor.state != before || now.saturating_sub(st.last_report_ns) >= 1_000_000_000 {
+    let changed = st.supervision_key() != before;
+    if changed || now.saturating_sub(st.last_report_ns) >= 1_000_000_000 {
         st.last_report_ns = now;
         let mut r = st.latency_report();
         if let ControllerOutput::Diagnostic(d) = &mut r {
+            if changed {
+                match d.level {
+                    Level::Ok => tracing::info!("{}", d.message),
+                    Level::Warn => tracing::warn!("{}", d.message),
+                    _ => tracing::error!("{}", d.message),
+                }
+            }
             d.values.extend(stats.values());
         }
         if !io.emit(r) {
