@@ -776,7 +776,14 @@ impl State {
             })
             .flatten();
         let period = self.cfg.integration.step;
-        let state = self.supervisor.observe(age, period, now_ns, demand, mu);
+        // Never received is no delay to measure: kept out of the window, so the first
+        // fresh sample closes the loop at once.
+        let state = if never {
+            self.supervisor.estimate = self.supervisor.estimate_for(demand);
+            self.supervisor.state
+        } else {
+            self.supervisor.observe(age, period, now_ns, demand, mu)
+        };
         let stale = never
             || self
                 .supervisor
@@ -1405,5 +1412,268 @@ mod admission_tests {
         cfg.integration.step = 0.001;
         cfg.integration.substeps = 10;
         cfg.validate().unwrap();
+    }
+}
+
+#[cfg(test)]
+mod supervision_tests {
+    use super::*;
+    use brake_msgs::ValveCommand;
+
+    const DEMAND: f64 = 1570.8;
+    const PERIOD_NS: i64 = 500_000;
+
+    fn real_time(f: impl FnOnce(&mut ControllerNodeConfig)) -> State {
+        let mut cfg = ControllerNodeConfig::default();
+        cfg.node.mode = TimingMode::RealTime;
+        cfg.integration.step = 0.5e-3;
+        cfg.integration.substeps = 10;
+        f(&mut cfg);
+        cfg.validate().unwrap();
+        State::new(cfg).unwrap()
+    }
+
+    fn mode(c: &Option<ControllerOutput>) -> Option<u8> {
+        match c {
+            Some(ControllerOutput::Command { mode, .. }) => Some(*mode),
+            _ => None,
+        }
+    }
+
+    fn report(st: &mut State) -> Diagnostic {
+        match st.latency_report() {
+            ControllerOutput::Diagnostic(d) => d,
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn demand_at(st: &mut State, t: i64, force: f64) {
+        st.accept(
+            ControllerInput::Demand {
+                writer: Default::default(),
+                stamp_ns: 0,
+                force,
+            },
+            Some(t),
+            NodeClock::wall(secs(t)),
+        )
+        .unwrap();
+    }
+
+    /// Feedback at `t` stamped `age_ns` earlier: F_S and the pressure of 50 bar at mu0.
+    fn feedback(st: &mut State, t: i64, age_ns: i64) {
+        st.latest_force = (t - age_ns, DEMAND);
+        st.latest_pressure = (t - age_ns, st.cfg.open_loop.pressure_for(DEMAND));
+    }
+
+    /// Never received feedback is not an age of 0: from the first tick the spool is held at
+    /// the feedforward position with an ERROR naming the topic, after
+    /// `node.feedback_lost_age` the controller stops commanding, and the first fresh
+    /// sample closes the loop.
+    #[test]
+    fn never_received_feedback_holds_then_stops_commanding_then_recovers() {
+        let mut st = real_time(|_| {});
+        demand_at(&mut st, 0, DEMAND);
+        let ff = latency::estimate(&st.cfg.law_params(), DEMAND, 0.38)
+            .unwrap()
+            .feedforward_spool;
+        let c = st.step_supervised(0);
+        assert_eq!(mode(&c), Some(ValveCommand::MODE_SAFE_FALLBACK));
+        let Some(ControllerOutput::Command { spool_position, .. }) = c else {
+            unreachable!()
+        };
+        assert!(
+            (spool_position - ff).abs() < 0.02 * ff.abs(),
+            "{spool_position} vs {ff}"
+        );
+        let d = report(&mut st);
+        assert_eq!(d.level, Level::Error);
+        assert!(
+            d.message.contains("supporting_force never received"),
+            "{}",
+            d.message
+        );
+        // 0.1 s default lost age: 200 ticks of 0.5 ms still hold, the next one stops.
+        let mut t = 0;
+        let mut held = 1;
+        loop {
+            t += PERIOD_NS;
+            match mode(&st.step_supervised(t)) {
+                Some(ValveCommand::MODE_SAFE_FALLBACK) => held += 1,
+                None => break,
+                other => panic!("{other:?} at {t}"),
+            }
+        }
+        assert_eq!(held, 201, "stopped at {t} ns");
+        let d = report(&mut st);
+        assert_eq!(d.level, Level::Error);
+        assert!(
+            d.message
+                .contains("plant lost: supporting_force never received"),
+            "{}",
+            d.message
+        );
+        assert!(st.step_supervised(t + PERIOD_NS).is_none());
+        // The plant is back: the loop closes on the first fresh sample.
+        t += 2 * PERIOD_NS;
+        feedback(&mut st, t, 150_000);
+        assert_eq!(
+            mode(&st.step_supervised(t)),
+            Some(ValveCommand::MODE_HYDROMECHANICAL)
+        );
+        assert_eq!(report(&mut st).level, Level::Ok);
+    }
+
+    /// Feedback older than the margin at the operating point falls back in that very tick,
+    /// with its age; fresh feedback ends the ERROR at once (the latency window closes the
+    /// loop when the late samples have left it). Gone for longer than the lost age: no
+    /// command.
+    #[test]
+    fn feedback_older_than_the_margin_falls_back_at_once_and_lost_stops_commanding() {
+        let mut st = real_time(|_| {});
+        demand_at(&mut st, 0, DEMAND);
+        let mut t = 0;
+        for _ in 0..100 {
+            t += PERIOD_NS;
+            feedback(&mut st, t, 150_000);
+            assert_eq!(
+                mode(&st.step_supervised(t)),
+                Some(ValveCommand::MODE_HYDROMECHANICAL)
+            );
+        }
+        let margin = st.supervisor.margin().unwrap();
+        assert!((margin - 1.63e-3).abs() < 0.05e-3, "{margin}");
+        // The plant stops publishing: the last sample ages.
+        let last = t - 150_000;
+        let mut stale_at = None;
+        let mut lost_at = None;
+        for _ in 0..400 {
+            t += PERIOD_NS;
+            match mode(&st.step_supervised(t)) {
+                Some(ValveCommand::MODE_SAFE_FALLBACK) => {
+                    stale_at.get_or_insert(t);
+                }
+                Some(m) => assert!(stale_at.is_none(), "mode {m} after the fallback"),
+                None => {
+                    lost_at.get_or_insert(t);
+                }
+            }
+        }
+        let stale_age = secs(stale_at.unwrap() - last);
+        // The first tick whose effective delay (age + 0.25 ms) exceeds the margin.
+        assert!(
+            stale_age + 0.25e-3 > margin && stale_age + 0.25e-3 - PERIOD_NS as f64 * 1e-9 <= margin,
+            "fell back at age {stale_age}"
+        );
+        let lost_age = secs(lost_at.unwrap() - last);
+        assert!(
+            (0.1..0.1 + 0.6e-3).contains(&lost_age),
+            "lost at age {lost_age}"
+        );
+        let d = report(&mut st);
+        assert!(
+            d.message.starts_with("plant lost: supporting_force"),
+            "{}",
+            d.message
+        );
+        // Back: fresh samples end the feedback ERROR at once.
+        t += PERIOD_NS;
+        feedback(&mut st, t, 150_000);
+        let c = st.step_supervised(t);
+        assert!(c.is_some());
+        assert!(matches!(st.health, FeedbackHealth::Fresh));
+        // Hold 2 ms of age once more: stale ERROR naming the topic and its age.
+        t += PERIOD_NS;
+        feedback(&mut st, t, 2_000_000);
+        assert_eq!(
+            mode(&st.step_supervised(t)),
+            Some(ValveCommand::MODE_SAFE_FALLBACK)
+        );
+        let d = report(&mut st);
+        assert_eq!(d.level, Level::Error);
+        assert!(
+            d.message
+                .contains("supporting_force 2.000 ms old: beyond the"),
+            "{}",
+            d.message
+        );
+        // The window still holds the outage's late ticks; it closes the loop within one
+        // window (1 s) of fresh feedback.
+        let mut closed = None;
+        for k in 0..2100 {
+            t += PERIOD_NS;
+            feedback(&mut st, t, 150_000);
+            if mode(&st.step_supervised(t)) == Some(ValveCommand::MODE_HYDROMECHANICAL) {
+                closed = Some(k);
+                break;
+            }
+        }
+        let k = closed.expect("did not close within 1.05 s");
+        assert!(k <= 2000, "{k}");
+    }
+
+    /// The demand is a setpoint: with no deadman it holds for ever (`ros2 topic pub
+    /// --once`); a deadman applies the emergency demand once it has expired, with an ERROR,
+    /// and a new demand ends it.
+    #[test]
+    fn demand_holds_unless_a_deadman_expires() {
+        let set_force = |c: Option<ControllerOutput>| match c {
+            Some(ControllerOutput::Command { set_force, .. }) => set_force,
+            other => panic!("{other:?}"),
+        };
+        let mut st = real_time(|_| {});
+        demand_at(&mut st, 0, DEMAND);
+        let t = 600_000_000_000; // ten minutes later
+        feedback(&mut st, t, 150_000);
+        let f = set_force(st.step_supervised(t));
+        assert_eq!(f, st.valve.law().set_force(DEMAND));
+        assert!(st.demand_override.is_none());
+
+        let mut st = real_time(|c| {
+            c.node.demand_deadman = 0.5;
+            c.node.emergency_demand = 1000.0;
+        });
+        demand_at(&mut st, 0, DEMAND);
+        let t = 500_000_000;
+        feedback(&mut st, t, 150_000);
+        assert_eq!(
+            set_force(st.step_supervised(t)),
+            st.valve.law().set_force(DEMAND)
+        );
+        let t = t + PERIOD_NS;
+        feedback(&mut st, t, 150_000);
+        assert_eq!(
+            set_force(st.step_supervised(t)),
+            st.valve.law().set_force(1000.0)
+        );
+        let d = report(&mut st);
+        assert_eq!(d.level, Level::Error);
+        assert!(
+            d.message.contains("emergency demand 1000 N"),
+            "{}",
+            d.message
+        );
+        demand_at(&mut st, t, 2000.0);
+        let t = t + PERIOD_NS;
+        feedback(&mut st, t, 150_000);
+        assert_eq!(
+            set_force(st.step_supervised(t)),
+            st.valve.law().set_force(2000.0)
+        );
+    }
+
+    #[test]
+    fn new_parameters_are_validated() {
+        let bad = |f: fn(&mut ControllerNodeConfig), field: &str| {
+            let mut c = ControllerNodeConfig::default();
+            f(&mut c);
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains(field), "{e}");
+        };
+        bad(|c| c.node.demand_deadman = -1.0, "node.demand_deadman");
+        bad(|c| c.node.demand_deadman = f64::NAN, "node.demand_deadman");
+        bad(|c| c.node.emergency_demand = 1e9, "node.emergency_demand");
+        bad(|c| c.node.feedback_lost_age = 0.0, "node.feedback_lost_age");
+        bad(|c| c.node.latency_window = 0.0, "node.latency_window");
     }
 }

@@ -1,7 +1,9 @@
 //! Real-time mode supervises the age of the F_S feedback against the delay margin at the
-//! operating point: a fresh feedback keeps the hydromechanical law; a delay near the
-//! margin raises an error diagnostic and holds the model's feedforward spool position
-//! (MODE_SAFE_FALLBACK); a second of fresh feedback closes the loop again.
+//! operating point: feedback never received holds the model's feedforward spool position
+//! (MODE_SAFE_FALLBACK) with an ERROR; fresh feedback keeps the hydromechanical law; a
+//! window of delays near the margin raises an ERROR and holds the feedforward position; a
+//! window (1 s) of fresh feedback closes the loop again; feedback gone for longer than
+//! `node.feedback_lost_age` stops the commands (the plant's watchdog takes over).
 
 use brake_controller_node::latency::estimate;
 use brake_controller_node::{
@@ -19,16 +21,50 @@ fn clock() -> i64 {
 
 const DEMAND: f64 = 1570.8;
 
-/// Feeds F_S samples of the given age for `n` ticks of the fake clock and returns the
-/// commands' modes and the diagnostic levels seen.
+/// What came out while feeding: the commands' modes with the fake time they were seen at
+/// [ns], the diagnostics, and the last spool position.
+#[derive(Debug, Default)]
+struct Seen {
+    modes: Vec<(u8, i64)>,
+    diagnostics: Vec<Diagnostic>,
+    y: f64,
+}
+
+impl Seen {
+    fn levels(&self) -> Vec<Level> {
+        self.diagnostics.iter().map(|d| d.level).collect()
+    }
+}
+
+fn drain(rx: &mut mpsc::Receiver<ControllerOutput>, seen: &mut Seen) {
+    while let Ok(o) = rx.try_recv() {
+        match o {
+            ControllerOutput::Command {
+                mode,
+                spool_position,
+                ..
+            } => {
+                seen.modes.push((mode, NOW.load(Ordering::SeqCst)));
+                seen.y = spool_position;
+            }
+            ControllerOutput::Diagnostic(d) => seen.diagnostics.push(d),
+        }
+    }
+}
+
+/// Feeds F_S samples of the given age for `n` ticks of the fake clock and returns what
+/// came out.
 async fn feed(
     tx: &mpsc::Sender<ControllerInput>,
     rx: &mut mpsc::Receiver<ControllerOutput>,
     age_ns: i64,
     n: usize,
     step_ns: i64,
-) -> (Vec<u8>, Vec<Level>, f64) {
-    let (mut modes, mut levels, mut y) = (Vec::new(), Vec::new(), f64::NAN);
+) -> Seen {
+    let mut seen = Seen {
+        y: f64::NAN,
+        ..Default::default()
+    };
     for _ in 0..n {
         // Stamp the sample for the next fake instant, let it arrive, then move the clock
         // there: every tick sees this sample at most `age_ns` old.
@@ -43,21 +79,9 @@ async fn feed(
         NOW.store(next, Ordering::SeqCst);
         // Let at least one tick (0.2 ms period) see the moved clock with this sample.
         tokio::time::sleep(std::time::Duration::from_micros(300)).await;
-        while let Ok(o) = rx.try_recv() {
-            match o {
-                ControllerOutput::Command {
-                    mode,
-                    spool_position,
-                    ..
-                } => {
-                    modes.push(mode);
-                    y = spool_position;
-                }
-                ControllerOutput::Diagnostic(Diagnostic { level, .. }) => levels.push(level),
-            }
-        }
+        drain(rx, &mut seen);
     }
-    (modes, levels, y)
+    seen
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -93,41 +117,115 @@ async fn delay_near_the_margin_falls_back_and_recovers() {
     })
     .await
     .unwrap();
+    use brake_msgs::ValveCommand as V;
 
-    // Fresh feedback (0.1 ms old): the hydromechanical law, no warning.
-    let (modes, levels, _) = feed(&tx, &mut rx, 100_000, 100, 1_000_000).await;
+    // No feedback yet: held at the feedforward position, ERROR naming the topic.
+    tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    let mut seen = Seen::default();
+    drain(&mut rx, &mut seen);
     assert!(
-        !modes.is_empty()
-            && modes
-                .iter()
-                .all(|m| *m == brake_msgs::ValveCommand::MODE_HYDROMECHANICAL),
-        "{modes:?}"
+        !seen.modes.is_empty() && seen.modes.iter().all(|m| m.0 == V::MODE_SAFE_FALLBACK),
+        "{:?}",
+        seen.modes
     );
-    assert!(levels.iter().all(|l| *l == Level::Ok), "{levels:?}");
-
-    // Feedback 0.9 x margin old: error diagnostic and the feedforward spool position.
-    let late = (0.9 * margin.delay_margin * 1e9) as i64;
-    let (modes, levels, y) = feed(&tx, &mut rx, late, 100, 1_000_000).await;
+    assert!((seen.y - margin.feedforward_spool).abs() < 0.02 * margin.feedforward_spool.abs());
     assert!(
-        levels.contains(&Level::Error),
-        "no error diagnostic: {levels:?} {modes:?}"
+        seen.diagnostics
+            .iter()
+            .any(|d| d.level == Level::Error
+                && d.message.contains("supporting_force never received")),
+        "{:?}",
+        seen.diagnostics
+    );
+
+    // Fresh feedback (0.1 ms old): the hydromechanical law from the first sample on, OK.
+    let seen = feed(&tx, &mut rx, 100_000, 100, 1_000_000).await;
+    let first = seen
+        .modes
+        .iter()
+        .position(|m| m.0 == V::MODE_HYDROMECHANICAL)
+        .expect("loop never closed");
+    assert!(
+        seen.modes[first..]
+            .iter()
+            .all(|m| m.0 == V::MODE_HYDROMECHANICAL),
+        "{:?}",
+        seen.modes
     );
     assert_eq!(
-        modes.last(),
-        Some(&brake_msgs::ValveCommand::MODE_SAFE_FALLBACK)
+        seen.levels().last(),
+        Some(&Level::Ok),
+        "{:?}",
+        seen.diagnostics
     );
+
+    // Feedback 0.9 x margin old (effective delay 0.9 x margin + 0.1 ms): the window's p99
+    // is over the fallback share: ERROR and the feedforward spool position.
+    let late = (0.9 * margin.delay_margin * 1e9) as i64;
+    let seen = feed(&tx, &mut rx, late, 100, 1_000_000).await;
     assert!(
-        (y - margin.feedforward_spool).abs() < 1e-12,
-        "held spool {y} vs feedforward {}",
+        seen.levels().contains(&Level::Error),
+        "no error diagnostic: {:?} {:?}",
+        seen.diagnostics,
+        seen.modes
+    );
+    assert_eq!(seen.modes.last().map(|m| m.0), Some(V::MODE_SAFE_FALLBACK));
+    assert!(
+        (seen.y - margin.feedforward_spool).abs() < 1e-12,
+        "held spool {} vs feedforward {}",
+        seen.y,
         margin.feedforward_spool
     );
 
-    // Fresh again: the loop closes after one second of calm (fake time runs 10 ms per sample).
-    let (modes, _, _) = feed(&tx, &mut rx, 100_000, 200, 10_000_000).await;
+    // Fresh again: the loop closes when the late samples have left the 1 s window (fake
+    // time runs 10 ms per sample), not before 0.98 s, not after 1.05 s.
+    let t_fresh = NOW.load(Ordering::SeqCst);
+    let seen = feed(&tx, &mut rx, 100_000, 200, 10_000_000).await;
     assert_eq!(
-        modes.last(),
-        Some(&brake_msgs::ValveCommand::MODE_HYDROMECHANICAL),
+        seen.modes.last().map(|m| m.0),
+        Some(V::MODE_HYDROMECHANICAL),
         "did not recover"
+    );
+    let closed = seen
+        .modes
+        .iter()
+        .find(|m| m.0 == V::MODE_HYDROMECHANICAL)
+        .unwrap()
+        .1;
+    let after = (closed - t_fresh) as f64 * 1e-9;
+    assert!(
+        (0.98..=1.05).contains(&after),
+        "closed {after} s after the fault"
+    );
+
+    // The plant stops: 0.2 s without F_S is beyond the 0.1 s lost age: no commands at all,
+    // ERROR "plant lost" naming the topic and its age.
+    NOW.fetch_add(200_000_000, Ordering::SeqCst);
+    tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    let mut change = Seen::default();
+    drain(&mut rx, &mut change);
+    assert!(
+        change
+            .diagnostics
+            .iter()
+            .any(|d| d.level == Level::Error
+                && d.message.contains("plant lost: supporting_force 20")),
+        "{:?}",
+        change.diagnostics
+    );
+    tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    let mut seen = Seen::default();
+    drain(&mut rx, &mut seen);
+    assert!(
+        seen.modes.is_empty(),
+        "commanded while lost: {:?}",
+        seen.modes
+    );
+    // And back: the first fresh sample commands again.
+    let seen = feed(&tx, &mut rx, 100_000, 5, 1_000_000).await;
+    assert!(
+        !seen.modes.is_empty(),
+        "no command after the plant came back"
     );
     drop(tx);
     task.await.unwrap().unwrap();
