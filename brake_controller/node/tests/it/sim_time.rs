@@ -41,6 +41,9 @@ async fn real_time_mode_follows_the_sim_clock() {
     cfg.node.mode = TimingMode::RealTime;
     cfg.node.max_input_age = 0.05;
     cfg.integration.step = 0.001;
+    // This test is about the clock: the 200 ms jump below must not count as a lost plant
+    // (which stops the commands: tests in latency_fallback.rs and lib.rs).
+    cfg.node.feedback_lost_age = 1.0;
     let (tx, inputs) = mpsc::channel(64);
     let (outputs, mut rx) = mpsc::channel(1024);
     let (_utx, updates) = watch::channel(cfg.clone());
