@@ -168,6 +168,11 @@ pub struct WriterCheck {
     /// When the owner's presence was last looked up: a flood from a foreign writer must
     /// not turn into a discovery scan per sample.
     pub last_owner_lookup: Option<Instant>,
+    /// Real time: an owner silent this long has lost its topic to the next writer
+    /// (see [`WriterCheck::release_after_silence`]); `None` keeps it until it left.
+    pub release_after: Option<Duration>,
+    /// When the owner's last sample was admitted.
+    pub owner_seen: Option<Instant>,
 }
 
 /// How often a foreign writer's samples make the pump ask whether the owner has left.
@@ -179,7 +184,19 @@ impl WriterCheck {
             types,
             gate,
             last_owner_lookup: None,
+            release_after: None,
+            owner_seen: None,
         }
+    }
+
+    /// Hands a one-writer topic to the next writer once its owner sent nothing for
+    /// `silence` (a writer named by a parameter excepted). For real-time loops: a node
+    /// killed with SIGKILL leaves discovery only when its lease runs out (50 s with
+    /// RustDDS), so without this its restarted successor would be refused that long; an
+    /// owner silent longer than its inputs may be old has nothing valid left to say.
+    pub fn release_after_silence(mut self, silence: Duration) -> Self {
+        self.release_after = Some(silence);
+        self
     }
 
     /// The type check, then the writer gate. A loop topic whose first writer has left is
@@ -187,13 +204,36 @@ impl WriterCheck {
     /// writer named by a parameter is never replaced.
     pub fn check(&mut self, writer: WriterId) -> Result<(), Rejection> {
         self.types.check(writer)?;
+        let now = Instant::now();
         match self.gate.admit(writer) {
+            Err(Rejection::ForeignWriter { topic, owner, .. }) if self.silent(now) => {
+                let silent_s = self.owner_seen.map(|t| now.duration_since(t).as_secs_f64());
+                tracing::warn!(topic = %topic, writer = %writer, silent = %owner, silent_s, "the topic's writer fell silent; taking it from the next one");
+                self.gate.hand_over(writer);
+                self.owner_seen = Some(now);
+                Ok(())
+            }
             Err(Rejection::ForeignWriter { topic, owner, .. }) if self.may_take_over(owner) => {
                 tracing::warn!(topic = %topic, writer = %writer, left = %owner, "the topic's writer left; taking it from the next one");
                 self.gate.hand_over(writer);
+                self.owner_seen = Some(now);
+                Ok(())
+            }
+            Ok(()) => {
+                self.owner_seen = Some(now);
                 Ok(())
             }
             r => r,
+        }
+    }
+
+    /// Whether the owner has been silent past [`WriterCheck::release_after_silence`].
+    fn silent(&self, now: Instant) -> bool {
+        match (self.release_after, self.owner_seen) {
+            (Some(limit), Some(seen)) => {
+                !self.gate.owner_named() && now.duration_since(seen) >= limit
+            }
+            _ => false,
         }
     }
 
@@ -409,6 +449,41 @@ mod tests {
         known.lock().unwrap().retain(|w| *w != first);
         std::thread::sleep(OWNER_LOOKUP_EVERY);
         assert!(named.check(restarted).is_err());
+    }
+
+    #[test]
+    fn a_silent_owner_loses_its_topic_to_the_next_writer_in_real_time() {
+        let first = WriterId([1; 16]);
+        let restarted = WriterId([2; 16]);
+        // Discovery still lists both (a SIGKILLed owner stays there until its lease ends).
+        let types = || {
+            TypeCheck::new(
+                "valve_command",
+                "brake_msgs::msg::dds_::ValveCommand_",
+                Box::new(|_| Some("brake_msgs::msg::dds_::ValveCommand_".to_string())),
+            )
+        };
+        let silence = Duration::from_millis(50);
+        let mut c = WriterCheck::new(types(), WriterGate::single("valve_command", None))
+            .release_after_silence(silence);
+        assert!(c.check(first).is_ok());
+        // The owner just wrote: the other writer is foreign.
+        assert_eq!(c.check(restarted).unwrap_err().kind(), "foreign_writer");
+        assert!(c.check(first).is_ok());
+        std::thread::sleep(silence);
+        assert!(c.check(restarted).is_ok(), "owner silent: handed over");
+        assert_eq!(c.check(first).unwrap_err().kind(), "foreign_writer");
+        // A named owner keeps its topic however long it is silent.
+        let mut named = WriterCheck::new(types(), WriterGate::single("valve_command", Some(first)))
+            .release_after_silence(silence);
+        assert!(named.check(first).is_ok());
+        std::thread::sleep(silence);
+        assert!(named.check(restarted).is_err());
+        // Without the release (lockstep) silence alone hands nothing over.
+        let mut kept = WriterCheck::new(types(), WriterGate::single("valve_command", None));
+        assert!(kept.check(first).is_ok());
+        std::thread::sleep(silence);
+        assert!(kept.check(restarted).is_err());
     }
 
     #[test]

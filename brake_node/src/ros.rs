@@ -32,6 +32,46 @@ pub fn reliable_qos() -> QosProfile {
         .history(History::KeepLast { depth: 10 })
 }
 
+/// Reliable, volatile, keep-last 10, and a write never waits for room: what every loop
+/// writer offers in real-time mode. RustDDS 0.15.1 admits at most 8192 (its default
+/// `max_samples`) samples that a matched *reliable* reader has not acknowledged, and drops
+/// a reader that stopped acknowledging only when its participant's lease (50 s) runs
+/// out; a full window then makes each write wait `max_blocking_time`. In real time a
+/// sample that cannot go out now is worth nothing later, so it is dropped at once
+/// (`WouldBlock`) instead of stalling the loop (docs/fail_safe.md, "Liveness").
+pub fn realtime_writer_qos() -> QosProfile {
+    reliable_qos().reliability(Reliability::Reliable {
+        when_full: WhenFull::Wait(Duration::ZERO),
+    })
+}
+
+/// Best-effort, volatile, keep-last 10: what every loop node reads with in real-time mode.
+/// RustDDS's send window counts only reliable readers, so a best-effort reader that dies
+/// can never hold a writer back; in real time only the newest sample matters anyway. It
+/// matches reliable writers (rclpy, `ros2 topic pub`) as well as best-effort ones.
+pub fn realtime_reader_qos() -> QosProfile {
+    reliable_qos().reliability(Reliability::BestEffort)
+}
+
+/// The QoS a node of timing `mode` publishes its loop topics with: lockstep keeps
+/// [`reliable_qos`] (its loop relies on every sample, and a full window is back-pressure);
+/// real time [`realtime_writer_qos`].
+pub fn writer_qos(mode: crate::timing::TimingMode) -> QosProfile {
+    match mode {
+        crate::timing::TimingMode::Lockstep => reliable_qos(),
+        crate::timing::TimingMode::RealTime => realtime_writer_qos(),
+    }
+}
+
+/// The QoS a node of timing `mode` subscribes its inputs with: lockstep [`reliable_qos`],
+/// real time [`realtime_reader_qos`].
+pub fn reader_qos(mode: crate::timing::TimingMode) -> QosProfile {
+    match mode {
+        crate::timing::TimingMode::Lockstep => reliable_qos(),
+        crate::timing::TimingMode::RealTime => realtime_reader_qos(),
+    }
+}
+
 /// Best-effort, keep-last 1: for readers of fast loop signals in real-time mode, where only
 /// the newest sample matters and a best-effort rig driver must still match.
 pub fn latest_qos() -> QosProfile {
@@ -59,6 +99,22 @@ impl LoopQos {
         match self {
             LoopQos::Reliable => reliable_qos(),
             LoopQos::BestEffort => reliable_qos().reliability(Reliability::BestEffort),
+        }
+    }
+
+    /// The writer QoS of a loop topic in timing `mode`: [`writer_qos`], or best effort.
+    pub fn writer(self, mode: crate::timing::TimingMode) -> QosProfile {
+        match self {
+            LoopQos::Reliable => writer_qos(mode),
+            LoopQos::BestEffort => self.profile(),
+        }
+    }
+
+    /// The reader QoS of a loop topic in timing `mode`: [`reader_qos`], or best effort.
+    pub fn reader(self, mode: crate::timing::TimingMode) -> QosProfile {
+        match self {
+            LoopQos::Reliable => reader_qos(mode),
+            LoopQos::BestEffort => self.profile(),
         }
     }
 }
@@ -821,9 +877,25 @@ pub fn writer_of(info: &ros2_client::MessageInfo) -> crate::input_guard::WriterI
 pub fn forward<M, I>(
     sub: Subscription<M>,
     topic: &'static str,
-    mut check: crate::ingress::WriterCheck,
+    check: crate::ingress::WriterCheck,
     tx: tokio::sync::mpsc::Sender<I>,
     input: impl Fn(M) -> I + Send + 'static,
+) -> tokio::task::JoinHandle<()>
+where
+    M: brake_msgs::RosMessage,
+    I: MalformedInput,
+{
+    forward_from(sub, topic, check, tx, move |m, _| input(m))
+}
+
+/// [`forward`], with the sample's writer given to `input` too (topics of several writers,
+/// whose stamp order is judged per writer).
+pub fn forward_from<M, I>(
+    sub: Subscription<M>,
+    topic: &'static str,
+    mut check: crate::ingress::WriterCheck,
+    tx: tokio::sync::mpsc::Sender<I>,
+    input: impl Fn(M, crate::input_guard::WriterId) -> I + Send + 'static,
 ) -> tokio::task::JoinHandle<()>
 where
     M: brake_msgs::RosMessage,
@@ -835,7 +907,7 @@ where
         while let Some(r) = s.next().await {
             let i = match r {
                 Ok((m, info)) => match check.check(writer_of(&info)) {
-                    Ok(()) => input(m),
+                    Ok(()) => input(m, writer_of(&info)),
                     Err(e) => I::refused(e),
                 },
                 // RustDDS gives no writer for a sample it could not decode.
