@@ -14,7 +14,8 @@ use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
 use brake_node::ingress::WriterCheck;
 use brake_node::input_guard::WriterId;
-use brake_node::ros::{reliable_qos, wall_ns, writer_of, AtEnd, RosNode, StrictCdr};
+use brake_node::ros::{reader_qos, wall_ns, writer_of, AtEnd, RosNode, StrictCdr};
+use brake_node::timing::TimingMode;
 use ros2_client::dds::rustdds::mio1;
 use ros2_client::{Publisher, Subscription};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -196,9 +197,13 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let cfg = tree.config().clone();
     let (tx, updates) = tokio::sync::watch::channel(cfg.clone());
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(tree)), tx)?;
-    let qos = reliable_qos();
-    let fast = cfg.node.loop_qos.profile();
-    let cmd_pub = node.publisher::<ValveCommand>("valve_command", &fast)?;
+    // In real time writers never wait and readers are best effort, so a dead peer cannot
+    // freeze the controller nor the controller a peer (`brake_node::ros::writer_qos`).
+    let mode = cfg.node.mode;
+    let qos = reader_qos(mode);
+    let cmd_pub =
+        node.publisher::<ValveCommand>("valve_command", &cfg.node.loop_qos.writer(mode))?;
+    let fast = cfg.node.loop_qos.reader(mode);
     let poll = mio1::Poll::new().map_err(|e| anyhow::anyhow!("mio poll: {e}"))?;
     let mut demand = node.subscription::<ForceDemand>("force_demand", &qos)?;
     let mut force = node.subscription::<SupportingForce>("supporting_force", &fast)?;
@@ -215,10 +220,17 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         register(&poll, c, 3)?;
     }
     // Demands may come from several writers; every loop topic and /clock from one.
+    // In real time a SIGKILLed plant stays in discovery for its 50 s lease: a restarted
+    // one takes the feedback topics once the old writer was silent for max_input_age.
+    let silence = std::time::Duration::from_secs_f64(cfg.node.max_input_age);
+    let one_writer = |check: WriterCheck| match mode {
+        TimingMode::RealTime => check.release_after_silence(silence),
+        TimingMode::Lockstep => check,
+    };
     let checks = [
         node.writer_check::<ForceDemand>("force_demand", false, None),
-        node.writer_check::<SupportingForce>("supporting_force", true, None),
-        node.writer_check::<FluidPressure>("pressure", true, None),
+        one_writer(node.writer_check::<SupportingForce>("supporting_force", true, None)),
+        one_writer(node.writer_check::<FluidPressure>("pressure", true, None)),
         node.writer_check::<Clock>("/clock", true, None),
     ];
     let (diag_tx, mut diag_rx) = tokio::sync::mpsc::channel::<ControllerOutput>(256);

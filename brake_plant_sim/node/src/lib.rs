@@ -4,5 +4,6 @@
 
 pub mod disturbance;
 pub mod disturbance_shell;
+pub mod fallback;
 pub mod plant;
 pub mod plant_shell;

@@ -48,6 +48,16 @@ pub struct PlantNodeSettings {
     /// Reliability of `supporting_force`, `pressure` and `valve_command` (must match the
     /// controller's: a best-effort writer does not serve reliable readers).
     pub loop_qos: brake_node::ros::LoopQos,
+    /// Real time: with no valid `valve_command` for this long [s] the plant, standing in
+    /// for the rig's valve driver, drives the valve as a conventional pressure-controlled
+    /// brake (docs/fail_safe.md) until a command comes again. At least 2 exchange periods.
+    pub command_watchdog: f64,
+    /// Demand of that fallback [N] when no `force_demand` was ever received or the last
+    /// one is older than `demand_deadman`; 0 releases.
+    pub emergency_demand: f64,
+    /// In the fallback, a demand received longer ago than this [s] gives way to
+    /// `emergency_demand`; 0: a demand is a setpoint and holds until replaced.
+    pub demand_deadman: f64,
     /// Once `duration` is run: `exit` (after the last samples' delivery time) or
     /// `stay_until_signal` (writers stay up for readers that are behind, until
     /// SIGINT/SIGTERM; what `brake_launch` uses, so that it can stop the recorder first).
@@ -61,6 +71,10 @@ pub struct PlantNodeSettings {
 /// Default lead a stamp may have over the receiving node's clock [s]: 20 periods of the
 /// default 50 us step, above the jitter of stamps taken on one host.
 pub const DEFAULT_MAX_FUTURE_STAMP: f64 = 1e-3;
+
+/// Default `node.command_watchdog` [s]: 100 exchange periods at 2 kHz, 50 at 1 kHz, and
+/// the default `node.max_input_age`, beyond which a command is rejected as old anyway.
+pub const DEFAULT_COMMAND_WATCHDOG: f64 = 0.05;
 
 impl Default for PlantNodeSettings {
     fn default() -> Self {
@@ -76,6 +90,9 @@ impl Default for PlantNodeSettings {
             wait_for_subscribers: 1,
             min_readers_per_topic: 0,
             loop_qos: brake_node::ros::LoopQos::Reliable,
+            command_watchdog: DEFAULT_COMMAND_WATCHDOG,
+            emergency_demand: 0.0,
+            demand_deadman: 0.0,
             at_end: brake_node::ros::AtEnd::Exit,
             summary_file: String::new(),
         }
@@ -120,6 +137,26 @@ impl PlantNodeConfig {
             self.node.input_timeout,
             Rule::Positive,
         )?;
+        check(
+            "node.command_watchdog",
+            self.node.command_watchdog,
+            Rule::Within(2.0 * self.integration.step, 3600.0),
+        )?;
+        let max_demand = crate::fallback::fallback_params(
+            &self.plant_params(),
+            self.node.initial_friction_coefficient,
+        )
+        .max_demand();
+        check(
+            "node.emergency_demand",
+            self.node.emergency_demand,
+            Rule::Within(0.0, max_demand),
+        )?;
+        check(
+            "node.demand_deadman",
+            self.node.demand_deadman,
+            Rule::Within(0.0, 1e6),
+        )?;
         brake_node::input_guard::check_input_settings(
             self.node.max_input_age,
             self.node.max_future_stamp,
@@ -150,6 +187,13 @@ pub enum PlantInput {
         suspension_travel: f64,
         arm_length_change: f64,
     },
+    /// `force_demand` (real-time mode only): the supporting-force demand [N] the
+    /// pressure fallback brakes to; several writers, the latest valid one wins.
+    Demand {
+        writer: WriterId,
+        stamp_ns: i64,
+        force: f64,
+    },
     /// `/clock` (real-time mode with `use_sim_time` only): the plant's time.
     Clock { stamp_ns: i64 },
     /// A sample that could not be decoded.
@@ -179,6 +223,9 @@ pub struct PlantSummary {
     pub steps: u64,
     pub accepted: u64,
     pub rejected: u64,
+    /// Times the real-time plant lost the controller and fell back to the conventional
+    /// pressure-controlled brake.
+    pub command_losses: u64,
     /// Outputs of the last step taken.
     pub last: PlantOutputs,
 }
@@ -198,7 +245,13 @@ struct Inputs {
     /// `/clock` with `use_sim_time`: only malformed samples reach it (a clock that jumps
     /// back restarts sim time, it is not rejected).
     clock: InputGuard,
+    demand: InputGuard,
     y: (i64, f64),
+    /// When the last valid command was accepted (plant time [ns]).
+    command_at: Option<i64>,
+    /// The last valid demand [N] and when it was received (plant time [ns]).
+    latest_demand: Option<(i64, f64)>,
+    max_demand: f64,
     mu: (i64, f64),
     geometry: (i64, f64, f64),
     log: RejectionLog,
@@ -216,7 +269,17 @@ impl Inputs {
             suspension: InputGuard::new("suspension", age)
                 .with_max_future(cfg.node.max_future_stamp),
             clock: InputGuard::new("/clock", None),
+            demand: InputGuard::new("force_demand", age)
+                .with_unset_zero_stamps()
+                .with_max_future(cfg.node.max_future_stamp),
             y: (i64::MIN, 0.0),
+            command_at: None,
+            latest_demand: None,
+            max_demand: crate::fallback::fallback_params(
+                &cfg.plant_params(),
+                cfg.node.initial_friction_coefficient,
+            )
+            .max_demand(),
             mu: (i64::MIN, cfg.node.initial_friction_coefficient),
             geometry: (i64::MIN, 0.0, 0.0),
             log: RejectionLog::new(std::time::Duration::from_secs_f64(cfg.node.report_interval)),
@@ -240,6 +303,7 @@ impl Inputs {
                 });
                 let y = self.valve.record_from(w, StampUse::Stamped(s), r)?;
                 self.y = (stamp_ns, y);
+                self.command_at = now_ns.or(self.command_at);
             }
             PlantInput::Friction {
                 stamp_ns,
@@ -277,10 +341,26 @@ impl Inputs {
                 let (dy, dx) = self.suspension.record_from(w, StampUse::Stamped(s), r)?;
                 self.geometry = (stamp_ns, dy, dx);
             }
+            PlantInput::Demand {
+                writer,
+                stamp_ns,
+                force,
+            } => {
+                // The controller's rules: order per writer, zero (or wall on sim time)
+                // stamps apply at receipt, 0 <= force <= what the pilot can set.
+                let s = stamp_ns as f64 * 1e-9;
+                let r = self.demand.judge(writer, s, clock);
+                let used = *r.as_ref().unwrap_or(&StampUse::Stamped(s));
+                let r = r.and_then(|_| self.demand.value("force", force, 0.0, self.max_demand));
+                let f = self.demand.record_from(writer, used, r)?;
+                let at = now_ns.unwrap_or(stamp_ns);
+                self.latest_demand = Some((at, crate::fallback::effective_demand(f)));
+            }
             // Time, not a sample: the real-time loop consumes it before `accept`.
             PlantInput::Clock { .. } => {}
             PlantInput::Malformed { topic, message } => {
                 let guard = match topic.as_str() {
+                    "force_demand" => &mut self.demand,
                     "friction" => &mut self.friction,
                     "suspension" => &mut self.suspension,
                     "/clock" => &mut self.clock,
@@ -290,6 +370,7 @@ impl Inputs {
             }
             PlantInput::Refused(e) => {
                 let guard = match e.topic().rsplit('/').next().unwrap_or_default() {
+                    "force_demand" => &mut self.demand,
                     "friction" => &mut self.friction,
                     "suspension" => &mut self.suspension,
                     "clock" => &mut self.clock,
@@ -303,7 +384,13 @@ impl Inputs {
     }
 
     fn totals(&self) -> (u64, u64) {
-        let g = [&self.valve, &self.friction, &self.suspension, &self.clock];
+        let g = [
+            &self.valve,
+            &self.friction,
+            &self.suspension,
+            &self.clock,
+            &self.demand,
+        ];
         (
             g.iter().map(|g| g.accepted).sum(),
             g.iter().map(|g| g.rejected_total()).sum(),
@@ -328,6 +415,8 @@ pub struct PlantCore {
     last: PlantOutputs,
     /// Inputs and pose of the step published last: what [`PlantCore::step`] integrates.
     held: Option<(PlantInputs, LinkagePose)>,
+    /// Real time: the watchdog on `valve_command` and its pressure fallback.
+    watchdog: crate::fallback::CommandWatchdog,
 }
 
 impl PlantCore {
@@ -340,7 +429,44 @@ impl PlantCore {
             k: 0,
             last: PlantOutputs::default(),
             held: None,
+            watchdog: crate::fallback::CommandWatchdog::new(
+                crate::fallback::WatchdogSettings {
+                    limit_ns: brake_node::timing::nanos_of_secs(cfg.node.command_watchdog),
+                    emergency_demand: cfg.node.emergency_demand,
+                    deadman_ns: (cfg.node.demand_deadman > 0.0)
+                        .then(|| brake_node::timing::nanos_of_secs(cfg.node.demand_deadman)),
+                    period: cfg.integration.step,
+                    substeps: cfg.integration.substeps,
+                },
+                &cfg.plant_params(),
+                cfg.node.initial_friction_coefficient,
+            )?,
         })
+    }
+
+    /// Real time, after [`PlantCore::publish`] at `t_ns` and before [`PlantCore::step`]
+    /// of `periods`: the watchdog on `valve_command`. Without a valid command for
+    /// `node.command_watchdog` the spool follows the conventional pressure-controlled
+    /// brake at the last demand (or `node.emergency_demand`) until a command comes again.
+    /// Returns the statuses to publish.
+    pub fn supervise(&mut self, t_ns: i64, periods: i64) -> Vec<Diagnostic> {
+        let (y, d) = self.watchdog.supervise(
+            t_ns,
+            periods,
+            &self.last,
+            self.inputs.command_at,
+            self.inputs.latest_demand,
+            self.inputs.y.1,
+        );
+        if let Some(y) = y {
+            self.inputs.y.1 = y;
+        }
+        d
+    }
+
+    /// Whether the pressure fallback drives the valve (the controller is lost).
+    pub fn in_fallback(&self) -> bool {
+        self.watchdog.active()
     }
 
     /// Validates and stores one sample judged against the node's time `now_ns` [ns], if it
@@ -420,6 +546,7 @@ impl PlantCore {
             steps: self.k,
             accepted,
             rejected,
+            command_losses: self.watchdog.entries,
             last: self.last,
         }
     }
@@ -745,7 +872,11 @@ fn real_time(
         }
         let published = core.publish(t_ns)?;
         emit(io, published)?;
-        core.step(periods.clamp(1, 10_000));
+        let periods = periods.clamp(1, 10_000);
+        for d in core.supervise(t_ns, periods) {
+            emit(io, PlantOutput::Diagnostic(d))?;
+        }
+        core.step(periods);
     }
     if let Some(e) = failed {
         return Err(e);

@@ -6,8 +6,12 @@ use crate::plant::{
     run_with_writers, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode,
 };
 use brake_msgs::standard::{Clock, FluidPressure};
-use brake_msgs::{BrakeState, Friction, Header, SupportingForce, Suspension, Time, ValveCommand};
-use brake_node::ros::{forward, reliable_qos, shutdown_signal, wall_ns, RosNode};
+use brake_msgs::{
+    BrakeState, ForceDemand, Friction, Header, SupportingForce, Suspension, Time, ValveCommand,
+};
+use brake_node::ros::{
+    forward, forward_from, reader_qos, shutdown_signal, wall_ns, writer_qos, RosNode,
+};
 use ros2_client::{Publisher, Subscription};
 use std::sync::{Arc, Mutex};
 
@@ -26,7 +30,7 @@ pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
     name: NODE,
     version: env!("CARGO_PKG_VERSION"),
     about: "simulates the brake (hydraulics, valve edges, caliper, pads, linkage, disc); time master in lockstep",
-    topics: "in:  valve_command (brake_msgs/ValveCommand), friction (brake_msgs/Friction),\n     suspension (brake_msgs/Suspension)\nout: supporting_force (brake_msgs/SupportingForce), pressure (sensor_msgs/FluidPressure),\n     brake_state (brake_msgs/BrakeState), /clock (rosgraph_msgs/Clock, lockstep),\n     /diagnostics (diagnostic_msgs/DiagnosticArray)",
+    topics: "in:  valve_command (brake_msgs/ValveCommand), friction (brake_msgs/Friction),\n     suspension (brake_msgs/Suspension), force_demand (brake_msgs/ForceDemand, real time:\n     the demand of the pressure fallback when valve_command stops)\nout: supporting_force (brake_msgs/SupportingForce), pressure (sensor_msgs/FluidPressure),\n     brake_state (brake_msgs/BrakeState), /clock (rosgraph_msgs/Clock, lockstep),\n     /diagnostics (diagnostic_msgs/DiagnosticArray)",
 };
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
@@ -36,7 +40,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         return Ok(());
     }
     let follow_clock = use_sim_time && cfg.node.mode == TimingMode::RealTime;
-    let inputs = forward_inputs(&mut node, readers, follow_clock)?;
+    let inputs = forward_inputs(&mut node, readers, follow_clock, &cfg)?;
     run(node, writers, inputs, cfg, use_sim_time).await
 }
 
@@ -68,22 +72,34 @@ struct Readers {
     valve: Subscription<ValveCommand>,
     friction: Subscription<Friction>,
     suspension: Subscription<Suspension>,
+    /// Real time only: the demand the pressure fallback brakes to.
+    demand: Option<Subscription<ForceDemand>>,
 }
 
 /// Node and topics: the writers and readers of the plant, on the QoS of its settings.
+/// In real time writers never wait and readers are best effort, so a dead peer cannot
+/// freeze the plant nor the plant a peer (`brake_node::ros::writer_qos`).
 fn open_topics(node: &mut RosNode, cfg: &PlantNodeConfig) -> anyhow::Result<(Writers, Readers)> {
-    let qos = reliable_qos();
-    let fast = cfg.node.loop_qos.profile();
+    let mode = cfg.node.mode;
+    let (out, inp) = (writer_qos(mode), reader_qos(mode));
+    let (fast_out, fast_in) = (
+        cfg.node.loop_qos.writer(mode),
+        cfg.node.loop_qos.reader(mode),
+    );
     let writers = Writers {
-        clock: node.publisher::<Clock>("/clock", &qos)?,
-        force: node.publisher::<SupportingForce>("supporting_force", &fast)?,
-        pressure: node.publisher::<FluidPressure>("pressure", &fast)?,
-        state: node.publisher::<BrakeState>("brake_state", &qos)?,
+        clock: node.publisher::<Clock>("/clock", &out)?,
+        force: node.publisher::<SupportingForce>("supporting_force", &fast_out)?,
+        pressure: node.publisher::<FluidPressure>("pressure", &fast_out)?,
+        state: node.publisher::<BrakeState>("brake_state", &out)?,
     };
     let readers = Readers {
-        valve: node.subscription::<ValveCommand>("valve_command", &fast)?,
-        friction: node.subscription::<Friction>("friction", &qos)?,
-        suspension: node.subscription::<Suspension>("suspension", &qos)?,
+        valve: node.subscription::<ValveCommand>("valve_command", &fast_in)?,
+        friction: node.subscription::<Friction>("friction", &inp)?,
+        suspension: node.subscription::<Suspension>("suspension", &inp)?,
+        demand: match mode {
+            TimingMode::RealTime => Some(node.subscription::<ForceDemand>("force_demand", &inp)?),
+            TimingMode::Lockstep => None,
+        },
     };
     Ok((writers, readers))
 }
@@ -167,10 +183,25 @@ fn forward_inputs(
     node: &mut RosNode,
     readers: Readers,
     follow_clock: bool,
+    cfg: &PlantNodeConfig,
 ) -> anyhow::Result<tokio::sync::mpsc::Receiver<PlantInput>> {
     let (tx, rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
+    if let Some(sub) = readers.demand {
+        let check = node.writer_check::<ForceDemand>("force_demand", false, None);
+        forward_from(
+            sub,
+            "force_demand",
+            check,
+            tx.clone(),
+            |m: ForceDemand, writer| PlantInput::Demand {
+                writer,
+                stamp_ns: m.header.stamp.as_nanos(),
+                force: m.force,
+            },
+        );
+    }
     if follow_clock {
-        let clock_sub = node.subscription::<Clock>("/clock", &reliable_qos())?;
+        let clock_sub = node.subscription::<Clock>("/clock", &reader_qos(cfg.node.mode))?;
         let check = node.writer_check::<Clock>("/clock", true, None);
         forward(clock_sub, "/clock", check, tx.clone(), |m: Clock| {
             PlantInput::Clock {
@@ -178,7 +209,15 @@ fn forward_inputs(
             }
         });
     }
-    let check = node.writer_check::<ValveCommand>("valve_command", true, None);
+    // A SIGKILLed node stays in discovery for its 50 s lease: in real time its restarted
+    // successor takes a one-writer topic once the old writer was silent for the watchdog
+    // time.
+    let silence = std::time::Duration::from_secs_f64(cfg.node.command_watchdog);
+    let one_writer = |check: brake_node::ingress::WriterCheck| match cfg.node.mode {
+        TimingMode::RealTime => check.release_after_silence(silence),
+        TimingMode::Lockstep => check,
+    };
+    let check = one_writer(node.writer_check::<ValveCommand>("valve_command", true, None));
     forward(
         readers.valve,
         "valve_command",
@@ -189,7 +228,7 @@ fn forward_inputs(
             spool_position: m.spool_position,
         },
     );
-    let check = node.writer_check::<Friction>("friction", true, None);
+    let check = one_writer(node.writer_check::<Friction>("friction", true, None));
     forward(
         readers.friction,
         "friction",
@@ -200,7 +239,7 @@ fn forward_inputs(
             friction_coefficient: m.friction_coefficient,
         },
     );
-    let check = node.writer_check::<Suspension>("suspension", true, None);
+    let check = one_writer(node.writer_check::<Suspension>("suspension", true, None));
     forward(
         readers.suspension,
         "suspension",
