@@ -919,3 +919,45 @@ where
         }
     })
 }
+
+#[cfg(test)]
+mod qos_tests {
+    use super::*;
+    use crate::timing::TimingMode;
+
+    /// Real time: writers reliable but never waiting, readers best effort (not counted in
+    /// a writer's window); lockstep keeps the blocking reliable profile on both sides.
+    #[test]
+    fn real_time_loop_qos_never_waits_and_reads_best_effort() {
+        assert_eq!(
+            writer_qos(TimingMode::RealTime).reliability,
+            Reliability::Reliable {
+                when_full: WhenFull::Wait(Duration::ZERO)
+            }
+        );
+        assert_eq!(
+            reader_qos(TimingMode::RealTime).reliability,
+            Reliability::BestEffort
+        );
+        assert_eq!(writer_qos(TimingMode::Lockstep), reliable_qos());
+        assert_eq!(reader_qos(TimingMode::Lockstep), reliable_qos());
+        for q in [
+            writer_qos(TimingMode::RealTime),
+            reader_qos(TimingMode::RealTime),
+        ] {
+            assert_eq!(q.history, History::KeepLast { depth: 10 });
+            assert_eq!(q.durability, Durability::Volatile);
+        }
+        // node.loop_qos best_effort stays best effort on both sides in either mode.
+        for m in [TimingMode::Lockstep, TimingMode::RealTime] {
+            assert_eq!(
+                LoopQos::BestEffort.writer(m).reliability,
+                Reliability::BestEffort
+            );
+            assert_eq!(
+                LoopQos::BestEffort.reader(m).reliability,
+                Reliability::BestEffort
+            );
+        }
+    }
+}

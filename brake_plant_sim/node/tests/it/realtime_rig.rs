@@ -1,0 +1,309 @@
+//! A real-time loop at 1 kHz over DDS (plant, controller, disturbance generator as
+//! processes) with a test node beside it that records when each `supporting_force`,
+//! `pressure` and `valve_command` sample arrives and every `/diagnostics` status: the rig
+//! of the fault tests, which kill and restart its nodes.
+
+use brake_msgs::standard::{DiagnosticArray, FluidPressure};
+use brake_msgs::{SupportingForce, ValveCommand};
+use brake_node::env::DiscoveryRange;
+use brake_node::ros::{realtime_reader_qos, reliable_qos};
+use brake_test_kit::dds::test_node;
+use brake_test_kit::nodes::{spawn_node, Scratch};
+use futures::StreamExt;
+use ros2_client::{Context, MessageTypeName, Name, Node};
+use std::process::Child;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Demand of the scenario: 50 bar of set pressure on A_valve [N].
+pub const DEMAND: f64 = 1570.796;
+/// `node.command_watchdog` of the plant in these tests [s] (the default).
+pub const WATCHDOG: f64 = 0.05;
+
+const SCENARIO: &str = "
+name: realtime_faults
+duration: 120.0
+demand: {constant: {value: 1570.796}}
+friction: {constant: {value: 0.38}}
+";
+
+/// What the test node saw, each with its arrival time.
+#[derive(Default)]
+pub struct Seen {
+    /// (arrival, F_S [N]).
+    pub force: Vec<(Instant, f64)>,
+    /// (arrival, p [Pa]).
+    pub pressure: Vec<(Instant, f64)>,
+    /// Arrivals of `valve_command`.
+    pub commands: Vec<Instant>,
+    /// (arrival, level, message, values as `key=value` joined by spaces).
+    pub diagnostics: Vec<(Instant, u8, String, String)>,
+}
+
+impl Seen {
+    /// Largest gap between consecutive `supporting_force` arrivals in [from, to].
+    pub fn largest_force_gap(&self, from: Instant, to: Instant) -> Duration {
+        largest_gap(self.force.iter().map(|(t, _)| *t), from, to)
+    }
+
+    /// Largest gap between consecutive `valve_command` arrivals in [from, to].
+    pub fn largest_command_gap(&self, from: Instant, to: Instant) -> Duration {
+        largest_gap(self.commands.iter().copied(), from, to)
+    }
+
+    /// Mean of F_S and p over the samples that arrived in [from, to].
+    pub fn means(&self, from: Instant, to: Instant) -> (f64, f64) {
+        (mean(&self.force, from, to), mean(&self.pressure, from, to))
+    }
+
+    /// The first status at or after `from` whose values contain `needle`.
+    pub fn first_status(&self, from: Instant, needle: &str) -> Option<(Instant, u8, String)> {
+        self.diagnostics
+            .iter()
+            .find(|(t, _, _, v)| *t >= from && v.contains(needle))
+            .map(|(t, l, m, _)| (*t, *l, m.clone()))
+    }
+}
+
+fn largest_gap(arrivals: impl Iterator<Item = Instant>, from: Instant, to: Instant) -> Duration {
+    let mut last = from;
+    let mut worst = Duration::ZERO;
+    for t in arrivals.filter(|t| *t >= from && *t <= to) {
+        worst = worst.max(t - last);
+        last = t;
+    }
+    worst.max(to.saturating_duration_since(last))
+}
+
+fn mean(v: &[(Instant, f64)], from: Instant, to: Instant) -> f64 {
+    let s: Vec<f64> = v
+        .iter()
+        .filter(|(t, _)| *t >= from && *t <= to)
+        .map(|(_, x)| *x)
+        .collect();
+    if s.is_empty() {
+        f64::NAN
+    } else {
+        s.iter().sum::<f64>() / s.len() as f64
+    }
+}
+
+/// The test node and what it records (kept alive with the returned context).
+pub struct Watcher {
+    pub seen: Arc<Mutex<Seen>>,
+    _ctx: Context,
+    _node: Node,
+}
+
+fn topic(
+    node: &mut Node,
+    ns: &str,
+    name: &str,
+    pkg: &str,
+    ty: &str,
+) -> ros2_client::dds::rustdds::Topic {
+    node.create_topic(
+        &Name::new(ns, name).unwrap(),
+        MessageTypeName::new(pkg, ty),
+        &reliable_qos(),
+    )
+    .unwrap()
+}
+
+/// Starts the test node's readers (best effort on the loop topics, so the test itself
+/// cannot hold a writer back; reliable on `/diagnostics`). Call inside the runtime.
+pub fn watch() -> Watcher {
+    let (ctx, mut node) = test_node("fault_watch", DiscoveryRange::Subnet);
+    let seen = Arc::new(Mutex::new(Seen::default()));
+    let fast = realtime_reader_qos();
+    let t = topic(
+        &mut node,
+        "/brake",
+        "supporting_force",
+        "brake_msgs",
+        "SupportingForce",
+    );
+    let sub = node
+        .create_subscription::<SupportingForce>(&t, Some(fast.clone()))
+        .unwrap();
+    let s = seen.clone();
+    tokio::spawn(async move {
+        let mut st = Box::pin(sub.async_stream());
+        while let Some(r) = st.next().await {
+            if let Ok((m, _)) = r {
+                s.lock().unwrap().force.push((Instant::now(), m.force));
+            }
+        }
+    });
+    let t = topic(
+        &mut node,
+        "/brake",
+        "pressure",
+        "sensor_msgs",
+        "FluidPressure",
+    );
+    let sub = node
+        .create_subscription::<FluidPressure>(&t, Some(fast.clone()))
+        .unwrap();
+    let s = seen.clone();
+    tokio::spawn(async move {
+        let mut st = Box::pin(sub.async_stream());
+        while let Some(r) = st.next().await {
+            if let Ok((m, _)) = r {
+                s.lock()
+                    .unwrap()
+                    .pressure
+                    .push((Instant::now(), m.fluid_pressure));
+            }
+        }
+    });
+    let t = topic(
+        &mut node,
+        "/brake",
+        "valve_command",
+        "brake_msgs",
+        "ValveCommand",
+    );
+    let sub = node
+        .create_subscription::<ValveCommand>(&t, Some(fast))
+        .unwrap();
+    let s = seen.clone();
+    tokio::spawn(async move {
+        let mut st = Box::pin(sub.async_stream());
+        while let Some(r) = st.next().await {
+            if r.is_ok() {
+                s.lock().unwrap().commands.push(Instant::now());
+            }
+        }
+    });
+    let t = topic(
+        &mut node,
+        "/",
+        "diagnostics",
+        "diagnostic_msgs",
+        "DiagnosticArray",
+    );
+    let sub = node
+        .create_subscription::<DiagnosticArray>(&t, None)
+        .unwrap();
+    let s = seen.clone();
+    tokio::spawn(async move {
+        let mut st = Box::pin(sub.async_stream());
+        while let Some(r) = st.next().await {
+            if let Ok((m, _)) = r {
+                let now = Instant::now();
+                for status in m.status {
+                    let v = status
+                        .values
+                        .iter()
+                        .map(|kv| format!("{}={}", kv.key, kv.value))
+                        .collect::<Vec<_>>()
+                        .join(" ");
+                    s.lock()
+                        .unwrap()
+                        .diagnostics
+                        .push((now, status.level, status.message, v));
+                }
+            }
+        }
+    });
+    Watcher {
+        seen,
+        _ctx: ctx,
+        _node: node,
+    }
+}
+
+/// Real time at 1 kHz: a 1 ms exchange period with 20 RK4 substeps (50 us, the model's
+/// step), the same on plant and controller.
+const RT: [&str; 6] = [
+    "-p",
+    "node.mode:=real_time",
+    "-p",
+    "integration.step:=0.001",
+    "-p",
+    "integration.substeps:=20",
+];
+
+/// Starts the plant; its log goes to `dir/plant.log`.
+pub fn plant(dir: &Scratch) -> Child {
+    let mut a = vec!["--ros-args"];
+    a.extend_from_slice(&RT);
+    spawn_node("brake_plant_sim", &a, &dir.join("plant.log"))
+}
+
+/// Starts a controller; its log goes to `dir/<log>`.
+pub fn controller(dir: &Scratch, log: &str) -> Child {
+    let mut a = vec!["--ros-args"];
+    a.extend_from_slice(&RT);
+    spawn_node("brake_controller", &a, &dir.join(log))
+}
+
+/// Starts the disturbance generator on the constant 50 bar scenario.
+pub fn disturbance(dir: &Scratch) -> Child {
+    let path = dir.join("scenario.yaml");
+    std::fs::write(&path, SCENARIO).unwrap();
+    let sc = format!("scenario:={}", path.display());
+    spawn_node(
+        "brake_disturbance",
+        &[
+            "--ros-args",
+            "-p",
+            "mode:=real_time",
+            "-p",
+            &sc,
+            "-p",
+            "publish_rate:=1000.0",
+        ],
+        &dir.join("disturbance.log"),
+    )
+}
+
+/// Waits (at most `limit`) until F_S has stayed within 3 % of [`DEMAND`] for 0.5 s.
+pub async fn settled(seen: &Arc<Mutex<Seen>>, limit: Duration) -> bool {
+    let t0 = Instant::now();
+    while t0.elapsed() < limit {
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        let now = Instant::now();
+        let s = seen.lock().unwrap();
+        let recent: Vec<f64> = s
+            .force
+            .iter()
+            .filter(|(t, _)| now.duration_since(*t) <= Duration::from_millis(500))
+            .map(|(_, f)| *f)
+            .collect();
+        let old_enough = s
+            .force
+            .first()
+            .is_some_and(|(t, _)| now.duration_since(*t) > Duration::from_millis(600));
+        if old_enough
+            && recent.len() > 100
+            && recent.iter().all(|f| (f - DEMAND).abs() <= 0.03 * DEMAND)
+        {
+            return true;
+        }
+    }
+    false
+}
+
+/// The nodes' logs, for a failure message.
+pub fn logs(dir: &Scratch) -> String {
+    let mut out = String::new();
+    for n in ["plant", "controller", "controller2", "disturbance"] {
+        if let Ok(l) = std::fs::read_to_string(dir.join(format!("{n}.log"))) {
+            let tail: Vec<&str> = l.lines().rev().take(15).collect();
+            out.push_str(&format!("--- {n}.log (last lines) ---\n"));
+            for line in tail.into_iter().rev() {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    out
+}
+
+/// SIGKILLs `child` and reaps it.
+pub fn kill(child: &mut Child) {
+    let _ = child.kill();
+    let _ = child.wait();
+}
