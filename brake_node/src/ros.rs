@@ -72,6 +72,51 @@ pub fn reader_qos(mode: crate::timing::TimingMode) -> QosProfile {
     }
 }
 
+/// Samples a writer could not send (in real time: a full send window, i.e. a reliable
+/// reader stopped acknowledging; see [`realtime_writer_qos`]): counted, and logged as a
+/// WARN with the count at most once a second, so a dropped sample is never silent.
+pub struct SendFailures {
+    topic: &'static str,
+    total: std::sync::atomic::AtomicU64,
+    state: Mutex<(u64, Option<std::time::Instant>)>,
+}
+
+impl SendFailures {
+    pub fn new(topic: &'static str) -> Self {
+        Self {
+            topic,
+            total: std::sync::atomic::AtomicU64::new(0),
+            state: Mutex::new((0, None)),
+        }
+    }
+
+    /// Notes the result of one write.
+    pub fn note<T, E: std::fmt::Debug>(&self, r: Result<T, E>) {
+        let Err(e) = r else { return };
+        let total = self
+            .total
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+            + 1;
+        let Ok(mut st) = self.state.lock() else {
+            return;
+        };
+        st.0 += 1;
+        let now = std::time::Instant::now();
+        if st
+            .1
+            .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(1))
+        {
+            tracing::warn!(topic = self.topic, since_last = st.0, total, error = ?e, "samples not sent (a reader stopped acknowledging?)");
+            *st = (0, Some(now));
+        }
+    }
+
+    /// Samples not sent so far.
+    pub fn total(&self) -> u64 {
+        self.total.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
 /// Best-effort, keep-last 1: for readers of fast loop signals in real-time mode, where only
 /// the newest sample matters and a best-effort rig driver must still match.
 pub fn latest_qos() -> QosProfile {

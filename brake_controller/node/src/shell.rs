@@ -71,6 +71,8 @@ struct DdsIo {
     /// Writer checks of `demand`, `force`, `pressure`, `clock`, in that order.
     checks: [WriterCheck; 4],
     cmd_pub: Publisher<ValveCommand>,
+    /// Commands that could not be sent (counted, WARN once a second).
+    cmd_failed: brake_node::ros::SendFailures,
     frame: String,
     diagnostics: tokio::sync::mpsc::Sender<ControllerOutput>,
     stop: Arc<AtomicBool>,
@@ -147,9 +149,7 @@ impl LoopIo<ControllerInput, ControllerOutput> for DdsIo {
                     set_force,
                     mode,
                 };
-                if let Err(e) = self.cmd_pub.publish(msg) {
-                    tracing::debug!("valve_command not sent: {e:?}");
-                }
+                self.cmd_failed.note(self.cmd_pub.publish(msg));
             }
             d @ ControllerOutput::Diagnostic(_) => {
                 // Never block the loop on /diagnostics: drop a status if the queue is full.
@@ -244,6 +244,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         clock,
         checks,
         cmd_pub,
+        cmd_failed: brake_node::ros::SendFailures::new("valve_command"),
         frame: node.namespace.trim_start_matches('/').to_string(),
         diagnostics: diag_tx,
         stop: stop.clone(),

@@ -65,6 +65,8 @@ struct Writers {
     force: Publisher<SupportingForce>,
     pressure: Publisher<FluidPressure>,
     state: Publisher<BrakeState>,
+    /// Samples each writer could not send.
+    failed: [brake_node::ros::SendFailures; 4],
 }
 
 /// The plant's readers (`/clock` is made with the forwarding, only when followed).
@@ -91,6 +93,8 @@ fn open_topics(node: &mut RosNode, cfg: &PlantNodeConfig) -> anyhow::Result<(Wri
         force: node.publisher::<SupportingForce>("supporting_force", &fast_out)?,
         pressure: node.publisher::<FluidPressure>("pressure", &fast_out)?,
         state: node.publisher::<BrakeState>("brake_state", &out)?,
+        failed: ["/clock", "supporting_force", "pressure", "brake_state"]
+            .map(brake_node::ros::SendFailures::new),
     };
     let readers = Readers {
         valve: node.subscription::<ValveCommand>("valve_command", &fast_in)?,
@@ -126,7 +130,7 @@ impl Writers {
         match o {
             PlantOutput::Clock { stamp_ns } => {
                 let clock = Time::from_nanos(stamp_ns);
-                let _ = self.clock.async_publish(Clock { clock }).await;
+                self.failed[0].note(self.clock.async_publish(Clock { clock }).await);
             }
             PlantOutput::State {
                 stamp_ns,
@@ -138,14 +142,15 @@ impl Writers {
                     stamp: Time::from_nanos(stamp_ns),
                     frame_id: frame.to_string(),
                 };
-                let _ = self
+                let r = self
                     .force
                     .async_publish(SupportingForce {
                         header: header.clone(),
                         force: outputs.supporting_force,
                     })
                     .await;
-                let _ = self
+                self.failed[1].note(r);
+                let r = self
                     .pressure
                     .async_publish(FluidPressure {
                         header: header.clone(),
@@ -153,6 +158,7 @@ impl Writers {
                         variance: 0.0,
                     })
                     .await;
+                self.failed[2].note(r);
                 let msg = BrakeState {
                     header,
                     pressure: outputs.pressure,
@@ -170,7 +176,7 @@ impl Writers {
                     suspension_travel: inputs.suspension_travel,
                     arm_length_change: inputs.arm_length_change,
                 };
-                let _ = self.state.async_publish(msg).await;
+                self.failed[3].note(self.state.async_publish(msg).await);
             }
             PlantOutput::Diagnostic(d) => node.diagnose(&d, brake_node::ros::wall_stamp()).await,
         }
