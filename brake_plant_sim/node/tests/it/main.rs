@@ -14,6 +14,7 @@ mod params_file_bounds;
 mod rclpy_faults;
 mod realtime_controller_restart;
 mod realtime_disturbance_loss;
+mod realtime_plant_loss;
 mod realtime_rig;
 mod rejection_flood;
 mod second_writer;

@@ -36,8 +36,12 @@ pub struct Seen {
     pub pressure: Vec<(Instant, f64)>,
     /// Arrivals of `valve_command`.
     pub commands: Vec<Instant>,
-    /// (arrival, level, message, values as `key=value` joined by spaces).
+    /// Arrivals of `friction`.
+    pub friction: Vec<Instant>,
+    /// (arrival, level, message, values as `key=value` joined by spaces, status name).
     pub diagnostics: Vec<(Instant, u8, String, String)>,
+    /// (arrival, status name) of every status.
+    pub status_names: Vec<(Instant, String)>,
 }
 
 impl Seen {
@@ -49,6 +53,23 @@ impl Seen {
     /// Largest gap between consecutive `valve_command` arrivals in [from, to].
     pub fn largest_command_gap(&self, from: Instant, to: Instant) -> Duration {
         largest_gap(self.commands.iter().copied(), from, to)
+    }
+
+    /// Largest gap between consecutive `friction` arrivals in [from, to].
+    pub fn largest_friction_gap(&self, from: Instant, to: Instant) -> Duration {
+        largest_gap(self.friction.iter().copied(), from, to)
+    }
+
+    /// Largest gap between statuses from the node whose status name ends with `node`.
+    pub fn largest_status_gap(&self, node: &str, from: Instant, to: Instant) -> Duration {
+        largest_gap(
+            self.status_names
+                .iter()
+                .filter(|(_, n)| n.ends_with(node))
+                .map(|(t, _)| *t),
+            from,
+            to,
+        )
     }
 
     /// Mean of F_S and p over the samples that arrived in [from, to].
@@ -176,6 +197,19 @@ pub fn watch() -> Watcher {
             }
         }
     });
+    let t = topic(&mut node, "/brake", "friction", "brake_msgs", "Friction");
+    let sub = node
+        .create_subscription::<brake_msgs::Friction>(&t, Some(realtime_reader_qos()))
+        .unwrap();
+    let s = seen.clone();
+    tokio::spawn(async move {
+        let mut st = Box::pin(sub.async_stream());
+        while let Some(r) = st.next().await {
+            if r.is_ok() {
+                s.lock().unwrap().friction.push(Instant::now());
+            }
+        }
+    });
     let t = topic(
         &mut node,
         "/",
@@ -193,6 +227,10 @@ pub fn watch() -> Watcher {
             if let Ok((m, _)) = r {
                 let now = Instant::now();
                 for status in m.status {
+                    s.lock()
+                        .unwrap()
+                        .status_names
+                        .push((now, status.name.clone()));
                     let v = status
                         .values
                         .iter()
