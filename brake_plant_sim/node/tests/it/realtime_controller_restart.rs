@@ -49,11 +49,21 @@ fn a_killed_controller_gives_the_pressure_fallback_and_a_restarted_one_takes_ove
         let ms = |d: Duration| d.as_secs_f64() * 1e3;
 
         // 1. Liveness: the plant published all along.
-        let gap = s.largest_force_gap(t_kill - Duration::from_millis(500), end);
-        println!("largest supporting_force gap, kill-0.5 s .. kill+10 s: {:.1} ms", ms(gap));
-        // Twice the 0.1 s target: room for a debug build on two cores shared with other
-        // builds, and still 40x below the 4 s of the frozen writer it must rule out.
-        assert!(gap <= Duration::from_millis(200), "gap {gap:?}\n{}", logs(&dir));
+        let from = t_kill - Duration::from_millis(500);
+        let gap = s.largest_force_gap(from, end);
+        let stamp_gap = s.largest_force_stamp_gap(from, end);
+        println!(
+            "largest supporting_force gap, kill-0.5 s .. kill+10 s: {:.1} ms in its stamps, {:.1} ms in arrivals",
+            ms(stamp_gap),
+            ms(gap)
+        );
+        // The plant's own publishing (stamps): twice the 0.1 s target, room for two
+        // cores shared with other builds, 20x below the 4 s of the frozen writer it must
+        // rule out. Arrivals also pass through the test's own DDS threads, which a
+        // loaded host starves at times (1.3 s once in six runs): 2 s, still far below
+        // the freeze (39 s).
+        assert!(stamp_gap <= Duration::from_millis(200), "stamp gap {stamp_gap:?}\n{}", logs(&dir));
+        assert!(gap <= Duration::from_secs(2), "arrival gap {gap:?}\n{}", logs(&dir));
 
         // 2. Detection: the plant's ERROR within the watchdog plus a margin (one period,
         // the status's way over DDS, scheduling on a loaded host).

@@ -34,15 +34,16 @@ fn a_killed_disturbance_generator_stops_neither_plant_nor_controller() {
         let s = w.seen.lock().unwrap();
         let ms = |d: Duration| d.as_secs_f64() * 1e3;
         let from = t_kill - Duration::from_millis(500);
-        let fgap = s.largest_force_gap(from, end);
+        let fgap = s.largest_force_stamp_gap(from, end);
         let cgap = s.largest_command_gap(from, end);
         println!(
-            "largest gaps, kill-0.5 s .. kill+10 s: supporting_force {:.1} ms, valve_command {:.1} ms",
+            "largest gaps, kill-0.5 s .. kill+10 s: supporting_force stamps {:.1} ms, valve_command arrivals {:.1} ms",
             ms(fgap),
             ms(cgap)
         );
         // As in realtime_controller_restart: twice the 0.1 s target for a loaded host,
-        // 40x below the frozen writer's 4 s.
+        // 20x below the frozen writer's 4 s (F_S: in the plant's stamps; commands: in
+        // arrivals, which the controller's stamps would not show a frozen writer in).
         assert!(fgap <= Duration::from_millis(200), "F_S gap {fgap:?}\n{}", logs(&dir));
         assert!(cgap <= Duration::from_millis(200), "command gap {cgap:?}\n{}", logs(&dir));
         // The demand is a setpoint: the controller holds it, F_S stays at it (3 %, the

@@ -32,6 +32,8 @@ friction: {constant: {value: 0.38}}
 pub struct Seen {
     /// (arrival, F_S [N]).
     pub force: Vec<(Instant, f64)>,
+    /// (arrival, stamp [ns]) of each `supporting_force`: the plant's own period clock.
+    pub force_stamps: Vec<(Instant, i64)>,
     /// (arrival, p [Pa]).
     pub pressure: Vec<(Instant, f64)>,
     /// Arrivals of `valve_command`.
@@ -48,6 +50,24 @@ impl Seen {
     /// Largest gap between consecutive `supporting_force` arrivals in [from, to].
     pub fn largest_force_gap(&self, from: Instant, to: Instant) -> Duration {
         largest_gap(self.force.iter().map(|(t, _)| *t), from, to)
+    }
+
+    /// Largest gap between the stamps of consecutive `supporting_force` samples that
+    /// arrived in [from, to]: how long the plant itself published nothing, whatever the
+    /// way to the test took [ns -> Duration].
+    pub fn largest_force_stamp_gap(&self, from: Instant, to: Instant) -> Duration {
+        let stamps: Vec<i64> = self
+            .force_stamps
+            .iter()
+            .filter(|(t, _)| *t >= from && *t <= to)
+            .map(|(_, s)| *s)
+            .collect();
+        let worst = stamps
+            .windows(2)
+            .map(|w| (w[1] - w[0]).max(0))
+            .max()
+            .unwrap_or(0);
+        Duration::from_nanos(worst as u64)
     }
 
     /// Largest gap between consecutive `valve_command` arrivals in [from, to].
@@ -152,7 +172,10 @@ pub fn watch() -> Watcher {
         let mut st = Box::pin(sub.async_stream());
         while let Some(r) = st.next().await {
             if let Ok((m, _)) = r {
-                s.lock().unwrap().force.push((Instant::now(), m.force));
+                let now = Instant::now();
+                let mut s = s.lock().unwrap();
+                s.force.push((now, m.force));
+                s.force_stamps.push((now, m.header.stamp.as_nanos()));
             }
         }
     });
