@@ -26,3 +26,10 @@ pub mod valve;
 
 pub use closed_loop::{BrakeLoop, LoopState, SimError, Trace};
 pub use valve::{ControlMode, ControllerParams, SpoolParams, SpoolState, ValveController};
+
+/// Default emergency demand [N] of every node that applies one when the demand source or
+/// the controller is lost (`node.emergency_demand`): 50 bar of set pressure on the 20 mm
+/// pilot piston, a service application, a third of the pilot's 150 bar range. Loss of
+/// control applies the brake, limited to a service application so that an uncontrolled
+/// application does not risk wheel slide.
+pub const DEFAULT_EMERGENCY_DEMAND: f64 = 1570.8;

@@ -117,9 +117,7 @@ fn admit_cached(
     verdict
 }
 
-/// Default `node.emergency_demand` [N]: 50 bar of set pressure on the 20 mm pilot piston,
-/// a service application, a third of the pilot's 150 bar range.
-pub const DEFAULT_EMERGENCY_DEMAND: f64 = 1570.8;
+pub use brake_controller::DEFAULT_EMERGENCY_DEMAND;
 
 /// Smallest delay margin of the loop, in exchange periods (see
 /// [`ControllerNodeConfig::admission_settings`]).
