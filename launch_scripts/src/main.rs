@@ -174,7 +174,7 @@ fn node(argv: &[String]) -> ExitCode {
             ExitCode::SUCCESS
         }
         "brake_plant_sim" => brake_plant_sim_node::plant_shell::node_main(args),
-        "brake_disturbance" => brake_plant_sim_node::disturbance_shell::node_main(args),
+        "brake_disturbance" => brake_disturbance::shell::node_main(args),
         "brake_controller" => brake_controller_node::shell::node_main(args),
         "brake_recorder" => brake_recorder::shell::node_main(args),
         other => {

@@ -1,8 +1,6 @@
-//! Node shells of the plant side: `plant` (the brake simulator) and `disturbance` (the
-//! scenario player). Each has a pure-ish `run(config, io)` driven through channels, so tests
-//! exercise the node logic without DDS, and a thin DDS shell in its binary.
+//! The plant simulator's node: `plant` (sans-I/O core and drivers, a pure-ish
+//! `run(config, io)` driven through channels, so tests exercise the node logic without DDS)
+//! and `plant_shell` (the thin DDS shell its binary runs).
 
-pub mod disturbance;
-pub mod disturbance_shell;
 pub mod plant;
 pub mod plant_shell;

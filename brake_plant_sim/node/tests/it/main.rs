@@ -1,11 +1,10 @@
-//! Plant and disturbance node tests: one module per behaviour, linked into one test binary so the suite
+//! Plant node tests: one module per behaviour, linked into one test binary so the suite
 //! links once per package.
 
 mod across_hosts;
 mod bad_inputs;
 #[allow(dead_code)]
 mod common;
-mod disturbance_bad_inputs;
 mod ingress_rig;
 mod lockstep_matches_in_process;
 mod lockstep_repeats_the_tick;

@@ -5,13 +5,13 @@
 //! generator's state untouched: afterwards it plays exactly what a generator that never
 //! saw the bad input plays. Drives `run(config, scenario, io)` through its channels.
 
-use brake_node::diagnostics::{Diagnostic, Level};
-use brake_params::Validate;
-use brake_plant_sim::scenario::Scenario;
-use brake_plant_sim_node::disturbance::{
+use brake_disturbance::{
     run, run_with_clock, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,
     DisturbanceSample, TimingMode,
 };
+use brake_node::diagnostics::{Diagnostic, Level};
+use brake_params::Validate;
+use brake_plant_sim::scenario::Scenario;
 use tokio::sync::mpsc;
 
 /// mu depends on speed and disc temperature, so a wrongly applied `brake_state` shows.

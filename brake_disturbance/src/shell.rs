@@ -2,7 +2,7 @@
 //! suspension travel and arm length change (`suspension`) and optionally its demand
 //! (`force_demand`). In lockstep it answers every `/clock` tick of the plant.
 
-use crate::disturbance::{
+use crate::{
     run_with_clock, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,
 };
 use anyhow::Context as _;

@@ -1,6 +1,12 @@
-//! The disturbance generator's logic: plays a scenario's mu, dy, dx (and, if asked, the
-//! demand) as topics. Lockstep: one sample per `/clock` tick, stamped with it. Real time:
+//! The disturbance generator: plays a scenario's mu, dy, dx (and, if asked, the demand) as
+//! topics. Lockstep: one sample per `/clock` tick, stamped with it. Real time:
 //! `publish_rate` samples per second of wall time since start.
+//!
+//! This module is the sans-I/O core ([`DisturbanceCore`]) and its drivers ([`run`],
+//! [`run_with_clock`]), driven through channels so tests exercise the node logic without
+//! DDS; [`shell`] is the thin DDS shell the `brake_disturbance` binary runs.
+
+pub mod shell;
 
 use brake_node::diagnostics::{Diagnostic, Level};
 use brake_node::driver::{LoopIo, Now, Pace, Period, Taken};
@@ -12,7 +18,7 @@ use brake_plant_sim::scenario::Scenario;
 use serde::{Deserialize, Serialize};
 use tokio::sync::mpsc;
 
-pub use crate::plant::TimingMode;
+pub use brake_node::timing::TimingMode;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
