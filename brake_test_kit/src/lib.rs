@@ -3,7 +3,7 @@
 //! * [`netns`]: re-run a test inside a private network namespace with only loopback, so DDS
 //!   discovery never reaches the machine's interfaces; the project's own test hosts
 //!   (named namespaces joined by veth); the workspace's binaries next to the test.
-//! * [`nodes`]: node processes killed and reaped on drop, started with their log in a
+//! * [`nodes`]: node processes stopped (SIGINT, then SIGKILL) and reaped on drop, started with their log in a
 //!   scratch directory that is kept when the test fails.
 //! * [`dds`] (feature `dds`): the runtime and the test's own ros2-client node.
 //! * [`ros2_env`]: the Python ROS 2 environment (rclpy on Fast DDS, the Cyclone DDS

@@ -1,11 +1,20 @@
 //! The node processes of a test and the directory their logs go to: started from the
-//! workspace's binaries, killed and reaped when the test ends, also when it panics, so a
+//! workspace's binaries, stopped and reaped when the test ends, also when it panics, so a
 //! failing test leaves no node running and no zombie.
 
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
 
-/// Processes killed (SIGKILL) and reaped on drop, in the order they were added.
+/// How long [`Procs`] gives its processes after SIGINT before it kills them: the nodes
+/// stop their loops and write their summaries in well under a second.
+pub const STOP_GRACE: Duration = Duration::from_secs(2);
+
+/// Processes stopped and reaped on drop: SIGINT to every one still running (so nodes
+/// write their summaries and finish their bags), up to [`STOP_GRACE`] for them to exit,
+/// then SIGKILL to what is left.
 #[derive(Debug, Default)]
 pub struct Procs(pub Vec<Child>);
 
@@ -29,11 +38,52 @@ impl From<Vec<Child>> for Procs {
 
 impl Drop for Procs {
     fn drop(&mut self) {
+        // All at once, so the group takes one grace period, not one per process.
         for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
+            send_sigint(c);
+        }
+        let deadline = Instant::now() + STOP_GRACE;
+        for c in &mut self.0 {
+            if wait_until(c, deadline).is_none() {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
         }
     }
+}
+
+/// SIGINT to `child` unless it has exited (a reaped child's pid may belong to another
+/// process by now; an unreaped one's cannot).
+fn send_sigint(child: &mut Child) {
+    if let (Ok(None), Ok(pid)) = (child.try_wait(), i32::try_from(child.id())) {
+        let _ = kill(Pid::from_raw(pid), Signal::SIGINT);
+    }
+}
+
+/// Polls `child` until it exits (its status) or `deadline` passes (`None`).
+fn wait_until(child: &mut Child, deadline: Instant) -> Option<ExitStatus> {
+    loop {
+        if let Ok(Some(status)) = child.try_wait() {
+            return Some(status);
+        }
+        if Instant::now() >= deadline {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Stops `child` as a user would (SIGINT) and waits up to `grace` for it to exit. Returns
+/// its exit status, or `None` when it did not stop in time: then it has been killed
+/// (SIGKILL) and reaped, so a test that expects a clean stop fails instead of hanging.
+pub fn interrupt(child: &mut Child, grace: Duration) -> Option<ExitStatus> {
+    send_sigint(child);
+    let status = wait_until(child, Instant::now() + grace);
+    if status.is_none() {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+    status
 }
 
 /// Starts workspace binary `bin` (see [`crate::netns::sibling_binary`]) with `args`,
@@ -141,6 +191,63 @@ mod tests {
         let pid = child.id();
         drop(Procs::from(vec![child]));
         // Reaped: no /proc entry left (not even a zombie's).
+        assert!(!Path::new(&format!("/proc/{pid}")).exists(), "pid {pid}");
+    }
+
+    /// `sh -c script`, once sh runs the loop that `script` ends in (its first child is
+    /// up), so the traps it set before are in place when the test signals it.
+    fn looping_sh(script: &str) -> Child {
+        let child = Command::new("sh").args(["-c", script]).spawn().unwrap();
+        let pid = child.id();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/children"))
+            .is_ok_and(|c| !c.trim().is_empty())
+        {
+            assert!(Instant::now() < deadline, "sh -c never started its loop");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        child
+    }
+
+    /// A shell that, like a node, does its closing work on SIGINT and then exits 0.
+    fn stops_on_sigint(marker: &Path) -> Child {
+        looping_sh(&format!(
+            "trap 'echo stopped > \"{}\"; exit 0' INT; while :; do sleep 0.02; done",
+            marker.display()
+        ))
+    }
+
+    /// A shell that ignores SIGINT.
+    fn ignores_sigint() -> Child {
+        looping_sh("trap '' INT; while :; do sleep 0.02; done")
+    }
+
+    #[test]
+    fn a_group_interrupts_before_it_kills_so_nodes_can_finish() {
+        let s = scratch("kit_sigint");
+        let marker = s.join("stopped");
+        drop(Procs::from(vec![stops_on_sigint(&marker)]));
+        // SIGKILL alone would have left no file.
+        assert_eq!(std::fs::read_to_string(&marker).unwrap().trim(), "stopped");
+    }
+
+    #[test]
+    fn a_process_that_ignores_sigint_is_killed_and_reaped_after_the_grace() {
+        let child = ignores_sigint();
+        let pid = child.id();
+        drop(Procs::from(vec![child]));
+        assert!(!Path::new(&format!("/proc/{pid}")).exists(), "pid {pid}");
+    }
+
+    #[test]
+    fn interrupt_returns_the_exit_status_of_a_clean_stop_and_none_for_a_hang() {
+        let s = scratch("kit_interrupt");
+        let mut clean = stops_on_sigint(&s.join("stopped"));
+        let status = interrupt(&mut clean, Duration::from_secs(10));
+        assert!(status.is_some_and(|st| st.success()), "{status:?}");
+        let mut stuck = ignores_sigint();
+        let pid = stuck.id();
+        assert_eq!(interrupt(&mut stuck, Duration::from_millis(200)), None);
         assert!(!Path::new(&format!("/proc/{pid}")).exists(), "pid {pid}");
     }
 }
