@@ -13,7 +13,7 @@ fn bad_bags_and_options_give_clear_errors_and_exit_codes() {
     ) {
         return;
     }
-    let tmp = crate::common::temp_dir("bad");
+    let tmp = brake_test_kit::nodes::scratch("bag_cli_bad");
     let dir = tmp.path().to_path_buf();
     let text = dir.join("notes.mcap");
     std::fs::write(&text, "not a bag\n").unwrap();

@@ -6,6 +6,7 @@
 use brake_bag::BagReader;
 use brake_msgs::ValveCommand;
 use brake_test_kit::netns::{rerun_test_in_netns, sibling_binary};
+use brake_test_kit::nodes::Procs;
 use std::collections::BTreeMap;
 use std::process::{Command, Stdio};
 
@@ -33,32 +34,30 @@ fn a_controller_fed_from_a_bag_answers_as_it_did_live() {
     ) {
         return;
     }
-    let tmp = crate::common::temp_dir("rig");
+    let tmp = brake_test_kit::nodes::scratch("bag_cli_rig");
     let dir = tmp.path().to_path_buf();
     let (first, recorded) = crate::common::record_lockstep_run(&dir, "live");
     let live = commands(&first, "/brake/valve_command");
     assert!(live.len() >= 1000, "{recorded}");
 
     let replay_bag = dir.join("replayed");
-    let recorder = crate::common::Recorder::new(
-        Command::new(sibling_binary("brake_recorder"))
-            .args([
-                "--ros-args",
-                "-r",
-                "__ns:=/rig",
-                "-r",
-                "__node:=recorder_rig",
-                "-p",
-                &format!("output:={}", replay_bag.display()),
-                "-p",
-                "topics:=valve_command,/clock",
-            ])
-            .stdout(Stdio::piped())
-            .stderr(crate::common::log(&dir, "recorder_rig"))
-            .spawn()
-            .unwrap(),
-    );
-    let _controller = crate::common::Procs(vec![Command::new(sibling_binary("brake_controller"))
+    let mut recorder = Procs::from(vec![Command::new(sibling_binary("brake_recorder"))
+        .args([
+            "--ros-args",
+            "-r",
+            "__ns:=/rig",
+            "-r",
+            "__node:=recorder_rig",
+            "-p",
+            &format!("output:={}", replay_bag.display()),
+            "-p",
+            "topics:=valve_command,/clock",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(crate::common::log(&dir, "recorder_rig"))
+        .spawn()
+        .unwrap()]);
+    let _controller = Procs::from(vec![Command::new(sibling_binary("brake_controller"))
         .args([
             "--ros-args",
             "-r",
@@ -95,7 +94,7 @@ fn a_controller_fed_from_a_bag_answers_as_it_did_live() {
     );
     assert_eq!(played["unanswered"].as_u64(), Some(0), "{played}");
     std::thread::sleep(std::time::Duration::from_millis(500));
-    let summary = crate::common::stop_recorder(&dir, "recorder_rig", recorder.take());
+    let summary = crate::common::stop_recorder(&dir, "recorder_rig", &mut recorder.0[0]);
     let answered = commands(&replay_bag, "/rig/valve_command");
     let missing: Vec<&i64> = live.keys().filter(|s| !answered.contains_key(s)).collect();
     assert!(

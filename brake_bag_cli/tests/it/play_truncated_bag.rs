@@ -14,7 +14,7 @@ fn a_bag_truncated_during_play_is_an_error_naming_the_file_not_a_signal() {
     ) {
         return;
     }
-    let tmp = crate::common::temp_dir("truncated_play");
+    let tmp = brake_test_kit::nodes::scratch("bag_cli_truncated_play");
     let bag = tmp.path().join("long");
     // Small chunks, so most of the file is still unread when it is cut.
     let opts = brake_bag::WriterOptions {

@@ -4,6 +4,7 @@
 
 use brake_bag::BagReader;
 use brake_test_kit::netns::rerun_test_in_netns;
+use brake_test_kit::nodes::Procs;
 use std::collections::BTreeMap;
 
 /// Per topic: (publish_time, payload) in recorded order.
@@ -26,7 +27,7 @@ fn a_replayed_bag_records_to_the_same_payloads_and_stamps() {
     ) {
         return;
     }
-    let tmp = crate::common::temp_dir("rrr");
+    let tmp = brake_test_kit::nodes::scratch("bag_cli_rrr");
     let dir = tmp.path().to_path_buf();
     let (first, summary) = crate::common::record_lockstep_run(&dir, "first");
     let original = messages(&first);
@@ -34,11 +35,14 @@ fn a_replayed_bag_records_to_the_same_payloads_and_stamps() {
     assert!(steps >= 1000, "{summary}");
 
     let second = dir.join("second");
-    let recorder =
-        crate::common::Recorder::new(crate::common::start_recorder(&dir, &second, "recorder_b"));
+    let mut recorder = Procs::from(vec![crate::common::start_recorder(
+        &dir,
+        &second,
+        "recorder_b",
+    )]);
     let played = crate::common::play(&dir, "play", &first, &["--wait-for-subscribers", "1"]);
     std::thread::sleep(std::time::Duration::from_millis(500));
-    let summary2 = crate::common::stop_recorder(&dir, "recorder_b", recorder.take());
+    let summary2 = crate::common::stop_recorder(&dir, "recorder_b", &mut recorder.0[0]);
     let replayed = messages(&second);
 
     for (topic, msgs) in &original {

@@ -13,7 +13,7 @@ fn regress_reproduces_a_recorded_lockstep_run_and_flags_a_changed_law() {
     ) {
         return;
     }
-    let tmp = crate::common::temp_dir("regress");
+    let tmp = brake_test_kit::nodes::scratch("bag_cli_regress");
     let dir = tmp.path().to_path_buf();
     let (bag, summary) = crate::common::record_lockstep_run(&dir, "run");
     let bag = bag.to_str().unwrap();

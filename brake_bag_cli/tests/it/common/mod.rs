@@ -2,6 +2,8 @@
 //! inside the test's private network namespace.
 
 use brake_test_kit::netns::sibling_binary;
+use brake_test_kit::nodes::{interrupt, Procs};
+use std::io::Read as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -13,44 +15,6 @@ demand: {steps: {points: [[0.0, 0.0], [0.005, 1570.8], [0.03, 942.5]]}}
 friction: {ramp: {start_time: 0.0, duration: 0.05, from: 0.38, to: 0.34}}
 suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.003, frequency: 40.0}}
 ";
-
-/// A fresh directory, removed with everything in it when the guard drops.
-pub fn temp_dir(tag: &str) -> tempfile::TempDir {
-    tempfile::Builder::new()
-        .prefix(&format!("brake_bag_cli_{tag}_"))
-        .tempdir()
-        .unwrap()
-}
-
-/// Kills what is left of a set of processes when dropped (a failing test leaves nothing).
-pub struct Procs(pub Vec<Child>);
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
-
-/// A recorder that is killed if the test fails before stopping it.
-pub struct Recorder(Option<Child>);
-impl Recorder {
-    pub fn new(c: Child) -> Self {
-        Self(Some(c))
-    }
-    pub fn take(mut self) -> Child {
-        self.0.take().unwrap()
-    }
-}
-impl Drop for Recorder {
-    fn drop(&mut self) {
-        if let Some(c) = &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
 
 pub fn log(dir: &Path, name: &str) -> std::fs::File {
     std::fs::File::create(dir.join(format!("{name}.log"))).unwrap()
@@ -81,14 +45,22 @@ pub fn start_recorder(dir: &Path, bag: &Path, name: &str) -> Child {
         .unwrap()
 }
 
-/// SIGINT, then the recorder's summary line.
-pub fn stop_recorder(dir: &Path, name: &str, rec: Child) -> serde_json::Value {
-    let _ = Command::new("kill")
-        .args(["-INT", &rec.id().to_string()])
-        .status();
-    let out = rec.wait_with_output().unwrap();
-    assert!(out.status.success(), "recorder failed\n{}", tail(dir, name));
-    serde_json::from_str(String::from_utf8_lossy(&out.stdout).trim())
+/// SIGINT, then the recorder's summary line. A recorder that does not stop within 20 s
+/// (it finishes the bag in well under one) is killed and fails the test.
+pub fn stop_recorder(dir: &Path, name: &str, rec: &mut Child) -> serde_json::Value {
+    let status = interrupt(rec, Duration::from_secs(20));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "recorder did not stop cleanly on SIGINT: {status:?}\n{}",
+        tail(dir, name)
+    );
+    let mut out = String::new();
+    rec.stdout
+        .take()
+        .expect("start_recorder pipes stdout")
+        .read_to_string(&mut out)
+        .unwrap();
+    serde_json::from_str(out.trim())
         .unwrap_or_else(|e| panic!("recorder summary: {e}\n{}", tail(dir, name)))
 }
 
@@ -98,7 +70,7 @@ pub fn record_lockstep_run(dir: &Path, name: &str) -> (PathBuf, serde_json::Valu
     let scenario = dir.join("scenario.yaml");
     std::fs::write(&scenario, SCENARIO).unwrap();
     let bag = dir.join(name);
-    let recorder = Recorder::new(start_recorder(dir, &bag, "recorder_a"));
+    let mut recorder = Procs::from(vec![start_recorder(dir, &bag, "recorder_a")]);
     // A head start: the plant waits for the recorder's supporting_force reader, but the
     // recorder's readers of the controller's and disturbance's topics match on their own.
     std::thread::sleep(Duration::from_secs(1));
@@ -146,7 +118,7 @@ pub fn record_lockstep_run(dir: &Path, name: &str) -> (PathBuf, serde_json::Valu
     assert!(ok, "plant did not finish\n{}", tail(dir, "plant"));
     // The last samples reach the recorder.
     std::thread::sleep(Duration::from_millis(500));
-    let summary = stop_recorder(dir, "recorder_a", recorder.take());
+    let summary = stop_recorder(dir, "recorder_a", &mut recorder.0[0]);
     drop(others);
     (bag, summary)
 }
