@@ -300,7 +300,7 @@ fn main() {
         );
         let t = Instant::now();
         while t.elapsed() < Duration::from_secs(120) {
-            if let Ok(Some(_)) = plant.0.try_wait() {
+            if let Ok(Some(_)) = plant.0[0].try_wait() {
                 break;
             }
             std::thread::sleep(Duration::from_millis(50));

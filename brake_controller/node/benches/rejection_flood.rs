@@ -139,7 +139,7 @@ fn run(tag: &str, steps: u64, flood_hz: f64, logs: &std::path::Path) -> Run {
     });
     let t = Instant::now();
     while t.elapsed() < Duration::from_secs(300) {
-        if let Ok(Some(_)) = plant.0.try_wait() {
+        if let Ok(Some(_)) = plant.0[0].try_wait() {
             break;
         }
         std::thread::sleep(Duration::from_millis(20));

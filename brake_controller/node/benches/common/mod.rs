@@ -6,10 +6,11 @@ use brake_node::ros::make_context;
 use brake_node::rt::RealTimeSettings;
 use ros2_client::dds::rustdds::mio1;
 use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, Subscription};
-use std::process::{Child, Command, Stdio};
+use brake_test_kit::nodes::Procs;
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Outside the bench's private namespace: builds the plant binary (another package) next
 /// to this bench's profile, re-runs this bench inside `unshare -n` with loopback up, and
@@ -64,25 +65,6 @@ pub fn env_f64(name: &str, default: f64) -> f64 {
         .unwrap_or(default)
 }
 
-pub struct Kill(pub Child);
-impl Drop for Kill {
-    fn drop(&mut self) {
-        // SIGTERM first: the nodes log their summaries on a clean stop.
-        let _ = Command::new("kill")
-            .args(["-TERM", &self.0.id().to_string()])
-            .status();
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(3) {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
 pub fn node_args(extra: &[String]) -> Vec<String> {
     let mut a = vec!["--ros-args".to_string()];
     for e in extra {
@@ -92,16 +74,16 @@ pub fn node_args(extra: &[String]) -> Vec<String> {
     a
 }
 
-pub fn spawn(bin: &str, extra: &[String], log: &str) -> Kill {
+/// Starts node `bin` with `-p` parameters `extra`; in a group so that it is stopped
+/// (SIGINT, then SIGKILL) when the phase ends and logs its summary.
+pub fn spawn(bin: &str, extra: &[String], log: &str) -> Procs {
     let f = std::fs::File::create(log).unwrap();
-    Kill(
-        Command::new(bin)
-            .args(node_args(extra))
-            .stdout(Stdio::null())
-            .stderr(f)
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {bin}: {e}")),
-    )
+    Procs::from(vec![Command::new(bin)
+        .args(node_args(extra))
+        .stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {bin}: {e}"))])
 }
 
 pub fn bench_node(name: &str) -> (ros2_client::Context, Node) {
