@@ -24,7 +24,6 @@ Run inside a loopback-only network namespace with the plant and controller up, f
     kill -INT $P $C; wait; exit $r'
 """
 import struct
-import sys
 import time
 from dataclasses import dataclass
 
@@ -40,6 +39,8 @@ from cyclonedds.util import duration
 # The raw take gives the serialized bytes with their encapsulation header, so check 3 can
 # look at the representation that really came over the wire before decoding it.
 from cyclonedds._clayer import ddspy_take
+
+from probe import fail, wait_until
 
 DEMAND_N = 1570.8  # 50 bar set pressure on A_valve = pi (10 mm)^2
 TOLERANCE = 0.01  # 1 % of the demand
@@ -75,20 +76,6 @@ class ForceDemand(IdlStruct, typename="brake_msgs::msg::dds_::ForceDemand_"):
 class SupportingForce(IdlStruct, typename="brake_msgs::msg::dds_::SupportingForce_"):
     header: Header
     force: float64
-
-
-def fail(msg):
-    print(f"FAIL: {msg}", flush=True)
-    sys.exit(1)
-
-
-def wait_until(predicate, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.02)
-    fail(f"timed out after {timeout} s waiting for {what}")
 
 
 def demand_now():

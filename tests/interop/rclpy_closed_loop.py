@@ -16,34 +16,15 @@ Run inside a private network namespace with the plant and controller nodes up
    back restores MODE_HYDROMECHANICAL.
 Prints one line per check and exits non-zero on the first failure.
 """
-import sys
-import time
-
 import rclpy
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rcl_interfaces.srv import GetParameters, SetParameters
-from rcl_interfaces.msg import ParameterValue, ParameterType, Parameter as ParameterMsg
 
-from brake_msgs.msg import BrakeState, ForceDemand, ValveCommand
+from brake_msgs.msg import ValveCommand
+from probe import DemandLoop, Params, fail, spin_until
 
 NS = "/brake"
 DEMAND_N = 1570.8  # 50 bar set pressure on A_valve = pi (10 mm)^2
 TIMEOUT_S = 30.0
-
-
-def fail(msg):
-    print(f"FAIL: {msg}", flush=True)
-    sys.exit(1)
-
-
-def spin_until(node, predicate, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
-        if predicate():
-            return
-    fail(f"timed out after {timeout} s waiting for {what}")
 
 
 def main():
@@ -56,17 +37,8 @@ def main():
     print(f"graph: {sorted(want)} present", flush=True)
 
     # 2. Closed loop driven by an rclpy ForceDemand with default QoS (reliable, keep-last 10)
-    states = []
-    node.create_subscription(BrakeState, f"{NS}/brake_state", lambda m: states.append(m), 10)
-    pub = node.create_publisher(ForceDemand, f"{NS}/force_demand", 10)
-    spin_until(node, lambda: pub.get_subscription_count() >= 1, TIMEOUT_S, "the controller to match force_demand")
-    msg = ForceDemand()
-    msg.force = DEMAND_N
-
-    def settled(tolerance=0.01):
-        pub.publish(msg)  # like `ros2 topic pub -r`: keep saying it
-        recent = states[-200:]
-        return len(recent) == 200 and all(abs(m.supporting_force - msg.force) < tolerance * msg.force for m in recent)
+    loop = DemandLoop(node, NS, DEMAND_N, TIMEOUT_S)
+    states, pub, msg, settled = loop.states, loop.pub, loop.msg, loop.settled
 
     spin_until(node, settled, TIMEOUT_S, f"supporting_force to settle within 1 % of {DEMAND_N} N")
     s = states[-1]
@@ -76,30 +48,17 @@ def main():
         fail(f"implausible BrakeState: {s}")
 
     # 3. Parameters of the controller
-    get = node.create_client(GetParameters, f"{NS}/brake_controller/get_parameters")
-    put = node.create_client(SetParameters, f"{NS}/brake_controller/set_parameters")
-    for c in (get, put):
-        if not c.wait_for_service(timeout_sec=TIMEOUT_S):
-            fail(f"service {c.srv_name} not available")
-
-    def call(client, req):
-        fut = client.call_async(req)
-        rclpy.spin_until_future_complete(node, fut, timeout_sec=TIMEOUT_S)
-        if fut.result() is None:
-            fail(f"{client.srv_name}: no answer")
-        return fut.result()
+    params = Params(node, f"{NS}/brake_controller", TIMEOUT_S)
 
     def get_damping():
-        r = call(get, GetParameters.Request(names=["spool.damping"]))
-        return r.values[0].double_value
+        return params.get_double("spool.damping")
 
     before = get_damping()
     if abs(before - 1650.0) > 1e-9:
         fail(f"spool.damping = {before}, expected the default 1650")
 
     def set_damping(v):
-        p = ParameterMsg(name="spool.damping", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v))
-        return call(put, SetParameters.Request(parameters=[p])).results[0]
+        return params.set("spool.damping", v)
 
     ok = set_damping(1600.0)
     if not ok.successful:
@@ -126,11 +85,7 @@ def main():
                    f"supporting_force to settle within {tolerance * 100:.0f} % of {force} N")
 
     def set_param(name, value):
-        if isinstance(value, str):
-            v = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-        else:
-            v = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
-        r = call(put, SetParameters.Request(parameters=[ParameterMsg(name=name, value=v)])).results[0]
+        r = params.set(name, value)
         if not r.successful:
             fail(f"setting {name} = {value} was refused: {r.reason}")
 

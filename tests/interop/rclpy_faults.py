@@ -15,7 +15,6 @@ generator run a scenario of SIM_END_S simulated seconds
    clock, as any rclpy node stamps it.
 Prints what it sent per topic and "ALL OK"; exits 1 if the loop never reached a window.
 """
-import sys
 import time
 
 import rclpy
@@ -26,6 +25,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure
 
 from brake_msgs.msg import ForceDemand, Friction, SupportingForce, Suspension, ValveCommand
+from probe import fail
 
 NS = "/brake"
 ROGUE_S = (0.1, 0.5)  # sim-time window of the rogue loop-topic writers [s]
@@ -33,11 +33,6 @@ DEMAND_S = (0.6, 0.62)  # sim-time window of the wall-stamped zero demands [s]
 SIM_END_S = 0.95  # stop once the loop is this far [s]
 PERIOD_S = 0.001  # wall time between two rounds of rogue samples [s]
 TIMEOUT_S = 120.0
-
-
-def fail(msg):
-    print(f"FAIL: {msg}", flush=True)
-    sys.exit(1)
 
 
 def main():

@@ -13,15 +13,12 @@ tens of metres, the plant refused every command). Checks, in order:
 Prints one line per check (with the round-trip time of each set), "ALL OK" on success,
 exits 1 on the first failure.
 """
-import sys
 import time
 
 import rclpy
 from rclpy.node import Node
-from rcl_interfaces.srv import GetParameters, SetParameters
-from rcl_interfaces.msg import ParameterValue, ParameterType, Parameter as ParameterMsg
 
-from brake_msgs.msg import BrakeState, ForceDemand
+from probe import DemandLoop, Params, fail, spin_until
 
 NS = "/brake"
 DEMAND_N = 1570.8  # 50 bar set pressure on A_valve = pi (10 mm)^2
@@ -35,34 +32,11 @@ BAD = [
 ]
 
 
-def fail(msg):
-    print(f"FAIL: {msg}", flush=True)
-    sys.exit(1)
-
-
-def spin_until(node, predicate, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
-        if predicate():
-            return
-    fail(f"timed out after {timeout} s waiting for {what}")
-
-
 def main():
     rclpy.init()
     node = Node("admission_probe", namespace="/test")
-    states = []
-    node.create_subscription(BrakeState, f"{NS}/brake_state", lambda m: states.append(m), 10)
-    pub = node.create_publisher(ForceDemand, f"{NS}/force_demand", 10)
-    spin_until(node, lambda: pub.get_subscription_count() >= 1, TIMEOUT_S, "the controller to match force_demand")
-    msg = ForceDemand()
-    msg.force = DEMAND_N
-
-    def settled():
-        pub.publish(msg)  # like `ros2 topic pub -r`: keep saying it
-        recent = states[-200:]
-        return len(recent) == 200 and all(abs(m.supporting_force - DEMAND_N) < 0.01 * DEMAND_N for m in recent)
+    loop = DemandLoop(node, NS, DEMAND_N, TIMEOUT_S)
+    states, settled = loop.states, loop.settled
 
     def settle(what):
         start = len(states)
@@ -73,26 +47,14 @@ def main():
     settle("at the start")
     print(f"loop: F_S = {states[-1].supporting_force:.2f} N for demand {DEMAND_N} N", flush=True)
 
-    get = node.create_client(GetParameters, f"{NS}/brake_controller/get_parameters")
-    put = node.create_client(SetParameters, f"{NS}/brake_controller/set_parameters")
-    for c in (get, put):
-        if not c.wait_for_service(timeout_sec=TIMEOUT_S):
-            fail(f"service {c.srv_name} not available")
-
-    def call(client, req):
-        fut = client.call_async(req)
-        rclpy.spin_until_future_complete(node, fut, timeout_sec=TIMEOUT_S)
-        if fut.result() is None:
-            fail(f"{client.srv_name}: no answer")
-        return fut.result()
+    params = Params(node, f"{NS}/brake_controller", TIMEOUT_S)
 
     def get_value(name):
-        return call(get, GetParameters.Request(names=[name])).values[0].double_value
+        return params.get_double(name)
 
     def set_value(name, v):
-        p = ParameterMsg(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=v))
         t = time.monotonic()
-        r = call(put, SetParameters.Request(parameters=[p])).results[0]
+        r = params.set(name, v)
         return r, time.monotonic() - t
 
     for name, value in BAD:

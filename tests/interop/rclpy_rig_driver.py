@@ -27,7 +27,6 @@ together, so their order does not matter.
     kill -INT $C; wait; exit $r'
 """
 import statistics
-import sys
 import time
 
 import rclpy
@@ -36,6 +35,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import FluidPressure
 
 from brake_msgs.msg import ForceDemand, SupportingForce, ValveCommand
+from probe import fail, spin_for, spin_until
 
 NS = "/brake"
 DEMAND_N = 1570.8  # 50 bar set pressure on A_valve = pi (10 mm)^2
@@ -47,11 +47,6 @@ HOLD_S = 1.0  # must stay in the band this long [s]
 LOOP_TIMEOUT_S = 20.0
 DISCOVERY_TIMEOUT_S = 20.0
 ANSWER_GRACE_S = 0.5  # stamps younger than this may still be in flight at the end
-
-
-def fail(msg):
-    print(f"FAIL: {msg}", flush=True)
-    sys.exit(1)
 
 
 class Rig(Node):
@@ -122,28 +117,13 @@ class Rig(Node):
             self.publish_demand()
 
 
-def spin_until(node, predicate, timeout, what):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.01)
-        if predicate():
-            return
-    fail(f"timed out after {timeout} s waiting for {what}")
-
-
-def spin_for(node, seconds):
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.01)
-
-
 def main():
     rclpy.init()
     rig = Rig()
 
     # 1. Graph and matching, before the rig starts stepping.
     spin_until(rig, lambda: ("brake_controller", NS) in rig.get_node_names_and_namespaces(),
-               DISCOVERY_TIMEOUT_S, "brake_controller in the graph")
+               DISCOVERY_TIMEOUT_S, "brake_controller in the graph", step=0.01)
     if ("brake_plant_sim", NS) in rig.get_node_names_and_namespaces():
         fail("brake_plant_sim is running: it would publish supporting_force too")
     ends = {
@@ -153,7 +133,8 @@ def main():
         "valve_command": lambda: rig.count_publishers(f"{NS}/valve_command"),
     }
     spin_until(rig, lambda: all(n() >= 1 for n in ends.values()), DISCOVERY_TIMEOUT_S,
-               "the controller to match supporting_force, pressure, force_demand and valve_command")
+               "the controller to match supporting_force, pressure, force_demand and valve_command",
+               step=0.01)
     print("graph: brake_controller present, matched " + ", ".join(f"{k} ({n()})" for k, n in ends.items()),
           flush=True)
 
