@@ -252,3 +252,39 @@ pub fn publisher<M: serde::Serialize>(
 pub fn guid_text<M: serde::Serialize>(p: &ros2_client::Publisher<M>) -> String {
     brake_node::input_guard::WriterId(p.guid().to_bytes()).to_string()
 }
+
+/// Runs the loop of [`SCENARIO`] with a second writer beside it: a publisher of `M` on
+/// `/brake/<topic>` announcing type `brake_msgs/msg/<ty>` that, from step 300 on, sends
+/// `count` samples `sample(i)` (i = 0, 1, ...), `period` apart. Returns the run and that
+/// writer's GUID as the nodes print it.
+pub fn run_with_second_writer<M>(
+    tag: &str,
+    topic: &'static str,
+    ty: &'static str,
+    count: i64,
+    period: Duration,
+    sample: impl Fn(i64) -> M + Send + 'static,
+) -> (Outcome, String)
+where
+    M: serde::Serialize + Send + Sync + 'static,
+{
+    let guid = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+    let g2 = guid.clone();
+    let out = run(
+        tag,
+        300,
+        Box::new(move |node| {
+            let p = publisher::<M>(node, topic, "brake_msgs", ty);
+            *g2.lock().unwrap() = guid_text(&p);
+            Box::pin(async move {
+                for i in 0..count {
+                    let _ = p.async_publish(sample(i)).await;
+                    tokio::time::sleep(period).await;
+                }
+            })
+        }),
+        &[],
+    );
+    let guid = guid.lock().unwrap().clone();
+    (out, guid)
+}

@@ -2,10 +2,10 @@
 //! sim-time loop) is dropped: the loop follows the scenario step for step as undisturbed,
 //! and the controller's diagnostics name the second writer's GUID and the topic.
 
-use super::ingress_rig::{guid_text, publisher, run};
+use super::ingress_rig::run_with_second_writer;
 use brake_msgs::{Header, SupportingForce};
 use brake_test_kit::netns::rerun_test_in_netns;
-use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 #[test]
 fn a_second_feedback_writer_is_refused_and_named() {
@@ -15,37 +15,20 @@ fn a_second_feedback_writer_is_refused_and_named() {
     ) {
         return;
     }
-    let guid = Arc::new(Mutex::new(String::new()));
-    let g2 = guid.clone();
-    let out = run(
+    let (out, guid) = run_with_second_writer(
         "second_writer",
-        300,
-        Box::new(move |node| {
-            let p = publisher::<SupportingForce>(
-                node,
-                "supporting_force",
-                "brake_msgs",
-                "SupportingForce",
-            );
-            *g2.lock().unwrap() = guid_text(&p);
-            Box::pin(async move {
-                for _ in 0..200 {
-                    let _ = p
-                        .async_publish(SupportingForce {
-                            header: Header {
-                                stamp: brake_node::ros::wall_stamp(),
-                                frame_id: String::new(),
-                            },
-                            force: 4000.0,
-                        })
-                        .await;
-                    tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-                }
-            })
-        }),
-        &[],
+        "supporting_force",
+        "SupportingForce",
+        200,
+        Duration::from_millis(5),
+        |_| SupportingForce {
+            header: Header {
+                stamp: brake_node::ros::wall_stamp(),
+                frame_id: String::new(),
+            },
+            force: 4000.0,
+        },
     );
-    let guid = guid.lock().unwrap().clone();
     // Dropped before it could act: every step equals the undisturbed in-process loop.
     assert_eq!(out.force.len(), super::ingress_rig::STEPS, "{}", out.tail());
     let mut worst = 0.0f64;

@@ -2,9 +2,10 @@
 //! lockstep (sim time) run applies at receipt and locks nothing out: the scenario's later
 //! demands still apply and F_S ends within 1 % of the undisturbed run.
 
-use super::ingress_rig::{publisher, run};
+use super::ingress_rig::run_with_second_writer;
 use brake_msgs::{ForceDemand, Header};
 use brake_test_kit::netns::rerun_test_in_netns;
+use std::time::Duration;
 
 #[test]
 fn a_wall_stamped_demand_does_not_lock_out_the_scenario() {
@@ -14,28 +15,20 @@ fn a_wall_stamped_demand_does_not_lock_out_the_scenario() {
     ) {
         return;
     }
-    let out = run(
+    // A few, as a user with rclpy would send; each one alone locked the loop before.
+    let (out, _) = run_with_second_writer(
         "wall_demand",
-        300,
-        Box::new(|node| {
-            let p = publisher::<ForceDemand>(node, "force_demand", "brake_msgs", "ForceDemand");
-            Box::pin(async move {
-                // A few, as a user with rclpy would send; each one alone locked the loop before.
-                for _ in 0..5 {
-                    let _ = p
-                        .async_publish(ForceDemand {
-                            header: Header {
-                                stamp: brake_node::ros::wall_stamp(),
-                                frame_id: String::new(),
-                            },
-                            force: 0.0,
-                        })
-                        .await;
-                    tokio::time::sleep(std::time::Duration::from_millis(20)).await;
-                }
-            })
-        }),
-        &[],
+        "force_demand",
+        "ForceDemand",
+        5,
+        Duration::from_millis(20),
+        |_| ForceDemand {
+            header: Header {
+                stamp: brake_node::ros::wall_stamp(),
+                frame_id: String::new(),
+            },
+            force: 0.0,
+        },
     );
     let ctl = &out.logs["controller"];
     // The rogue demands reached the controller (the change of writer is logged) ...

@@ -1,10 +1,10 @@
 //! A writer announcing `brake_msgs/msg/ForceDemand` on `supporting_force` (same payload
 //! size as SupportingForce, so it decodes) is refused for its type and reported.
 
-use super::ingress_rig::{guid_text, publisher, run};
+use super::ingress_rig::run_with_second_writer;
 use brake_msgs::{ForceDemand, Header};
 use brake_test_kit::netns::rerun_test_in_netns;
-use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 #[test]
 fn a_writer_of_another_type_is_refused_and_reported() {
@@ -14,32 +14,20 @@ fn a_writer_of_another_type_is_refused_and_reported() {
     ) {
         return;
     }
-    let guid = Arc::new(Mutex::new(String::new()));
-    let g2 = guid.clone();
-    let out = run(
+    let (out, guid) = run_with_second_writer(
         "wrong_type",
-        300,
-        Box::new(move |node| {
-            let p = publisher::<ForceDemand>(node, "supporting_force", "brake_msgs", "ForceDemand");
-            *g2.lock().unwrap() = guid_text(&p);
-            Box::pin(async move {
-                for i in 0..200 {
-                    let _ = p
-                        .async_publish(ForceDemand {
-                            header: Header {
-                                stamp: brake_msgs::Time::from_nanos(1_000_000 + i),
-                                frame_id: String::new(),
-                            },
-                            force: 4000.0,
-                        })
-                        .await;
-                    tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-                }
-            })
-        }),
-        &[],
+        "supporting_force",
+        "ForceDemand",
+        200,
+        Duration::from_millis(5),
+        |i| ForceDemand {
+            header: Header {
+                stamp: brake_msgs::Time::from_nanos(1_000_000 + i),
+                frame_id: String::new(),
+            },
+            force: 4000.0,
+        },
     );
-    let guid = guid.lock().unwrap().clone();
     let refused = out
         .diagnostics
         .iter()
