@@ -4,6 +4,7 @@
 
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -103,6 +104,30 @@ pub fn node_command(bin: &str, args: &[&str], log: &Path) -> Command {
     c
 }
 
+/// Runs `exe` with `args` until it ends, for a node that should refuse to start: returns
+/// its exit code and stderr. Fails the test when it was killed by a signal or panicked:
+/// either way its error path did not run to the end. `RUST_BACKTRACE=1` puts a panic's
+/// backtrace into the failure message.
+pub fn exit_code_and_stderr<I, S>(exe: impl AsRef<OsStr>, args: I) -> (i32, String)
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<OsStr>,
+{
+    let exe = exe.as_ref();
+    let out = Command::new(exe)
+        .args(args)
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .unwrap_or_else(|e| panic!("running {}: {e}", exe.to_string_lossy()));
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    let code = out
+        .status
+        .code()
+        .unwrap_or_else(|| panic!("killed by a signal: {:?}\n{stderr}", out.status));
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    (code, stderr)
+}
+
 /// A test's own scratch directory (a [`tempfile::TempDir`] named `brake_<tag>_…`): removed
 /// when dropped after a passing test, kept (and its path printed to stderr) when dropped
 /// while the thread panics, so a failed run's logs can be read afterwards. A test run
@@ -183,6 +208,12 @@ mod tests {
         let p = rx.recv().unwrap();
         assert!(p.is_dir(), "{} was removed", p.display());
         std::fs::remove_dir_all(&p).unwrap();
+    }
+
+    #[test]
+    fn exit_code_and_stderr_of_a_process_that_ends() {
+        let (code, err) = exit_code_and_stderr("sh", ["-c", "echo refused >&2; exit 3"]);
+        assert_eq!((code, err.trim()), (3, "refused"));
     }
 
     #[test]

@@ -3,23 +3,11 @@
 //! (the admission check of `brake_controller::admission` runs in the config's validate).
 
 use brake_test_kit::netns::rerun_test_in_netns;
-use std::process::Command;
+use brake_test_kit::nodes::exit_code_and_stderr;
 
 /// Runs the controller binary with `args`; returns (exit code, stderr).
 fn run(args: &[&str]) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_brake_controller"))
-        .args(args)
-        .env("RUST_BACKTRACE", "1")
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    // An exit code, not a signal: the error path ran to the end.
-    let code = out
-        .status
-        .code()
-        .unwrap_or_else(|| panic!("killed by a signal: {:?}\n{stderr}", out.status));
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    (code, stderr)
+    exit_code_and_stderr(env!("CARGO_BIN_EXE_brake_controller"), args)
 }
 
 #[test]

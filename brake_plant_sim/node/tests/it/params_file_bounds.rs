@@ -2,6 +2,8 @@
 //! sparse file, a FIFO) ends the node at once with an exit code and an error naming the
 //! file and why, before anything large is read: the node's peak memory stays small.
 
+use brake_test_kit::nodes::exit_code_and_stderr;
+use std::ffi::OsStr;
 use std::path::Path;
 use std::process::Command;
 
@@ -18,25 +20,19 @@ fn children_max_rss() -> u64 {
 
 /// Runs the plant node with `--params-file path`; returns (exit code, stderr).
 fn run_with_params_file(path: &Path) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_brake_plant_sim"))
-        .args(["--ros-args", "--params-file"])
-        .arg(path)
-        .env("RUST_BACKTRACE", "1")
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    // An exit code, not a signal: the error path ran to the end.
-    let code = out
-        .status
-        .code()
-        .unwrap_or_else(|| panic!("killed by a signal: {:?}\n{stderr}", out.status));
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    (code, stderr)
+    exit_code_and_stderr(
+        env!("CARGO_BIN_EXE_brake_plant_sim"),
+        [
+            OsStr::new("--ros-args"),
+            OsStr::new("--params-file"),
+            path.as_os_str(),
+        ],
+    )
 }
 
 #[test]
 fn device_sparse_gigabyte_and_fifo_params_files_are_refused_by_name() {
-    if brake_test_kit::netns::rerun_test_in_netns(
+    if !brake_test_kit::netns::rerun_test_in_netns(
         module_path!(),
         "device_sparse_gigabyte_and_fifo_params_files_are_refused_by_name",
     ) {
