@@ -4,9 +4,9 @@
 use brake_node::env::{DiscoveryConfig, DiscoveryRange};
 use brake_node::ros::make_context;
 use brake_node::rt::RealTimeSettings;
+use brake_test_kit::nodes::Procs;
 use ros2_client::dds::rustdds::mio1;
 use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, Subscription};
-use brake_test_kit::nodes::Procs;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
