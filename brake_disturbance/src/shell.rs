@@ -2,13 +2,14 @@
 //! suspension travel and arm length change (`suspension`) and optionally its demand
 //! (`force_demand`). In lockstep it answers every `/clock` tick of the plant.
 
-use crate::disturbance::{
+use crate::{
     run_with_clock, DisturbanceInput, DisturbanceIo, DisturbanceNodeConfig, DisturbanceOutput,
 };
 use anyhow::Context as _;
 use brake_msgs::standard::Clock;
 use brake_msgs::{BrakeState, ForceDemand, Friction, Header, Suspension, Time};
-use brake_node::ros::{forward, reliable_qos, wall_ns, RosNode};
+use brake_node::ros::{forward, reader_qos, wall_ns, writer_qos, RosNode};
+use brake_node::timing::TimingMode;
 use brake_params::{read_file, Validate};
 use brake_plant_sim::scenario::Scenario;
 use std::sync::{Arc, Mutex};
@@ -42,14 +43,25 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let frozen = tree.frozen("restart the node to play another scenario");
     let (tx, _rx) = tokio::sync::watch::channel(cfg.clone());
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
-    let qos = reliable_qos();
-    let mu_pub = node.publisher::<Friction>("friction", &qos)?;
-    let geo_pub = node.publisher::<Suspension>("suspension", &qos)?;
-    let demand_pub = node.publisher::<ForceDemand>("force_demand", &qos)?;
-    let clock_sub = node.subscription::<Clock>("/clock", &qos)?;
-    let state_sub = node.subscription::<BrakeState>("brake_state", &qos)?;
+    // Real time: writers that never wait on a reader that stopped acknowledging, and
+    // best-effort readers, so a dead peer cannot hold this node back (docs/fail_safe.md,
+    // "Liveness"); lockstep keeps reliable delivery everywhere.
+    let (wq, rq) = (writer_qos(cfg.mode), reader_qos(cfg.mode));
+    let mu_pub = node.publisher::<Friction>("friction", &wq)?;
+    let geo_pub = node.publisher::<Suspension>("suspension", &wq)?;
+    let demand_pub = node.publisher::<ForceDemand>("force_demand", &wq)?;
+    let clock_sub = node.subscription::<Clock>("/clock", &rq)?;
+    let state_sub = node.subscription::<BrakeState>("brake_state", &rq)?;
     let (in_tx, in_rx) = tokio::sync::mpsc::channel(1024);
-    let check = node.writer_check::<Clock>("/clock", true, None);
+    // A SIGKILLed plant stays in discovery for its 50 s lease: in real time its restarted
+    // successor takes the one-writer inputs once the old writer was silent for longer than
+    // an input may be old.
+    let silence = std::time::Duration::from_secs_f64(cfg.max_input_age);
+    let one_writer = |check: brake_node::ingress::WriterCheck| match cfg.mode {
+        TimingMode::RealTime => check.release_after_silence(silence),
+        TimingMode::Lockstep => check,
+    };
+    let check = one_writer(node.writer_check::<Clock>("/clock", true, None));
     forward(clock_sub, "/clock", check, in_tx.clone(), |m: Clock| {
         DisturbanceInput::Clock {
             stamp_ns: m.clock.as_nanos(),
@@ -57,7 +69,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     });
     let wheel_radius = brake_plant_sim::params::DiscParams::default().wheel_radius;
     // NaN and inf pass through |omega| r unchanged and are rejected by `run`.
-    let check = node.writer_check::<BrakeState>("brake_state", true, None);
+    let check = one_writer(node.writer_check::<BrakeState>("brake_state", true, None));
     forward(
         state_sub,
         "brake_state",
