@@ -14,7 +14,7 @@ use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
 use brake_node::ingress::WriterCheck;
 use brake_node::input_guard::WriterId;
-use brake_node::ros::{reader_qos, wall_ns, writer_of, AtEnd, RosNode, StrictCdr};
+use brake_node::ros::{reader_qos, reliable_qos, wall_ns, writer_of, AtEnd, RosNode, StrictCdr};
 use brake_node::timing::TimingMode;
 use ros2_client::dds::rustdds::mio1;
 use ros2_client::{Publisher, Subscription};
@@ -205,7 +205,11 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         node.publisher::<ValveCommand>("valve_command", &cfg.node.loop_qos.writer(mode))?;
     let fast = cfg.node.loop_qos.reader(mode);
     let poll = mio1::Poll::new().map_err(|e| anyhow::anyhow!("mio poll: {e}"))?;
-    let mut demand = node.subscription::<ForceDemand>("force_demand", &qos)?;
+    // The demand stays reliable in every mode: it is a setpoint that may come once
+    // (`ros2 topic pub --once`), so a lost sample would hold a wrong force for good. A
+    // demand writer at tens of Hz fills RustDDS's 8192-sample window only long after a
+    // dead reader's 50 s lease has ended, so this reader cannot freeze it.
+    let mut demand = node.subscription::<ForceDemand>("force_demand", &reliable_qos())?;
     let mut force = node.subscription::<SupportingForce>("supporting_force", &fast)?;
     let mut pressure = node.subscription::<FluidPressure>("pressure", &fast)?;
     let mut clock = if use_sim_time {

@@ -101,7 +101,10 @@ fn open_topics(node: &mut RosNode, cfg: &PlantNodeConfig) -> anyhow::Result<(Wri
         friction: node.subscription::<Friction>("friction", &inp)?,
         suspension: node.subscription::<Suspension>("suspension", &inp)?,
         demand: match mode {
-            TimingMode::RealTime => Some(node.subscription::<ForceDemand>("force_demand", &inp)?),
+            // Reliable, as the controller's: a setpoint may come only once.
+            TimingMode::RealTime => Some(
+                node.subscription::<ForceDemand>("force_demand", &brake_node::ros::reliable_qos())?,
+            ),
             TimingMode::Lockstep => None,
         },
     };
