@@ -38,11 +38,10 @@
 //! mu). The pressure circuit with a fixed spool is stable on its own, so the brake keeps a
 //! force close to the demand, like a conventional brake, whatever the latency.
 
-use brake_controller::closed_loop::{BrakeLoop, LoopInputs};
-use brake_controller::linear::analyse;
+use crate::margin::MarginCache;
+pub use crate::margin::{estimate, OperatingEstimate};
 use brake_controller::valve::ControllerParams;
-use brake_plant_sim::PlantParams;
-use std::collections::{HashMap, VecDeque};
+use std::collections::VecDeque;
 
 /// Supervision state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -67,83 +66,6 @@ pub struct LatencyLimits {
 /// the age plus the half period of the command's zero-order hold (module docs).
 pub fn effective_delay(age: f64, period: f64) -> f64 {
     age + 0.5 * period
-}
-
-/// Delay margin and feedforward spool position of the nominal plant at one demand and
-/// friction coefficient.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct OperatingEstimate {
-    /// [N]
-    pub demand: f64,
-    /// [1]
-    pub friction_coefficient: f64,
-    /// [s]
-    pub delay_margin: f64,
-    /// [m]
-    pub feedforward_spool: f64,
-}
-
-/// Solves the nominal plant (default parameters, friction coefficient `mu`) at `demand`
-/// for its delay margin and the steady-state spool position.
-pub fn estimate(law: &ControllerParams, demand: f64, mu: f64) -> Option<OperatingEstimate> {
-    let mut lp = BrakeLoop::new(PlantParams::default(), law.clone()).ok()?;
-    let r = analyse(&mut lp, &LoopInputs::constant(demand, mu)).ok()?;
-    let dm = r.full_margins.delay_margin;
-    dm.is_finite().then_some(OperatingEstimate {
-        demand,
-        friction_coefficient: mu,
-        delay_margin: dm,
-        feedforward_spool: r.operating_point.spool_position,
-    })
-}
-
-/// Relative width of a demand bucket of the cache: estimates within it are shared.
-const DEMAND_BUCKET: f64 = 0.02;
-/// Width of a friction bucket [1].
-const FRICTION_BUCKET: f64 = 0.01;
-/// Entries kept before the cache starts again (a few ms of solving each; a sweep over all
-/// demands and plausible mu is about 250 x 40 entries).
-const CACHE_CAP: usize = 16_384;
-
-/// Estimates cached by quantised operating point (2 % of demand, 0.01 of mu): a solve
-/// takes a few ms, far more than one period, so each bucket is solved once, at the first
-/// operating point met in it, and every later step in it is a lookup.
-#[derive(Debug, Clone)]
-pub struct MarginCache {
-    law: ControllerParams,
-    map: HashMap<(i64, i64), Option<OperatingEstimate>>,
-}
-
-impl MarginCache {
-    pub fn new(law: ControllerParams) -> Self {
-        Self {
-            law,
-            map: HashMap::new(),
-        }
-    }
-
-    fn key(demand: f64, mu: f64) -> (i64, i64) {
-        let d = (demand.max(1.0).ln() / DEMAND_BUCKET.ln_1p()).round() as i64;
-        (d, (mu / FRICTION_BUCKET).round() as i64)
-    }
-
-    /// The estimate at (`demand` [N], `mu`); `None` for no demand or no solution.
-    pub fn get(&mut self, demand: f64, mu: f64) -> Option<OperatingEstimate> {
-        if !(demand > 0.0 && demand.is_finite() && mu.is_finite()) {
-            return None;
-        }
-        let key = Self::key(demand, mu);
-        if let Some(e) = self.map.get(&key) {
-            return *e;
-        }
-        if self.map.len() >= CACHE_CAP {
-            self.map.clear();
-        }
-        // Solved at the bucket's friction value so every demand of a bucket shares a mu.
-        let e = estimate(&self.law, demand, key.1 as f64 * FRICTION_BUCKET);
-        self.map.insert(key, e);
-        e
-    }
 }
 
 /// One tick in the window.
@@ -186,13 +108,17 @@ impl WindowStats {
 /// shorter than a mu change worth following (0.1 in 5 s in fig. 9b).
 pub const FRICTION_FILTER_TAU: f64 = 0.05;
 
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct LatencySupervisor {
     limits: LatencyLimits,
     mu0: f64,
-    cache: MarginCache,
+    /// Margins by operating point; a miss is answered at once by a conservative stand-in
+    /// and solved elsewhere (`margin`).
+    pub cache: MarginCache,
     /// The estimate of the last tick that had a demand.
     pub estimate: Option<OperatingEstimate>,
+    /// Whether [`Self::estimate`] was solved at its bucket (else the stand-in of a miss).
+    pub estimate_solved: bool,
     /// Filtered friction estimate [1], `None` until one was made.
     friction: Option<f64>,
     ring: VecDeque<Sample>,
@@ -206,12 +132,19 @@ pub struct LatencySupervisor {
 }
 
 impl LatencySupervisor {
+    /// A supervisor whose margins are solved synchronously, on demand (tests, lockstep).
     pub fn new(law: ControllerParams, limits: LatencyLimits, mu0: f64) -> Self {
+        Self::with_cache(MarginCache::new(law), limits, mu0)
+    }
+
+    /// A supervisor on `cache` (its solver decides where solves run).
+    pub fn with_cache(cache: MarginCache, limits: LatencyLimits, mu0: f64) -> Self {
         Self {
             limits,
             mu0,
-            cache: MarginCache::new(law),
+            cache,
             estimate: None,
+            estimate_solved: false,
             friction: None,
             ring: VecDeque::new(),
             above_warn: 0,
@@ -234,10 +167,23 @@ impl LatencySupervisor {
         self.friction.is_some()
     }
 
-    /// The operating estimate for `demand` at the current friction coefficient.
-    pub fn estimate_for(&mut self, demand: f64) -> Option<OperatingEstimate> {
+    /// The operating estimate for `demand` at the current friction coefficient, at loop
+    /// time `now_ns`; never waits for a solve.
+    pub fn estimate_for(&mut self, demand: f64, now_ns: i64) -> Option<OperatingEstimate> {
+        self.lookup(demand, now_ns).map(|l| l.estimate)
+    }
+
+    fn lookup(&mut self, demand: f64, now_ns: i64) -> Option<crate::margin::Lookup> {
         let mu = self.friction();
-        self.cache.get(demand, mu)
+        self.cache.get(demand, mu, now_ns)
+    }
+
+    /// Sets [`Self::estimate`] for `demand` at `now_ns` (kept when there is none).
+    pub fn update_estimate(&mut self, demand: f64, now_ns: i64) {
+        if let Some(l) = self.lookup(demand, now_ns) {
+            self.estimate = Some(l.estimate);
+            self.estimate_solved = l.solved;
+        }
     }
 
     /// Delay margin at the current operating point [s], once there was one.
@@ -263,9 +209,7 @@ impl LatencySupervisor {
             let k = 1.0 - (-dt / FRICTION_FILTER_TAU).exp();
             self.friction = Some(self.friction.map_or(m, |f| f + k * (m - f)));
         }
-        if let Some(e) = self.estimate_for(demand) {
-            self.estimate = Some(e);
-        }
+        self.update_estimate(demand, now_ns);
         let delay = effective_delay(age, period);
         self.last_delay = delay;
         let Some(margin) = self.margin() else {
@@ -485,5 +429,77 @@ mod tests {
             "{:?}",
             s.estimate
         );
+    }
+
+    /// A demand ramp over many buckets at 2 kHz with mu off the pre-solved 0.38, on a
+    /// solver that takes 5 ms of loop time (10 periods) per solve, or never answers: every
+    /// tick is judged at once (no tick waits), on the smallest known margin until its
+    /// bucket's solve arrives, on the solved one after; a quiet delay keeps the loop
+    /// closed throughout.
+    #[test]
+    fn a_demand_ramp_never_waits_for_a_solve() {
+        use crate::margin::testing::DelayedSolver;
+        let law = ControllerParams::default();
+        let period = 0.5e-3;
+        let p_ns = 500_000;
+        let ticks = 4000; // 2 s: 10 -> 100 bar, 115 demand buckets
+        let bar = std::f64::consts::PI * 1e-4 * 1e5;
+        let demand = |k: i64| (10.0 + 90.0 * k as f64 / ticks as f64) * bar;
+        for delay_ns in [5_000_000, i64::MAX] {
+            let mut cache =
+                MarginCache::with_solver(law.clone(), Box::new(DelayedSolver::new(delay_ns)));
+            cache.presolve(0.38);
+            cache.drop_backlog(); // only misses go to the solver
+            let presolved: std::collections::HashSet<_> = (0..ticks)
+                .flat_map(|k| (38..=42).map(move |m| MarginCache::key(demand(k), m as f64 * 0.01)))
+                .filter(|key| cache.solved(*key))
+                .collect();
+            let mut s = LatencySupervisor::with_cache(cache, limits(), 0.38);
+            let (mut stand_in, mut solved_after_delay) = (0, 0);
+            let mut first_seen = std::collections::HashMap::new();
+            for k in 0..ticks {
+                let now = k * p_ns;
+                // mu 0.42 from the first tick: the filter moves through 0.38 .. 0.42.
+                let st = s.observe(0.3e-3, period, now, demand(k), Some(0.42));
+                assert_eq!(st, LatencyState::Normal, "tick {k}: {:?}", s.estimate);
+                let e = s.estimate.unwrap();
+                let key = MarginCache::key(demand(k), s.friction());
+                let t0 = *first_seen.entry(key).or_insert(now);
+                if s.estimate_solved {
+                    if !presolved.contains(&key) {
+                        assert!(
+                            now - t0 >= delay_ns,
+                            "{key:?} solved before the solver answered"
+                        );
+                        solved_after_delay += 1;
+                    }
+                } else {
+                    stand_in += 1;
+                    assert!(!presolved.contains(&key), "{key:?}");
+                    // Until then, the lower bound: never above the true margin (checked
+                    // on a sample of buckets, a solve is a few ms).
+                    if stand_in % 97 == 1 {
+                        let exact = estimate(&law, demand(k), key.1 as f64 * 0.01).unwrap();
+                        assert!(e.delay_margin <= exact.delay_margin, "{e:?} {exact:?}");
+                    }
+                    if delay_ns != i64::MAX {
+                        assert!(now - t0 < delay_ns + p_ns, "{key:?} still missing");
+                    }
+                }
+            }
+            assert_eq!(s.window_len(), 2000);
+            println!(
+                "delay {delay_ns} ns: {stand_in} ticks on the stand-in, {solved_after_delay} on solved misses, {} solves asked",
+                s.cache.requested
+            );
+            assert!(stand_in > 100, "{stand_in}");
+            if delay_ns == i64::MAX {
+                // Every bucket asked once, none answered.
+                assert!(s.cache.requested > 100);
+                assert_eq!(s.cache.pending() as u64, s.cache.requested);
+            } else {
+                assert!(solved_after_delay > 1000, "{solved_after_delay}");
+            }
+        }
     }
 }

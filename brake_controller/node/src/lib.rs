@@ -4,6 +4,7 @@
 //! step per timer tick with the newest feedback, whose age is measured.
 
 pub mod latency;
+pub mod margin;
 pub mod shell;
 
 use brake_controller::valve::{
@@ -397,18 +398,28 @@ fn valid_spool(y: f64) -> bool {
 }
 
 impl State {
+    #[cfg(test)]
     fn new(cfg: ControllerNodeConfig) -> anyhow::Result<Self> {
+        let margins = margin_cache(&cfg)?;
+        Self::with_margins(cfg, margins)
+    }
+
+    fn with_margins(
+        cfg: ControllerNodeConfig,
+        margins: margin::MarginCache,
+    ) -> anyhow::Result<Self> {
         let log = RejectionLog::new(Duration::from_secs_f64(cfg.node.report_interval));
         let age = match cfg.node.mode {
             TimingMode::Lockstep => None,
             TimingMode::RealTime => Some(cfg.node.max_input_age),
         };
+        let supervisor = latency::LatencySupervisor::with_cache(
+            margins,
+            cfg.latency_limits(),
+            cfg.node.nominal_friction_coefficient,
+        );
         Ok(Self {
-            supervisor: latency::LatencySupervisor::new(
-                cfg.law_params(),
-                cfg.latency_limits(),
-                cfg.node.nominal_friction_coefficient,
-            ),
+            supervisor,
             last_report_ns: i64::MIN,
             valve: ValveController::new(cfg.law_params())?,
             demand: InputGuard::new("force_demand", age)
@@ -628,7 +639,7 @@ impl State {
         } else {
             // Never publish it: hold a safe position and restart the spool there, so a NaN
             // does not stay in the integrator.
-            let y = self.hold_position(demand);
+            let y = self.hold_position(demand, stamp_ns);
             self.valve.set_state(brake_controller::valve::SpoolState {
                 position: y,
                 velocity: 0.0,
@@ -652,11 +663,11 @@ impl State {
     /// Where the spool is held when the law's output is invalid: the nominal plant's
     /// feedforward position for the demand (the latency fallback's), the release position
     /// for zero demand, else the last valid command, else centred.
-    fn hold_position(&mut self, demand: f64) -> f64 {
+    fn hold_position(&mut self, demand: f64, now_ns: i64) -> f64 {
         let law = self.valve.law();
         let candidate = if demand > 0.0 {
             self.supervisor
-                .estimate_for(demand)
+                .estimate_for(demand, now_ns)
                 .map(|e| e.feedforward_spool)
         } else {
             Some(law.static_position(0.0, 0.0))
@@ -752,12 +763,14 @@ impl State {
             if !matches!(self.health, FeedbackHealth::Lost { .. }) {
                 // Resume from the feedforward position when the plant is back, not from
                 // wherever the law drifted without feedback.
-                let y = self.hold_position(demand);
+                let y = self.hold_position(demand, now_ns);
                 self.valve.set_state(brake_controller::valve::SpoolState {
                     position: y,
                     velocity: 0.0,
                 });
             }
+            // Solves of misses still arrive while nothing is commanded.
+            self.supervisor.cache.pump(now_ns);
             self.health = FeedbackHealth::Lost { age, never };
             self.last_command = None;
             return None;
@@ -777,7 +790,7 @@ impl State {
         // Never received is no delay to measure: kept out of the window, so the first
         // fresh sample closes the loop at once.
         let state = if never {
-            self.supervisor.estimate = self.supervisor.estimate_for(demand);
+            self.supervisor.update_estimate(demand, now_ns);
             self.supervisor.state
         } else {
             self.supervisor.observe(age, period, now_ns, demand, mu)
@@ -796,7 +809,7 @@ impl State {
         if state != latency::LatencyState::Fallback && !stale {
             return Some(normal);
         }
-        let y = self.hold_position(demand);
+        let y = self.hold_position(demand, now_ns);
         self.valve.set_state(brake_controller::valve::SpoolState {
             position: y,
             velocity: 0.0,
@@ -943,6 +956,12 @@ impl State {
 
     /// Applies a new config from `ros2 param set`, keeping the spool where it is.
     fn reconfigure(&mut self, cfg: ControllerNodeConfig) -> anyhow::Result<()> {
+        // A change of timing mode restarts the loop's pacing anyway: margins solved afresh.
+        let fresh = if cfg.node.mode != self.cfg.node.mode {
+            Some(margin_cache(&cfg)?)
+        } else {
+            None
+        };
         let spool = self.valve.state();
         self.valve = ValveController::new(cfg.law_params())?;
         self.valve.set_state(spool);
@@ -960,8 +979,32 @@ impl State {
                 velocity: 0.0,
             });
         }
-        self.supervisor = latency::LatencySupervisor::new(
-            cfg.law_params(),
+        // The solver (its worker thread) stays; for a new law only the current operating
+        // point is solved here, the rest of the nominal range by the solver.
+        let old = std::mem::replace(
+            &mut self.supervisor,
+            latency::LatencySupervisor::new(
+                ControllerParams::default(),
+                cfg.latency_limits(),
+                cfg.node.nominal_friction_coefficient,
+            ),
+        );
+        // The new supervisor starts at the nominal mu (its friction filter restarts).
+        let mu = cfg.node.nominal_friction_coefficient;
+        let cache = if let Some(c) = fresh {
+            c
+        } else {
+            let mut cache = old.cache;
+            if cache.relaw(cfg.law_params()) && cfg.node.mode == TimingMode::RealTime {
+                cache.presolve_in_background(
+                    self.demand_override.unwrap_or(self.latest_demand.1),
+                    mu,
+                );
+            }
+            cache
+        };
+        self.supervisor = latency::LatencySupervisor::with_cache(
+            cache,
             cfg.latency_limits(),
             cfg.node.nominal_friction_coefficient,
         );
@@ -978,6 +1021,27 @@ impl State {
             invalid_outputs: self.invalid_outputs,
         }
     }
+}
+
+/// The margin cache of a new node: lockstep solves on demand, synchronously (no supervisor
+/// runs there; only the invalid-output hold asks, and its answer must be reproducible);
+/// real time pre-solves the nominal mu over the demand range here, before the loop runs,
+/// and solves misses on a worker thread (`margin`).
+pub fn margin_cache(cfg: &ControllerNodeConfig) -> anyhow::Result<margin::MarginCache> {
+    if cfg.node.mode == TimingMode::Lockstep {
+        return Ok(margin::MarginCache::new(cfg.law_params()));
+    }
+    let solver = margin::ThreadSolver::spawn()
+        .map_err(|e| anyhow::anyhow!("starting the margin solver thread: {e}"))?;
+    let mut cache = margin::MarginCache::with_solver(cfg.law_params(), Box::new(solver));
+    let t0 = std::time::Instant::now();
+    let n = cache.presolve(cfg.node.nominal_friction_coefficient);
+    tracing::info!(
+        "delay margins pre-solved for {n} demand buckets at mu {} in {:.3} s",
+        cfg.node.nominal_friction_coefficient,
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(cache)
 }
 
 fn secs(ns: i64) -> f64 {
@@ -1036,11 +1100,25 @@ const IDLE: Duration = Duration::from_millis(100);
 pub fn run_loop(
     cfg: ControllerNodeConfig,
     io: &mut ControllerLoopIo<'_>,
+    updates: watch::Receiver<ControllerNodeConfig>,
+    wall_clock: fn() -> i64,
+    use_sim_time: bool,
+) -> anyhow::Result<(ControllerSummary, LoopStats)> {
+    let margins = margin_cache(&cfg)?;
+    run_loop_with(cfg, margins, io, updates, wall_clock, use_sim_time)
+}
+
+/// [`run_loop`] on margins prepared with [`margin_cache`] (the DDS shell solves them before
+/// it joins the graph, so peers never meet a node that is not yet looping).
+pub fn run_loop_with(
+    cfg: ControllerNodeConfig,
+    margins: margin::MarginCache,
+    io: &mut ControllerLoopIo<'_>,
     mut updates: watch::Receiver<ControllerNodeConfig>,
     wall_clock: fn() -> i64,
     use_sim_time: bool,
 ) -> anyhow::Result<(ControllerSummary, LoopStats)> {
-    let mut st = State::new(cfg)?;
+    let mut st = State::with_margins(cfg, margins)?;
     let mut stats = LoopStats::default();
     let mut timing: Option<Pace> = None;
     let mut buf = Vec::with_capacity(64);
@@ -1613,6 +1691,46 @@ mod supervision_tests {
     /// The demand is a setpoint: with no deadman it holds for ever (`ros2 topic pub
     /// --once`); a deadman applies the emergency demand once it has expired, with an ERROR,
     /// and a new demand ends it.
+    /// A demand ramp over many margin buckets at 2 kHz with a solver that never answers:
+    /// every tick commands, closed loop (quiet feedback), on the pre-solved and stand-in
+    /// margins; the misses are queued for the solver, not solved in the step.
+    #[test]
+    fn a_demand_ramp_with_a_silent_solver_commands_every_tick() {
+        let mut st = real_time(|_| {});
+        let mut cache = margin::MarginCache::with_solver(
+            st.cfg.law_params(),
+            Box::new(margin::testing::DelayedSolver::new(i64::MAX)),
+        );
+        cache.presolve(st.cfg.node.nominal_friction_coefficient);
+        st.supervisor = latency::LatencySupervisor::with_cache(
+            cache,
+            st.cfg.latency_limits(),
+            st.cfg.node.nominal_friction_coefficient,
+        );
+        let ticks = 2000;
+        let mut closed = 0;
+        for k in 0..ticks {
+            let t = 1_000_000_000 + k * PERIOD_NS;
+            demand_at(&mut st, t, DEMAND * (0.2 + 1.6 * k as f64 / ticks as f64));
+            feedback(&mut st, t, 150_000);
+            if mode(&st.step_supervised(t)) == Some(ValveCommand::MODE_HYDROMECHANICAL) {
+                closed += 1;
+            }
+        }
+        assert_eq!(st.steps, ticks as u64);
+        assert_eq!(closed, ticks, "{:?}", st.supervisor.estimate);
+        assert!(
+            st.supervisor.cache.misses > 500,
+            "{}",
+            st.supervisor.cache.misses
+        );
+        assert!(
+            st.supervisor.cache.pending() > 50,
+            "{}",
+            st.supervisor.cache.pending()
+        );
+    }
+
     #[test]
     fn demand_holds_unless_a_deadman_expires() {
         let set_force = |c: Option<ControllerOutput>| match c {

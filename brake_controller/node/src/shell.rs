@@ -3,13 +3,13 @@
 //! and `pressure` (and `/clock` with `use_sim_time`); publishes `valve_command`. `mode`
 //! (hydromechanical / open_loop) can be switched with `ros2 param set` while running.
 //!
-//! The control loop runs on its own thread ([`run_loop`]): it `take`s samples straight from
+//! The control loop runs on its own thread ([`crate::run_loop`]): it `take`s samples straight from
 //! the DDS readers (woken by the readers' mio events in lockstep, polled at each deadline in
 //! real time) and publishes `valve_command` itself, so a sample crosses no async task or
 //! channel between the DDS event loop and the law. Only `/diagnostics` goes through the
 //! async side.
 
-use crate::{run_loop, ControllerInput, ControllerNodeConfig, ControllerOutput, LoopIo};
+use crate::{run_loop_with, ControllerInput, ControllerNodeConfig, ControllerOutput, LoopIo};
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
 use brake_node::ingress::WriterCheck;
@@ -195,6 +195,8 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let tree = brake_node::ros::load_params::<ControllerNodeConfig>(&start, NODE)?;
     let use_sim_time = brake_node::ros::use_sim_time(&start, NODE)?;
     let cfg = tree.config().clone();
+    // Before joining the graph: the pre-solve takes up to about 1 s.
+    let margins = crate::margin_cache(&cfg)?;
     let (tx, updates) = tokio::sync::watch::channel(cfg.clone());
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(tree)), tx)?;
     // In real time writers never wait and readers are best effort, so a dead peer cannot
@@ -264,7 +266,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     std::thread::Builder::new()
         .name("controller loop".into())
         .spawn(move || {
-            let r = run_loop(cfg, &mut io, updates, wall_ns, use_sim_time);
+            let r = run_loop_with(cfg, margins, &mut io, updates, wall_ns, use_sim_time);
             if let Ok((_, stats)) = &r {
                 if stats.ticks > 0 {
                     tracing::info!(values = ?stats.values(), "real-time loop timing");

@@ -119,9 +119,15 @@ async fn delay_near_the_margin_falls_back_and_recovers() {
     .unwrap();
     use brake_msgs::ValveCommand as V;
 
-    // No feedback yet: held at the feedforward position, ERROR naming the topic.
-    tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    // No feedback yet: held at the feedforward position, ERROR naming the topic. (The
+    // node pre-solves delay margins before its loop runs, up to about 1 s: waited for.)
     let mut seen = Seen::default();
+    let start = std::time::Instant::now();
+    while seen.modes.is_empty() && start.elapsed() < std::time::Duration::from_secs(20) {
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+        drain(&mut rx, &mut seen);
+    }
+    tokio::time::sleep(std::time::Duration::from_millis(20)).await;
     drain(&mut rx, &mut seen);
     assert!(
         !seen.modes.is_empty() && seen.modes.iter().all(|m| m.0 == V::MODE_SAFE_FALLBACK),
@@ -170,8 +176,10 @@ async fn delay_near_the_margin_falls_back_and_recovers() {
         seen.modes
     );
     assert_eq!(seen.modes.last().map(|m| m.0), Some(V::MODE_SAFE_FALLBACK));
+    // The margin cache's bucket (2 % of demand) was pre-solved at its centre demand, up
+    // to 1 % off this one: its feedforward spool within 2 %.
     assert!(
-        (seen.y - margin.feedforward_spool).abs() < 1e-12,
+        (seen.y - margin.feedforward_spool).abs() < 0.02 * margin.feedforward_spool.abs(),
         "held spool {} vs feedforward {}",
         seen.y,
         margin.feedforward_spool

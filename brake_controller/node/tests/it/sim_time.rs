@@ -35,6 +35,28 @@ async fn commands_within(
     (stamps, diags)
 }
 
+/// What came out until the first command (waiting at most `limit`) and 100 ms after it.
+async fn first_commands(
+    rx: &mut mpsc::Receiver<ControllerOutput>,
+    limit: Duration,
+) -> (Vec<i64>, Vec<String>) {
+    let end = tokio::time::Instant::now() + limit;
+    let (mut stamps, mut diags) = (Vec::new(), Vec::new());
+    while stamps.is_empty() {
+        match tokio::time::timeout_at(end, rx.recv()).await {
+            Ok(Some(ControllerOutput::Command { stamp_ns, .. })) => stamps.push(stamp_ns),
+            Ok(Some(ControllerOutput::Diagnostic(Diagnostic { message, .. }))) => {
+                diags.push(message)
+            }
+            _ => return (stamps, diags),
+        }
+    }
+    let (c, d) = commands_within(rx, Duration::from_millis(100)).await;
+    stamps.extend(c);
+    diags.extend(d);
+    (stamps, diags)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn real_time_mode_follows_the_sim_clock() {
     let mut cfg = ControllerNodeConfig::default();
@@ -63,11 +85,12 @@ async fn real_time_mode_follows_the_sim_clock() {
     let (c, _) = commands_within(&mut rx, Duration::from_millis(100)).await;
     assert!(c.is_empty(), "stepped without a clock: {c:?}");
 
-    // The first /clock starts the periods: one command, stamped with the sim time.
+    // The first /clock starts the periods: one command, stamped with the sim time. (The
+    // node pre-solves delay margins before its loop runs, up to about 1 s: waited for.)
     tx.send(ControllerInput::Clock { stamp_ns: t0 })
         .await
         .unwrap();
-    let (c, _) = commands_within(&mut rx, Duration::from_millis(100)).await;
+    let (c, _) = first_commands(&mut rx, Duration::from_secs(20)).await;
     assert_eq!(c, vec![t0]);
 
     // Inputs stamped in sim time are fresh against the sim clock (against the wall clock
