@@ -1037,7 +1037,8 @@ pub fn margin_cache(cfg: &ControllerNodeConfig) -> anyhow::Result<margin::Margin
     let t0 = std::time::Instant::now();
     let n = cache.presolve(cfg.node.nominal_friction_coefficient);
     tracing::info!(
-        "delay margins pre-solved for {n} demand buckets at mu {} in {:.3} s",
+        "delay margins pre-solved for {n} demand buckets at mu {} (the bound) in {:.3} s; mu {} follows on the solver thread",
+        brake_controller::friction_estimate::PLAUSIBLE_FRICTION.1,
         cfg.node.nominal_friction_coefficient,
         t0.elapsed().as_secs_f64()
     );
@@ -1506,7 +1507,10 @@ mod supervision_tests {
         cfg.integration.substeps = 10;
         f(&mut cfg);
         cfg.validate().unwrap();
-        State::new(cfg).unwrap()
+        // Margins solved synchronously at each new operating point: these tests are about
+        // the supervision at the exact margin, not about when a worker thread answers.
+        let margins = margin::MarginCache::new(cfg.law_params());
+        State::with_margins(cfg, margins).unwrap()
     }
 
     fn mode(c: &Option<ControllerOutput>) -> Option<u8> {

@@ -15,8 +15,8 @@
 //! uses that the margin falls as mu rises at every demand: the smallest known margin at
 //! the miss's mu or above, near its demand ([`MarginCache::get`]); the start pre-solves
 //! the largest plausible mu (0.6) on a coarse demand grid, so there always is one. The
-//! spool has to fit the demand, so it comes from the nearest bucket, of the nominal mu's
-//! pre-solved ones at worst.
+//! spool has to fit the demand, so it comes from the nearest solved bucket (the miss
+//! itself is solved first, ahead of the nominal mu's range that the start queues).
 
 use brake_controller::closed_loop::{BrakeLoop, LoopInputs};
 use brake_controller::friction_estimate::PLAUSIBLE_FRICTION;
@@ -251,27 +251,27 @@ impl MarginCache {
             .collect()
     }
 
-    /// At start, before the loop runs: solves here, every [`PRESOLVE_STRIDE`]th demand
-    /// bucket of the range at the nominal `mu0` and at the largest plausible mu (the
-    /// bound of every stand-in, see [`Self::get`]), and queues the other buckets of `mu0`
-    /// for the solver. All of `mu0`'s 312 buckets here took 1.2 s (4 ms a solve), more
-    /// than a start should wait; this is 2 x 78 solves (docs/fail_safe.md). Returns the
-    /// number solved here.
+    /// At start, before the loop runs: solves here every [`PRESOLVE_STRIDE`]th demand
+    /// bucket of the range at the largest plausible mu (the bound every stand-in rests on,
+    /// see [`Self::get`]), and queues for the solver the same grid at the nominal `mu0`,
+    /// then the rest of `mu0`'s buckets. All of `mu0`'s 312 buckets here took 1.2 s (4 ms
+    /// a solve): too long for a start (a restarted controller should be back within 1 s);
+    /// the bound's 79 take about 0.35 s. Returns the number solved here.
     pub fn presolve(&mut self, mu0: f64) -> usize {
         let demands = self.demand_range();
+        let coarse = |i: usize| i % PRESOLVE_STRIDE == 0 || i + 1 == demands.len();
         let mut n = 0;
-        for (i, &demand) in demands.iter().enumerate() {
-            let coarse = i % PRESOLVE_STRIDE == 0 || i + 1 == demands.len();
-            for mu in [mu0, PLAUSIBLE_FRICTION.1] {
-                let key = Self::key(demand, mu);
-                if coarse {
-                    let e = estimate(&self.law, demand, key.1 as f64 * FRICTION_BUCKET);
-                    self.insert(key, e, true);
-                    n += 1;
-                } else if mu == mu0 {
-                    self.backlog.push_back((key, demand, true));
-                }
-            }
+        for (_, &demand) in demands.iter().enumerate().filter(|(i, _)| coarse(*i)) {
+            let key = Self::key(demand, PLAUSIBLE_FRICTION.1);
+            let e = estimate(&self.law, demand, key.1 as f64 * FRICTION_BUCKET);
+            self.insert(key, e, true);
+            n += 1;
+        }
+        let (first, rest): (Vec<_>, Vec<_>) =
+            demands.iter().enumerate().partition(|(i, _)| coarse(*i));
+        for (_, &demand) in first.into_iter().chain(rest) {
+            self.backlog
+                .push_back((Self::key(demand, mu0), demand, true));
         }
         n
     }
@@ -517,7 +517,7 @@ mod tests {
             t.elapsed().as_secs_f64(),
             c.min_margin
         );
-        assert!(n > 150 && backlog > 200, "{n} {backlog}");
+        assert!(n > 70 && backlog > 300, "{n} {backlog}");
         assert_eq!(c.pending(), 0);
         // Every demand of the range is then answered solved.
         for bar in [1.0, 10.0, 50.0, 100.0, 0.999 * law.max_demand() / 31.4159] {

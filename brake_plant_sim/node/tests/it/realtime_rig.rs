@@ -38,6 +38,8 @@ pub struct Seen {
     pub pressure: Vec<(Instant, f64)>,
     /// Arrivals of `valve_command`.
     pub commands: Vec<Instant>,
+    /// (arrival, `mode`) of each `valve_command`.
+    pub command_modes: Vec<(Instant, u8)>,
     /// Arrivals of `friction`.
     pub friction: Vec<Instant>,
     /// (arrival, level, message, values as `key=value` joined by spaces, status name).
@@ -47,6 +49,25 @@ pub struct Seen {
 }
 
 impl Seen {
+    /// Commands that arrived in [from, to], and how many of them had `mode`.
+    pub fn mode_count(&self, from: Instant, to: Instant, mode: u8) -> (usize, usize) {
+        let w: Vec<u8> = self
+            .command_modes
+            .iter()
+            .filter(|(t, _)| *t >= from && *t <= to)
+            .map(|(_, m)| *m)
+            .collect();
+        (w.len(), w.iter().filter(|m| **m == mode).count())
+    }
+
+    /// Arrival of the first command at or after `from` with `mode`.
+    pub fn first_mode(&self, from: Instant, mode: u8) -> Option<Instant> {
+        self.command_modes
+            .iter()
+            .find(|(t, m)| *t >= from && *m == mode)
+            .map(|(t, _)| *t)
+    }
+
     /// Largest gap between consecutive `supporting_force` arrivals in [from, to].
     pub fn largest_force_gap(&self, from: Instant, to: Instant) -> Duration {
         largest_gap(self.force.iter().map(|(t, _)| *t), from, to)
@@ -215,8 +236,11 @@ pub fn watch() -> Watcher {
     tokio::spawn(async move {
         let mut st = Box::pin(sub.async_stream());
         while let Some(r) = st.next().await {
-            if r.is_ok() {
-                s.lock().unwrap().commands.push(Instant::now());
+            if let Ok((m, _)) = r {
+                let now = Instant::now();
+                let mut s = s.lock().unwrap();
+                s.commands.push(now);
+                s.command_modes.push((now, m.mode));
             }
         }
     });
@@ -286,18 +310,59 @@ const RT: [&str; 6] = [
     "integration.substeps:=20",
 ];
 
+/// Real time at 2 kHz: a 0.5 ms exchange period with 10 substeps (the same 50 us step).
+const RT_2KHZ: [&str; 6] = [
+    "-p",
+    "node.mode:=real_time",
+    "-p",
+    "integration.step:=0.0005",
+    "-p",
+    "integration.substeps:=10",
+];
+
+/// Exchange rate of the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rate {
+    Khz1,
+    Khz2,
+}
+
+fn rt(rate: Rate) -> &'static [&'static str] {
+    match rate {
+        Rate::Khz1 => &RT,
+        Rate::Khz2 => &RT_2KHZ,
+    }
+}
+
 /// Starts the plant; its log goes to `dir/plant.log`.
 pub fn plant(dir: &Scratch) -> Child {
+    plant_at(dir, Rate::Khz1)
+}
+
+/// Starts the plant at `rate`.
+pub fn plant_at(dir: &Scratch, rate: Rate) -> Child {
     let mut a = vec!["--ros-args"];
-    a.extend_from_slice(&RT);
+    a.extend_from_slice(rt(rate));
     spawn_node("brake_plant_sim", &a, &dir.join("plant.log"))
 }
 
 /// Starts a controller; its log goes to `dir/<log>`.
 pub fn controller(dir: &Scratch, log: &str) -> Child {
+    controller_at(dir, log, Rate::Khz1)
+}
+
+/// Starts a controller at `rate`.
+pub fn controller_at(dir: &Scratch, log: &str, rate: Rate) -> Child {
     let mut a = vec!["--ros-args"];
-    a.extend_from_slice(&RT);
+    a.extend_from_slice(rt(rate));
     spawn_node("brake_controller", &a, &dir.join(log))
+}
+
+/// Stops (SIGSTOP) or continues (SIGCONT) `child`: a frozen process, its sockets open.
+pub fn signal(child: &Child, sig: libc::c_int) {
+    // SAFETY: kill(2) on the pid of a child this test started and has not reaped.
+    let r = unsafe { libc::kill(child.id() as libc::pid_t, sig) };
+    assert_eq!(r, 0, "kill({}, {sig})", child.id());
 }
 
 /// Starts the disturbance generator on the constant 50 bar scenario.
@@ -345,6 +410,31 @@ pub async fn settled(seen: &Arc<Mutex<Seen>>, limit: Duration) -> bool {
         }
     }
     false
+}
+
+/// Waits (at most `limit`) until `valve_command` arrives at 100 Hz or more (over 0.3 s),
+/// then until [`settled`]: the controller is commanding, not the plant's own fallback
+/// (which holds F_S at the demand too).
+pub async fn commanded(seen: &Arc<Mutex<Seen>>, limit: Duration) -> bool {
+    let t0 = Instant::now();
+    loop {
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let now = Instant::now();
+        let recent = seen
+            .lock()
+            .unwrap()
+            .commands
+            .iter()
+            .filter(|t| now.duration_since(**t) <= Duration::from_millis(300))
+            .count();
+        if recent >= 30 {
+            break;
+        }
+        if t0.elapsed() > limit {
+            return false;
+        }
+    }
+    settled(seen, limit.saturating_sub(t0.elapsed())).await
 }
 
 /// The nodes' logs, for a failure message.
