@@ -1039,8 +1039,8 @@ pub fn margin_cache(cfg: &ControllerNodeConfig) -> anyhow::Result<margin::Margin
     tracing::info!(
         "delay margins pre-solved for {n} demand buckets at mu {} (the bound) in {:.3} s; mu {} follows on the solver thread",
         brake_controller::friction_estimate::PLAUSIBLE_FRICTION.1,
-        cfg.node.nominal_friction_coefficient,
-        t0.elapsed().as_secs_f64()
+        t0.elapsed().as_secs_f64(),
+        cfg.node.nominal_friction_coefficient
     );
     Ok(cache)
 }

@@ -256,7 +256,8 @@ impl MarginCache {
     /// see [`Self::get`]), and queues for the solver the same grid at the nominal `mu0`,
     /// then the rest of `mu0`'s buckets. All of `mu0`'s 312 buckets here took 1.2 s (4 ms
     /// a solve): too long for a start (a restarted controller should be back within 1 s);
-    /// the bound's 79 take about 0.35 s. Returns the number solved here.
+    /// the bound's 79 took 0.72 s in a node on a loaded host. Returns the number solved
+    /// here.
     pub fn presolve(&mut self, mu0: f64) -> usize {
         let demands = self.demand_range();
         let coarse = |i: usize| i % PRESOLVE_STRIDE == 0 || i + 1 == demands.len();

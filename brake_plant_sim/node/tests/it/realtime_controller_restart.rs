@@ -6,7 +6,7 @@
 //! Figures printed here are the table of docs/fail_safe.md.
 
 use super::realtime_rig::{
-    controller, disturbance, kill, logs, plant, settled, watch, DEMAND, WATCHDOG,
+    commanded, controller, disturbance, kill, logs, plant, watch, DEMAND, WATCHDOG,
 };
 use brake_plant_sim_node::fallback::fallback_params;
 use brake_test_kit::dds::runtime;
@@ -31,7 +31,7 @@ fn a_killed_controller_gives_the_pressure_fallback_and_a_restarted_one_takes_ove
         let mut others = Procs::from(vec![plant(&dir), disturbance(&dir)]);
         let mut first = controller(&dir, "controller.log");
         assert!(
-            settled(&w.seen, Duration::from_secs(60)).await,
+            commanded(&w.seen, Duration::from_secs(60)).await,
             "the loop never settled at the demand\n{}",
             logs(&dir)
         );

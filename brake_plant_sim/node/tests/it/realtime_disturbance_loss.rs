@@ -3,7 +3,7 @@
 //! reader would have filled the plant's window (8192 samples, 8.2 s at 1 kHz): no gap in
 //! F_S or in the commands, F_S held at the last demand, and no pressure fallback.
 
-use super::realtime_rig::{controller, disturbance, kill, logs, plant, settled, watch, DEMAND};
+use super::realtime_rig::{commanded, controller, disturbance, kill, logs, plant, watch, DEMAND};
 use brake_test_kit::dds::runtime;
 use brake_test_kit::netns::rerun_test_in_netns;
 use brake_test_kit::nodes::{scratch, Procs};
@@ -23,7 +23,7 @@ fn a_killed_disturbance_generator_stops_neither_plant_nor_controller() {
         let _loop = Procs::from(vec![plant(&dir), controller(&dir, "controller.log")]);
         let mut gen = disturbance(&dir);
         assert!(
-            settled(&w.seen, Duration::from_secs(60)).await,
+            commanded(&w.seen, Duration::from_secs(60)).await,
             "the loop never settled at the demand\n{}",
             logs(&dir)
         );

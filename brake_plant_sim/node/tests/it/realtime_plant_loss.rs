@@ -3,7 +3,7 @@
 //! their writers' windows (8192 samples, 8.2 s at 1 kHz): `friction` keeps coming without
 //! a gap, and the controller's loop keeps running (its once-a-second timing status).
 
-use super::realtime_rig::{controller, disturbance, kill, logs, plant, settled, watch};
+use super::realtime_rig::{commanded, controller, disturbance, kill, logs, plant, watch};
 use brake_test_kit::dds::runtime;
 use brake_test_kit::netns::rerun_test_in_netns;
 use brake_test_kit::nodes::{scratch, Procs};
@@ -23,7 +23,7 @@ fn a_killed_plant_stops_neither_controller_nor_disturbance_generator() {
         let _others = Procs::from(vec![controller(&dir, "controller.log"), disturbance(&dir)]);
         let mut p = plant(&dir);
         assert!(
-            settled(&w.seen, Duration::from_secs(60)).await,
+            commanded(&w.seen, Duration::from_secs(60)).await,
             "the loop never settled at the demand\n{}",
             logs(&dir)
         );
