@@ -134,7 +134,7 @@ const WORKER_QUEUE: usize = 2;
 /// Solves on a worker thread of its own, fed through a bounded channel; results come back
 /// through a channel polled without waiting. The thread ends when the solver is dropped.
 /// Create it before the loop thread takes a real-time priority: the worker inherits the
-/// creating thread's scheduling and must not compete with the loop.
+/// creating thread's scheduling and must not compete with the loop; it runs at nice 19.
 #[derive(Debug)]
 pub struct ThreadSolver {
     requests: mpsc::SyncSender<SolveRequest>,
@@ -148,6 +148,13 @@ impl ThreadSolver {
         std::thread::Builder::new()
             .name("margin-solver".into())
             .spawn(move || {
+                // Nice 19: the solves (4 ms each, ~1.3 s of backlog after a start) must not
+                // take CPU from the loop threads of a loaded host; a slow answer only keeps
+                // the safe stand-in longer.
+                // SAFETY: setpriority(2) on the calling thread (who = 0; per thread on Linux).
+                unsafe {
+                    libc::setpriority(libc::PRIO_PROCESS, 0, 19);
+                }
                 for req in rx {
                     if tx.send(solve(&req)).is_err() {
                         break;
