@@ -67,9 +67,105 @@ impl Diagnostic {
     }
 }
 
+/// The rate limit of one component's `/diagnostics` status: at most one per `interval`,
+/// except that a level above the highest one sent in the current interval goes out at
+/// once, so an ERROR is never held back by a recent OK. Changes in between are counted
+/// and go out with the next periodic status. A state flapping at the loop's rate thus
+/// gives at most four statuses a second (the periodic one and a rise to WARN, ERROR and
+/// STALE), not one per change. Pure: time comes in as a parameter [ns].
+#[derive(Debug, Clone)]
+pub struct StatusGate {
+    interval_ns: i64,
+    last_periodic_ns: Option<i64>,
+    /// Highest level sent since the last periodic status.
+    level_sent: Level,
+    held: u64,
+}
+
+impl StatusGate {
+    pub fn new(interval_ns: i64) -> Self {
+        Self {
+            interval_ns: interval_ns.max(1),
+            last_periodic_ns: None,
+            level_sent: Level::Ok,
+            held: 0,
+        }
+    }
+
+    /// Whether the periodic status is due at `now`.
+    pub fn due(&self, now: i64) -> bool {
+        self.last_periodic_ns
+            .is_none_or(|t| now.saturating_sub(t) >= self.interval_ns)
+    }
+
+    /// Whether a status of `level` goes out at `now`; `changed`: the component's state
+    /// differs from its previous step's. `Some(n)`: send it, `n` changes were held back
+    /// since the last status sent; `None`: hold it (a change is counted).
+    pub fn admit(&mut self, now: i64, level: Level, changed: bool) -> Option<u64> {
+        let periodic = self.due(now);
+        if periodic || (changed && level > self.level_sent) {
+            if periodic {
+                self.last_periodic_ns = Some(now);
+                self.level_sent = level;
+            } else {
+                self.level_sent = level;
+            }
+            return Some(std::mem::take(&mut self.held));
+        }
+        if changed {
+            self.held += 1;
+        }
+        None
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A state flapping every tick at 2 kHz for 10 s gives at most a few statuses a
+    /// second, every rise above what was sent goes out at once, and the held changes are
+    /// all counted.
+    #[test]
+    fn a_flapping_state_is_sent_at_most_a_few_times_a_second_and_rises_at_once() {
+        const S: i64 = 1_000_000_000;
+        let mut g = StatusGate::new(S);
+        let (mut sent, mut held_total, mut changes) = (0u64, 0u64, 0u64);
+        for k in 0..20_000i64 {
+            let now = k * 500_000;
+            let level = if k % 2 == 0 { Level::Ok } else { Level::Error };
+            let changed = k > 0;
+            changes += u64::from(changed);
+            if let Some(h) = g.admit(now, level, changed) {
+                sent += 1;
+                held_total += h;
+            }
+        }
+        // Per second: the periodic status and at most one rise (OK -> ERROR) after it.
+        assert!(sent <= 2 * 10 + 1, "{sent} statuses in 10 s");
+        assert!(sent >= 10, "{sent}");
+        // Every change was either sent or counted as held (the last few may still wait).
+        assert!(
+            changes - (held_total + sent) < 2 * 2000,
+            "{changes} {held_total} {sent}"
+        );
+        // A rise after a quiet OK goes out at the same tick.
+        let mut g = StatusGate::new(S);
+        assert_eq!(g.admit(0, Level::Ok, false), Some(0));
+        assert_eq!(g.admit(1_000, Level::Ok, false), None);
+        assert_eq!(g.admit(2_000, Level::Error, true), Some(0));
+        assert_eq!(g.admit(3_000, Level::Ok, true), None);
+        assert_eq!(
+            g.admit(4_000, Level::Error, true),
+            None,
+            "not above ERROR sent"
+        );
+        assert_eq!(
+            g.admit(S, Level::Error, false),
+            Some(2),
+            "periodic, two held"
+        );
+    }
 
     #[test]
     fn levels_are_the_message_bytes_in_order() {

@@ -326,7 +326,8 @@ const MAX_PRESSURE: f64 = 1e9;
 
 struct State {
     supervisor: latency::LatencySupervisor,
-    last_report_ns: i64,
+    /// Rate limit of the supervision status (once a second, rises at once).
+    status_gate: brake_node::diagnostics::StatusGate,
     valve: ValveController,
     cfg: ControllerNodeConfig,
     demand: InputGuard,
@@ -420,7 +421,7 @@ impl State {
         );
         Ok(Self {
             supervisor,
-            last_report_ns: i64::MIN,
+            status_gate: brake_node::diagnostics::StatusGate::new(1_000_000_000),
             valve: ValveController::new(cfg.law_params())?,
             demand: InputGuard::new("force_demand", age)
                 .with_unset_zero_stamps()
@@ -1247,7 +1248,8 @@ fn next_period(
 }
 
 /// One real-time step at `now` [ns] under the latency supervisor, and its report on
-/// `/diagnostics` when the supervisor changed state or once a second. `false` when the
+/// `/diagnostics` once a second, or at once when the level rises
+/// ([`brake_node::diagnostics::StatusGate`]). `false` when the
 /// outputs closed.
 fn real_time_step(
     st: &mut State,
@@ -1275,18 +1277,23 @@ fn real_time_step(
         return false;
     }
     let changed = st.supervision_key() != before;
-    if changed || now.saturating_sub(st.last_report_ns) >= 1_000_000_000 {
-        st.last_report_ns = now;
+    if changed || st.status_gate.due(now) {
         let mut r = st.latency_report();
         if let ControllerOutput::Diagnostic(d) = &mut r {
-            if changed {
+            // A state flapping at the loop's rate (feedback ages jittering around the
+            // margin on a loaded host) must not flood /diagnostics or the log.
+            let Some(held) = st.status_gate.admit(now, d.level, changed) else {
+                return true;
+            };
+            if changed || held > 0 {
                 match d.level {
-                    Level::Ok => tracing::info!("{}", d.message),
-                    Level::Warn => tracing::warn!("{}", d.message),
-                    _ => tracing::error!("{}", d.message),
+                    Level::Ok => tracing::info!(changes_held = held, "{}", d.message),
+                    Level::Warn => tracing::warn!(changes_held = held, "{}", d.message),
+                    _ => tracing::error!(changes_held = held, "{}", d.message),
                 }
             }
             d.values.extend(stats.values());
+            d.values.push(("changes_held".into(), held.to_string()));
         }
         if !io.emit(r) {
             return false;

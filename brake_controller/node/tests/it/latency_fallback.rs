@@ -145,7 +145,9 @@ async fn delay_near_the_margin_falls_back_and_recovers() {
     );
 
     // Fresh feedback (0.1 ms old): the hydromechanical law from the first sample on, OK.
-    let seen = feed(&tx, &mut rx, 100_000, 100, 1_000_000).await;
+    // The OK status comes with the next once-a-second report (a rise in level is sent at
+    // once, a fall waits for it: `StatusGate`), so 1.1 s of samples.
+    let seen = feed(&tx, &mut rx, 100_000, 1_100, 1_000_000).await;
     let first = seen
         .modes
         .iter()
