@@ -172,126 +172,87 @@ fn topic(
     .unwrap()
 }
 
+/// Subscribes `M` on `ns/name` (ROS type `pkg/msg/ty`) with `qos` (`None`: the topic's
+/// reliable one) and calls `record` with `seen`, the arrival time and each sample.
+fn record_into<M: serde::de::DeserializeOwned + brake_msgs::RosMessage + 'static>(
+    node: &mut Node,
+    (ns, name): (&str, &str),
+    qos: Option<ros2_client::QosProfile>,
+    seen: &Arc<Mutex<Seen>>,
+    record: impl Fn(&mut Seen, Instant, M) + Send + 'static,
+) {
+    let t = topic(node, ns, name, M::PACKAGE, M::NAME);
+    let sub = node.create_subscription::<M>(&t, qos).unwrap();
+    let s = seen.clone();
+    tokio::spawn(async move {
+        let mut st = Box::pin(sub.async_stream());
+        while let Some(r) = st.next().await {
+            if let Ok((m, _)) = r {
+                record(&mut s.lock().unwrap(), Instant::now(), m);
+            }
+        }
+    });
+}
+
 /// Starts the test node's readers (best effort on the loop topics, so the test itself
 /// cannot hold a writer back; reliable on `/diagnostics`). Call inside the runtime.
 pub fn watch() -> Watcher {
     let (ctx, mut node) = test_node("fault_watch", DiscoveryRange::Subnet);
     let seen = Arc::new(Mutex::new(Seen::default()));
-    let fast = realtime_reader_qos();
-    let t = topic(
+    let fast = || Some(realtime_reader_qos());
+    record_into(
         &mut node,
-        "/brake",
-        "supporting_force",
-        "brake_msgs",
-        "SupportingForce",
+        ("/brake", "supporting_force"),
+        fast(),
+        &seen,
+        |s, now, m: SupportingForce| {
+            s.force.push((now, m.force));
+            s.force_stamps.push((now, m.header.stamp.as_nanos()));
+        },
     );
-    let sub = node
-        .create_subscription::<SupportingForce>(&t, Some(fast.clone()))
-        .unwrap();
-    let s = seen.clone();
-    tokio::spawn(async move {
-        let mut st = Box::pin(sub.async_stream());
-        while let Some(r) = st.next().await {
-            if let Ok((m, _)) = r {
-                let now = Instant::now();
-                let mut s = s.lock().unwrap();
-                s.force.push((now, m.force));
-                s.force_stamps.push((now, m.header.stamp.as_nanos()));
-            }
-        }
-    });
-    let t = topic(
+    record_into(
         &mut node,
-        "/brake",
-        "pressure",
-        "sensor_msgs",
-        "FluidPressure",
+        ("/brake", "pressure"),
+        fast(),
+        &seen,
+        |s, now, m: FluidPressure| s.pressure.push((now, m.fluid_pressure)),
     );
-    let sub = node
-        .create_subscription::<FluidPressure>(&t, Some(fast.clone()))
-        .unwrap();
-    let s = seen.clone();
-    tokio::spawn(async move {
-        let mut st = Box::pin(sub.async_stream());
-        while let Some(r) = st.next().await {
-            if let Ok((m, _)) = r {
-                s.lock()
-                    .unwrap()
-                    .pressure
-                    .push((Instant::now(), m.fluid_pressure));
-            }
-        }
-    });
-    let t = topic(
+    record_into(
         &mut node,
-        "/brake",
-        "valve_command",
-        "brake_msgs",
-        "ValveCommand",
+        ("/brake", "valve_command"),
+        fast(),
+        &seen,
+        |s, now, m: ValveCommand| {
+            s.commands.push(now);
+            s.command_modes.push((now, m.mode));
+        },
     );
-    let sub = node
-        .create_subscription::<ValveCommand>(&t, Some(fast))
-        .unwrap();
-    let s = seen.clone();
-    tokio::spawn(async move {
-        let mut st = Box::pin(sub.async_stream());
-        while let Some(r) = st.next().await {
-            if let Ok((m, _)) = r {
-                let now = Instant::now();
-                let mut s = s.lock().unwrap();
-                s.commands.push(now);
-                s.command_modes.push((now, m.mode));
-            }
-        }
-    });
-    let t = topic(&mut node, "/brake", "friction", "brake_msgs", "Friction");
-    let sub = node
-        .create_subscription::<brake_msgs::Friction>(&t, Some(realtime_reader_qos()))
-        .unwrap();
-    let s = seen.clone();
-    tokio::spawn(async move {
-        let mut st = Box::pin(sub.async_stream());
-        while let Some(r) = st.next().await {
-            if r.is_ok() {
-                s.lock().unwrap().friction.push(Instant::now());
-            }
-        }
-    });
-    let t = topic(
+    record_into(
         &mut node,
-        "/",
-        "diagnostics",
-        "diagnostic_msgs",
-        "DiagnosticArray",
+        ("/brake", "friction"),
+        fast(),
+        &seen,
+        |s, now, _m: brake_msgs::Friction| s.friction.push(now),
     );
-    let sub = node
-        .create_subscription::<DiagnosticArray>(&t, None)
-        .unwrap();
-    let s = seen.clone();
-    tokio::spawn(async move {
-        let mut st = Box::pin(sub.async_stream());
-        while let Some(r) = st.next().await {
-            if let Ok((m, _)) = r {
-                let now = Instant::now();
-                for status in m.status {
-                    s.lock()
-                        .unwrap()
-                        .status_names
-                        .push((now, status.name.clone()));
-                    let v = status
-                        .values
-                        .iter()
-                        .map(|kv| format!("{}={}", kv.key, kv.value))
-                        .collect::<Vec<_>>()
-                        .join(" ");
-                    s.lock()
-                        .unwrap()
-                        .diagnostics
-                        .push((now, status.level, status.message, v));
-                }
+    record_into(
+        &mut node,
+        ("/", "diagnostics"),
+        None,
+        &seen,
+        |s, now, m: DiagnosticArray| {
+            for status in m.status {
+                s.status_names.push((now, status.name.clone()));
+                let v = status
+                    .values
+                    .iter()
+                    .map(|kv| format!("{}={}", kv.key, kv.value))
+                    .collect::<Vec<_>>()
+                    .join(" ");
+                s.diagnostics
+                    .push((now, status.level, status.message, v));
             }
-        }
-    });
+        },
+    );
     Watcher {
         seen,
         _ctx: ctx,
