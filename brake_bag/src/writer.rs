@@ -114,6 +114,15 @@ impl OpenFile {
 /// Bytes of a Message record besides its data: opcode, length, channel, sequence, times.
 const MESSAGE_RECORD_OVERHEAD: u64 = 1 + 8 + 2 + 4 + 8 + 8;
 
+/// Space held on disk for the footer a broken file gets after a storage error [bytes],
+/// as a file of its own in the bag directory (deleted just before that footer is written,
+/// and when the bag is closed). Cutting the file back to its last complete chunk frees no
+/// block when the chunk that failed had not reached the disk yet, and the footer's 50
+/// bytes need a new block whenever they cross a block boundary: two 4 KiB blocks cover
+/// that on any block size up to 8 KiB.
+const FOOTER_RESERVE_BYTES: usize = 8192;
+const FOOTER_RESERVE_FILE: &str = ".footer_reserve";
+
 /// DataEnd (CRC 0 = not computed), Footer without summary section, closing magic.
 fn bare_footer() -> Vec<u8> {
     let mut b = Vec::with_capacity(9 + 4 + 9 + 20 + 8);
@@ -200,6 +209,8 @@ impl BagWriter {
         };
         w.open_next()?;
         w.reserve_metadata()?;
+        let reserve = w.dir.join(FOOTER_RESERVE_FILE);
+        std::fs::write(&reserve, vec![0u8; FOOTER_RESERVE_BYTES]).map_err(|e| io(&reserve, e))?;
         Ok(w)
     }
 
@@ -564,6 +575,8 @@ impl BagWriter {
             durable,
             ..
         } = open;
+        // The held blocks make room for the footer on a full disk.
+        let _ = std::fs::remove_file(self.dir.join(FOOTER_RESERVE_FILE));
         // Take the file back without letting the mcap writer or the buffer write more.
         let (counting, _unwritten) = mcap.into_inner().into_parts();
         let mut file = counting.file;
@@ -635,6 +648,7 @@ impl BagWriter {
                 format!("{message} (the bag keeps the {kept} messages written before)"),
             ));
         }
+        let _ = std::fs::remove_file(self.dir.join(FOOTER_RESERVE_FILE));
         let files = self.files.clone();
         if let Err(e) = self
             .yaml(&files, |t| t.durable)

@@ -248,8 +248,7 @@ pub fn watch() -> Watcher {
                     .map(|kv| format!("{}={}", kv.key, kv.value))
                     .collect::<Vec<_>>()
                     .join(" ");
-                s.diagnostics
-                    .push((now, status.level, status.message, v));
+                s.diagnostics.push((now, status.level, status.message, v));
             }
         },
     );
