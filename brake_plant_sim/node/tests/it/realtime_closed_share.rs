@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 const RECOVER: f64 = 0.7;
 /// A window fallback lasts at least one window (1 s) of the 5 s: more than half the
 /// commands closed allows two separate excursions, and fails a supervisor that cannot
-/// close the loop on quiet delays (issue 11: 0 %).
+/// close the loop on quiet delays (as before the fix: 0 % at 1 and 2 kHz).
 const MIN_SHARE: f64 = 0.5;
 
 fn value(v: &str, key: &str) -> Option<f64> {
