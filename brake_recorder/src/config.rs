@@ -46,6 +46,11 @@ pub struct RecorderConfig {
     /// Samples the queue holds before it drops (with `max_cache_size`, whichever is
     /// reached first; 1 Mi samples of ~140 B fit in the 100 MiB default).
     pub queue_depth: u64,
+    /// A JSON file rewritten every 0.2 s while recording with the samples received and
+    /// missed so far per topic (`{"topics": {name: {"received", "missed"}}, "final"}`),
+    /// for a supervisor that waits until the recorder has a run's last samples (as
+    /// `brake_launch` does); empty: none.
+    pub progress_file: String,
 }
 
 impl Default for RecorderConfig {
@@ -65,6 +70,7 @@ impl Default for RecorderConfig {
             flush_period: 1.0,
             max_cache_size: 100 << 20,
             queue_depth: 1 << 20,
+            progress_file: String::new(),
         }
     }
 }

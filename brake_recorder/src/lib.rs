@@ -91,6 +91,8 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
     }
     let mut dropped_seen = 0;
     let mut report = tokio::time::interval(Duration::from_secs(5));
+    let progress = Progress::new(&cfg.progress_file, &io.topics);
+    let mut progress_tick = tokio::time::interval(PROGRESS_EVERY);
     loop {
         tokio::select! {
             _ = &mut io.stop => {
@@ -110,6 +112,11 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
                     tracing::info!("recording {}", if p { "paused" } else { "resumed" });
                 }
             }
+            _ = progress_tick.tick(), if progress.is_some() => {
+                if let Some(p) = &progress {
+                    p.write(feed.progress(), false);
+                }
+            }
             _ = report.tick() => {
                 let d = feed.dropped();
                 if d > dropped_seen {
@@ -125,12 +132,68 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
             message: format!("the writer task failed: {e}"),
             summary: Box::default(),
         })?;
+    if let Some(p) = &progress {
+        p.write(
+            summary
+                .topics
+                .iter()
+                .map(|(_, c)| (c.received, c.missed))
+                .collect(),
+            true,
+        );
+    }
     match &summary.error {
         Some(e) => Err(RecordError::Storage {
             message: e.clone(),
             summary: Box::new(summary),
         }),
         None => Ok(summary),
+    }
+}
+
+/// How often the progress file (`progress_file`) is rewritten.
+pub const PROGRESS_EVERY: Duration = Duration::from_millis(200);
+
+/// The progress file: per-topic received and missed counts, rewritten whole (to a
+/// temporary file, then renamed, so a reader never sees half of it).
+struct Progress {
+    path: std::path::PathBuf,
+    names: Vec<String>,
+    /// A write failure is logged once, not every 0.2 s.
+    warned: std::sync::atomic::AtomicBool,
+}
+
+impl Progress {
+    fn new(path: &str, topics: &[TopicSpec]) -> Option<Self> {
+        (!path.is_empty()).then(|| Self {
+            path: path.into(),
+            names: topics.iter().map(|t| t.name.clone()).collect(),
+            warned: Default::default(),
+        })
+    }
+
+    /// `last`: recording has ended (a clean stop); nothing is added after this.
+    fn write(&self, counts: Vec<(u64, u64)>, last: bool) {
+        let topics: serde_json::Map<String, serde_json::Value> = self
+            .names
+            .iter()
+            .zip(counts)
+            .map(|(n, (received, missed))| {
+                (
+                    n.clone(),
+                    serde_json::json!({"received": received, "missed": missed}),
+                )
+            })
+            .collect();
+        let json = serde_json::json!({"topics": topics, "final": last}).to_string();
+        let mut tmp = self.path.clone().into_os_string();
+        tmp.push(".partial");
+        let written = std::fs::write(&tmp, json).and_then(|()| std::fs::rename(&tmp, &self.path));
+        if let Err(e) = written {
+            if !self.warned.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                tracing::warn!(path = %self.path.display(), error = %e, "cannot write the progress file (progress_file)");
+            }
+        }
     }
 }
 

@@ -86,6 +86,8 @@ pub enum Offered {
     Paused,
     /// The queue was full (or the writer stopped).
     Dropped,
+    /// Recording had finished (a clean stop): not counted, as if it came after the end.
+    AfterStop,
 }
 
 /// The producer side of the pipeline; cheap to clone, one per pump.
@@ -108,15 +110,36 @@ impl Feed {
     /// Offers one received sample of topic `topic` (index into the pipeline's topics) with
     /// its source stamp [ns]; its log time is the receive time now (wall clock, or the
     /// latest `/clock` with sim time; before the first `/clock` the source stamp).
+    ///
+    /// Counting and queueing happen under the queue's lock, with the stop flag checked
+    /// there: a sample is either counted as received and reaches the writer's last batch,
+    /// or it came after the stop and is not counted at all. So a clean stop drops nothing
+    /// it counted (before, samples arriving during the writer's last batch were counted
+    /// and then cleared with the queue: 19-20 per topic next to a running lockstep loop).
     pub fn offer(&self, topic: usize, publish_time: u64, data: Vec<u8>) -> Offered {
         let s = &*self.shared;
         let Some(c) = s.counters.get(topic) else {
             return Offered::Dropped;
         };
+        let q = &s.queue;
+        let Ok(mut g) = q.state.lock() else {
+            c.received.fetch_add(1, Ordering::Relaxed);
+            c.dropped.fetch_add(1, Ordering::Relaxed);
+            return Offered::Dropped;
+        };
+        if g.stop {
+            return Offered::AfterStop;
+        }
         c.received.fetch_add(1, Ordering::Relaxed);
         if s.paused.load(Ordering::Relaxed) {
             c.paused.fetch_add(1, Ordering::Relaxed);
             return Offered::Paused;
+        }
+        let len = data.len() as u64;
+        if g.closed || g.records.len() >= q.depth || g.bytes + len > q.max_bytes {
+            drop(g);
+            c.dropped.fetch_add(1, Ordering::Relaxed);
+            return Offered::Dropped;
         }
         let log_time = if s.sim_time {
             match s.clock_ns.load(Ordering::Relaxed) {
@@ -126,24 +149,12 @@ impl Feed {
         } else {
             (s.wall_clock)()
         };
-        let len = data.len() as u64;
-        let rec = Record {
+        g.records.push(Record {
             topic: topic as u32,
             log_time,
             publish_time,
             data,
-        };
-        let q = &s.queue;
-        let Ok(mut g) = q.state.lock() else {
-            c.dropped.fetch_add(1, Ordering::Relaxed);
-            return Offered::Dropped;
-        };
-        if g.closed || g.records.len() >= q.depth || g.bytes + len > q.max_bytes {
-            drop(g);
-            c.dropped.fetch_add(1, Ordering::Relaxed);
-            return Offered::Dropped;
-        }
-        g.records.push(rec);
+        });
         g.bytes += len;
         if g.waiting {
             g.waiting = false;
@@ -192,6 +203,20 @@ impl Feed {
 
     pub fn paused(&self) -> bool {
         self.shared.paused.load(Ordering::Relaxed)
+    }
+
+    /// (received, missed) so far per topic, in the pipeline's topic order.
+    pub fn progress(&self) -> Vec<(u64, u64)> {
+        self.shared
+            .counters
+            .iter()
+            .map(|c| {
+                (
+                    c.received.load(Ordering::Relaxed),
+                    c.missed.load(Ordering::Relaxed),
+                )
+            })
+            .collect()
     }
 
     /// Samples dropped so far on all topics.
