@@ -298,6 +298,11 @@ pub struct ModelComparison {
     /// Largest |demand recorded - demand model| [N]: near zero when the recording ran this
     /// scenario on the same time base.
     pub max_abs_demand_difference: f64,
+    /// How long before the scenario's end the recording stops [s] (on the recording's
+    /// axis, beyond one and a half recorded periods); 0 when it reaches the end. A bag
+    /// that lost its tail is analysed over the shorter span, and the report says so.
+    #[serde(default)]
+    pub recording_ends_early_by: f64,
 }
 
 /// Time of the first sample whose demand differs from the first sample's (beyond
@@ -309,6 +314,18 @@ fn first_demand_change(run: &RecordedRun) -> Option<f64> {
         .iter()
         .position(|d| (d - d0).abs() > 1e-9 * scale)
         .map(|i| run.t[i])
+}
+
+/// How long before `end` (the scenario's end on the recording's axis) [s] `run` stops,
+/// 0 within one and a half recorded periods `dt` [s] of it (a run's last sample comes one
+/// period before its end).
+fn ends_early_by(run: &RecordedRun, end: f64, dt: f64) -> f64 {
+    let short = end - run.t[run.len() - 1];
+    if short > 1.5 * dt {
+        short
+    } else {
+        0.0
+    }
 }
 
 /// Runs `scenario` on the model and compares it with `run`. The model's time axis is
@@ -377,6 +394,7 @@ pub fn compare_with_model(
             max_abs_fs_difference_time: worst_t,
             rms_fs_difference: (sq / n.max(1) as f64).sqrt(),
             max_abs_demand_difference: worst_d,
+            recording_ends_early_by: ends_early_by(run, scenario.duration + offset, recorded_dt),
         },
         model,
     ))

@@ -113,7 +113,8 @@ fn report_run(
     scenario: &Scenario,
     finished: &supervise::Finished,
 ) -> anyhow::Result<()> {
-    let summary = report::RecorderSummary::read(&rec.summary, &rec.process.log)?;
+    let mut summary = report::RecorderSummary::read(&rec.summary, &rec.process.log)?;
+    let tails = summary.count_missing_tails(&finished.steps);
     if let Some(e) = &summary.error {
         anyhow::bail!(
             "the recorder stopped early: {e}; the bag {} keeps what it wrote before",
@@ -126,6 +127,12 @@ fn report_run(
          {missed} lost in transport before it)",
         rec.bag.display()
     );
+    for (topic, tail) in &tails {
+        eprintln!(
+            "brake_launch: warning: the last {tail} samples of {topic} never reached the \
+             recorder (counted as lost in transport)"
+        );
+    }
     for (ns, lacking) in summary.incomplete_units(&finished.steps) {
         eprintln!(
             "brake_launch: warning: the bag lacks {lacking} of {ns}'s {} steps: samples of its \
@@ -137,7 +144,7 @@ fn report_run(
         let ns = &unit.namespace;
         let out = plan.analysis_dir(ns);
         // `brake_analysis bag` for one unit: its metrics next to the model of the scenario.
-        brake_analysis::recorded::analyse_bag(
+        let report = brake_analysis::recorded::analyse_bag(
             &rec.bag,
             Some(ns),
             Some(scenario),
@@ -145,6 +152,17 @@ fn report_run(
             &out,
         )
         .with_context(|| format!("analysing {ns} in {}", rec.bag.display()))?;
+        if let Some(c) = report
+            .model
+            .as_ref()
+            .filter(|c| c.recording_ends_early_by > 0.0)
+        {
+            eprintln!(
+                "brake_launch: warning: the analysis of {ns} covers {:.4} s less than the \
+                 scenario: its recording ends early",
+                c.recording_ends_early_by
+            );
+        }
         println!(
             "brake_launch: analysis of {ns}: {}",
             out.join("report.md").display()

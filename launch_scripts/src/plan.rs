@@ -81,6 +81,9 @@ pub struct RecorderPlan {
     pub bag: PathBuf,
     /// Where its summary JSON line (stdout) goes.
     pub summary: PathBuf,
+    /// Its live per-topic counts (`progress_file`): the launcher waits on them for every
+    /// unit's last step before it stops the recorder.
+    pub progress: PathBuf,
 }
 
 /// One brake unit: controller, disturbance generator and plant, in start order.
@@ -189,8 +192,13 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
     let recorder = record.then(|| {
         let bag = run_dir.join("bag");
         let summary = run_dir.join("recorder_summary.json");
+        let progress = run_dir.join("recorder_progress.json");
         let mut a: Vec<String> = vec!["--ros-args".into(), "-r".into(), "__ns:=/".into()];
         a.extend(["-p".into(), format!("output:={}", bag.display())]);
+        a.extend([
+            "-p".into(),
+            format!("progress_file:={}", progress.display()),
+        ]);
         a.extend(["-p".into(), format!("namespaces:={}", namespaces.join(","))]);
         if namespaces.len() > 1 {
             // Every unit topic and each unit's own clock (remapped to `<ns>/clock` below)
@@ -203,6 +211,7 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
             process: process(None, Role::Recorder, a, Some(summary.clone())),
             bag,
             summary,
+            progress,
         }
     });
     // Each plant waits for its controller (and the recorder) to read supporting_force and,

@@ -65,11 +65,77 @@ impl RecorderSummary {
             .collect()
     }
 
+    /// Counts the missing tail of every per-step topic as missed: the plant published
+    /// `steps` samples of each (sequence numbers 1 to `steps`), so whatever is neither
+    /// received nor already counted as a gap never arrived after the last one that did.
+    /// Sequence gaps only show a loss followed by a later sample; a lost end has none.
+    /// Returns the tails added, by topic.
+    pub fn count_missing_tails(&mut self, steps: &BTreeMap<String, u64>) -> Vec<(String, u64)> {
+        let mut tails = Vec::new();
+        for (ns, &n) in steps {
+            for t in PER_STEP_TOPICS {
+                let name = format!("{ns}/{t}");
+                let c = self.topics.entry(name.clone()).or_default();
+                let tail = n.saturating_sub(c.received + c.missed);
+                if tail > 0 {
+                    c.missed += tail;
+                    tails.push((name, tail));
+                }
+            }
+        }
+        tails
+    }
+
     /// Sums of (written, dropped, missed) over all topics.
     pub fn totals(&self) -> (u64, u64, u64) {
         self.topics.values().fold((0, 0, 0), |(w, d, m), c| {
             (w + c.written, d + c.dropped, m + c.missed)
         })
+    }
+}
+
+/// Topics a plant publishes once per step: the bag must hold `steps` of each per unit.
+pub const PER_STEP_TOPICS: [&str; 3] = ["supporting_force", "pressure", "brake_state"];
+
+/// The recorder's live counts (`progress_file`), per topic: (received, missed).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+pub struct RecorderProgress {
+    pub topics: BTreeMap<String, ProgressCounts>,
+    /// Recording has ended.
+    #[serde(default, rename = "final")]
+    pub finished: bool,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+pub struct ProgressCounts {
+    pub received: u64,
+    #[serde(default)]
+    pub missed: u64,
+}
+
+impl RecorderProgress {
+    /// The last complete progress file at `path`; `None` while there is none (the
+    /// recorder writes it whole, so a partial read means it is being replaced).
+    pub fn read(path: &Path) -> Option<Self> {
+        let text = brake_params::read_text_capped(path, brake_params::TEXT_FILE_CAP).ok()?;
+        serde_json::from_str(text.trim()).ok()
+    }
+
+    /// Per unit (`steps` by namespace), the per-step topics whose samples the recorder has
+    /// neither received nor given up on (missed) yet: `(topic, accounted, steps)`.
+    pub fn outstanding(&self, steps: &BTreeMap<String, u64>) -> Vec<(String, u64, u64)> {
+        let mut out = Vec::new();
+        for (ns, &n) in steps {
+            for t in PER_STEP_TOPICS {
+                let name = format!("{ns}/{t}");
+                let c = self.topics.get(&name).copied().unwrap_or_default();
+                let accounted = c.received + c.missed;
+                if accounted < n {
+                    out.push((name, accounted, n));
+                }
+            }
+        }
+        out
     }
 }
 
@@ -170,6 +236,71 @@ mod tests {
             RecorderSummary::read(&p, Path::new("rec.log")).unwrap_err()
         );
         assert!(e.contains("summary.json"), "{e}");
+    }
+
+    #[test]
+    fn a_lost_tail_is_outstanding_then_counted_as_missed() {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path().join("progress.json");
+        let steps = BTreeMap::from([("/u1".to_string(), 10), ("/u2".to_string(), 10)]);
+        assert_eq!(RecorderProgress::read(&p), None, "no file yet");
+        std::fs::write(&p, r#"{"topics":{"/u1/supporting_force":{"recei"#).unwrap();
+        assert_eq!(RecorderProgress::read(&p), None, "half a file");
+        std::fs::write(
+            &p,
+            r#"{"topics":{
+                "/u1/supporting_force":{"received":10,"missed":0},
+                "/u1/pressure":{"received":7,"missed":3},
+                "/u1/brake_state":{"received":10,"missed":0},
+                "/u2/supporting_force":{"received":6,"missed":1},
+                "/u2/pressure":{"received":10,"missed":0}},"final":false}"#,
+        )
+        .unwrap();
+        let pr = RecorderProgress::read(&p).unwrap();
+        assert!(!pr.finished);
+        // /u1/pressure: 7 received + 3 known gaps accounts for all 10; waiting longer will
+        // not bring them. /u2/brake_state was never seen at all.
+        assert_eq!(
+            pr.outstanding(&steps),
+            [
+                ("/u2/supporting_force".to_string(), 7, 10),
+                ("/u2/brake_state".to_string(), 0, 10)
+            ]
+        );
+        let mut s = RecorderSummary {
+            bag: "b".into(),
+            topics: BTreeMap::from([
+                (
+                    "/u2/supporting_force".to_string(),
+                    TopicCounts {
+                        received: 6,
+                        written: 6,
+                        missed: 1,
+                        ..Default::default()
+                    },
+                ),
+                (
+                    "/u2/pressure".to_string(),
+                    TopicCounts {
+                        received: 10,
+                        written: 10,
+                        ..Default::default()
+                    },
+                ),
+            ]),
+            error: None,
+        };
+        let one = BTreeMap::from([("/u2".to_string(), 10)]);
+        assert_eq!(
+            s.count_missing_tails(&one),
+            [
+                ("/u2/supporting_force".to_string(), 3),
+                ("/u2/brake_state".to_string(), 10)
+            ]
+        );
+        assert_eq!(s.topics["/u2/supporting_force"].missed, 4);
+        assert_eq!(s.totals(), (16, 0, 14), "tails count as lost in transport");
+        assert_eq!(s.count_missing_tails(&one), [], "counted once");
     }
 
     #[test]

@@ -257,6 +257,9 @@ fn start_and_watch<'a>(
         check_ends(procs, plan, steps);
         let done = procs.iter().filter(|p| p.finished).count();
         if done == plants {
+            if let Some(rec) = &plan.recorder {
+                await_recorder(&rec.progress, steps, stop)?;
+            }
             stop_recorder(procs, stop_timeout);
             stop_all(procs, stop_timeout);
             let took = started.elapsed();
@@ -275,6 +278,56 @@ fn start_and_watch<'a>(
         }
         std::thread::sleep(POLL);
     }
+}
+
+/// Longest wait for the recorder to have every unit's last step after the plants ended:
+/// a reliable writer's repairs of a reader that fell behind come within a few heartbeat
+/// periods (0.1 s each in RustDDS), so this is ample; past it the samples are lost.
+const RECORDER_CATCH_UP: Duration = Duration::from_secs(10);
+
+/// Waits until the recorder's progress file accounts for every per-step sample of every
+/// unit (received or known missing) or [`RECORDER_CATCH_UP`] passed, and says which. The
+/// plants stay up meanwhile (`node.at_end: stay_until_signal`), so their writers can
+/// still repair what the recorder lacks.
+fn await_recorder(
+    progress: &Path,
+    steps: &BTreeMap<String, u64>,
+    stop: &AtomicBool,
+) -> anyhow::Result<()> {
+    let t0 = Instant::now();
+    let mut outstanding = Vec::new();
+    while t0.elapsed() < RECORDER_CATCH_UP {
+        if stop.load(Ordering::SeqCst) {
+            println!("brake_launch: interrupted, stopping all nodes");
+            bail!("interrupted");
+        }
+        if let Some(p) = crate::report::RecorderProgress::read(progress) {
+            outstanding = p.outstanding(steps);
+            if outstanding.is_empty() {
+                println!(
+                    "brake_launch: the recorder has every step of {} unit(s) ({:.1} s after the last plant ended)",
+                    steps.len(),
+                    t0.elapsed().as_secs_f64()
+                );
+                return Ok(());
+            }
+        }
+        std::thread::sleep(POLL);
+    }
+    let short: Vec<String> = outstanding
+        .iter()
+        .map(|(t, got, n)| format!("{t} {got}/{n}"))
+        .collect();
+    eprintln!(
+        "brake_launch: warning: after {} s the recorder still lacks samples: {}",
+        RECORDER_CATCH_UP.as_secs(),
+        if short.is_empty() {
+            "(it wrote no progress file)".to_string()
+        } else {
+            short.join(", ")
+        }
+    );
+    Ok(())
 }
 
 /// Marks exited processes done. A plant that exits with success has finished its scenario

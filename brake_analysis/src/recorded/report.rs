@@ -361,6 +361,9 @@ fn markdown_header(s: &mut String, r: &BagReport) {
                 super::ModelKind::Split => "the in-process split loop (plant and valve stepped in turn with the other's signal held, as the lockstep nodes run",
             };
             let _ = writeln!(s, "Model: scenario `{}` on {kind}, RK4 at {} us, parameters in `analysis.json`), analysed by the same code; {shift}. Over {:.4}..{:.4} s, which both cover: largest |F_S recorded - F_S model| = **{:.4e} N** at t = {:.4} s, RMS {:.4e} N; largest demand difference {:.4e} N.\n", c.scenario, r.setup.plant.integration.rk4_step() * 1e6, c.compared_span.start, c.compared_span.end, c.max_abs_fs_difference, c.max_abs_fs_difference_time, c.rms_fs_difference, c.max_abs_demand_difference);
+            if c.recording_ends_early_by > 0.0 {
+                let _ = writeln!(s, "**Warning: shorter than the scenario.** The recording ends {:.4} s before the scenario's end (at {:.4} s of {:.4} s): samples of its tail never reached the bag, and every figure here covers only the recorded span.\n", c.recording_ends_early_by, c.compared_span.end, c.compared_span.end + c.recording_ends_early_by);
+            }
             let peak = a
                 .steps
                 .iter()

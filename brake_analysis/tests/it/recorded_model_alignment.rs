@@ -63,3 +63,43 @@ fn without_alignment_the_demand_difference_gives_it_away() {
     assert_eq!(c.time_offset, 0.0);
     assert!(c.max_abs_demand_difference > 1000.0, "{c:?}");
 }
+
+#[test]
+fn a_recording_that_lost_its_tail_says_by_how_much() {
+    // The whole run reaches the scenario's end; one cut at 1.5 s (a
+    // bag whose last samples never arrived) ends at least 0.5 s early, and the report
+    // says so.
+    let setup = Setup::default();
+    let sc = crate::common::scenario("paper_steps.yaml");
+    let full = crate::common::model_run(&setup, &sc, 1e-3);
+    let (c, _) = compare_with_model(&full, &sc, &setup, &AnalysisOptions::default()).unwrap();
+    assert_eq!(c.recording_ends_early_by, 0.0, "{c:?}");
+    let k = full.t.partition_point(|&t| t <= 1.5);
+    let short = RecordedRun {
+        t: full.t[..k].to_vec(),
+        demand: full.demand[..k].to_vec(),
+        supporting_force: full.supporting_force[..k].to_vec(),
+        pressure: full.pressure[..k].to_vec(),
+        friction_coefficient: full.friction_coefficient[..k].to_vec(),
+        brake_torque: full.brake_torque[..k].to_vec(),
+        spool_position: full.spool_position[..k].to_vec(),
+        ..full.clone()
+    };
+    let (c, model) = compare_with_model(&short, &sc, &setup, &AnalysisOptions::default()).unwrap();
+    let expected = sc.duration - short.t[k - 1];
+    assert!(
+        (c.recording_ends_early_by - expected).abs() < 1e-12 && expected >= 0.5 - 2e-3,
+        "{} vs {expected}",
+        c.recording_ends_early_by
+    );
+    let dir = brake_test_kit::nodes::scratch("tail_report");
+    let report = brake_analysis::recorded::BagReport {
+        source: "run/bag".into(),
+        recorded: analyze(&short, &setup).unwrap(),
+        model: Some(c),
+        setup: setup.clone(),
+    };
+    brake_analysis::recorded::write_report(dir.path(), &report, &short, Some(&model)).unwrap();
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains("shorter than the scenario"), "{md}");
+}

@@ -22,6 +22,10 @@ fn two_units_each_record_every_step() {
     {
         println!("{w}");
     }
+    assert!(
+        stdout.contains("the recorder has every step of 2 unit(s)"),
+        "the launcher waits for each unit's last step before it stops the recorder:\n{stdout}"
+    );
     let stamps = stamps(&run.join("bag"));
     for ns in ["/car1/bogie1/disc1", "/car1/bogie1/disc2"] {
         assert_unit_complete(&stamps, ns);
