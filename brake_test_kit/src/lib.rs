@@ -3,6 +3,8 @@
 //! * [`netns`]: re-run a test inside a private network namespace with only loopback, so DDS
 //!   discovery never reaches the machine's interfaces; the project's own test hosts
 //!   (named namespaces joined by veth); the workspace's binaries next to the test.
+//! * [`netfault`]: loss, duplication and partitions with iptables inside the test's own
+//!   namespace, and a plain UDP probe that measures them.
 //! * [`nodes`]: node processes stopped (SIGINT, then SIGKILL) and reaped on drop, started with their log in a
 //!   scratch directory that is kept when the test fails.
 //! * [`dds`] (feature `dds`): the runtime and the test's own ros2-client node.
@@ -11,6 +13,7 @@
 
 #[cfg(feature = "dds")]
 pub mod dds;
+pub mod netfault;
 pub mod netns;
 pub mod nodes;
 pub mod ros2_env;

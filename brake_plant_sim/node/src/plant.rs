@@ -28,6 +28,12 @@ pub struct PlantNodeSettings {
     pub duration: f64,
     /// Warn when a lockstep input is awaited longer than this [s].
     pub input_timeout: f64,
+    /// Lockstep: with nothing received for this long [s] while a step's input is awaited,
+    /// the plant sends that step's outputs again (application-level repair: RustDDS
+    /// repairs a lost sample only after its next heartbeat, up to 1 s later); the wait
+    /// doubles after each resend up to [`RESEND_MAX`]. A few ms: above a step's round trip
+    /// on one host, far below the heartbeat (docs/fail_safe.md, "Network faults").
+    pub lockstep_resend: f64,
     /// Reject inputs older than this in real-time mode [s].
     pub max_input_age: f64,
     /// Reject inputs stamped further than this ahead of the plant's clock [s] (lockstep:
@@ -73,6 +79,20 @@ pub struct PlantNodeSettings {
 /// default 50 us step, above the jitter of stamps taken on one host.
 pub const DEFAULT_MAX_FUTURE_STAMP: f64 = 1e-3;
 
+/// Default `node.lockstep_resend` [s]: a clean lockstep step took 1.3-1.5 ms on average
+/// over loopback on a loaded 2-core host; at 2 ms 4 % of its steps were resent (harmless:
+/// an exact repeat), and 5 ms or 2 ms gave about the same wall time under 5 % loss.
+pub const DEFAULT_LOCKSTEP_RESEND: f64 = 0.002;
+
+/// Resends of one step at `node.lockstep_resend` before the pause doubles: under 20 %
+/// loss a resend and its answer are lost together about a third of the time, and doubling
+/// at once made those steps wait 4-8 resend periods.
+const RESENDS_AT_FIRST_PAUSE: u32 = 4;
+
+/// Longest wait between two resends of one step [s]: the backoff stops here, so a peer
+/// that is gone gets 5 resends a second, not hundreds.
+pub const RESEND_MAX: f64 = 0.2;
+
 /// Default `node.command_watchdog` [s]: 100 exchange periods at 2 kHz, 50 at 1 kHz, and
 /// the default `node.max_input_age`, beyond which a command is rejected as old anyway.
 pub const DEFAULT_COMMAND_WATCHDOG: f64 = 0.05;
@@ -85,6 +105,7 @@ impl Default for PlantNodeSettings {
             initial_friction_coefficient: 0.38,
             duration: 0.0,
             input_timeout: 2.0,
+            lockstep_resend: DEFAULT_LOCKSTEP_RESEND,
             max_input_age: 0.05,
             max_future_stamp: DEFAULT_MAX_FUTURE_STAMP,
             report_interval: 1.0,
@@ -137,6 +158,11 @@ impl PlantNodeConfig {
             "node.input_timeout",
             self.node.input_timeout,
             Rule::Positive,
+        )?;
+        check(
+            "node.lockstep_resend",
+            self.node.lockstep_resend,
+            Rule::Within(1e-4, RESEND_MAX),
         )?;
         check(
             "node.command_watchdog",
@@ -227,12 +253,14 @@ pub struct PlantSummary {
     /// Times the real-time plant lost the controller and fell back to the conventional
     /// pressure-controlled brake.
     pub command_losses: u64,
+    /// Lockstep: resends of a step's outputs (`node.lockstep_resend`) while waiting for
+    /// `friction` and `suspension`, and for `valve_command`; each resend publishes `/clock`
+    /// (and, for the command, `supporting_force`, `pressure`, `brake_state`) once more.
+    pub resends_for_disturbance: u64,
+    pub resends_for_command: u64,
     /// Outputs of the last step taken.
     pub last: PlantOutputs,
 }
-
-/// How long a lockstep wait lasts before the last output is sent again.
-const RESEND: std::time::Duration = std::time::Duration::from_millis(200);
 
 /// Limits on inputs [m], matching the spool stroke and linkage ranges with margin.
 const MAX_SPOOL: f64 = brake_plant_sim::params::MAX_VALVE_COMMAND;
@@ -418,6 +446,9 @@ pub struct PlantCore {
     held: Option<(PlantInputs, LinkagePose)>,
     /// Real time: the watchdog on `valve_command` and its pressure fallback.
     watchdog: crate::fallback::CommandWatchdog,
+    /// Lockstep: times a step's outputs were sent again, waiting for the disturbance and
+    /// for the command.
+    resends: (u64, u64),
 }
 
 impl PlantCore {
@@ -428,6 +459,7 @@ impl PlantCore {
             plant,
             inputs: Inputs::new(cfg),
             k: 0,
+            resends: (0, 0),
             last: PlantOutputs::default(),
             held: None,
             watchdog: crate::fallback::CommandWatchdog::new(
@@ -548,6 +580,8 @@ impl PlantCore {
             accepted,
             rejected,
             command_losses: self.watchdog.entries,
+            resends_for_disturbance: self.resends.0,
+            resends_for_command: self.resends.1,
             last: self.last,
         }
     }
@@ -597,46 +631,63 @@ struct Awaited<'a> {
     topics: &'a [&'a str],
 }
 
-/// Lockstep wait: takes inputs until `ready`, sending the outputs `again` every [`RESEND`]
-/// without input (volatile topics drop samples sent before a reader matched) and reporting
-/// a stall every `timeout`. `false` when the inputs closed.
+/// Lockstep wait: takes inputs until `ready`, sending the outputs `again` when `resend`
+/// has passed since the step's last send ([`RESENDS_AT_FIRST_PAUSE`] times), then twice as
+/// long each time up to [`RESEND_MAX`] (a sample lost on the way, or sent before a volatile reader matched, is
+/// not repaired in time by DDS), and reporting a stall every `timeout`. The resend is due
+/// by time, not by silence: late repairs and repeated answers of earlier steps trickling
+/// in must not put it off. `false` when the inputs closed.
 fn wait_for(
     core: &mut PlantCore,
     io: &mut PlantLoopIo<'_>,
     at: Awaited<'_>,
     ready: impl Fn(&PlantCore) -> bool,
     again: &[PlantOutput],
-    timeout: std::time::Duration,
+    (resend, timeout): (std::time::Duration, std::time::Duration),
     writers: &WritersOf,
 ) -> anyhow::Result<bool> {
-    let mut waited = std::time::Duration::ZERO;
-    let mut since_report = std::time::Duration::ZERO;
+    let max_pause = std::time::Duration::from_secs_f64(RESEND_MAX);
+    let start = std::time::Instant::now();
+    let mut pause = resend;
+    let mut sent = 0u32;
+    let mut next_send = start + pause;
+    let mut next_report = start + timeout;
     let mut stalled = false;
     let mut buf = Vec::new();
     while !ready(core) {
-        if !io.wait(RESEND, &mut buf) {
-            return Ok(false);
-        }
-        if buf.is_empty() {
+        let now = std::time::Instant::now();
+        if now >= next_send {
             for o in again {
                 emit(io, o.clone())?;
             }
-            waited += RESEND;
-            since_report += RESEND;
-            if since_report >= timeout {
-                since_report = std::time::Duration::ZERO;
-                stalled = true;
-                let from = writers_named(writers, at.topics);
-                let d = stall(Level::Error, at.t_ns, waited, at.what, from.as_deref());
-                emit(io, PlantOutput::Diagnostic(d))?;
+            sent += 1;
+            if at.topics == ["valve_command"] {
+                core.resends.1 += 1;
+            } else {
+                core.resends.0 += 1;
             }
+            if sent >= RESENDS_AT_FIRST_PAUSE {
+                pause = (pause * 2).min(max_pause);
+            }
+            next_send = now + pause;
+        }
+        if now >= next_report {
+            next_report = now + timeout;
+            stalled = true;
+            let from = writers_named(writers, at.topics);
+            let d = stall(Level::Error, at.t_ns, now - start, at.what, from.as_deref());
+            emit(io, PlantOutput::Diagnostic(d))?;
+        }
+        let wake = next_send.min(next_report).saturating_duration_since(now);
+        if !io.wait(wake, &mut buf) {
+            return Ok(false);
         }
         for i in buf.drain(..) {
             take(core, io, i, Some(at.t_ns))?;
         }
     }
     if stalled {
-        let d = stall(Level::Ok, at.t_ns, waited, at.what, None);
+        let d = stall(Level::Ok, at.t_ns, start.elapsed(), at.what, None);
         emit(io, PlantOutput::Diagnostic(d))?;
     }
     Ok(true)
@@ -777,7 +828,10 @@ fn lockstep(
 ) -> anyhow::Result<()> {
     let dt_ns = brake_node::timing::nanos_of_secs(cfg.integration.step);
     let end = end_ns(cfg);
-    let timeout = std::time::Duration::from_secs_f64(cfg.node.input_timeout);
+    let timing = (
+        std::time::Duration::from_secs_f64(cfg.node.lockstep_resend),
+        std::time::Duration::from_secs_f64(cfg.node.input_timeout),
+    );
     loop {
         let t_ns = core.steps() as i64 * dt_ns;
         if end.is_some_and(|e| t_ns >= e) {
@@ -798,7 +852,7 @@ fn lockstep(
                 at,
                 ready,
                 std::slice::from_ref(&tick),
-                timeout,
+                timing,
                 writers,
             )? {
                 return Ok(());
@@ -817,7 +871,7 @@ fn lockstep(
             topics: &["valve_command"],
         };
         let ready = |c: &PlantCore| c.has_command_of(t_ns);
-        if !wait_for(core, io, at, ready, &[tick, published], timeout, writers)? {
+        if !wait_for(core, io, at, ready, &[tick, published], timing, writers)? {
             return Ok(());
         }
         core.step(1);
