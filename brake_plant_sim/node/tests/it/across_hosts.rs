@@ -275,3 +275,76 @@ fn static_peers_close_the_loop_across_a_router_that_multicast_cannot_cross() {
         started.elapsed().as_secs_f64()
     );
 }
+
+/// The first test's two hosts with 5 % of the UDP datagrams lost on each host's input
+/// (every datagram crosses one receiver: 5 % per datagram; the rule the loopback probe of
+/// `network_faults` checks): the lockstep loop finishes with the clean run's final state,
+/// to the last digit the summary prints.
+#[test]
+fn a_lossy_veth_link_gives_the_clean_runs_result() {
+    if let Some(why) = brake_test_kit::netfault::unavailable() {
+        eprintln!("SKIPPED: network-fault test without iptables: {why}");
+        return;
+    }
+    let mut hosts = TestHosts::new(&["lossy_a", "lossy_b"]);
+    let t = hosts.tag();
+    hosts.link(
+        0,
+        &format!("10.234.{t}.1/24"),
+        1,
+        &format!("10.234.{t}.2/24"),
+    );
+    for h in 0..2 {
+        hosts.ip(
+            h,
+            &[
+                "route",
+                "add",
+                "224.0.0.0/4",
+                "dev",
+                &format!("v1{}{t}", ["a", "b"][h]),
+            ],
+        );
+    }
+    let clean = Run::new("two_hosts_clean")
+        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
+        .expect("plant did not finish across the clean link");
+    assert_loop_closed(&clean);
+    let faults: Vec<_> = (0..2)
+        .map(|h| {
+            brake_test_kit::netfault::Fault::apply_on(
+                hosts.ns(h),
+                &[brake_test_kit::netfault::Kind::Loss(0.05)],
+            )
+            .unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect();
+    let started = Instant::now();
+    let lossy = Run::new("two_hosts_lossy")
+        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(240))
+        .expect("plant did not finish across the lossy link");
+    drop(faults);
+    assert_loop_closed(&lossy);
+    let state = |l: &str| {
+        l.split("plant finished")
+            .nth(1)
+            .and_then(|s| {
+                // The counts differ (resends); the step count and the final state must not.
+                let steps = s.split_whitespace().find(|w| w.starts_with("steps="))?;
+                let fs = s
+                    .split_whitespace()
+                    .find(|w| w.starts_with("supporting_force_n="))?;
+                let p = s
+                    .split_whitespace()
+                    .find(|w| w.starts_with("pressure_bar="))?;
+                Some(format!("{steps} {fs} {p}"))
+            })
+            .unwrap_or_else(|| panic!("no final state in {l}"))
+    };
+    assert_eq!(state(&lossy), state(&clean), "lossy vs clean run");
+    println!(
+        "two hosts, 5 % loss on each host's input: {} in {:.1} s (start included)",
+        state(&lossy),
+        started.elapsed().as_secs_f64()
+    );
+}

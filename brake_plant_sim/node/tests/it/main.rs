@@ -9,6 +9,7 @@ mod ingress_rig;
 mod lockstep_matches_in_process;
 mod lockstep_repeats_the_tick;
 mod lockstep_stall_is_reported;
+mod network_faults;
 mod params_file_bounds;
 mod rclpy_faults;
 mod realtime_closed_share;
