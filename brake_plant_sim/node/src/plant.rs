@@ -971,6 +971,19 @@ mod core_tests {
     }
 
     #[test]
+    fn a_resend_pause_outside_its_range_is_refused_by_name() {
+        for bad in [0.0, -0.002, 5e-5, 0.5, f64::NAN] {
+            let mut cfg = PlantNodeConfig::default();
+            cfg.node.lockstep_resend = bad;
+            let e = cfg.validate().expect_err("refused").to_string();
+            assert!(e.contains("node.lockstep_resend"), "{bad}: {e}");
+        }
+        let mut cfg = PlantNodeConfig::default();
+        cfg.node.lockstep_resend = RESEND_MAX;
+        cfg.validate().unwrap();
+    }
+
+    #[test]
     fn one_step_of_three_periods_is_three_steps_of_one() {
         let cfg = PlantNodeConfig::default();
         let dt = nanos(&cfg);
