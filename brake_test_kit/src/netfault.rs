@@ -20,8 +20,12 @@ pub const SETUP_SCRIPT: &str = "scripts/setup_netfault_tools.sh";
 
 /// Why faults cannot be made here, naming [`SETUP_SCRIPT`]; `None` when `iptables` runs.
 /// Call it inside the namespace: `iptables -S` there lists the private, empty tables.
+/// Where `iptables` is missing it first runs [`SETUP_SCRIPT`] once per test process (the
+/// tests install what they need, as the Python environment is installed), so a fresh
+/// machine with apt-get runs the fault tests instead of skipping them.
 pub fn unavailable() -> Option<String> {
-    match Command::new("iptables").arg("-S").output() {
+    static SETUP: std::sync::Once = std::sync::Once::new();
+    let check = || match Command::new("iptables").arg("-S").output() {
         Ok(o) if o.status.success() => None,
         Ok(o) => Some(format!(
             "iptables -S failed ({}): {}; run {SETUP_SCRIPT} (needs root)",
@@ -31,7 +35,27 @@ pub fn unavailable() -> Option<String> {
         Err(e) => Some(format!(
             "iptables not found ({e}): run {SETUP_SCRIPT} to install it"
         )),
+    };
+    let first = check();
+    if first.is_none() {
+        return None;
     }
+    SETUP.call_once(|| {
+        let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(SETUP_SCRIPT);
+        match Command::new("sh").arg(&script).output() {
+            Ok(o) if o.status.success() => {}
+            Ok(o) => eprintln!(
+                "{} failed ({}): {}",
+                script.display(),
+                o.status,
+                String::from_utf8_lossy(&o.stderr).trim()
+            ),
+            Err(e) => eprintln!("cannot run {}: {e}", script.display()),
+        }
+    });
+    check()
 }
 
 /// A fault for UDP in the current network namespace, in place from [`Fault::apply`] until

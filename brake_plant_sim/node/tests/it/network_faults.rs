@@ -33,7 +33,8 @@ arm_length_change: {{ramp: {{start_time: 0.0, duration: 0.1, from: 0.0, to: 0.00
     )
 }
 
-/// Skips (loudly) when iptables is missing here; the CI machine may lack it.
+/// Skips (loudly) when iptables is missing here and cannot be installed. Called before the
+/// test enters its namespace, where the setup script still reaches the package mirror.
 fn tools_or_skip() -> bool {
     match unavailable() {
         None => true,
@@ -249,10 +250,10 @@ pub fn assert_clean(run: &Run, duration: f64, tail: usize) {
 /// Loss: 5 % and 20 % of every UDP datagram (DDS data, heartbeats, acknacks alike).
 #[test]
 fn lockstep_under_loss_matches_the_clean_run() {
-    if !rerun_test_in_netns(module_path!(), "lockstep_under_loss_matches_the_clean_run") {
+    if !tools_or_skip() {
         return;
     }
-    if !tools_or_skip() {
+    if !rerun_test_in_netns(module_path!(), "lockstep_under_loss_matches_the_clean_run") {
         return;
     }
     // The clean run's wall time, for the ratio printed (not asserted: a timed claim).
@@ -277,13 +278,13 @@ fn lockstep_under_loss_matches_the_clean_run() {
 /// (NFQUEUE), not built yet.
 #[test]
 fn lockstep_under_duplication_matches_the_clean_run() {
+    if !tools_or_skip() {
+        return;
+    }
     if !rerun_test_in_netns(
         module_path!(),
         "lockstep_under_duplication_matches_the_clean_run",
     ) {
-        return;
-    }
-    if !tools_or_skip() {
         return;
     }
     // TEE's clones: the probe measured 5.4 % duplicates; allow 1.5 points either way.
@@ -296,10 +297,10 @@ fn lockstep_under_duplication_matches_the_clean_run() {
 /// itself with the same results; how long after the heal it resumed is printed.
 #[test]
 fn lockstep_resumes_after_a_partition_heals() {
-    if !rerun_test_in_netns(module_path!(), "lockstep_resumes_after_a_partition_heals") {
+    if !tools_or_skip() {
         return;
     }
-    if !tools_or_skip() {
+    if !rerun_test_in_netns(module_path!(), "lockstep_resumes_after_a_partition_heals") {
         return;
     }
     {
