@@ -32,7 +32,7 @@ struct Args {
     /// Longest input [B]; default per target.
     #[arg(long)]
     max_len: Option<usize>,
-    /// An input slower than this is a hang [ms].
+    /// An input that takes more CPU time than this is a hang [ms].
     #[arg(long, default_value_t = 1000)]
     budget_ms: u64,
     /// Where crashing and hanging inputs are written (one directory per target).
@@ -73,6 +73,20 @@ struct Current {
     target: Mutex<(&'static str, Vec<u8>)>,
     started_ms: AtomicU64,
     running: AtomicBool,
+}
+
+/// CPU time consumed by the calling thread.
+fn thread_cpu() -> Duration {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; the clock id is a constant Linux knows.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc != 0 {
+        return Duration::ZERO;
+    }
+    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
 }
 
 fn keep(dir: &std::path::Path, target: &str, data: &[u8]) -> anyhow::Result<PathBuf> {
@@ -124,7 +138,9 @@ fn main() -> anyhow::Result<()> {
         started_ms: AtomicU64::new(0),
         running: AtomicBool::new(false),
     });
-    let hard_limit_ms = args.budget_ms.saturating_mul(10).max(5000);
+    // Wall time, so generous: at nice 19 on a busy machine the thread may wait long for a
+    // core; an endless loop still ends the run.
+    let hard_limit_ms = args.budget_ms.saturating_mul(60).max(60_000);
     {
         let current = current.clone();
         let dir = args.regressions.clone();
@@ -176,9 +192,9 @@ fn main() -> anyhow::Result<()> {
                 .started_ms
                 .store(epoch.elapsed().as_millis() as u64, Ordering::Relaxed);
             current.running.store(true, Ordering::Relaxed);
-            let t0 = Instant::now();
+            let t0 = thread_cpu();
             let result = run_catching(t, &mut ctx, &input);
-            let took = t0.elapsed();
+            let took = thread_cpu().saturating_sub(t0);
             current.running.store(false, Ordering::Relaxed);
             row.execs += 1;
             row.slowest = row.slowest.max(took);
@@ -187,7 +203,7 @@ fn main() -> anyhow::Result<()> {
                 findings += 1;
                 let f = keep(&args.regressions, t.name, &input)?;
                 eprintln!(
-                    "brake_fuzz: HANG: {} took {} ms, kept {}",
+                    "brake_fuzz: HANG: {} took {} ms of CPU, kept {}",
                     t.name,
                     took.as_millis(),
                     f.display()
@@ -237,7 +253,7 @@ fn main() -> anyhow::Result<()> {
     let mut out = std::io::stdout().lock();
     writeln!(
         out,
-        "| target | execs | execs/s | panics | hangs | outcomes | corpus | slowest input [ms] |"
+        "| target | execs | execs/s | panics | hangs | outcomes | corpus | slowest input [ms CPU] |"
     )?;
     writeln!(out, "|---|---:|---:|---:|---:|---:|---:|---:|")?;
     let mut total = Row::default();

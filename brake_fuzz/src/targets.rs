@@ -506,10 +506,10 @@ fn gen_yaml(rng: &mut Rng, dict: &[&'static str]) -> Vec<u8> {
                     "[[0, 0], [1, 1]]",
                 ];
                 out.push(' ');
-                let v: &str = if rng.chance(2) {
-                    *rng.pick(&scalars[..])
+                let v = if rng.chance(2) {
+                    scalars[rng.below(scalars.len())]
                 } else {
-                    *rng.pick(dict)
+                    dict[rng.below(dict.len())]
                 };
                 out.push_str(v);
                 out.push('\n');
