@@ -645,7 +645,12 @@ impl State {
         let max = self.valve.law().params().max_demand();
         let s = secs(h.stamp_ns);
         let r = g
-            .value("spool_position", h.spool_position, -MAX_VALVE_COMMAND, MAX_VALVE_COMMAND)
+            .value(
+                "spool_position",
+                h.spool_position,
+                -MAX_VALVE_COMMAND,
+                MAX_VALVE_COMMAND,
+            )
             .and_then(|_| g.value("spool_velocity", h.spool_velocity, -1e3, 1e3))
             .and_then(|_| g.value("set_force", h.set_force, -1e6, 1e6))
             .and_then(|_| g.value("demand", h.demand, 0.0, max))
@@ -665,11 +670,10 @@ impl State {
             );
             return Ok(());
         }
-        self.valve
-            .set_state(brake_controller::valve::SpoolState {
-                position: h.spool_position,
-                velocity: h.spool_velocity,
-            });
+        self.valve.set_state(brake_controller::valve::SpoolState {
+            position: h.spool_position,
+            velocity: h.spool_velocity,
+        });
         self.last_done = Some(h.stamp_ns);
         self.last_valid_spool = Some(h.spool_position);
         self.last_command = Some(ControllerOutput::Command {
@@ -2063,7 +2067,12 @@ mod restore_tests {
                 spool_position,
                 set_force,
                 mode,
-            } => (*stamp_ns, spool_position.to_bits(), set_force.to_bits(), *mode),
+            } => (
+                *stamp_ns,
+                spool_position.to_bits(),
+                set_force.to_bits(),
+                *mode,
+            ),
             other => panic!("not a command: {other:?}"),
         }
     }
@@ -2104,7 +2113,10 @@ mod restore_tests {
         // the killed controller computed, and the next step goes on from it.
         let mut st = lockstep();
         feed(&mut st, n - 1);
-        assert!(st.awaits_restore(0), "a first trigger past t = 0 waits for its state");
+        assert!(
+            st.awaits_restore(0),
+            "a first trigger past t = 0 waits for its state"
+        );
         st.accept(ControllerInput::HeldState(held), None, NodeClock::at(None))
             .unwrap();
         assert_eq!(st.ready(), None);
@@ -2151,10 +2163,7 @@ mod restore_tests {
                 spool_position: 1.0,
                 ..odd
             },
-            StateSnapshot {
-                demand: 1e9,
-                ..odd
-            },
+            StateSnapshot { demand: 1e9, ..odd },
         ] {
             let e = fresh
                 .accept(ControllerInput::HeldState(bad), None, NodeClock::at(None))
