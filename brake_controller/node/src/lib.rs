@@ -30,6 +30,11 @@ pub struct ControllerNodeSettings {
     pub mode: TimingMode,
     /// Lockstep: wait for a `force_demand` stamped at or after the plant's step.
     pub wait_for_demand: bool,
+    /// Lockstep: a controller whose first trigger is past t = 0 (a restart mid-run) waits
+    /// this long for `controller_state_held` before it steps from the released spool
+    /// (ERROR) [s]. 0 (default): no wait, a held state is taken if it came before the
+    /// first step (a rig that starts at t > 0 holds no state for it).
+    pub restore_wait: f64,
     /// Reject feedback and demands older than this in real-time mode [s].
     pub max_input_age: f64,
     /// Reject inputs stamped further than this ahead of the controller's clock [s]
@@ -81,6 +86,7 @@ impl Default for ControllerNodeSettings {
             latency_window: 1.0,
             feedback_lost_age: 0.1,
             demand_deadman: 0.0,
+            restore_wait: 0.0,
             emergency_demand: DEFAULT_EMERGENCY_DEMAND,
             nominal_friction_coefficient: 0.38,
             loop_qos: LoopQos::Reliable,
@@ -202,6 +208,7 @@ impl ControllerNodeConfig {
             n.demand_deadman,
             Rule::Within(0.0, 3600.0),
         )?;
+        check("node.restore_wait", n.restore_wait, Rule::Within(0.0, 60.0))?;
         check(
             "node.emergency_demand",
             n.emergency_demand,
@@ -312,11 +319,6 @@ pub enum ControllerOutput {
     State(StateSnapshot),
 }
 
-/// How long a controller that starts in the middle of a lockstep run (its first trigger
-/// is past t = 0) waits for `controller_state_held` before it continues from the
-/// released spool instead: ten of the plant's 200 ms resends.
-pub const RESTORE_WAIT: Duration = Duration::from_secs(2);
-
 pub struct ControllerIo {
     pub inputs: mpsc::Receiver<ControllerInput>,
     pub outputs: mpsc::Sender<ControllerOutput>,
@@ -400,7 +402,7 @@ struct State {
     restore_wait_since: Option<i64>,
     /// Lockstep: the step a held state was restored from, if any.
     restored_from: Option<i64>,
-    /// Lockstep: [`RESTORE_WAIT`] passed without a held state; stepping from the release.
+    /// Lockstep: `node.restore_wait` passed without a held state; stepping from the release.
     restore_given_up: bool,
 }
 
@@ -727,20 +729,20 @@ impl State {
     }
 
     /// Lockstep: whether a first trigger past t = 0 must still wait for a held state at
-    /// wall time `wall_ns`; once [`RESTORE_WAIT`] has passed without one, reports ERROR and
-    /// lets the step go on from the released spool.
+    /// wall time `wall_ns`; once `node.restore_wait` has passed without one, reports ERROR
+    /// and lets the step go on from the released spool.
     fn awaits_restore(&mut self, wall_ns: i64) -> bool {
-        if self.last_done.is_some() || self.restore_given_up || self.trigger() <= 0 {
+        let wait = self.cfg.node.restore_wait;
+        if wait <= 0.0 || self.last_done.is_some() || self.restore_given_up || self.trigger() <= 0 {
             return false;
         }
         let since = *self.restore_wait_since.get_or_insert(wall_ns);
-        if wall_ns - since < RESTORE_WAIT.as_nanos() as i64 {
+        if wall_ns - since < brake_node::timing::nanos_of_secs(wait) {
             return true;
         }
         let t = secs(self.trigger());
         let message = format!(
-            "started in a lockstep run at t = {t} s and no controller_state_held came within {} s: continuing from the released spool (this run departs from an unbroken one)",
-            RESTORE_WAIT.as_secs_f64()
+            "started in a lockstep run at t = {t} s and no controller_state_held came within {wait} s: continuing from the released spool (this run departs from an unbroken one)"
         );
         tracing::error!("{message}");
         let mut d = Diagnostic::new(Level::Error, message);
@@ -2057,6 +2059,7 @@ mod restore_tests {
     fn lockstep() -> State {
         let mut cfg = ControllerNodeConfig::default();
         cfg.node.wait_for_demand = true;
+        cfg.node.restore_wait = 2.0;
         State::new(cfg).unwrap()
     }
 
@@ -2131,7 +2134,7 @@ mod restore_tests {
 
     /// A running controller ignores a held state; a bad one is rejected and counted; a
     /// controller that starts mid-run and gets none steps from the release after
-    /// RESTORE_WAIT, with an ERROR.
+    /// `node.restore_wait`, with an ERROR; without that wait it steps at once.
     #[test]
     fn held_states_are_checked_and_only_a_fresh_controller_takes_one() {
         let mut st = lockstep();
@@ -2176,12 +2179,20 @@ mod restore_tests {
         let mut late = lockstep();
         feed(&mut late, 40);
         assert!(late.awaits_restore(1));
-        assert!(late.awaits_restore(RESTORE_WAIT.as_nanos() as i64));
-        assert!(!late.awaits_restore(RESTORE_WAIT.as_nanos() as i64 + 1));
+        assert!(late.awaits_restore(2_000_000_000));
+        assert!(!late.awaits_restore(2_000_000_001));
         assert!(late
             .pending
             .iter()
             .any(|o| matches!(o, ControllerOutput::Diagnostic(d) if d.level == Level::Error)));
         assert_eq!(answer(&mut late).len(), 1);
+
+        let mut cfg = ControllerNodeConfig::default();
+        cfg.node.wait_for_demand = true;
+        let mut rig = State::new(cfg).unwrap();
+        feed(&mut rig, 40);
+        assert!(!rig.awaits_restore(0), "no wait by default");
+        assert_eq!(answer(&mut rig).len(), 1);
+        assert!(rig.pending.is_empty());
     }
 }

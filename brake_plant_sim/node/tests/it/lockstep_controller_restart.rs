@@ -49,7 +49,13 @@ struct Run {
 fn controller(dir: &Scratch, log: &str) -> Child {
     spawn_node(
         "brake_controller",
-        &["--ros-args", "-p", "node.wait_for_demand:=true"],
+        &[
+            "--ros-args",
+            "-p",
+            "node.wait_for_demand:=true",
+            "-p",
+            "node.restore_wait:=2.0",
+        ],
         &dir.join(log),
     )
 }

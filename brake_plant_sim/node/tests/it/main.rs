@@ -8,6 +8,7 @@ mod common;
 mod ingress_rig;
 mod lockstep_controller_restart;
 mod lockstep_matches_in_process;
+mod lockstep_plant_restart;
 mod lockstep_repeats_the_tick;
 mod lockstep_stall_is_reported;
 mod params_file_bounds;
