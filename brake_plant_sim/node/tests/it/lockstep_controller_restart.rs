@@ -36,12 +36,15 @@ const KILL_AT_NS: i64 = 100_000_000;
 /// so the stall is reported and the old writer is released.
 const RESTART_AFTER: Duration = Duration::from_secs(3);
 
+/// One `/diagnostics` status: arrival, level, node name, message, values.
+type Status = (Instant, u8, String, String, Vec<(String, String)>);
+
 #[derive(Default)]
 struct Run {
     force: BTreeMap<i64, f64>,
     pressure: BTreeMap<i64, f64>,
     /// (arrival, level, node name, message, values) of every status.
-    statuses: Vec<(Instant, u8, String, String, Vec<(String, String)>)>,
+    statuses: Vec<Status>,
     kill: Option<Instant>,
     restart: Option<Instant>,
 }

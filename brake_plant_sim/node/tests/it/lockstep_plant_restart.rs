@@ -113,7 +113,9 @@ fn a_restarted_lockstep_plant_reports_the_stall_at_t0_and_steps_nothing() {
         let _ = first.wait();
         let t_restart = Instant::now();
         procs.push(plant(&dir, "plant2.log"));
-        let mut stall: Option<(Duration, String, Vec<(String, String)>)> = None;
+        // (since the restart, message, values) of the first stall report.
+        type Stall = (Duration, String, Vec<(String, String)>);
+        let mut stall: Option<Stall> = None;
         let mut commands_before_kill_step = 0;
         let mut forces_at_zero = 0;
         let watch_until = t_restart + Duration::from_secs(8);
