@@ -36,10 +36,8 @@ pub fn unavailable() -> Option<String> {
             "iptables not found ({e}): run {SETUP_SCRIPT} to install it"
         )),
     };
-    let first = check();
-    if first.is_none() {
-        return None;
-    }
+    // `None` is the answer once iptables runs; only a reason to refuse goes on to the setup.
+    check()?;
     SETUP.call_once(|| {
         let script = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("..")
