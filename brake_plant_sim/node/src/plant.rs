@@ -28,11 +28,12 @@ pub struct PlantNodeSettings {
     pub duration: f64,
     /// Warn when a lockstep input is awaited longer than this [s].
     pub input_timeout: f64,
-    /// Lockstep: with nothing received for this long [s] while a step's input is awaited,
-    /// the plant sends that step's outputs again (application-level repair: RustDDS
-    /// repairs a lost sample only after its next heartbeat, up to 1 s later); the wait
-    /// doubles after each resend up to [`RESEND_MAX`]. A few ms: above a step's round trip
-    /// on one host, far below the heartbeat (docs/fail_safe.md, "Network faults").
+    /// Lockstep: this long [s] after a step's outputs went out with its input still
+    /// awaited, the plant sends them again (application-level repair: RustDDS repairs a
+    /// lost sample only after its next heartbeat, up to 1 s later); after
+    /// [`RESENDS_AT_FIRST_PAUSE`] resends the pause doubles up to [`RESEND_MAX`]. A few ms:
+    /// above a step's round trip on one host, far below the heartbeat (docs/fail_safe.md,
+    /// "Network faults").
     pub lockstep_resend: f64,
     /// Reject inputs older than this in real-time mode [s].
     pub max_input_age: f64,
@@ -633,10 +634,10 @@ struct Awaited<'a> {
 
 /// Lockstep wait: takes inputs until `ready`, sending the outputs `again` when `resend`
 /// has passed since the step's last send ([`RESENDS_AT_FIRST_PAUSE`] times), then twice as
-/// long each time up to [`RESEND_MAX`] (a sample lost on the way, or sent before a volatile reader matched, is
-/// not repaired in time by DDS), and reporting a stall every `timeout`. The resend is due
-/// by time, not by silence: late repairs and repeated answers of earlier steps trickling
-/// in must not put it off. `false` when the inputs closed.
+/// long each time up to [`RESEND_MAX`] (a sample lost on the way, or sent before a
+/// volatile reader matched, is not repaired in time by DDS), and reporting a stall every
+/// `timeout`. The resend is due by time, not by silence: late repairs and repeated answers
+/// of earlier steps trickling in must not put it off. `false` when the inputs closed.
 fn wait_for(
     core: &mut PlantCore,
     io: &mut PlantLoopIo<'_>,
