@@ -53,15 +53,7 @@ fn a_restarted_recorder_writes_a_new_complete_bag() {
         &["node.at_end:=stay_until_signal", &summary_param],
     );
     let file = first.join("first_0.mcap");
-    let t0 = Instant::now();
-    while std::fs::metadata(&file).map_or(0, |m| m.len()) < 20_000 {
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "the loop did not start:\n{}",
-            read_log(&dir, "plant.log")
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_until_stepping(&dir, &file);
     std::thread::sleep(Duration::from_secs(2));
     assert!(
         !done.exists(),

@@ -6,7 +6,7 @@
 
 use crate::common::*;
 use brake_test_kit::netns::rerun_test_in_netns_with_ros2_env;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// The recorder's flush period [s] and the slack allowed on top for scheduling and
 /// delivery [s].
@@ -35,15 +35,7 @@ fn sigkill_mid_run_loses_at_most_the_last_flush_period() {
     // Wait until the loop is stepping (the first file holds more than its header), then
     // let it run for 3 s: several flushes.
     let file = bag.join("run_0.mcap");
-    let t0 = Instant::now();
-    while std::fs::metadata(&file).map_or(0, |m| m.len()) < 20_000 {
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "the loop did not start:\n{}",
-            read_log(&dir, "plant.log")
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_until_stepping(&dir, &file);
     std::thread::sleep(Duration::from_secs(3));
     assert!(
         lp.running(),

@@ -192,3 +192,17 @@ pub fn summary(stdout: &[u8], log: &str) -> serde_json::Value {
         .unwrap_or("");
     serde_json::from_str(line).unwrap_or_else(|e| panic!("summary `{text}`: {e}\n{log}"))
 }
+
+/// Waits (at most 60 s) until the bag file `file` holds more than its header, i.e. the
+/// loop of `dir` is stepping and the recorder has flushed a chunk of it.
+pub fn wait_until_stepping(dir: &Path, file: &Path) {
+    let t0 = Instant::now();
+    while std::fs::metadata(file).map_or(0, |m| m.len()) < 20_000 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the loop did not start:\n{}",
+            read_log(dir, "plant.log")
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
