@@ -305,6 +305,8 @@ async fn run(
                 accepted = s.accepted,
                 rejected = s.rejected,
                 lockstep,
+                resends_for_disturbance = s.resends_for_disturbance,
+                resends_for_command = s.resends_for_command,
                 supporting_force_n = s.last.supporting_force,
                 pressure_bar = s.last.pressure / 1e5,
                 "plant finished"

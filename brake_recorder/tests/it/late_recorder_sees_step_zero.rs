@@ -43,8 +43,8 @@ fn recorder_started_after_the_loop_records_from_step_zero() {
     let s = summary(&stdout, &log);
     let topics = &s["topics"];
     // Every step on each plant topic, from step 0: the stamps 0, dt, ..., (steps - 1) dt.
-    // A stamp may come twice: a lockstep plant that waited 0.2 s for an answer (a loaded
-    // host) says its step again, and the recorder keeps that sample like any other.
+    // A stamp may come twice: a lockstep plant that waited `node.lockstep_resend` for an
+    // answer says its step again, and the recorder keeps that sample like any other.
     let mut stamps: std::collections::BTreeMap<String, Vec<u64>> = Default::default();
     let reader = brake_bag::reader::BagReader::open(&bag).expect("the bag opens");
     for m in reader.messages() {
@@ -53,11 +53,24 @@ fn recorder_started_after_the_loop_records_from_step_zero() {
     }
     let dt = 50_000u64;
     let want: Vec<u64> = (0..steps).map(|k| k * dt).collect();
-    for t in [
-        "/brake/supporting_force",
-        "/brake/pressure",
-        "/brake/brake_state",
-        "/clock",
+    // The plant's resends (a loaded host makes it say a step again): every resend repeats
+    // `/clock`, one that waited for the valve command repeats the step's outputs too.
+    let resends = |key: &str| -> usize {
+        plant_log
+            .lines()
+            .rev()
+            .find_map(|l| l.split(&format!("{key}=")).nth(1))
+            .and_then(|s| s.split_whitespace().next())
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("{key} in the plant's summary:\n{plant_log}"))
+    };
+    let for_command = resends("resends_for_command");
+    let all_resends = resends("resends_for_disturbance") + for_command;
+    for (t, repeats) in [
+        ("/brake/supporting_force", for_command),
+        ("/brake/pressure", for_command),
+        ("/brake/brake_state", for_command),
+        ("/clock", all_resends),
     ] {
         assert_eq!(
             topics[t]["missed"].as_u64(),
@@ -69,10 +82,11 @@ fn recorder_started_after_the_loop_records_from_step_zero() {
         let all = got.len();
         got.dedup();
         assert_eq!(got, want, "{t}: the steps in the bag: {s}");
-        assert!(
-            all - got.len() <= 5,
-            "{t}: {} repeated steps: {s}",
-            all - got.len()
+        // Reliable and waited for before step 0: the recorder has each resend, no more.
+        assert_eq!(
+            all - got.len(),
+            repeats,
+            "{t}: repeated steps in the bag against the plant's resends: {s}"
         );
     }
     println!("late recorder: {}", s["topics"]);
