@@ -274,6 +274,85 @@ where
     Ok(tree)
 }
 
+/// Whether parameter `name` (dotted, e.g. `integration.step`) is set for node
+/// `default_name` (or its `-r __node:=` name) on the command line (`-p`) or in the last
+/// parameter file (each file replaces the one before, see [`load_params`]): what tells a
+/// user's choice apart from a default.
+pub fn param_given(start: &Startup, default_name: &str, name: &str) -> anyhow::Result<bool> {
+    if start.ros_args.params.iter().any(|(n, _)| n == name) {
+        return Ok(true);
+    }
+    let Some(f) = start.ros_args.params_files.last() else {
+        return Ok(false);
+    };
+    let node = start
+        .ros_args
+        .node_name
+        .clone()
+        .unwrap_or_else(|| default_name.to_string());
+    let root = brake_params::parse_value(&brake_params::read_file(std::path::Path::new(f))?, f)?;
+    let Some(map) = root.as_mapping() else {
+        return Ok(false);
+    };
+    let given = map
+        .iter()
+        .filter(|(k, _)| {
+            k.as_str()
+                .is_some_and(|k| brake_params::node_entry_applies(k, &node))
+        })
+        .filter_map(|(_, v)| v.get("ros__parameters"))
+        .any(|params| {
+            // Nested maps (`integration: {step: ..}`) or a dotted key (`integration.step: ..`).
+            params.get(name).is_some()
+                || name
+                    .split('.')
+                    .try_fold(params, |v, part| v.get(part))
+                    .is_some()
+        });
+    Ok(given)
+}
+
+/// The exchange period real time runs at unless `integration.step` is given [s]: 2 kHz,
+/// which a node on a general-purpose kernel can hold (docs/benchmarks.md), while the model
+/// step (50 us, 20 kHz) cannot. RK4 keeps its 50 us step inside, as
+/// [`REALTIME_DEFAULT_SUBSTEPS`] substeps.
+pub const REALTIME_DEFAULT_STEP: f64 = 0.5e-3;
+
+/// RK4 substeps per [`REALTIME_DEFAULT_STEP`] unless `integration.substeps` is given.
+pub const REALTIME_DEFAULT_SUBSTEPS: u32 = 10;
+
+/// In real time, sets `integration.step` (and `integration.substeps`) of `tree` to the
+/// real-time defaults where the user gave neither; a given value is kept. Returns the
+/// parameters it set, for the node to log. Lockstep keeps the model step as the exchange.
+pub fn apply_realtime_step_default<T>(
+    start: &Startup,
+    default_name: &str,
+    mode: crate::timing::TimingMode,
+    tree: &mut ParamTree<T>,
+) -> anyhow::Result<Vec<(String, serde_yaml_ng::Value)>>
+where
+    T: Serialize + DeserializeOwned + Clone,
+{
+    if mode != crate::timing::TimingMode::RealTime
+        || param_given(start, default_name, "integration.step")?
+    {
+        return Ok(Vec::new());
+    }
+    let mut set = vec![(
+        "integration.step".to_string(),
+        serde_yaml_ng::Value::from(REALTIME_DEFAULT_STEP),
+    )];
+    if !param_given(start, default_name, "integration.substeps")? {
+        set.push((
+            "integration.substeps".to_string(),
+            serde_yaml_ng::Value::from(REALTIME_DEFAULT_SUBSTEPS),
+        ));
+    }
+    tree.apply_overrides(&set)
+        .context("the real-time default exchange period")?;
+    Ok(set)
+}
+
 /// The built-in ROS 2 parameter every node has.
 pub const USE_SIM_TIME: &str = "use_sim_time";
 
@@ -1004,5 +1083,100 @@ mod qos_tests {
                 Reliability::BestEffort
             );
         }
+    }
+
+    #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+    struct Integration {
+        step: f64,
+        substeps: u32,
+    }
+
+    #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+    struct Cfg {
+        integration: Integration,
+    }
+
+    /// The start-up of node `node` with command line `args` (after the program name).
+    fn start_of(args: &[&str]) -> Startup {
+        let args: Vec<String> = std::iter::once("node")
+            .chain(args.iter().copied())
+            .map(String::from)
+            .collect();
+        let (own_args, ros_args) = split_args(args).unwrap();
+        Startup {
+            own_args,
+            ros_args,
+            discovery: DiscoveryConfig {
+                domain_id: 0,
+                range: DiscoveryRange::Localhost,
+                static_peers: vec![],
+            },
+        }
+    }
+
+    /// The exchange period a node of `mode` ends up with, given its command line.
+    fn realtime_integration(args: &[&str], mode: TimingMode) -> Integration {
+        let cfg = Cfg {
+            integration: Integration {
+                step: 50e-6,
+                substeps: 1,
+            },
+        };
+        let mut tree = ParamTree::new(cfg, |_| Ok(())).unwrap();
+        apply_realtime_step_default(&start_of(args), "node", mode, &mut tree).unwrap();
+        tree.config().integration.clone()
+    }
+
+    #[test]
+    fn real_time_exchanges_at_2_khz_unless_the_step_is_given() {
+        let rt = TimingMode::RealTime;
+        let it = |step, substeps| Integration { step, substeps };
+        assert_eq!(realtime_integration(&[], rt), it(0.5e-3, 10));
+        // Lockstep keeps the model step.
+        assert_eq!(
+            realtime_integration(&[], TimingMode::Lockstep),
+            it(50e-6, 1)
+        );
+        // A given step is the user's choice, with the default substeps.
+        assert_eq!(
+            realtime_integration(&["--ros-args", "-p", "integration.step:=1e-4"], rt),
+            it(50e-6, 1)
+        );
+        // Given substeps are kept with the default period.
+        assert_eq!(
+            realtime_integration(&["--ros-args", "-p", "integration.substeps:=5"], rt),
+            it(0.5e-3, 1)
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let file = |name: &str, text: &str| {
+            let p = dir.path().join(name);
+            std::fs::write(&p, text).unwrap();
+            p.to_string_lossy().into_owned()
+        };
+        let nested = file(
+            "nested.yaml",
+            "/**:\n  ros__parameters:\n    integration:\n      step: 1.0e-3\n",
+        );
+        let dotted = file(
+            "dotted.yaml",
+            "node:\n  ros__parameters:\n    integration.step: 1.0e-3\n",
+        );
+        let other = file(
+            "other.yaml",
+            "other_node:\n  ros__parameters:\n    integration:\n      step: 1.0e-3\n",
+        );
+        for f in [&nested, &dotted] {
+            assert!(
+                !param_given_is_false(f),
+                "{f}: the step is given in the file"
+            );
+        }
+        assert!(param_given_is_false(&other), "another node's entry");
+    }
+
+    /// True when a file's entry does not count as giving `integration.step` for `node`.
+    fn param_given_is_false(file: &str) -> bool {
+        let start = start_of(&["--ros-args", "--params-file", file]);
+        !param_given(&start, "node", "integration.step").unwrap()
     }
 }
