@@ -860,11 +860,19 @@ impl State {
                     self.cfg.node.feedback_lost_age
                 ),
             )),
-            FeedbackHealth::Stale { age, never } => parts.push((
+            // Before any feedback there is no operating point, so no margin to name.
+            FeedbackHealth::Stale { age, never: true } => parts.push((
+                Level::Error,
+                format!(
+                    "{topic} {}: no feedback to close the loop on; holding the feedforward spool position",
+                    aged(age, true),
+                ),
+            )),
+            FeedbackHealth::Stale { age, never: false } => parts.push((
                 Level::Error,
                 format!(
                     "{topic} {}: beyond the {} ms delay margin at mu {mu:.2} (effective delay {} ms); holding the feedforward spool position",
-                    aged(age, never),
+                    aged(age, false),
                     ms(margin),
                     ms(latency::effective_delay(age, period)),
                 ),

@@ -143,6 +143,13 @@ async fn delay_near_the_margin_falls_back_and_recovers() {
         "{:?}",
         seen.diagnostics
     );
+    // With no feedback there is no operating point: the report names no margin (it said
+    // "beyond the NaN ms delay margin").
+    assert!(
+        seen.diagnostics.iter().all(|d| !d.message.contains("NaN")),
+        "{:?}",
+        seen.diagnostics
+    );
 
     // Fresh feedback (0.1 ms old): the hydromechanical law from the first sample on, OK.
     // The OK status comes with the next once-a-second report (a rise in level is sent at
