@@ -7,6 +7,8 @@
 //!   namespace, and a plain UDP probe that measures them.
 //! * [`nodes`]: node processes stopped (SIGINT, then SIGKILL) and reaped on drop, started with their log in a
 //!   scratch directory that is kept when the test fails.
+//! * [`peer`]: Cyclone DDS's `ddsperf` ping/pong as the benchmarks' peer, per-second latency
+//!   windows cut the same way for both stacks, and a process's CPU share.
 //! * [`dds`] (feature `dds`): the runtime and the test's own ros2-client node.
 //! * [`ros2_env`]: the Python ROS 2 environment (rclpy on Fast DDS, the Cyclone DDS
 //!   binding, bag readers) that `scripts/setup_ros2_env.sh` installs.
@@ -16,4 +18,5 @@ pub mod dds;
 pub mod netfault;
 pub mod netns;
 pub mod nodes;
+pub mod peer;
 pub mod ros2_env;

@@ -107,6 +107,51 @@ pub fn test_path(module: &str, name: &str) -> String {
     }
 }
 
+/// For a benchmark binary (`harness = false`): outside the private namespace, runs
+/// `before` (builds, installs: whatever needs the machine's network), then re-runs this
+/// executable inside `unshare -n` with loopback up and exits with its exit code. Inside,
+/// returns at once and the bench goes on.
+pub fn rerun_bench_in_netns(before: impl FnOnce()) {
+    if inside() {
+        return;
+    }
+    before();
+    let exe = std::env::current_exe().expect("bench executable path");
+    let st = Command::new("unshare")
+        .args([
+            "-n",
+            "sh",
+            "-c",
+            &format!("ip link set lo up && exec \"{}\" --bench", exe.display()),
+        ])
+        .env(IN_NETNS, "1")
+        .status()
+        .expect("running unshare -n (needs root or user namespaces)");
+    std::process::exit(st.code().unwrap_or(1));
+}
+
+/// Runs `scripts/install_debian_tool.sh COMMAND PACKAGE`: installs the Debian package that
+/// provides `command` when it is missing (needs the network, so call it outside any private
+/// namespace). The error names the command, the package and what the script said.
+pub fn install_debian_tool(command: &str, package: &str) -> Result<(), String> {
+    let script = crate::ros2_env::repo_root().join("scripts/install_debian_tool.sh");
+    let out = Command::new("sh")
+        .arg(&script)
+        .args([command, package])
+        .output()
+        .map_err(|e| format!("cannot run {}: {e}", script.display()))?;
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{} {command} {package} failed ({}): {}",
+            script.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        ))
+    }
+}
+
 /// Path of a workspace binary next to the running test (target/<profile>/<name>).
 pub fn sibling_binary(name: &str) -> std::path::PathBuf {
     let exe = std::env::current_exe().expect("test executable path");

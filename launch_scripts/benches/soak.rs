@@ -40,25 +40,6 @@ fn env_u64(name: &str, default: u64) -> u64 {
         .unwrap_or(default)
 }
 
-/// Re-runs this bench inside `unshare -n` with loopback up; returns inside.
-fn enter_private_netns() {
-    if brake_test_kit::netns::inside() {
-        return;
-    }
-    let exe = std::env::current_exe().expect("bench executable path");
-    let st = Command::new("unshare")
-        .args([
-            "-n",
-            "sh",
-            "-c",
-            &format!("ip link set lo up && exec \"{}\" --bench", exe.display()),
-        ])
-        .env(brake_test_kit::netns::IN_NETNS, "1")
-        .status()
-        .expect("unshare -n");
-    std::process::exit(st.code().unwrap_or(1));
-}
-
 /// One process's footprint.
 #[derive(Debug, Clone, Copy, Default)]
 struct Footprint {
@@ -108,7 +89,7 @@ fn growth(a: u64, b: u64) -> f64 {
 }
 
 fn main() {
-    enter_private_netns();
+    brake_test_kit::netns::rerun_bench_in_netns(|| {});
     let total = Duration::from_secs(env_u64("BRAKE_SOAK_SECONDS", 1800));
     let warmup = Duration::from_secs(env_u64("BRAKE_SOAK_WARMUP_SECONDS", 300));
     let every = Duration::from_secs(env_u64("BRAKE_SOAK_SAMPLE_SECONDS", 30).max(1));

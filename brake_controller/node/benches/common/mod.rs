@@ -13,41 +13,33 @@ use std::sync::Arc;
 use std::time::Duration;
 
 /// Outside the bench's private namespace: builds the plant binary (another package) next
-/// to this bench's profile, re-runs this bench inside `unshare -n` with loopback up, and
-/// exits with its code. Inside: returns, and the bench goes on.
+/// to this bench's profile, installs `ddsperf` (the peer `dds_loop` measures against) when
+/// it is missing, and re-runs this bench inside `unshare -n` with loopback up, exiting with
+/// its code. Inside: returns, and the bench goes on.
 pub fn enter_private_netns() {
-    if brake_test_kit::netns::inside() {
-        return;
-    }
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let ok = std::env::var_os("BRAKE_BENCH_NO_BUILD").is_some()
-        || Command::new(cargo)
-            .args([
-                "build",
-                "--release",
-                "-p",
-                "brake_plant_sim_node",
-                "--bin",
-                "brake_plant_sim",
-            ])
-            .status()
-            .is_ok_and(|s| s.success());
-    assert!(
-        ok,
-        "building brake_plant_sim for the lockstep phases failed"
-    );
-    let exe = std::env::current_exe().unwrap();
-    let st = Command::new("unshare")
-        .args([
-            "-n",
-            "sh",
-            "-c",
-            &format!("ip link set lo up && exec \"{}\" --bench", exe.display()),
-        ])
-        .env(brake_test_kit::netns::IN_NETNS, "1")
-        .status()
-        .expect("unshare -n");
-    std::process::exit(st.code().unwrap_or(1));
+    brake_test_kit::netns::rerun_bench_in_netns(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let ok = std::env::var_os("BRAKE_BENCH_NO_BUILD").is_some()
+            || Command::new(cargo)
+                .args([
+                    "build",
+                    "--release",
+                    "-p",
+                    "brake_plant_sim_node",
+                    "--bin",
+                    "brake_plant_sim",
+                ])
+                .status()
+                .is_ok_and(|s| s.success());
+        assert!(
+            ok,
+            "building brake_plant_sim for the lockstep phases failed"
+        );
+        // Without it the peer phase reports why and the other phases still run.
+        if let Err(e) = brake_test_kit::netns::install_debian_tool("ddsperf", "cyclonedds-tools") {
+            eprintln!("bench: {e}");
+        }
+    });
 }
 
 pub fn pct(v: &mut [f64], p: f64) -> f64 {

@@ -7,7 +7,14 @@
 //!    2 kHz: this process publishes `supporting_force` every 0.5 ms on absolute deadlines
 //!    and times the `valve_command` that answers the same stamp;
 //! 4. real time: the controller in real-time mode at 2 kHz against the same rig; its own
-//!    figures (feedback age p50/p99/max, missed periods, ticks) come from `/diagnostics`.
+//!    figures (feedback age p50/p99/max, missed periods, ticks) come from `/diagnostics`;
+//! 5. the peer (run right after phase 3, before 4): Cyclone DDS's `ddsperf ping 2kHz` /
+//!    `pong` (32 B, reliable), with phase 3's round trips cut into the same per-second
+//!    windows and printed as ratios to it; and each process's CPU share (controller,
+//!    ddsperf ping and pong).
+//!
+//! `ddsperf` comes from the Debian package `cyclonedds-tools`, which the bench installs
+//! (outside its namespace) when it is missing; without it the peer phase says why.
 //!
 //! `cargo bench -p brake_controller_node --bench dds_loop`. Environment:
 //! `BRAKE_BENCH_SECONDS` (default 10; the figure is for 60) for phases 3 and 4,
@@ -16,12 +23,14 @@
 //! `BRAKE_BENCH_SPIN` (spin before each deadline [s], default 0),
 //! `BRAKE_BENCH_LOCKSTEP_STEPS` (default 5000).
 
+#[path = "../common/mod.rs"]
 mod common;
 
 use brake_msgs::standard::{Clock, DiagnosticArray};
 use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
 use brake_node::ros::{reliable_qos, LoopQos};
 use brake_node::rt::{monotonic_ns, RealTimeSettings, Ticker};
+use brake_test_kit::peer::{self, cpu_share_during, Windows};
 use common::{bench_node, env_f64, pct, reader_thread, spawn, topic};
 use ros2_client::Node;
 use std::collections::HashMap;
@@ -318,7 +327,7 @@ fn main() {
 
     eprintln!("dds_loop: phase 3. Round trip:");
     // 3. Round trip: the controller answers each stamp (lockstep), the rig runs at 2 kHz.
-    let (mut rtt, rt_missed, rt_sent) = {
+    let (samples, rt_missed, rt_sent, rt_cpu) = {
         let (_bctx, mut bnode) = bench_node("bench_roundtrip");
         let _c = spawn(
             env!("CARGO_BIN_EXE_brake_controller"),
@@ -339,34 +348,38 @@ fn main() {
             .create_subscription::<ValveCommand>(&vt, None)
             .unwrap();
         let sent_at: Arc<Mutex<HashMap<i64, i64>>> = Default::default();
-        let rtts: Arc<Mutex<Vec<f64>>> = Default::default();
+        let rtts: Arc<Mutex<Vec<(i64, f64)>>> = Default::default();
         let stop = Arc::new(AtomicBool::new(false));
         let (s2, r2) = (sent_at.clone(), rtts.clone());
         let th = reader_thread(sub, stop.clone(), rt.clone(), move |m: ValveCommand| {
             let now = monotonic_ns();
             let k = m.header.stamp.as_nanos();
             if let Some(t0) = s2.lock().unwrap().remove(&k) {
-                r2.lock().unwrap().push((now - t0) as f64 * 1e-6);
+                r2.lock().unwrap().push((t0, (now - t0) as f64 * 1e-6));
             }
         });
         let s3 = sent_at.clone();
-        let (missed, sent) = rig(&vq, seconds, rt.clone(), false, move |s| {
+        let rig = rig(&vq, seconds, rt.clone(), false, move |s| {
             s3.lock().unwrap().insert(s, monotonic_ns());
-        })
-        .join()
-        .unwrap();
+        });
+        let ((missed, sent), cpu) = cpu_share_during(_c.0[0].id(), || rig.join().unwrap());
         std::thread::sleep(Duration::from_millis(300));
         stop.store(true, Ordering::Relaxed);
         th.join().unwrap();
         let v = rtts.lock().unwrap().clone();
-        (v, missed, sent)
+        (v, missed, sent, cpu)
     };
+    let mut rtt: Vec<f64> = samples.iter().map(|s| s.1).collect();
+    let ours = Windows::of_samples(&samples);
     let answered = rtt.len();
+
+    eprintln!("dds_loop: phase 5 (before 4). The peer: ddsperf ping/pong");
+    let peer = peer::run(seconds, fifo, &logs);
     let (d50, d99, dmax) = (pct(&mut rtt, 0.5), pct(&mut rtt, 0.99), pct(&mut rtt, 1.0));
 
     eprintln!("dds_loop: phase 4. Real time:");
     // 4. Real time: the controller ticks at 2 kHz on its own; its figures from /diagnostics.
-    let (diag, rig_missed) = {
+    let (diag, rig_missed, realtime_cpu) = {
         let (_bctx, mut bnode) = bench_node("bench_realtime");
         let _c = spawn(
             env!("CARGO_BIN_EXE_brake_controller"),
@@ -406,13 +419,12 @@ fn main() {
         // The controller reports its cumulative figures once a second: the rig keeps
         // publishing 1.5 s past the measured window so that the last report received
         // covers the window with fresh feedback (after the rig stops, the age would grow).
-        let (missed, _) = rig(&loop_qos.profile(), seconds + 1.5, rt.clone(), true, |_| {})
-            .join()
-            .unwrap();
+        let rig = rig(&loop_qos.profile(), seconds + 1.5, rt.clone(), true, |_| {});
+        let ((missed, _), cpu) = cpu_share_during(_c.0[0].id(), || rig.join().unwrap());
         stop.store(true, Ordering::Relaxed);
         th.join().unwrap();
         let d = last.lock().unwrap().clone();
-        (d, missed)
+        (d, missed, cpu)
     };
     let g = |k: &str| diag.get(k).cloned().unwrap_or_else(|| "-".into());
     let margin = 1.63;
@@ -442,6 +454,47 @@ fn main() {
         g("feedback_age_p99_ms"),
         g("feedback_age_max_ms")
     );
+    println!(
+        "\nper-second windows (median of the windows' p50 / median of their p99 / largest max [ms]):"
+    );
+    println!("\n| 2 kHz round trip, reliable | windows | p50 [ms] | p99 [ms] | max [ms] |");
+    println!("|---|---|---|---|---|");
+    println!(
+        "| this project: supporting_force -> valve_command | {} | {:.4} | {:.4} | {:.4} |",
+        ours.p50.len(),
+        ours.median_p50(),
+        ours.median_p99(),
+        ours.worst_max()
+    );
+    match &peer {
+        Ok(p) => {
+            let w = &p.windows;
+            println!(
+                "| Cyclone DDS ddsperf ping 2kHz size 32 / pong ({} round trips) | {} | {:.4} | {:.4} | {:.4} |",
+                w.count(),
+                w.p50.len(),
+                w.median_p50(),
+                w.median_p99(),
+                w.worst_max()
+            );
+            println!(
+                "\nratio to ddsperf: p50 {:.2} x, p99 {:.2} x (target <= 2 for both), max {:.1} x",
+                ours.median_p50() / w.median_p50(),
+                ours.median_p99() / w.median_p99(),
+                ours.worst_max() / w.worst_max()
+            );
+            println!(
+                "CPU at 2 kHz [% of one core]: controller {rt_cpu:.1} (round trip) / {realtime_cpu:.1} (real time); ddsperf pong {:.1}, ping {:.1}",
+                p.pong_cpu, p.ping_cpu
+            );
+        }
+        Err(e) => {
+            println!("| Cyclone DDS ddsperf | - | no figure: {e} |");
+            println!(
+                "CPU at 2 kHz [% of one core]: controller {rt_cpu:.1} (round trip) / {realtime_cpu:.1} (real time)"
+            );
+        }
+    }
     println!("\nlockstep (plant + controller, {lockstep_steps} steps): {lockstep_rate:.0} steps/s");
     println!(
         "round trip p99 / UDP p99: {:.1} (target <= 3); round trip p99 / smallest delay margin {margin} ms: {:.1} % (target < 10 %)",
