@@ -3,8 +3,9 @@
 //! * [`netns`]: re-run a test inside a private network namespace with only loopback, so DDS
 //!   discovery never reaches the machine's interfaces; the project's own test hosts
 //!   (named namespaces joined by veth); the workspace's binaries next to the test.
-//! * [`netfault`]: loss, duplication and partitions with iptables inside the test's own
-//!   namespace, and a plain UDP probe that measures them.
+//! * [`netfault`]: loss, duplication, partitions, delay and reordering (iptables and an
+//!   NFQUEUE queue program) inside the test's own namespace, and a plain UDP probe that
+//!   measures them (loss, duplicates, reordered share, one-way delay quantiles).
 //! * [`nodes`]: node processes stopped (SIGINT, then SIGKILL) and reaped on drop, started with their log in a
 //!   scratch directory that is kept when the test fails.
 //! * [`dds`] (feature `dds`): the runtime and the test's own ros2-client node.
