@@ -35,7 +35,7 @@ arm_length_change: {{ramp: {{start_time: 0.0, duration: 0.1, from: 0.0, to: 0.00
 
 /// Skips (loudly) when iptables is missing here and cannot be installed. Called before the
 /// test enters its namespace, where the setup script still reaches the package mirror.
-fn tools_or_skip() -> bool {
+pub fn tools_or_skip() -> bool {
     match unavailable() {
         None => true,
         Some(why) => {

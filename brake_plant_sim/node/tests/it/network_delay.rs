@@ -1,0 +1,108 @@
+//! Lockstep over a delaying and a reordering network (NFQUEUE queue programs,
+//! brake_test_kit::netfault), on network_faults.rs's loop and reference: every F_S sample
+//! equal to the in-process split loop, none missing, none rejected. Each fault is checked
+//! first with the UDP probe (delay quantiles, reordered share). Wall time is measured by
+//! `scripts/measure_netfault_lockstep.sh`, not asserted.
+
+use super::network_faults::{assert_clean, run_loop, tools_or_skip};
+use brake_test_kit::netfault::{probe, Fault, Kind, ProbeResult};
+use brake_test_kit::netns::rerun_test_in_netns;
+
+/// The clean run of `duration` [s] first, for the wall-time ratio printed (not asserted:
+/// a timed claim); returns its steps per second.
+fn clean_rate(duration: f64) -> f64 {
+    let clean = run_loop("netclean", duration, |_| {});
+    println!("no fault:");
+    assert_clean(&clean, duration, 0);
+    clean.force.len() as f64 / clean.wall_s.max(1e-9)
+}
+
+/// Prints the wall time per step of `run` against the clean rate.
+fn ratio(run: &super::network_faults::Run, clean: f64) {
+    let rate = run.force.len() as f64 / run.wall_s.max(1e-9);
+    println!("  wall time per step {:.2} x the clean run's", clean / rate);
+}
+
+/// Applies `kinds` and probes them (4 000 datagrams), printing what was measured.
+pub fn probed(kinds: &[Kind]) -> (Fault, ProbeResult) {
+    let f = Fault::apply(kinds).unwrap_or_else(|e| panic!("{e}"));
+    let r = probe(4000).expect("UDP probe");
+    println!(
+        "probe {kinds:?}: loss {:.2} %, duplicates {:.2} %, reordered {:.2} %, one-way delay p1 {:.3} / p50 {:.3} / p99 {:.3} / max {:.3} ms",
+        r.loss() * 100.0,
+        r.duplication() * 100.0,
+        r.reordering() * 100.0,
+        r.delay_p01 * 1e3,
+        r.delay_p50 * 1e3,
+        r.delay_p99 * 1e3,
+        r.delay_max * 1e3
+    );
+    (f, r)
+}
+
+/// 2 ms +- 1 ms (uniform) on every UDP datagram, both directions (OUTPUT on loopback).
+#[test]
+fn lockstep_under_delay_matches_the_clean_run() {
+    if !tools_or_skip() {
+        return;
+    }
+    if !rerun_test_in_netns(module_path!(), "lockstep_under_delay_matches_the_clean_run") {
+        return;
+    }
+    let duration = 0.02;
+    let clean = clean_rate(duration);
+    let (_f, r) = probed(&[Kind::Delay {
+        mean: 0.002,
+        jitter: 0.001,
+    }]);
+    // Never early: each datagram is held at least 1 ms after its pickup, which is after
+    // its send (10 us for the clock reads).
+    assert!(r.delay_p01 >= 0.99e-3, "{r:?}");
+    // The uniform 1-3 ms gives p1 1.02, p50 2.0, p99 2.98 ms; the pickup (50 us sleeps)
+    // and a loaded host's scheduling come on top: 0.4 ms allowed on the median, 1 ms on
+    // the p99.
+    assert!((r.delay_p50 - 2e-3).abs() <= 0.4e-3, "median {r:?}");
+    assert!(r.delay_p99 <= 4e-3, "p99 {r:?}");
+    assert_eq!((r.distinct, r.duplicates), (r.sent, 0), "{r:?}");
+    // 0.5-0.55 ms between bursts of 20, jitter 2 ms: most datagrams are overtaken.
+    assert!(r.reordering() > 0.3, "a 2 ms jitter reorders: {r:?}");
+    let run = run_loop("netdelay", duration, |_| {});
+    println!("delay 2 ms +- 1 ms:");
+    assert_clean(&run, duration, 0);
+    ratio(&run, clean);
+}
+
+/// 5 % of the datagrams duplicated (TEE) and 10 % held back 3 ms (NFQUEUE behind a
+/// `statistic` match; the clones pass the queue rule too).
+#[test]
+fn lockstep_under_duplication_and_reordering_matches_the_clean_run() {
+    if !tools_or_skip() {
+        return;
+    }
+    if !rerun_test_in_netns(
+        module_path!(),
+        "lockstep_under_duplication_and_reordering_matches_the_clean_run",
+    ) {
+        return;
+    }
+    let clean = clean_rate(0.1);
+    let (_f, r) = probed(&[
+        Kind::Duplicate(0.05),
+        Kind::Reorder {
+            share: 0.1,
+            hold: 0.003,
+        },
+    ]);
+    // 4 000 datagrams: one standard deviation of a 10 % share is 0.47 points, of 5 % 0.34;
+    // 2 points either way (4-6 sigma). A held datagram is overtaken by the next one sent
+    // unless that one is held too (or is its own clone), so the reordered share is the
+    // held share less a little.
+    assert!((r.reordering() - 0.1).abs() <= 0.02, "reordering {r:?}");
+    assert!((r.duplication() - 0.05).abs() <= 0.02, "duplication {r:?}");
+    assert_eq!(r.distinct, r.sent, "nothing lost: {r:?}");
+    assert!(r.delay_max >= 3e-3, "no datagram was held 3 ms: {r:?}");
+    let run = run_loop("netreorder", 0.1, |_| {});
+    println!("duplication 5 % and reordering 10 %:");
+    assert_clean(&run, 0.1, 0);
+    ratio(&run, clean);
+}
