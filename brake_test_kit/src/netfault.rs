@@ -484,6 +484,29 @@ impl ProbeResult {
     pub fn reordering(&self) -> f64 {
         self.reordered as f64 / (self.distinct as f64).max(1.0)
     }
+
+    /// Whether this probe saw a delay of `mean` +- `jitter` (uniform) [s], nothing lost or
+    /// duplicated; the error says which figure is off. Never faster than asked: the fastest
+    /// 1 % waited the floor `mean - jitter` (10 us allowed for the clock reads). A loaded
+    /// host only adds to a delay (its scheduler wakes the queue and the probe late): the
+    /// median stays within 0.4 ms below and 1 ms above `mean`, but the tail is the host's
+    /// (p99 3.1 ms quiet for 2 +- 1 ms, 5.8 and 9.1 ms on 2 busy cores), so the p99 bound
+    /// (4 `mean + jitter`, at least 20 ms) only catches a queue holding far too long.
+    pub fn delay_as_asked(&self, mean: f64, jitter: f64) -> Result<(), String> {
+        let floor = mean - jitter - 10e-6;
+        let tail = (4.0 * (mean + jitter)).max(20e-3);
+        if (self.distinct, self.duplicates) != (self.sent, 0) {
+            Err(format!("lost or duplicated: {self:?}"))
+        } else if self.delay_p01 < floor {
+            Err(format!("p1 below the {floor} s floor: {self:?}"))
+        } else if !(mean - 0.4e-3..=mean + 1e-3).contains(&self.delay_p50) {
+            Err(format!("median not near {mean} s: {self:?}"))
+        } else if self.delay_p99 > tail {
+            Err(format!("p99 above {tail} s: {self:?}"))
+        } else {
+            Ok(())
+        }
+    }
 }
 
 /// The `q` quantile of sorted `v` (nearest rank); NaN for none.
@@ -658,15 +681,8 @@ mod tests {
         let r = probe(4000).unwrap();
         let stats = f.heal();
         println!("delay 2 +- 1 ms: {r:?} {stats:?}");
-        assert_eq!((r.distinct, r.duplicates), (4000, 0), "{r:?}");
-        // Never faster than asked: the fastest 1 % waited the 1 ms floor of 2 +- 1 ms. A
-        // loaded host only adds to a delay (its scheduler wakes the queue and the probe
-        // late): the median stays within 1 ms of the 2 ms asked, but the tail is the
-        // host's (p99 3.1 ms quiet, 5.8 and 9.1 ms on 2 busy cores), so the p99 bound only
-        // catches a queue that holds packets far longer than asked.
-        assert!(r.delay_p01 >= 0.99e-3, "{r:?}");
-        assert!(r.delay_p50 >= 1.6e-3 && r.delay_p50 <= 3e-3, "{r:?}");
-        assert!(r.delay_p99 <= 20e-3, "{r:?}");
+        assert_eq!(r.sent, 4000);
+        r.delay_as_asked(0.002, 0.001).unwrap();
         assert_eq!(stats[0].errors, 0);
         assert!(stats[0].queued >= 4000, "{stats:?}");
         let f = Fault::apply(&[Kind::Reorder {

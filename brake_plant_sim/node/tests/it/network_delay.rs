@@ -55,15 +55,7 @@ fn lockstep_under_delay_matches_the_clean_run() {
         mean: 0.002,
         jitter: 0.001,
     }]);
-    // Never early: each datagram is held at least 1 ms after its pickup, which is after
-    // its send (10 us for the clock reads).
-    assert!(r.delay_p01 >= 0.99e-3, "{r:?}");
-    // The uniform 1-3 ms gives p1 1.02, p50 2.0, p99 2.98 ms; the pickup (50 us sleeps)
-    // and a loaded host's scheduling come on top: 0.4 ms allowed on the median, 1 ms on
-    // the p99.
-    assert!((r.delay_p50 - 2e-3).abs() <= 0.4e-3, "median {r:?}");
-    assert!(r.delay_p99 <= 4e-3, "p99 {r:?}");
-    assert_eq!((r.distinct, r.duplicates), (r.sent, 0), "{r:?}");
+    r.delay_as_asked(0.002, 0.001).unwrap();
     // 0.5-0.55 ms between bursts of 20, jitter 2 ms: most datagrams are overtaken.
     assert!(r.reordering() > 0.3, "a 2 ms jitter reorders: {r:?}");
     let run = run_loop("netdelay", duration, |_| {});
