@@ -24,5 +24,6 @@ mod realtime_rig;
 mod rejection_flood;
 mod second_writer;
 mod sim_time;
+mod stop_and_continue;
 mod wall_stamped_demand;
 mod wrong_type;

@@ -11,7 +11,7 @@ use brake_test_kit::netns::rerun_test_in_netns;
 /// The clean run of `duration` [s] first, for the wall-time ratio printed (not asserted:
 /// a timed claim); returns its steps per second.
 fn clean_rate(duration: f64) -> f64 {
-    let clean = run_loop("netclean", duration, |_| {});
+    let clean = run_loop("netclean", duration, |_, _| {});
     println!("no fault:");
     assert_clean(&clean, duration, 0);
     clean.force.len() as f64 / clean.wall_s.max(1e-9)
@@ -58,7 +58,7 @@ fn lockstep_under_delay_matches_the_clean_run() {
     r.delay_as_asked(0.002, 0.001).unwrap();
     // 0.5-0.55 ms between bursts of 20, jitter 2 ms: most datagrams are overtaken.
     assert!(r.reordering() > 0.3, "a 2 ms jitter reorders: {r:?}");
-    let run = run_loop("netdelay", duration, |_| {});
+    let run = run_loop("netdelay", duration, |_, _| {});
     println!("delay 2 ms +- 1 ms:");
     assert_clean(&run, duration, 0);
     ratio(&run, clean);
@@ -93,7 +93,7 @@ fn lockstep_under_duplication_and_reordering_matches_the_clean_run() {
     assert!((r.duplication() - 0.05).abs() <= 0.02, "duplication {r:?}");
     assert_eq!(r.distinct, r.sent, "nothing lost: {r:?}");
     assert!(r.delay_max >= 3e-3, "no datagram was held 3 ms: {r:?}");
-    let run = run_loop("netreorder", 0.1, |_| {});
+    let run = run_loop("netreorder", 0.1, |_, _| {});
     println!("duplication 5 % and reordering 10 %:");
     assert_clean(&run, 0.1, 0);
     ratio(&run, clean);

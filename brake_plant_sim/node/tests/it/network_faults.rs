@@ -71,11 +71,15 @@ pub struct Run {
     /// Arrival times of the samples (since the first one) [s], in stamp order.
     pub arrivals: BTreeMap<i64, f64>,
     pub plant_summary: serde_json::Value,
+    /// Every node's log, each headed by its name.
+    pub logs: String,
 }
 
-/// Runs the lockstep loop over `duration` [s] of the scenario; `during(n)` is called after
-/// each new sample with the count so far (a test puts a partition in and takes it out).
-pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize)) -> Run {
+/// Runs the lockstep loop over `duration` [s] of the scenario; `during(n, pids)` is called
+/// after each new sample with the count so far and the pids of the controller, the
+/// disturbance generator and the plant (a test puts a partition in and takes it out, or
+/// stops a node).
+pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize, [u32; 3])) -> Run {
     let dir = scratch(name);
     let scenario_path = dir.join("scenario.yaml");
     std::fs::write(&scenario_path, scenario(duration)).unwrap();
@@ -96,7 +100,7 @@ pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize)) -> Run
         let sc = scenario_path.to_str().unwrap();
         let dur = format!("node.duration:={duration}");
         let sum = format!("node.summary_file:={}", summary.display());
-        let _procs = Procs::from(vec![
+        let procs = Procs::from(vec![
             spawn_node(
                 "brake_controller",
                 &["--ros-args", "-p", "node.wait_for_demand:=true"],
@@ -126,6 +130,7 @@ pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize)) -> Run
                 &dir.join("plant.log"),
             ),
         ]);
+        let pids = [procs.0[0].id(), procs.0[1].id(), procs.0[2].id()];
         let (mut got, mut at) = (BTreeMap::new(), BTreeMap::new());
         let mut stream = Box::pin(sub.async_stream());
         let deadline = Instant::now() + Duration::from_secs(300);
@@ -141,7 +146,7 @@ pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize)) -> Run
                     if got.insert(k, m.force).is_none() {
                         at.insert(k, t0.elapsed().as_secs_f64());
                         last_new = Some(Instant::now());
-                        during(got.len());
+                        during(got.len(), pids);
                     }
                 }
                 Ok(Some(Err(e))) => panic!("decoding supporting_force: {e:?}"),
@@ -159,13 +164,15 @@ pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize)) -> Run
         }
         (got, at, wall)
     });
-    // NETFAULT_LOGS=1: the nodes' last log lines, for a run that went wrong.
-    if std::env::var_os("NETFAULT_LOGS").is_some() {
-        for n in ["plant", "controller", "disturbance"] {
-            let l = std::fs::read_to_string(dir.join(format!("{n}.log"))).unwrap_or_default();
+    let mut logs = String::new();
+    for n in ["plant", "controller", "disturbance"] {
+        let l = std::fs::read_to_string(dir.join(format!("{n}.log"))).unwrap_or_default();
+        // NETFAULT_LOGS=1: the nodes' last log lines, for a run that went wrong.
+        if std::env::var_os("NETFAULT_LOGS").is_some() {
             let tail: Vec<&str> = l.lines().rev().take(12).collect();
             println!("--- {n} ({} lines)\n{}", l.lines().count(), tail.join("\n"));
         }
+        logs.push_str(&format!("--- {n}\n{l}"));
     }
     let plant_summary: serde_json::Value = std::fs::read_to_string(&summary)
         .ok()
@@ -180,6 +187,7 @@ pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize)) -> Run
         wall_s,
         arrivals,
         plant_summary,
+        logs,
     }
 }
 
@@ -257,13 +265,13 @@ fn lockstep_under_loss_matches_the_clean_run() {
         return;
     }
     // The clean run's wall time, for the ratio printed (not asserted: a timed claim).
-    let clean = run_loop("netclean", 0.1, |_| {});
+    let clean = run_loop("netclean", 0.1, |_, _| {});
     println!("no fault:");
     assert_clean(&clean, 0.1, 0);
     let clean_rate = clean.force.len() as f64 / clean.wall_s.max(1e-9);
     for (p, duration) in [(0.05, 0.1), (0.2, 0.03)] {
         let _f = probed(&[Kind::Loss(p)], p, 0.0, if p < 0.1 { 0.015 } else { 0.03 });
-        let run = run_loop(&format!("netloss{p}"), duration, |_| {});
+        let run = run_loop(&format!("netloss{p}"), duration, |_, _| {});
         println!("loss {:.0} %:", p * 100.0);
         assert_clean(&run, duration, if p < 0.1 { 0 } else { 10 });
         let rate = run.force.len() as f64 / run.wall_s.max(1e-9);
@@ -289,7 +297,7 @@ fn lockstep_under_duplication_matches_the_clean_run() {
     }
     // TEE's clones: the probe measured 5.4 % duplicates; allow 1.5 points either way.
     let _f = probed(&[Kind::Duplicate(0.05)], 0.0, 0.05, 0.02);
-    let run = run_loop("netdup", 0.1, |_| {});
+    let run = run_loop("netdup", 0.1, |_, _| {});
     assert_clean(&run, 0.1, 0);
 }
 
@@ -310,7 +318,7 @@ fn lockstep_resumes_after_a_partition_heals() {
         assert_eq!(r.distinct, 1000, "healed: {r:?}");
     }
     // Blocks the test's reader for the 2 s; nothing could arrive meanwhile anyway.
-    let run = run_loop("netpart", 0.05, |n| {
+    let run = run_loop("netpart", 0.05, |n, _| {
         if n == 500 {
             let f = Fault::apply(&[Kind::Partition]).unwrap();
             std::thread::sleep(Duration::from_secs(2));

@@ -15,7 +15,6 @@ use brake_test_kit::nodes::{scratch, Procs};
 use std::time::{Duration, Instant};
 
 #[test]
-#[ignore = "RustDDS 0.15.1 ends its participant's event loop and discovery thread when epoll_wait returns EINTR, which Linux does after SIGSTOP/SIGCONT: the stopped plant comes back without DDS in about half the runs (docs/fail_safe.md, 'A stopped node loses DDS'); run with --ignored"]
 fn late_feedback_falls_back_then_closes_within_a_window() {
     if !rerun_test_in_netns(
         module_path!(),

@@ -15,7 +15,6 @@ use std::time::{Duration, Instant};
 const LOST_AGE: f64 = 0.1;
 
 #[test]
-#[ignore = "RustDDS 0.15.1 ends its participant's event loop and discovery thread when epoll_wait returns EINTR, which Linux does after SIGSTOP/SIGCONT: the stopped plant comes back without DDS in about half the runs (docs/fail_safe.md, 'A stopped node loses DDS'); run with --ignored"]
 fn a_frozen_plant_is_reported_lost_and_not_commanded_until_it_is_back() {
     if !rerun_test_in_netns(
         module_path!(),
