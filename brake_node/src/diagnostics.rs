@@ -69,16 +69,18 @@ impl Diagnostic {
 
 /// The rate limit of one component's `/diagnostics` status: at most one per `interval`,
 /// except that a level above the highest one sent in the current interval goes out at
-/// once, so an ERROR is never held back by a recent OK. Changes in between are counted
-/// and go out with the next periodic status. A state flapping at the loop's rate thus
-/// gives at most four statuses a second (the periodic one and a rise to WARN, ERROR and
-/// STALE), not one per change. Pure: time comes in as a parameter [ns].
+/// once, so an ERROR is never held back by a recent OK. Within a level a component may
+/// rank its states ([`StatusGate::admit_ranked`]): a rise in rank goes out at once too
+/// (the controller's "plant lost" after its "feedback stale", both ERROR). Changes in
+/// between are counted and go out with the next periodic status. A state flapping at the
+/// loop's rate thus gives at most a few statuses a second (the periodic one and each rise),
+/// not one per change. Pure: time comes in as a parameter [ns].
 #[derive(Debug, Clone)]
 pub struct StatusGate {
     interval_ns: i64,
     last_periodic_ns: Option<i64>,
-    /// Highest level sent since the last periodic status.
-    level_sent: Level,
+    /// Highest (level, rank) sent since the last periodic status.
+    sent: (Level, u8),
     held: u64,
 }
 
@@ -87,7 +89,7 @@ impl StatusGate {
         Self {
             interval_ns: interval_ns.max(1),
             last_periodic_ns: None,
-            level_sent: Level::Ok,
+            sent: (Level::Ok, 0),
             held: 0,
         }
     }
@@ -102,14 +104,18 @@ impl StatusGate {
     /// differs from its previous step's. `Some(n)`: send it, `n` changes were held back
     /// since the last status sent; `None`: hold it (a change is counted).
     pub fn admit(&mut self, now: i64, level: Level, changed: bool) -> Option<u64> {
+        self.admit_ranked(now, level, 0, changed)
+    }
+
+    /// [`StatusGate::admit`] with a `rank` within the level: a status above the highest
+    /// (level, rank) sent in this interval goes out at once.
+    pub fn admit_ranked(&mut self, now: i64, level: Level, rank: u8, changed: bool) -> Option<u64> {
         let periodic = self.due(now);
-        if periodic || (changed && level > self.level_sent) {
+        if periodic || (changed && (level, rank) > self.sent) {
             if periodic {
                 self.last_periodic_ns = Some(now);
-                self.level_sent = level;
-            } else {
-                self.level_sent = level;
             }
+            self.sent = (level, rank);
             return Some(std::mem::take(&mut self.held));
         }
         if changed {
@@ -122,6 +128,46 @@ impl StatusGate {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Within ERROR, a higher rank goes out at once (plant lost after feedback stale);
+    /// a lower one or the same waits for the periodic status.
+    #[test]
+    fn a_rise_in_rank_within_a_level_goes_out_at_once() {
+        let ms = 1_000_000;
+        let mut g = StatusGate::new(1000 * ms);
+        assert_eq!(
+            g.admit_ranked(0, Level::Ok, 0, false),
+            Some(0),
+            "first periodic"
+        );
+        assert_eq!(
+            g.admit_ranked(10 * ms, Level::Error, 1, true),
+            Some(0),
+            "stale"
+        );
+        assert_eq!(
+            g.admit_ranked(110 * ms, Level::Error, 2, true),
+            Some(0),
+            "lost"
+        );
+        assert_eq!(
+            g.admit_ranked(200 * ms, Level::Error, 1, true),
+            None,
+            "back to stale"
+        );
+        assert_eq!(
+            g.admit_ranked(300 * ms, Level::Error, 2, true),
+            None,
+            "lost again"
+        );
+        assert_eq!(
+            g.admit_ranked(1000 * ms, Level::Error, 2, false),
+            Some(2),
+            "periodic"
+        );
+        // Plain `admit` is rank 0: an ERROR after an ERROR of rank 0 waits.
+        assert_eq!(g.admit(1100 * ms, Level::Error, true), None);
+    }
 
     /// A state flapping every tick at 2 kHz for 10 s gives at most a few statuses a
     /// second, every rise above what was sent goes out at once, and the held changes are

@@ -1287,10 +1287,12 @@ fn real_time_step(
     let changed = st.supervision_key() != before;
     if changed || st.status_gate.due(now) {
         let mut r = st.latency_report();
+        // "Plant lost" (no commands) ranks above "feedback stale" (fallback), both ERROR.
+        let rank = st.health.kind();
         if let ControllerOutput::Diagnostic(d) = &mut r {
             // A state flapping at the loop's rate (feedback ages jittering around the
             // margin on a loaded host) must not flood /diagnostics or the log.
-            let Some(held) = st.status_gate.admit(now, d.level, changed) else {
+            let Some(held) = st.status_gate.admit_ranked(now, d.level, rank, changed) else {
                 return true;
             };
             if changed || held > 0 {
