@@ -404,6 +404,15 @@ struct State {
     restored_from: Option<i64>,
     /// Lockstep: `node.restore_wait` passed without a held state; stepping from the release.
     restore_given_up: bool,
+    /// Lockstep, not yet stepped: the newest valid held state received. The plant's
+    /// transient-local writer replays every sample a dead reader left unacknowledged,
+    /// oldest first, so the first one to arrive is not the one to restore from.
+    held_newest: Option<StateSnapshot>,
+    /// Lockstep: restored from the state of the step the plant waits on, whose command
+    /// must be sent (again) before anything is stepped.
+    answer_restored: bool,
+    /// Lockstep: the state published with [`State::last_command`], repeated with it.
+    last_state: Option<ControllerOutput>,
 }
 
 /// The feedback the law acts on, judged each real-time tick.
@@ -495,6 +504,9 @@ impl State {
             restore_wait_since: None,
             restored_from: None,
             restore_given_up: false,
+            held_newest: None,
+            answer_restored: false,
+            last_state: None,
         })
     }
 
@@ -661,17 +673,47 @@ impl State {
         if self.cfg.node.mode != TimingMode::Lockstep || self.last_done.is_some() {
             return Ok(());
         }
-        let trigger = self.trigger();
-        if trigger != i64::MIN && h.stamp_ns > trigger {
+        tracing::debug!(held_step_s = s, "controller_state_held received");
+        if self.held_newest.is_none_or(|n| n.stamp_ns <= h.stamp_ns) {
+            self.held_newest = Some(h);
+        }
+        self.restore_if_awaited();
+        Ok(())
+    }
+
+    /// Lockstep, not yet stepped: restores from the newest held state if it is the one of
+    /// the step the plant waits on or of the step before (the trigger known); a state
+    /// ahead of the plant's step is dropped. `true` when restored.
+    fn restore_if_awaited(&mut self) -> bool {
+        let (trigger, Some(h)) = (self.trigger(), self.held_newest) else {
+            return false;
+        };
+        if trigger == i64::MIN || self.last_done.is_some() {
+            return false;
+        }
+        if h.stamp_ns > trigger {
             // A state ahead of the plant: a plant restarted from t = 0 (its run starts
             // over, and so does this controller's).
             tracing::warn!(
-                held_step_s = s,
+                held_step_s = secs(h.stamp_ns),
                 plant_step_s = secs(trigger),
                 "controller_state_held is ahead of the plant's step: not restored"
             );
-            return Ok(());
+            self.held_newest = None;
+            return false;
         }
+        let dt = brake_node::timing::nanos_of_secs(self.cfg.integration.step);
+        if trigger - h.stamp_ns > dt {
+            return false;
+        }
+        self.apply_restore(h, trigger);
+        true
+    }
+
+    /// Continues from the held state `h` while the plant waits at `trigger` [ns]: the
+    /// spool state, the last command and the demand.
+    fn apply_restore(&mut self, h: StateSnapshot, trigger: i64) {
+        let s = secs(h.stamp_ns);
         self.valve.set_state(brake_controller::valve::SpoolState {
             position: h.spool_position,
             velocity: h.spool_velocity,
@@ -684,13 +726,17 @@ impl State {
             set_force: h.set_force,
             mode: h.mode,
         });
+        self.last_state = Some(ControllerOutput::State(h));
         if self.latest_demand.0 < h.stamp_ns {
             self.latest_demand = (h.stamp_ns, h.demand);
         }
         self.restored_from = Some(h.stamp_ns);
         self.restore_wait_since = None;
+        self.held_newest = None;
+        // The state went out, its command did not: answer that step from it.
+        self.answer_restored = h.stamp_ns == trigger;
         let dt = brake_node::timing::nanos_of_secs(self.cfg.integration.step);
-        let exact = trigger == i64::MIN || trigger - h.stamp_ns <= dt;
+        let exact = (0..=dt).contains(&(trigger - h.stamp_ns));
         let message = format!(
             "restored from the controller state of step t = {s} s (spool {:e} m, {:e} m/s){}",
             h.spool_position,
@@ -713,11 +759,11 @@ impl State {
         let mut d = Diagnostic::new(level, message);
         d.values = vec![
             ("restored_step_s".into(), s.to_string()),
+            ("plant_step_s".into(), secs(trigger).to_string()),
             ("spool_position".into(), format!("{:e}", h.spool_position)),
             ("spool_velocity".into(), format!("{:e}", h.spool_velocity)),
         ];
         self.pending.push(ControllerOutput::Diagnostic(d));
-        Ok(())
     }
 
     /// The latest sample's stamp of the signal that triggers a lockstep step.
@@ -732,15 +778,34 @@ impl State {
     /// wall time `wall_ns`; once `node.restore_wait` has passed without one, reports ERROR
     /// and lets the step go on from the released spool.
     fn awaits_restore(&mut self, wall_ns: i64) -> bool {
-        let wait = self.cfg.node.restore_wait;
-        if wait <= 0.0 || self.last_done.is_some() || self.restore_given_up || self.trigger() <= 0 {
+        if self.cfg.node.mode != TimingMode::Lockstep
+            || self.last_done.is_some()
+            || self.restore_given_up
+            || self.restore_if_awaited()
+        {
             return false;
         }
-        let since = *self.restore_wait_since.get_or_insert(wall_ns);
-        if wall_ns - since < brake_node::timing::nanos_of_secs(wait) {
-            return true;
+        let trigger = self.trigger();
+        let wait = self.cfg.node.restore_wait;
+        if trigger == i64::MIN || (trigger <= 0 && self.held_newest.is_none()) {
+            return false;
         }
-        let t = secs(self.trigger());
+        if wait > 0.0 {
+            let since = *self.restore_wait_since.get_or_insert(wall_ns);
+            if wall_ns - since < brake_node::timing::nanos_of_secs(wait) {
+                return true;
+            }
+        }
+        // No wait, or it is over without the awaited step's state: the newest one held
+        // (with a WARN that the run departs), else the released spool.
+        if let Some(h) = self.held_newest {
+            self.apply_restore(h, trigger);
+            return false;
+        }
+        if wait <= 0.0 {
+            return false;
+        }
+        let t = secs(trigger);
         let message = format!(
             "started in a lockstep run at t = {t} s and no controller_state_held came within {wait} s: continuing from the released spool (this run departs from an unbroken one)"
         );
@@ -1365,7 +1430,6 @@ fn lockstep_round(
             }
             _ => false,
         };
-        let held = matches!(input, ControllerInput::HeldState(_));
         let (now, clock) = st.lockstep_clock(wall_clock());
         if let Err(e) = st.accept(input, now, clock) {
             if !report(io, st, &e) {
@@ -1376,14 +1440,12 @@ fn lockstep_round(
         if !st.flush(io) {
             return false;
         }
-        // Restored at the step the plant waits on: the killed controller had published
-        // its state, the command may be lost with it; send it (again).
-        let answered = st.restored_from.is_some() && st.last_done == Some(st.trigger());
-        if repeat || (held && answered) {
-            if let Some(c) = st.last_command.clone() {
-                if !io.emit(c) {
-                    return false;
-                }
+        // A repeated trigger (the plant resent its step): the last state and command
+        // again. Each write carries a heartbeat, so a lost sample of either is repaired
+        // within the resend pause, not the next periodic heartbeat (up to 1 s).
+        if repeat {
+            if !repeat_last(st, io) {
+                return false;
             }
             continue;
         }
@@ -1393,6 +1455,14 @@ fn lockstep_round(
     }
     // A controller waiting for its held state steps once the wait is over, input or not.
     step_ready(st, io, wall_clock).is_some()
+}
+
+/// Sends the last state and command again (lockstep). `false` when the outputs closed.
+fn repeat_last(st: &State, io: &mut ControllerLoopIo<'_>) -> bool {
+    [st.last_state.clone(), st.last_command.clone()]
+        .into_iter()
+        .flatten()
+        .all(|o| io.emit(o))
 }
 
 /// Answers every lockstep step that is ready: the state, then the command. `None` when
@@ -1408,9 +1478,15 @@ fn step_ready(
     if !st.flush(io) {
         return None;
     }
+    // Restored at the step the plant waits on: the killed controller had published its
+    // state, the command may be lost with it; send it (again).
+    if std::mem::take(&mut st.answer_restored) && !repeat_last(st, io) {
+        return None;
+    }
     while let Some(stamp) = st.ready() {
         let c = st.step(stamp);
         if let Some(snap) = st.snapshot(&c) {
+            st.last_state = Some(snap.clone());
             if !io.emit(snap) {
                 return None;
             }
@@ -2096,11 +2172,17 @@ mod restore_tests {
         assert_eq!(reference.len() as i64, n + m);
         let held = reference[n as usize - 1].0;
 
-        // The plant waits at step n; the new controller gets the held state first.
+        // The plant waits at step n; the new controller gets the held states first, as
+        // the plant's transient-local writer replays them: the older ones a dead reader
+        // left unacknowledged, oldest first, then the last. It restores once it knows the
+        // step the plant waits on, from the state of the step before.
         let mut st = lockstep();
-        st.accept(ControllerInput::HeldState(held), None, NodeClock::at(None))
-            .unwrap();
-        assert_eq!(st.restored_from, Some((n - 1) * DT));
+        for k in [n - 250, n - 120, n - 2, n - 1] {
+            let h = reference[k as usize].0;
+            st.accept(ControllerInput::HeldState(h), None, NodeClock::at(None))
+                .unwrap();
+        }
+        assert_eq!(st.restored_from, None, "the plant's step is not known yet");
         for k in n..n + m {
             feed(&mut st, k);
             for (i, (s, c)) in answer(&mut st).iter().enumerate() {
@@ -2110,6 +2192,39 @@ mod restore_tests {
             }
         }
         assert_eq!(st.steps as i64, m);
+        assert_eq!(st.restored_from, Some((n - 1) * DT));
+
+        // The step the plant waits on known first, then the replay: only the awaited
+        // step's state is restored from, not the first that came.
+        let mut st = lockstep();
+        feed(&mut st, n);
+        assert!(st.awaits_restore(0));
+        for k in [n - 250, n - 120, n - 2] {
+            let h = reference[k as usize].0;
+            st.accept(ControllerInput::HeldState(h), None, NodeClock::at(None))
+                .unwrap();
+            assert!(st.awaits_restore(1), "restored from the state of step {k}");
+        }
+        st.accept(ControllerInput::HeldState(held), None, NodeClock::at(None))
+            .unwrap();
+        assert_eq!(st.restored_from, Some((n - 1) * DT));
+        let next = answer(&mut st);
+        assert_eq!(bits(&next[0].1), bits(&reference[n as usize].1));
+
+        // No state of the awaited step within node.restore_wait: the newest held, with a
+        // WARN that the run departs from an unbroken one.
+        let mut st = lockstep();
+        feed(&mut st, n);
+        let old = reference[n as usize - 120].0;
+        st.accept(ControllerInput::HeldState(old), None, NodeClock::at(None))
+            .unwrap();
+        assert!(st.awaits_restore(0));
+        assert!(!st.awaits_restore(2_000_000_001));
+        assert_eq!(st.restored_from, Some(old.stamp_ns));
+        assert!(st
+            .pending
+            .iter()
+            .any(|o| matches!(o, ControllerOutput::Diagnostic(d) if d.level == Level::Warn)));
 
         // The plant still waits at step n - 1 (the state went out, the command did not):
         // F_S of that step first, then the held state; the restored command is the one

@@ -540,9 +540,19 @@ impl PlantCore {
         self.inputs.mu.0 >= t_ns && self.inputs.geometry.0 >= t_ns
     }
 
-    /// Whether the controller's `valve_command` of the step at `t_ns` arrived.
+    /// Whether the controller's `valve_command` of the step at `t_ns` arrived and, once
+    /// the controller publishes `controller_state`, that step's state too: the plant then
+    /// never steps past a state it does not hold, so the one it holds for a restarted
+    /// controller is always that of the step it waits on or of the step before, whatever
+    /// the order the two topics arrive in (a reliable reader holds samples behind a lost
+    /// one until the repair).
     pub fn has_command_of(&self, t_ns: i64) -> bool {
         self.inputs.y.0 == t_ns
+            && self
+                .inputs
+                .held
+                .as_ref()
+                .is_none_or(|h| h.header.stamp.as_nanos() == t_ns)
     }
 
     /// The latest controller state received (lockstep), for a restarted controller.
@@ -904,7 +914,11 @@ fn lockstep(
         // generator, seeing the tick repeated, repeats the demand.
         let at = Awaited {
             t_ns,
-            what: "valve_command",
+            what: if core.held_controller_state().is_some() {
+                "valve_command and controller_state"
+            } else {
+                "valve_command"
+            },
             topics: &["valve_command"],
         };
         let ready = |c: &PlantCore| c.has_command_of(t_ns);
