@@ -408,6 +408,9 @@ struct State {
     /// transient-local writer replays every sample a dead reader left unacknowledged,
     /// oldest first, so the first one to arrive is not the one to restore from.
     held_newest: Option<StateSnapshot>,
+    /// Lockstep, not yet stepped: held states received and the oldest one's step [ns],
+    /// reported with the restore (how much of the writer's history was replayed).
+    held_replayed: (u64, i64),
     /// Lockstep: restored from the state of the step the plant waits on, whose command
     /// must be sent (again) before anything is stepped.
     answer_restored: bool,
@@ -505,6 +508,7 @@ impl State {
             restored_from: None,
             restore_given_up: false,
             held_newest: None,
+            held_replayed: (0, i64::MAX),
             answer_restored: false,
             last_state: None,
         })
@@ -674,6 +678,10 @@ impl State {
             return Ok(());
         }
         tracing::debug!(held_step_s = s, "controller_state_held received");
+        self.held_replayed = (
+            self.held_replayed.0 + 1,
+            self.held_replayed.1.min(h.stamp_ns),
+        );
         if self.held_newest.is_none_or(|n| n.stamp_ns <= h.stamp_ns) {
             self.held_newest = Some(h);
         }
@@ -760,6 +768,11 @@ impl State {
         d.values = vec![
             ("restored_step_s".into(), s.to_string()),
             ("plant_step_s".into(), secs(trigger).to_string()),
+            ("held_received".into(), self.held_replayed.0.to_string()),
+            (
+                "held_oldest_step_s".into(),
+                secs(self.held_replayed.1.min(h.stamp_ns)).to_string(),
+            ),
             ("spool_position".into(), format!("{:e}", h.spool_position)),
             ("spool_velocity".into(), format!("{:e}", h.spool_velocity)),
         ];

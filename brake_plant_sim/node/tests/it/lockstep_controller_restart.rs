@@ -301,6 +301,13 @@ fn a_restarted_lockstep_controller_continues_the_unbroken_run() {
         "restored from {from} s, plant waited at {stalled_at} s"
     );
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
+    // How much of the plant's held-state history the new controller was given before it
+    // restored (RustDDS replays every sample the dead reader left unacknowledged).
+    println!(
+        "held states received before the restore: {} (oldest of step t = {} s)",
+        value(&restored.4, "held_received").unwrap_or("?"),
+        value(&restored.4, "held_oldest_step_s").unwrap_or("?"),
+    );
     println!(
         "controller killed: the plant stalled at sim time {:.4} s (the test saw {:.4} s); stall ERROR {:.0} ms after the kill; restored from step {from} s ({steps_back} step back); resumed {:.0} ms after the restart",
         stalled_at,
