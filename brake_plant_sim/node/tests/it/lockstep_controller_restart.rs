@@ -240,6 +240,9 @@ fn a_restarted_lockstep_controller_continues_the_unbroken_run() {
     // deterministic and the restored spool state is the killed controller's).
     let mut differ = 0;
     let mut worst = 0.0f64;
+    // The first differing stamp [ns]: before the kill, the runs already parted without a
+    // restart (stderr keeps only its tail, so it is printed on stdout below).
+    let mut first: Option<i64> = None;
     for (series, a, b) in [
         ("F_S", &unbroken.force, &broken.force),
         ("p", &unbroken.pressure, &broken.pressure),
@@ -248,14 +251,17 @@ fn a_restarted_lockstep_controller_continues_the_unbroken_run() {
             assert_eq!(ka, kb, "{series} stamps");
             if va.to_bits() != vb.to_bits() {
                 differ += 1;
+                first = Some(first.map_or(*ka, |f| f.min(*ka)));
                 worst = worst.max((va - vb).abs());
                 eprintln!("{series} at {ka} ns: unbroken {va}, restarted {vb}");
             }
         }
     }
     println!(
-        "compared {} F_S and {} p samples: {differ} differ (largest difference {worst:e})",
-        STEPS, STEPS
+        "compared {} F_S and {} p samples: {differ} differ (largest difference {worst:e}, first at {})",
+        STEPS,
+        STEPS,
+        first.map_or("none".into(), |f| format!("t = {} s", f as f64 * 1e-9)),
     );
     assert_eq!(differ, 0, "{}", logs(&dir));
     // The run went through the restart into the demand's region, not only before it.
