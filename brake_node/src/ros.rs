@@ -333,8 +333,8 @@ pub const REALTIME_DEFAULT_STEP: f64 = 0.5e-3;
 pub const REALTIME_DEFAULT_SUBSTEPS: u32 = 10;
 
 /// In real time, sets `integration.step` (and `integration.substeps`) of `tree` to the
-/// real-time defaults where the user gave neither; a given value is kept. Returns the
-/// parameters it set, for the node to log. Lockstep keeps the model step as the exchange.
+/// real-time defaults where the user gave neither; a given value is kept, and what it set
+/// is logged. Returns the parameters it set. Lockstep keeps the model step as the exchange.
 pub fn apply_realtime_step_default<T>(
     start: &Startup,
     default_name: &str,
@@ -361,6 +361,10 @@ where
     }
     tree.apply_overrides(&set)
         .context("the real-time default exchange period")?;
+    tracing::info!(
+        ?set,
+        "real time: exchanging at the real-time default period (integration.step not given)"
+    );
     Ok(set)
 }
 

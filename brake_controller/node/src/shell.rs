@@ -230,13 +230,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let mut tree = brake_node::ros::load_params::<ControllerNodeConfig>(&start, NODE)?;
     let use_sim_time = brake_node::ros::use_sim_time(&start, NODE)?;
     let mode = tree.config().node.mode;
-    let set = brake_node::ros::apply_realtime_step_default(&start, NODE, mode, &mut tree)?;
-    if !set.is_empty() {
-        tracing::info!(
-            ?set,
-            "real time: exchanging at the real-time default period (integration.step not given)"
-        );
-    }
+    brake_node::ros::apply_realtime_step_default(&start, NODE, mode, &mut tree)?;
     let cfg = tree.config().clone();
     // Before joining the graph: the pre-solve takes up to about 1 s.
     let margins = crate::margin_cache(&cfg)?;

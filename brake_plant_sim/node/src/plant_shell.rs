@@ -51,13 +51,7 @@ fn configure(args: Vec<String>) -> anyhow::Result<(RosNode, PlantNodeConfig, boo
     let start = brake_node::ros::startup_from(args)?;
     let mut tree = brake_node::ros::load_params::<PlantNodeConfig>(&start, NODE)?;
     let mode = tree.config().node.mode;
-    let set = brake_node::ros::apply_realtime_step_default(&start, NODE, mode, &mut tree)?;
-    if !set.is_empty() {
-        tracing::info!(
-            ?set,
-            "real time: exchanging at the real-time default period (integration.step not given)"
-        );
-    }
+    brake_node::ros::apply_realtime_step_default(&start, NODE, mode, &mut tree)?;
     let cfg = tree.config().clone();
     let use_sim_time = brake_node::ros::use_sim_time(&start, NODE)?;
     // Model parameters are fixed while the plant runs: a set is refused, not half-applied.
