@@ -94,7 +94,6 @@ fn subscribe(node: &mut RosNode, sel: &Selected, record: Option<usize>) -> anyho
         SupportingForce,
         FluidPressure,
         ValveCommand,
-        ControllerState,
         ForceDemand,
         Friction,
         Suspension,

@@ -48,7 +48,6 @@ fn drain(rx: &mut mpsc::Receiver<ControllerOutput>, seen: &mut Seen) {
                 seen.y = spool_position;
             }
             ControllerOutput::Diagnostic(d) => seen.diagnostics.push(d),
-            ControllerOutput::State(_) => {}
         }
     }
 }
