@@ -42,12 +42,10 @@ pub fn enter_private_netns() {
     });
 }
 
+/// The `p` quantile by nearest rank, as the peer's windows are cut
+/// ([`brake_test_kit::peer::quantile`]).
 pub fn pct(v: &mut [f64], p: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v[((v.len() - 1) as f64 * p).round() as usize]
+    brake_test_kit::peer::quantile(v, p)
 }
 
 pub fn env_f64(name: &str, default: f64) -> f64 {
