@@ -71,16 +71,23 @@ impl Diagnostic {
 /// except that a level above the highest one sent in the current interval goes out at
 /// once, so an ERROR is never held back by a recent OK. Within a level a component may
 /// rank its states ([`StatusGate::admit_ranked`]): a rise in rank goes out at once too
-/// (the controller's "plant lost" after its "feedback stale", both ERROR). Changes in
-/// between are counted and go out with the next periodic status. A state flapping at the
-/// loop's rate thus gives at most a few statuses a second (the periodic one and each rise),
-/// not one per change. Pure: time comes in as a parameter [ns].
+/// (the controller's "plant lost" after its "feedback stale", both ERROR). A new rise
+/// after the state came down (lost, recovered, lost again) goes out at once as well,
+/// once a tenth of the interval has passed since the last status sent: otherwise a
+/// "plant lost" at start-up would hold back the next real loss for up to the interval.
+/// Changes in between are counted and go out with the next periodic status. A state
+/// flapping at the loop's rate thus gives at most about a dozen statuses a second (the
+/// periodic one and the rises), not one per change. Pure: time comes in as a parameter
+/// [ns].
 #[derive(Debug, Clone)]
 pub struct StatusGate {
     interval_ns: i64,
     last_periodic_ns: Option<i64>,
     /// Highest (level, rank) sent since the last periodic status.
     sent: (Level, u8),
+    /// Lowest (level, rank) seen since the last status sent.
+    low: (Level, u8),
+    last_sent_ns: i64,
     held: u64,
 }
 
@@ -90,6 +97,8 @@ impl StatusGate {
             interval_ns: interval_ns.max(1),
             last_periodic_ns: None,
             sent: (Level::Ok, 0),
+            low: (Level::Ok, 0),
+            last_sent_ns: i64::MIN,
             held: 0,
         }
     }
@@ -111,13 +120,20 @@ impl StatusGate {
     /// (level, rank) sent in this interval goes out at once.
     pub fn admit_ranked(&mut self, now: i64, level: Level, rank: u8, changed: bool) -> Option<u64> {
         let periodic = self.due(now);
-        if periodic || (changed && (level, rank) > self.sent) {
+        let state = (level, rank);
+        let rearmed = now.saturating_sub(self.last_sent_ns) >= self.interval_ns / 10;
+        if periodic || (changed && (state > self.sent || (state > self.low && rearmed))) {
             if periodic {
                 self.last_periodic_ns = Some(now);
+                self.sent = state;
+            } else {
+                self.sent = self.sent.max(state);
             }
-            self.sent = (level, rank);
+            self.low = state;
+            self.last_sent_ns = now;
             return Some(std::mem::take(&mut self.held));
         }
+        self.low = self.low.min(state);
         if changed {
             self.held += 1;
         }
@@ -156,9 +172,19 @@ mod tests {
             "back to stale"
         );
         assert_eq!(
+            g.admit_ranked(250 * ms, Level::Error, 2, true),
+            Some(1),
+            "lost again, 140 ms after the last status: news"
+        );
+        assert_eq!(
+            g.admit_ranked(260 * ms, Level::Error, 1, true),
+            None,
+            "stale"
+        );
+        assert_eq!(
             g.admit_ranked(300 * ms, Level::Error, 2, true),
             None,
-            "lost again"
+            "lost again within a tenth of the interval: held"
         );
         assert_eq!(
             g.admit_ranked(1000 * ms, Level::Error, 2, false),
@@ -167,6 +193,14 @@ mod tests {
         );
         // Plain `admit` is rank 0: an ERROR after an ERROR of rank 0 waits.
         assert_eq!(g.admit(1100 * ms, Level::Error, true), None);
+        // Start-up: "lost" sent, then OK (held), then a real loss 500 ms later goes out at
+        // once although "lost" was already sent in this interval.
+        let mut g = StatusGate::new(1000 * ms);
+        assert_eq!(g.admit_ranked(0, Level::Error, 1, false), Some(0));
+        assert_eq!(g.admit_ranked(100 * ms, Level::Error, 2, true), Some(0));
+        assert_eq!(g.admit_ranked(120 * ms, Level::Ok, 0, true), None);
+        assert_eq!(g.admit_ranked(600 * ms, Level::Error, 1, true), Some(1));
+        assert_eq!(g.admit_ranked(700 * ms, Level::Error, 2, true), Some(0));
     }
 
     /// A state flapping every tick at 2 kHz for 10 s gives at most a few statuses a
@@ -187,8 +221,9 @@ mod tests {
                 held_total += h;
             }
         }
-        // Per second: the periodic status and at most one rise (OK -> ERROR) after it.
-        assert!(sent <= 2 * 10 + 1, "{sent} statuses in 10 s");
+        // Per second: the periodic status and at most one rise (OK -> ERROR) per tenth of
+        // a second.
+        assert!(sent <= 11 * 10 + 1, "{sent} statuses in 10 s");
         assert!(sent >= 10, "{sent}");
         // Every change was either sent or counted as held (the last few may still wait).
         assert!(
