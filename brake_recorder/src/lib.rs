@@ -126,6 +126,8 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
             }
         }
     }
+    // Repeats are counted at receipt only; the final summary does not carry them.
+    let final_repeats = feed.progress();
     let summary = tokio::task::spawn_blocking(move || pipeline.finish())
         .await
         .map_err(|e| RecordError::Storage {
@@ -137,7 +139,12 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
             summary
                 .topics
                 .iter()
-                .map(|(_, c)| (c.received, c.missed))
+                .zip(final_repeats)
+                .map(|((_, c), r)| pipeline::ProgressCounts {
+                    received: c.received,
+                    missed: c.missed,
+                    repeated: r.repeated,
+                })
                 .collect(),
             true,
         );
@@ -154,7 +161,7 @@ pub async fn run(cfg: RecorderConfig, mut io: RecorderIo) -> Result<RecordSummar
 /// How often the progress file (`progress_file`) is rewritten.
 pub const PROGRESS_EVERY: Duration = Duration::from_millis(200);
 
-/// The progress file: per-topic received and missed counts, rewritten whole (to a
+/// The progress file: per-topic received, missed and repeated counts, rewritten whole (to a
 /// temporary file, then renamed, so a reader never sees half of it).
 struct Progress {
     path: std::path::PathBuf,
@@ -173,17 +180,12 @@ impl Progress {
     }
 
     /// `last`: recording has ended (a clean stop); nothing is added after this.
-    fn write(&self, counts: Vec<(u64, u64)>, last: bool) {
+    fn write(&self, counts: Vec<pipeline::ProgressCounts>, last: bool) {
         let topics: serde_json::Map<String, serde_json::Value> = self
             .names
             .iter()
             .zip(counts)
-            .map(|(n, (received, missed))| {
-                (
-                    n.clone(),
-                    serde_json::json!({"received": received, "missed": missed}),
-                )
-            })
+            .map(|(n, c)| (n.clone(), serde_json::json!(c)))
             .collect();
         let json = serde_json::json!({"topics": topics, "final": last}).to_string();
         let mut tmp = self.path.clone().into_os_string();

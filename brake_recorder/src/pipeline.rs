@@ -66,6 +66,9 @@ struct Counters {
     dropped: AtomicU64,
     /// Published but never received (gaps in a publisher's sequence numbers).
     missed: AtomicU64,
+    /// Received with the same stamp as that publisher's previous sample: a lockstep
+    /// resend, an exact repeat (also in `received`).
+    repeated: AtomicU64,
 }
 
 struct Shared {
@@ -192,6 +195,13 @@ impl Feed {
         }
     }
 
+    /// Counts a sample of `topic` that repeats its publisher's previous stamp.
+    pub fn repeated(&self, topic: usize) {
+        if let Some(c) = self.shared.counters.get(topic) {
+            c.repeated.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
     /// The latest simulated time from `/clock` [ns].
     pub fn set_clock(&self, ns: u64) {
         self.shared.clock_ns.store(ns, Ordering::Relaxed);
@@ -205,16 +215,15 @@ impl Feed {
         self.shared.paused.load(Ordering::Relaxed)
     }
 
-    /// (received, missed) so far per topic, in the pipeline's topic order.
-    pub fn progress(&self) -> Vec<(u64, u64)> {
+    /// Counts so far per topic, in the pipeline's topic order.
+    pub fn progress(&self) -> Vec<ProgressCounts> {
         self.shared
             .counters
             .iter()
-            .map(|c| {
-                (
-                    c.received.load(Ordering::Relaxed),
-                    c.missed.load(Ordering::Relaxed),
-                )
+            .map(|c| ProgressCounts {
+                received: c.received.load(Ordering::Relaxed),
+                missed: c.missed.load(Ordering::Relaxed),
+                repeated: c.repeated.load(Ordering::Relaxed),
             })
             .collect()
     }
@@ -312,6 +321,15 @@ mod sequence_gap_tests {
         assert_eq!(g.observe('b', 9), 1);
         assert_eq!(g.observe('a', 7), 0);
     }
+}
+
+/// Live counts of one topic for the progress file: `received - repeated + missed` is the
+/// number of distinct samples its publishers have sent so far.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct ProgressCounts {
+    pub received: u64,
+    pub missed: u64,
+    pub repeated: u64,
 }
 
 /// Final counts of one topic: `received = written + paused + dropped`; `missed` were

@@ -35,6 +35,8 @@ fn pump<M: RosMessage>(sub: ros2_client::Subscription<M>, record: Option<usize>)
         tokio::spawn(async move {
             let mut s = Box::pin(sub.async_stream());
             let mut gaps = crate::pipeline::SequenceGaps::default();
+            // Each publisher's last stamp [ns]: an equal one is a repeat (a resend).
+            let mut last_stamps = std::collections::HashMap::new();
             while let Some(r) = s.next().await {
                 match r {
                     Ok((m, info)) => {
@@ -43,6 +45,11 @@ fn pump<M: RosMessage>(sub: ros2_client::Subscription<M>, record: Option<usize>)
                             feed.missed(i, n);
                         }
                         let t = stamp_ns(&m.stamp());
+                        if let Some(i) = record {
+                            if last_stamps.insert(info.publisher_gid(), t) == Some(t) {
+                                feed.repeated(i);
+                            }
+                        }
                         if is_clock {
                             feed.set_clock(t);
                         }

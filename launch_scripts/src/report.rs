@@ -97,7 +97,7 @@ impl RecorderSummary {
 /// Topics a plant publishes once per step: the bag must hold `steps` of each per unit.
 pub const PER_STEP_TOPICS: [&str; 3] = ["supporting_force", "pressure", "brake_state"];
 
-/// The recorder's live counts (`progress_file`), per topic: (received, missed).
+/// The recorder's live counts (`progress_file`), per topic: received, missed, repeated.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
 pub struct RecorderProgress {
     pub topics: BTreeMap<String, ProgressCounts>,
@@ -111,6 +111,9 @@ pub struct ProgressCounts {
     pub received: u64,
     #[serde(default)]
     pub missed: u64,
+    /// Received again with the same stamp (lockstep resends): in `received`, not new.
+    #[serde(default)]
+    pub repeated: u64,
 }
 
 impl RecorderProgress {
@@ -129,7 +132,7 @@ impl RecorderProgress {
             for t in PER_STEP_TOPICS {
                 let name = format!("{ns}/{t}");
                 let c = self.topics.get(&name).copied().unwrap_or_default();
-                let accounted = c.received + c.missed;
+                let accounted = (c.received + c.missed).saturating_sub(c.repeated);
                 if accounted < n {
                     out.push((name, accounted, n));
                 }
@@ -251,7 +254,7 @@ mod tests {
             r#"{"topics":{
                 "/u1/supporting_force":{"received":10,"missed":0},
                 "/u1/pressure":{"received":7,"missed":3},
-                "/u1/brake_state":{"received":10,"missed":0},
+                "/u1/brake_state":{"received":10,"missed":0,"repeated":1},
                 "/u2/supporting_force":{"received":6,"missed":1},
                 "/u2/pressure":{"received":10,"missed":0}},"final":false}"#,
         )
@@ -259,10 +262,12 @@ mod tests {
         let pr = RecorderProgress::read(&p).unwrap();
         assert!(!pr.finished);
         // /u1/pressure: 7 received + 3 known gaps accounts for all 10; waiting longer will
-        // not bring them. /u2/brake_state was never seen at all.
+        // not bring them. /u1/brake_state: one of its 10 was a resend, so one step is still
+        // to come. /u2/brake_state was never seen at all.
         assert_eq!(
             pr.outstanding(&steps),
             [
+                ("/u1/brake_state".to_string(), 9, 10),
                 ("/u2/supporting_force".to_string(), 7, 10),
                 ("/u2/brake_state".to_string(), 0, 10)
             ]
