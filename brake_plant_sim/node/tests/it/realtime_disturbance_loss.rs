@@ -41,11 +41,14 @@ fn a_killed_disturbance_generator_stops_neither_plant_nor_controller() {
             ms(fgap),
             ms(cgap)
         );
-        // As in realtime_controller_restart: twice the 0.1 s target for a loaded host,
-        // 20x below the frozen writer's 4 s (F_S: in the plant's stamps; commands: in
-        // arrivals, which the controller's stamps would not show a frozen writer in).
+        // As in realtime_controller_restart. F_S, in the plant's stamps: twice the 0.1 s
+        // target for a loaded host, 20x below the frozen writer's 4 s. Commands, in
+        // arrivals (the controller's stamps would not show a frozen writer): these pass
+        // through the test's own DDS threads, which a loaded host starves at times (245 ms
+        // once in CI), so 2 s, still far below the freeze it rules out (the window fills
+        // 8.2 s after the kill and holds the writer until the lease ends, 40 s later).
         assert!(fgap <= Duration::from_millis(200), "F_S gap {fgap:?}\n{}", logs(&dir));
-        assert!(cgap <= Duration::from_millis(200), "command gap {cgap:?}\n{}", logs(&dir));
+        assert!(cgap <= Duration::from_secs(2), "command gap {cgap:?}\n{}", logs(&dir));
         // The demand is a setpoint: the controller holds it, F_S stays at it (3 %, the
         // controller's band) to the end.
         let (f, p) = s.means(end - Duration::from_secs(2), end);
