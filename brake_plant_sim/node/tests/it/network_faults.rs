@@ -193,9 +193,10 @@ pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize, [u32; 3
 
 /// Asserts the run equals the in-process split loop at every step, bit for bit, and that
 /// the plant rejected nothing (a resent or duplicated sample is not an attack). Up to
-/// `tail` of the last steps may be missing at the test's reader: RustDDS repairs a lost
-/// last sample only on a heartbeat that a loopback-only namespace may not carry (README,
-/// "Timing"); every step before them must be there.
+/// `tail` of the last steps may be missing at the test's reader: under loss, RustDDS at
+/// times never repairs a lost last sample, although its writer stays up (1 run in 7 at
+/// 5 %: the last step still missing 20 s after the plant finished; docs/fail_safe.md,
+/// "Network faults"). Every step before them must be there, and the plant took every step.
 pub fn assert_clean(run: &Run, duration: f64, tail: usize) {
     let sc = Scenario::from_yaml(&scenario(duration), "inline").unwrap();
     let reference =
@@ -273,7 +274,7 @@ fn lockstep_under_loss_matches_the_clean_run() {
         let _f = probed(&[Kind::Loss(p)], p, 0.0, if p < 0.1 { 0.015 } else { 0.03 });
         let run = run_loop(&format!("netloss{p}"), duration, |_, _| {});
         println!("loss {:.0} %:", p * 100.0);
-        assert_clean(&run, duration, if p < 0.1 { 0 } else { 10 });
+        assert_clean(&run, duration, if p < 0.1 { 1 } else { 10 });
         let rate = run.force.len() as f64 / run.wall_s.max(1e-9);
         println!(
             "  wall time per step {:.2} x the clean run's",
