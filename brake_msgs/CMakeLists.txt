@@ -9,6 +9,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ForceDemand.msg"
   "msg/BrakeState.msg"
   "msg/ValveCommand.msg"
+  "msg/ControllerState.msg"
   "msg/SupportingForce.msg"
   "msg/Friction.msg"
   "msg/Suspension.msg"

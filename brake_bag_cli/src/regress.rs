@@ -268,6 +268,8 @@ pub async fn regress(
                 }
                 ControllerOutput::Diagnostic(d) if d.level > Level::Ok => rejected += 1,
                 ControllerOutput::Diagnostic(_) => {}
+                // The state for a restarted controller: not a command to compare.
+                ControllerOutput::State(_) => {}
             }
         }
         (replayed, rejected)

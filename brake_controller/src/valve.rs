@@ -415,6 +415,16 @@ impl ValveController {
         })
     }
 
+    /// A controller that continues from `state`, a snapshot of [`ValveController::state`]
+    /// (in lockstep: what a killed controller last published). The spool's two states are
+    /// all a step carries over, so stepping it is bit-identical to stepping the controller
+    /// the snapshot was taken of.
+    pub fn restored(params: ControllerParams, state: SpoolState) -> Result<Self, ParamError> {
+        let mut c = Self::new(params)?;
+        c.state = state;
+        Ok(c)
+    }
+
     pub fn law(&self) -> &ControlLaw {
         &self.law
     }
@@ -456,6 +466,46 @@ mod tests {
             ..Default::default()
         })
         .unwrap()
+    }
+
+    /// Restore from a snapshot: N steps, snapshot, restore into a fresh controller, M more
+    /// steps give the same bits as N + M steps of one controller. Demand and feedback vary
+    /// per step, through the end stop (release at the start), so every term of the force
+    /// balance is exercised.
+    #[test]
+    fn a_restored_controller_continues_bit_identically() {
+        let (n, m) = (400, 600);
+        let input = |k: usize| {
+            let t = k as f64 * 50e-6;
+            let demand = if k < 300 { 0.0 } else { 1570.8 };
+            let fb = Feedback {
+                supporting_force: 1500.0 * (1.0 - (-t / 0.01).exp()) + 20.0 * (t * 300.0).sin(),
+                pressure: 30e5 * (1.0 - (-t / 0.01).exp()),
+            };
+            (demand, fb)
+        };
+        let mut whole = ValveController::new(ControllerParams::default()).unwrap();
+        let mut first = whole.clone();
+        let mut reference = Vec::new();
+        for k in 0..n + m {
+            let (d, fb) = input(k);
+            reference.push(whole.step(d, &fb, 50e-6, 1));
+        }
+        for k in 0..n {
+            let (d, fb) = input(k);
+            first.step(d, &fb, 50e-6, 1);
+        }
+        // The node sends the snapshot as two f64 in CDR, which keeps their bits.
+        let snapshot = first.state();
+        let mut restored =
+            ValveController::restored(ControllerParams::default(), snapshot).unwrap();
+        for (k, want) in reference.iter().enumerate().skip(n) {
+            let (d, fb) = input(k);
+            let got = restored.step(d, &fb, 50e-6, 1);
+            assert_eq!(got.position.to_bits(), want.position.to_bits(), "step {k}");
+            assert_eq!(got.velocity.to_bits(), want.velocity.to_bits(), "step {k}");
+        }
+        assert!(reference[n - 1].position != reference[n + m - 1].position);
     }
 
     #[test]

@@ -85,6 +85,23 @@ impl ValveCommand {
     pub const MODE_SAFE_FALLBACK: u8 = 2;
 }
 
+/// `brake_msgs/msg/ControllerState` (msg/ControllerState.msg).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct ControllerState {
+    /// The step answered.
+    pub header: Header,
+    /// y after the step [m]
+    pub spool_position: f64,
+    /// dy/dt after the step [m/s]
+    pub spool_velocity: f64,
+    /// F_S,set of the command [N]
+    pub set_force: f64,
+    /// The command's `ValveCommand::MODE_*`.
+    pub mode: u8,
+    /// Demand applied by the step [N]
+    pub demand: f64,
+}
+
 /// `brake_msgs/msg/SupportingForce` (msg/SupportingForce.msg).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct SupportingForce {
@@ -124,6 +141,10 @@ pub const MSG_DEFINITIONS: &[(&str, &str)] = &[
     (
         "brake_msgs/msg/ValveCommand",
         include_str!("../msg/ValveCommand.msg"),
+    ),
+    (
+        "brake_msgs/msg/ControllerState",
+        include_str!("../msg/ControllerState.msg"),
     ),
     (
         "brake_msgs/msg/SupportingForce",
@@ -184,6 +205,9 @@ ros_message!(BrakeState, "brake_msgs", "BrakeState", |m| m.header.stamp);
 ros_message!(ValveCommand, "brake_msgs", "ValveCommand", |m| m
     .header
     .stamp);
+ros_message!(ControllerState, "brake_msgs", "ControllerState", |m| m
+    .header
+    .stamp);
 ros_message!(SupportingForce, "brake_msgs", "SupportingForce", |m| m
     .header
     .stamp);
@@ -217,11 +241,12 @@ pub mod topics {
     }
 
     /// The topics of one brake unit, relative to its namespace.
-    pub const UNIT: [TopicType; 7] = [
+    pub const UNIT: [TopicType; 8] = [
         of::<BrakeState>("brake_state"),
         of::<SupportingForce>("supporting_force"),
         of::<FluidPressure>("pressure"),
         of::<ValveCommand>("valve_command"),
+        of::<ControllerState>("controller_state"),
         of::<ForceDemand>("force_demand"),
         of::<Friction>("friction"),
         of::<Suspension>("suspension"),

@@ -173,6 +173,10 @@ fn every_struct_mirrors_its_msg_file() {
         msg("brake_msgs/msg/ValveCommand")
     );
     assert_eq!(
+        serde_fields::<ControllerState>(),
+        msg("brake_msgs/msg/ControllerState")
+    );
+    assert_eq!(
         serde_fields::<SupportingForce>(),
         msg("brake_msgs/msg/SupportingForce")
     );

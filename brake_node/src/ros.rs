@@ -72,6 +72,17 @@ pub fn reader_qos(mode: crate::timing::TimingMode) -> QosProfile {
     }
 }
 
+/// Reliable, transient-local, keep-last 1: `controller_state_held`, the lockstep state the
+/// plant keeps for a restarted controller. The plant (alive while the controller is not)
+/// is the writer, so a controller whose reader matches after the plant's last send still
+/// gets it; the plant also sends it again every lockstep resend. A killed controller's own
+/// transient-local writer could not serve it: a writer's history dies with its process.
+pub fn held_state_qos() -> QosProfile {
+    reliable_qos()
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 1 })
+}
+
 /// Samples a writer could not send (in real time: a full send window, i.e. a reliable
 /// reader stopped acknowledging; see [`realtime_writer_qos`]): counted, and logged as a
 /// WARN with the count at most once a second, so a dropped sample is never silent.

@@ -231,7 +231,7 @@ impl brake_params::Validate for RecorderConfig {
 }
 
 /// Topics of one brake unit: (base name, package, type).
-pub const UNIT_TOPICS: [brake_msgs::topics::TopicType; 7] = brake_msgs::topics::UNIT;
+pub const UNIT_TOPICS: [brake_msgs::topics::TopicType; 8] = brake_msgs::topics::UNIT;
 
 /// Topics outside the units.
 pub const GLOBAL_TOPICS: [brake_msgs::topics::TopicType; 2] = brake_msgs::topics::GLOBAL;

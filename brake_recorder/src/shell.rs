@@ -101,6 +101,7 @@ fn subscribe(node: &mut RosNode, sel: &Selected, record: Option<usize>) -> anyho
         SupportingForce,
         FluidPressure,
         ValveCommand,
+        ControllerState,
         ForceDemand,
         Friction,
         Suspension,

@@ -30,6 +30,11 @@ pub struct ControllerNodeSettings {
     pub mode: TimingMode,
     /// Lockstep: wait for a `force_demand` stamped at or after the plant's step.
     pub wait_for_demand: bool,
+    /// Lockstep: a controller whose first trigger is past t = 0 (a restart mid-run) waits
+    /// this long for `controller_state_held` before it steps from the released spool
+    /// (ERROR) [s]. 0 (default): no wait, a held state is taken if it came before the
+    /// first step (a rig that starts at t > 0 holds no state for it).
+    pub restore_wait: f64,
     /// Reject feedback and demands older than this in real-time mode [s].
     pub max_input_age: f64,
     /// Reject inputs stamped further than this ahead of the controller's clock [s]
@@ -81,6 +86,7 @@ impl Default for ControllerNodeSettings {
             latency_window: 1.0,
             feedback_lost_age: 0.1,
             demand_deadman: 0.0,
+            restore_wait: 0.0,
             emergency_demand: DEFAULT_EMERGENCY_DEMAND,
             nominal_friction_coefficient: 0.38,
             loop_qos: LoopQos::Reliable,
@@ -202,6 +208,7 @@ impl ControllerNodeConfig {
             n.demand_deadman,
             Rule::Within(0.0, 3600.0),
         )?;
+        check("node.restore_wait", n.restore_wait, Rule::Within(0.0, 60.0))?;
         check(
             "node.emergency_demand",
             n.emergency_demand,
@@ -274,6 +281,28 @@ pub enum ControllerInput {
     },
     /// A sample refused for its writer (a second writer on a loop topic, a wrong type).
     Refused(Rejection),
+    /// Lockstep: `controller_state_held`, the last state a controller published, which the
+    /// plant sends back while it waits for a command. A controller that has not stepped yet
+    /// continues from it (a restart); otherwise it is ignored.
+    HeldState(StateSnapshot),
+}
+
+/// The controller's state after one lockstep step (`brake_msgs/ControllerState`): all
+/// the next step needs, so a restarted controller continues bit-identically.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateSnapshot {
+    /// The step answered [ns].
+    pub stamp_ns: i64,
+    /// Spool position after the step [m] (the command's).
+    pub spool_position: f64,
+    /// Spool velocity after the step [m/s].
+    pub spool_velocity: f64,
+    /// The command's set force [N].
+    pub set_force: f64,
+    /// The command's mode (`ValveCommand::MODE_*`).
+    pub mode: u8,
+    /// Demand the step applied [N].
+    pub demand: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -285,6 +314,9 @@ pub enum ControllerOutput {
         mode: u8,
     },
     Diagnostic(brake_node::diagnostics::Diagnostic),
+    /// Lockstep: the state after the step, published (on `controller_state`) before the
+    /// step's command so the plant holds the state of every command it received.
+    State(StateSnapshot),
 }
 
 pub struct ControllerIo {
@@ -364,6 +396,26 @@ struct State {
     health: FeedbackHealth,
     /// Real time: age of the feedback at the last tick [s].
     feedback_age: f64,
+    /// Lockstep: `controller_state_held` samples (checked like any input).
+    held: InputGuard,
+    /// Lockstep: since when [wall ns] a first trigger past t = 0 waits for a held state.
+    restore_wait_since: Option<i64>,
+    /// Lockstep: the step a held state was restored from, if any.
+    restored_from: Option<i64>,
+    /// Lockstep: `node.restore_wait` passed without a held state; stepping from the release.
+    restore_given_up: bool,
+    /// Lockstep, not yet stepped: the newest valid held state received. The plant's
+    /// transient-local writer replays every sample a dead reader left unacknowledged,
+    /// oldest first, so the first one to arrive is not the one to restore from.
+    held_newest: Option<StateSnapshot>,
+    /// Lockstep, not yet stepped: held states received and the oldest one's step [ns],
+    /// reported with the restore (how much of the writer's history was replayed).
+    held_replayed: (u64, i64),
+    /// Lockstep: restored from the state of the step the plant waits on, whose command
+    /// must be sent (again) before anything is stepped.
+    answer_restored: bool,
+    /// Lockstep: the state published with [`State::last_command`], repeated with it.
+    last_state: Option<ControllerOutput>,
 }
 
 /// The feedback the law acts on, judged each real-time tick.
@@ -451,6 +503,14 @@ impl State {
             demand_override: None,
             health: FeedbackHealth::Fresh,
             feedback_age: 0.0,
+            held: InputGuard::new("controller_state_held", None),
+            restore_wait_since: None,
+            restored_from: None,
+            restore_given_up: false,
+            held_newest: None,
+            held_replayed: (0, i64::MAX),
+            answer_restored: false,
+            last_state: None,
         })
     }
 
@@ -546,9 +606,11 @@ impl State {
             }
             // Time, not a sample: the loop consumes it before `accept`.
             ControllerInput::Clock { .. } => {}
+            ControllerInput::HeldState(h) => self.restore(h)?,
             ControllerInput::Malformed { topic, message } => {
                 let g = match topic.as_str() {
                     "force_demand" => &mut self.demand,
+                    "controller_state_held" => &mut self.held,
                     "pressure" => &mut self.pressure,
                     _ => &mut self.force,
                 };
@@ -557,6 +619,7 @@ impl State {
             ControllerInput::Refused(e) => {
                 let g = match e.topic().rsplit('/').next().unwrap_or_default() {
                     "force_demand" => &mut self.demand,
+                    "controller_state_held" => &mut self.held,
                     "pressure" => &mut self.pressure,
                     _ => &mut self.force,
                 };
@@ -591,12 +654,207 @@ impl State {
         );
     }
 
-    /// The stamp the lockstep loop can answer now, if any.
-    fn ready(&self) -> Option<i64> {
-        let trigger = match self.cfg.mode {
+    /// Lockstep: continues from `h`, the state a killed controller last published, if
+    /// this controller has not stepped yet (a restart); a running one ignores it. The
+    /// state is checked like any input: a spool the plant would refuse, a non-finite
+    /// velocity or a demand beyond the pilot's limit is rejected and counted.
+    fn restore(&mut self, h: StateSnapshot) -> Result<(), Rejection> {
+        let g = &mut self.held;
+        let max = self.valve.law().params().max_demand();
+        let s = secs(h.stamp_ns);
+        let r = g
+            .value(
+                "spool_position",
+                h.spool_position,
+                -MAX_VALVE_COMMAND,
+                MAX_VALVE_COMMAND,
+            )
+            .and_then(|_| g.value("spool_velocity", h.spool_velocity, -1e3, 1e3))
+            .and_then(|_| g.value("set_force", h.set_force, -1e6, 1e6))
+            .and_then(|_| g.value("demand", h.demand, 0.0, max))
+            .and_then(|_| g.value("header.stamp", s, 0.0, f64::MAX));
+        g.record(s, r)?;
+        if self.cfg.node.mode != TimingMode::Lockstep || self.last_done.is_some() {
+            return Ok(());
+        }
+        tracing::debug!(held_step_s = s, "controller_state_held received");
+        self.held_replayed = (
+            self.held_replayed.0 + 1,
+            self.held_replayed.1.min(h.stamp_ns),
+        );
+        if self.held_newest.is_none_or(|n| n.stamp_ns <= h.stamp_ns) {
+            self.held_newest = Some(h);
+        }
+        self.restore_if_awaited();
+        Ok(())
+    }
+
+    /// Lockstep, not yet stepped: restores from the newest held state if it is the one of
+    /// the step the plant waits on or of the step before (the trigger known); a state
+    /// ahead of the plant's step is dropped. `true` when restored.
+    fn restore_if_awaited(&mut self) -> bool {
+        let (trigger, Some(h)) = (self.trigger(), self.held_newest) else {
+            return false;
+        };
+        if trigger == i64::MIN || self.last_done.is_some() {
+            return false;
+        }
+        if h.stamp_ns > trigger {
+            // A state ahead of the plant: a plant restarted from t = 0 (its run starts
+            // over, and so does this controller's).
+            tracing::warn!(
+                held_step_s = secs(h.stamp_ns),
+                plant_step_s = secs(trigger),
+                "controller_state_held is ahead of the plant's step: not restored"
+            );
+            self.held_newest = None;
+            return false;
+        }
+        let dt = brake_node::timing::nanos_of_secs(self.cfg.integration.step);
+        if trigger - h.stamp_ns > dt {
+            return false;
+        }
+        self.apply_restore(h, trigger);
+        true
+    }
+
+    /// Continues from the held state `h` while the plant waits at `trigger` [ns]: the
+    /// spool state, the last command and the demand.
+    fn apply_restore(&mut self, h: StateSnapshot, trigger: i64) {
+        let s = secs(h.stamp_ns);
+        self.valve.set_state(brake_controller::valve::SpoolState {
+            position: h.spool_position,
+            velocity: h.spool_velocity,
+        });
+        self.last_done = Some(h.stamp_ns);
+        self.last_valid_spool = Some(h.spool_position);
+        self.last_command = Some(ControllerOutput::Command {
+            stamp_ns: h.stamp_ns,
+            spool_position: h.spool_position,
+            set_force: h.set_force,
+            mode: h.mode,
+        });
+        self.last_state = Some(ControllerOutput::State(h));
+        if self.latest_demand.0 < h.stamp_ns {
+            self.latest_demand = (h.stamp_ns, h.demand);
+        }
+        self.restored_from = Some(h.stamp_ns);
+        self.restore_wait_since = None;
+        self.held_newest = None;
+        // The state went out, its command did not: answer that step from it.
+        self.answer_restored = h.stamp_ns == trigger;
+        let dt = brake_node::timing::nanos_of_secs(self.cfg.integration.step);
+        let exact = (0..=dt).contains(&(trigger - h.stamp_ns));
+        let message = format!(
+            "restored from the controller state of step t = {s} s (spool {:e} m, {:e} m/s){}",
+            h.spool_position,
+            h.spool_velocity,
+            if exact {
+                String::new()
+            } else {
+                format!(
+                    "; the plant waits at t = {} s, more than one step later: this run departs from an unbroken one",
+                    secs(trigger)
+                )
+            }
+        );
+        let level = if exact { Level::Ok } else { Level::Warn };
+        if exact {
+            tracing::info!("{message}");
+        } else {
+            tracing::warn!("{message}");
+        }
+        let mut d = Diagnostic::new(level, message);
+        d.values = vec![
+            ("restored_step_s".into(), s.to_string()),
+            ("plant_step_s".into(), secs(trigger).to_string()),
+            ("held_received".into(), self.held_replayed.0.to_string()),
+            (
+                "held_oldest_step_s".into(),
+                secs(self.held_replayed.1.min(h.stamp_ns)).to_string(),
+            ),
+            ("spool_position".into(), format!("{:e}", h.spool_position)),
+            ("spool_velocity".into(), format!("{:e}", h.spool_velocity)),
+        ];
+        self.pending.push(ControllerOutput::Diagnostic(d));
+    }
+
+    /// The latest sample's stamp of the signal that triggers a lockstep step.
+    fn trigger(&self) -> i64 {
+        match self.cfg.mode {
             ControlMode::Hydromechanical => self.latest_force.0,
             ControlMode::OpenLoop => self.latest_pressure.0,
+        }
+    }
+
+    /// Lockstep: whether a first trigger past t = 0 must still wait for a held state at
+    /// wall time `wall_ns`; once `node.restore_wait` has passed without one, reports ERROR
+    /// and lets the step go on from the released spool.
+    fn awaits_restore(&mut self, wall_ns: i64) -> bool {
+        if self.cfg.node.mode != TimingMode::Lockstep
+            || self.last_done.is_some()
+            || self.restore_given_up
+            || self.restore_if_awaited()
+        {
+            return false;
+        }
+        let trigger = self.trigger();
+        let wait = self.cfg.node.restore_wait;
+        if trigger == i64::MIN || (trigger <= 0 && self.held_newest.is_none()) {
+            return false;
+        }
+        if wait > 0.0 {
+            let since = *self.restore_wait_since.get_or_insert(wall_ns);
+            if wall_ns - since < brake_node::timing::nanos_of_secs(wait) {
+                return true;
+            }
+        }
+        // No wait, or it is over without the awaited step's state: the newest one held
+        // (with a WARN that the run departs), else the released spool.
+        if let Some(h) = self.held_newest {
+            self.apply_restore(h, trigger);
+            return false;
+        }
+        if wait <= 0.0 {
+            return false;
+        }
+        let t = secs(trigger);
+        let message = format!(
+            "started in a lockstep run at t = {t} s and no controller_state_held came within {wait} s: continuing from the released spool (this run departs from an unbroken one)"
+        );
+        tracing::error!("{message}");
+        let mut d = Diagnostic::new(Level::Error, message);
+        d.values = vec![("sim_time_s".into(), t.to_string())];
+        self.pending.push(ControllerOutput::Diagnostic(d));
+        self.restore_given_up = true;
+        false
+    }
+
+    /// The state after the last step, for `controller_state`.
+    fn snapshot(&self, c: &ControllerOutput) -> Option<ControllerOutput> {
+        let ControllerOutput::Command {
+            stamp_ns,
+            set_force,
+            mode,
+            ..
+        } = *c
+        else {
+            return None;
         };
+        let s = self.valve.state();
+        Some(ControllerOutput::State(StateSnapshot {
+            stamp_ns,
+            spool_position: s.position,
+            spool_velocity: s.velocity,
+            set_force,
+            mode,
+            demand: self.demand_override.unwrap_or(self.latest_demand.1),
+        }))
+    }
+
+    /// The stamp the lockstep loop can answer now, if any.
+    fn ready(&self) -> Option<i64> {
+        let trigger = self.trigger();
         if trigger == i64::MIN || Some(trigger) <= self.last_done {
             return None;
         }
@@ -1022,7 +1280,7 @@ impl State {
     }
 
     fn summary(&self) -> ControllerSummary {
-        let g = [&self.demand, &self.force, &self.pressure];
+        let g = [&self.demand, &self.force, &self.pressure, &self.held];
         ControllerSummary {
             steps: self.steps,
             accepted: g.iter().map(|g| g.accepted).sum(),
@@ -1200,22 +1458,65 @@ fn lockstep_round(
             }
             continue;
         }
+        if !st.flush(io) {
+            return false;
+        }
+        // A repeated trigger (the plant resent its step): the last state and command
+        // again. Each write carries a heartbeat, so a lost sample of either is repaired
+        // within the resend pause, not the next periodic heartbeat (up to 1 s).
         if repeat {
-            if let Some(c) = st.last_command.clone() {
-                if !io.emit(c) {
-                    return false;
-                }
+            if !repeat_last(st, io) {
+                return false;
             }
             continue;
         }
-        while let Some(stamp) = st.ready() {
-            let c = st.step(stamp);
-            if !io.emit(c) || !st.flush(io) {
-                return false;
-            }
+        if step_ready(st, io, wall_clock).is_none() {
+            return false;
         }
     }
-    true
+    // A controller waiting for its held state steps once the wait is over, input or not.
+    step_ready(st, io, wall_clock).is_some()
+}
+
+/// Sends the last state and command again (lockstep). `false` when the outputs closed.
+fn repeat_last(st: &State, io: &mut ControllerLoopIo<'_>) -> bool {
+    [st.last_state.clone(), st.last_command.clone()]
+        .into_iter()
+        .flatten()
+        .all(|o| io.emit(o))
+}
+
+/// Answers every lockstep step that is ready: the state, then the command. `None` when
+/// the outputs closed.
+fn step_ready(
+    st: &mut State,
+    io: &mut ControllerLoopIo<'_>,
+    wall_clock: fn() -> i64,
+) -> Option<()> {
+    if st.awaits_restore(wall_clock()) {
+        return Some(());
+    }
+    if !st.flush(io) {
+        return None;
+    }
+    // Restored at the step the plant waits on: the killed controller had published its
+    // state, the command may be lost with it; send it (again).
+    if std::mem::take(&mut st.answer_restored) && !repeat_last(st, io) {
+        return None;
+    }
+    while let Some(stamp) = st.ready() {
+        let c = st.step(stamp);
+        if let Some(snap) = st.snapshot(&c) {
+            st.last_state = Some(snap.clone());
+            if !io.emit(snap) {
+                return None;
+            }
+        }
+        if !io.emit(c) || !st.flush(io) {
+            return None;
+        }
+    }
+    Some(())
 }
 
 /// Waits for the next period (the wall-clock deadline, or a /clock past it) and accepts
@@ -1812,5 +2113,224 @@ mod supervision_tests {
         bad(|c| c.node.emergency_demand = 1e9, "node.emergency_demand");
         bad(|c| c.node.feedback_lost_age = 0.0, "node.feedback_lost_age");
         bad(|c| c.node.latency_window = 0.0, "node.latency_window");
+    }
+}
+
+#[cfg(test)]
+mod restore_tests {
+    use super::*;
+
+    const DT: i64 = 50_000;
+
+    /// The plant's step `k`: F_S, then the demand (a demand stamped 0 counts at receipt,
+    /// so F_S of step 0 must come first for it to count for that step).
+    fn feed(st: &mut State, k: i64) {
+        let t = k * DT;
+        let demand = if k < 100 { 0.0 } else { 1570.8 };
+        let force = 1500.0 * (1.0 - (-(k as f64) / 200.0).exp()) + 10.0 * (k as f64 * 0.1).sin();
+        for i in [
+            ControllerInput::SupportingForce { stamp_ns: t, force },
+            ControllerInput::Demand {
+                writer: WriterId::UNKNOWN,
+                stamp_ns: t,
+                force: demand,
+            },
+        ] {
+            let (now, clock) = st.lockstep_clock(0);
+            st.accept(i, now, clock).unwrap();
+        }
+    }
+
+    /// Steps every ready stamp; the (state, command) pairs it produced.
+    fn answer(st: &mut State) -> Vec<(StateSnapshot, ControllerOutput)> {
+        let mut out = Vec::new();
+        assert!(!st.awaits_restore(0));
+        while let Some(t) = st.ready() {
+            let c = st.step(t);
+            let Some(ControllerOutput::State(s)) = st.snapshot(&c) else {
+                panic!("no state");
+            };
+            out.push((s, c));
+        }
+        out
+    }
+
+    fn lockstep() -> State {
+        let mut cfg = ControllerNodeConfig::default();
+        cfg.node.wait_for_demand = true;
+        cfg.node.restore_wait = 2.0;
+        State::new(cfg).unwrap()
+    }
+
+    fn bits(c: &ControllerOutput) -> (i64, u64, u64, u8) {
+        match c {
+            ControllerOutput::Command {
+                stamp_ns,
+                spool_position,
+                set_force,
+                mode,
+            } => (
+                *stamp_ns,
+                spool_position.to_bits(),
+                set_force.to_bits(),
+                *mode,
+            ),
+            other => panic!("not a command: {other:?}"),
+        }
+    }
+
+    /// N steps, the state of the last one handed to a fresh controller (what the plant
+    /// holds for it), M more: the same commands, bit for bit, as N + M steps of one
+    /// controller; also when the killed one had published the state of the step the
+    /// plant still waits on (its command lost): the restored one answers it from the state.
+    #[test]
+    fn a_restored_controller_answers_bit_identically() {
+        let (n, m) = (300i64, 400i64);
+        let mut whole = lockstep();
+        let mut reference = Vec::new();
+        for k in 0..n + m {
+            feed(&mut whole, k);
+            reference.extend(answer(&mut whole));
+        }
+        assert_eq!(reference.len() as i64, n + m);
+        let held = reference[n as usize - 1].0;
+
+        // The plant waits at step n; the new controller gets the held states first, as
+        // the plant's transient-local writer replays them: the older ones a dead reader
+        // left unacknowledged, oldest first, then the last. It restores once it knows the
+        // step the plant waits on, from the state of the step before.
+        let mut st = lockstep();
+        for k in [n - 250, n - 120, n - 2, n - 1] {
+            let h = reference[k as usize].0;
+            st.accept(ControllerInput::HeldState(h), None, NodeClock::at(None))
+                .unwrap();
+        }
+        assert_eq!(st.restored_from, None, "the plant's step is not known yet");
+        for k in n..n + m {
+            feed(&mut st, k);
+            for (i, (s, c)) in answer(&mut st).iter().enumerate() {
+                let want = &reference[(k as usize) + i];
+                assert_eq!(bits(c), bits(&want.1), "step {k}");
+                assert_eq!(s.spool_velocity.to_bits(), want.0.spool_velocity.to_bits());
+            }
+        }
+        assert_eq!(st.steps as i64, m);
+        assert_eq!(st.restored_from, Some((n - 1) * DT));
+
+        // The step the plant waits on known first, then the replay: only the awaited
+        // step's state is restored from, not the first that came.
+        let mut st = lockstep();
+        feed(&mut st, n);
+        assert!(st.awaits_restore(0));
+        for k in [n - 250, n - 120, n - 2] {
+            let h = reference[k as usize].0;
+            st.accept(ControllerInput::HeldState(h), None, NodeClock::at(None))
+                .unwrap();
+            assert!(st.awaits_restore(1), "restored from the state of step {k}");
+        }
+        st.accept(ControllerInput::HeldState(held), None, NodeClock::at(None))
+            .unwrap();
+        assert_eq!(st.restored_from, Some((n - 1) * DT));
+        let next = answer(&mut st);
+        assert_eq!(bits(&next[0].1), bits(&reference[n as usize].1));
+
+        // No state of the awaited step within node.restore_wait: the newest held, with a
+        // WARN that the run departs from an unbroken one.
+        let mut st = lockstep();
+        feed(&mut st, n);
+        let old = reference[n as usize - 120].0;
+        st.accept(ControllerInput::HeldState(old), None, NodeClock::at(None))
+            .unwrap();
+        assert!(st.awaits_restore(0));
+        assert!(!st.awaits_restore(2_000_000_001));
+        assert_eq!(st.restored_from, Some(old.stamp_ns));
+        assert!(st
+            .pending
+            .iter()
+            .any(|o| matches!(o, ControllerOutput::Diagnostic(d) if d.level == Level::Warn)));
+
+        // The plant still waits at step n - 1 (the state went out, the command did not):
+        // F_S of that step first, then the held state; the restored command is the one
+        // the killed controller computed, and the next step goes on from it.
+        let mut st = lockstep();
+        feed(&mut st, n - 1);
+        assert!(
+            st.awaits_restore(0),
+            "a first trigger past t = 0 waits for its state"
+        );
+        st.accept(ControllerInput::HeldState(held), None, NodeClock::at(None))
+            .unwrap();
+        assert_eq!(st.ready(), None);
+        assert_eq!(
+            bits(st.last_command.as_ref().unwrap()),
+            bits(&reference[n as usize - 1].1)
+        );
+        feed(&mut st, n);
+        let next = answer(&mut st);
+        assert_eq!(bits(&next[0].1), bits(&reference[n as usize].1));
+    }
+
+    /// A running controller ignores a held state; a bad one is rejected and counted; a
+    /// controller that starts mid-run and gets none steps from the release after
+    /// `node.restore_wait`, with an ERROR; without that wait it steps at once.
+    #[test]
+    fn held_states_are_checked_and_only_a_fresh_controller_takes_one() {
+        let mut st = lockstep();
+        for k in 0..5 {
+            feed(&mut st, k);
+            answer(&mut st);
+        }
+        let before = st.valve.state();
+        let odd = StateSnapshot {
+            stamp_ns: 2 * DT,
+            spool_position: 1e-4,
+            spool_velocity: 0.1,
+            set_force: 100.0,
+            mode: 0,
+            demand: 0.0,
+        };
+        st.accept(ControllerInput::HeldState(odd), None, NodeClock::at(None))
+            .unwrap();
+        assert_eq!(st.valve.state(), before);
+        assert_eq!(st.restored_from, None);
+
+        let mut fresh = lockstep();
+        for bad in [
+            StateSnapshot {
+                spool_velocity: f64::NAN,
+                ..odd
+            },
+            StateSnapshot {
+                spool_position: 1.0,
+                ..odd
+            },
+            StateSnapshot { demand: 1e9, ..odd },
+        ] {
+            let e = fresh
+                .accept(ControllerInput::HeldState(bad), None, NodeClock::at(None))
+                .unwrap_err();
+            assert_eq!(e.topic(), "controller_state_held", "{e}");
+        }
+        assert_eq!(fresh.summary().rejected, 3);
+        assert_eq!(fresh.restored_from, None);
+
+        let mut late = lockstep();
+        feed(&mut late, 40);
+        assert!(late.awaits_restore(1));
+        assert!(late.awaits_restore(2_000_000_000));
+        assert!(!late.awaits_restore(2_000_000_001));
+        assert!(late
+            .pending
+            .iter()
+            .any(|o| matches!(o, ControllerOutput::Diagnostic(d) if d.level == Level::Error)));
+        assert_eq!(answer(&mut late).len(), 1);
+
+        let mut cfg = ControllerNodeConfig::default();
+        cfg.node.wait_for_demand = true;
+        let mut rig = State::new(cfg).unwrap();
+        feed(&mut rig, 40);
+        assert!(!rig.awaits_restore(0), "no wait by default");
+        assert_eq!(answer(&mut rig).len(), 1);
+        assert!(rig.pending.is_empty());
     }
 }

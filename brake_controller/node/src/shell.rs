@@ -11,10 +11,12 @@
 
 use crate::{run_loop_with, ControllerInput, ControllerNodeConfig, ControllerOutput, LoopIo};
 use brake_msgs::standard::{Clock, FluidPressure};
-use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
+use brake_msgs::{ControllerState, ForceDemand, Header, SupportingForce, Time, ValveCommand};
 use brake_node::ingress::WriterCheck;
 use brake_node::input_guard::WriterId;
-use brake_node::ros::{reader_qos, reliable_qos, wall_ns, writer_of, AtEnd, RosNode, StrictCdr};
+use brake_node::ros::{
+    held_state_qos, reader_qos, reliable_qos, wall_ns, writer_of, AtEnd, RosNode, StrictCdr,
+};
 use brake_node::timing::TimingMode;
 use ros2_client::dds::rustdds::mio1;
 use ros2_client::{Publisher, Subscription};
@@ -68,11 +70,16 @@ struct DdsIo {
     force: Subscription<SupportingForce>,
     pressure: Subscription<FluidPressure>,
     clock: Option<Subscription<Clock>>,
-    /// Writer checks of `demand`, `force`, `pressure`, `clock`, in that order.
-    checks: [WriterCheck; 4],
+    /// Lockstep: `controller_state_held`, the plant's copy of the last state published.
+    held: Option<Subscription<ControllerState>>,
+    /// Writer checks of `demand`, `force`, `pressure`, `clock`, `held`, in that order.
+    checks: [WriterCheck; 5],
     cmd_pub: Publisher<ValveCommand>,
+    /// Lockstep: `controller_state`, the state after each step.
+    state_pub: Option<Publisher<ControllerState>>,
     /// Commands that could not be sent (counted, WARN once a second).
     cmd_failed: brake_node::ros::SendFailures,
+    state_failed: brake_node::ros::SendFailures,
     frame: String,
     diagnostics: tokio::sync::mpsc::Sender<ControllerOutput>,
     stop: Arc<AtomicBool>,
@@ -103,7 +110,19 @@ impl LoopIo<ControllerInput, ControllerOutput> for DdsIo {
             return false;
         }
         let mut more = false;
-        let [cd, cf, cp, cc] = &mut self.checks;
+        let [cd, cf, cp, cc, ch] = &mut self.checks;
+        if let Some(h) = &self.held {
+            more |= drain(h, "controller_state_held", ch, buf, |m, _| {
+                ControllerInput::HeldState(crate::StateSnapshot {
+                    stamp_ns: m.header.stamp.as_nanos(),
+                    spool_position: m.spool_position,
+                    spool_velocity: m.spool_velocity,
+                    set_force: m.set_force,
+                    mode: m.mode,
+                    demand: m.demand,
+                })
+            });
+        }
         if let Some(c) = &self.clock {
             more |= drain(c, "/clock", cc, buf, |m, _| ControllerInput::Clock {
                 stamp_ns: m.clock.as_nanos(),
@@ -151,6 +170,22 @@ impl LoopIo<ControllerInput, ControllerOutput> for DdsIo {
                 };
                 self.cmd_failed.note(self.cmd_pub.publish(msg));
             }
+            ControllerOutput::State(st) => {
+                if let Some(p) = &self.state_pub {
+                    let msg = ControllerState {
+                        header: Header {
+                            stamp: Time::from_nanos(st.stamp_ns),
+                            frame_id: self.frame.clone(),
+                        },
+                        spool_position: st.spool_position,
+                        spool_velocity: st.spool_velocity,
+                        set_force: st.set_force,
+                        mode: st.mode,
+                        demand: st.demand,
+                    };
+                    self.state_failed.note(p.publish(msg));
+                }
+            }
             d @ ControllerOutput::Diagnostic(_) => {
                 // Never block the loop on /diagnostics: drop a status if the queue is full.
                 if let Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) =
@@ -187,7 +222,7 @@ pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
     name: NODE,
     version: env!("CARGO_PKG_VERSION"),
     about: "the hydromechanical controller: valve spool force balance with F_S feedback (or the open-loop baseline)",
-    topics: "in:  force_demand (brake_msgs/ForceDemand), supporting_force (brake_msgs/SupportingForce),\n     pressure (sensor_msgs/FluidPressure), /clock (rosgraph_msgs/Clock)\nout: valve_command (brake_msgs/ValveCommand), /diagnostics",
+    topics: "in:  force_demand (brake_msgs/ForceDemand), supporting_force (brake_msgs/SupportingForce),\n     pressure (sensor_msgs/FluidPressure), /clock (rosgraph_msgs/Clock),\n     controller_state_held (brake_msgs/ControllerState, lockstep)\nout: valve_command (brake_msgs/ValveCommand), controller_state (brake_msgs/ControllerState,\n     lockstep), /diagnostics",
 };
 
 async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
@@ -227,6 +262,19 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     if let Some(c) = clock.as_mut() {
         register(&poll, c, 3)?;
     }
+    // Lockstep restart (docs/fail_safe.md, "Restart in lockstep"): the state after each
+    // step goes to the plant, which sends the last one back while it waits for a command,
+    // so a restarted controller continues where the killed one stopped.
+    let (state_pub, mut held) = match mode {
+        TimingMode::Lockstep => (
+            Some(node.publisher::<ControllerState>("controller_state", &reliable_qos())?),
+            Some(node.subscription::<ControllerState>("controller_state_held", &held_state_qos())?),
+        ),
+        TimingMode::RealTime => (None, None),
+    };
+    if let Some(h) = held.as_mut() {
+        register(&poll, h, 4)?;
+    }
     // Demands may come from several writers; every loop topic and /clock from one.
     // In real time a SIGKILLed plant stays in discovery for its 50 s lease: a restarted
     // one takes the feedback topics once the old writer was silent for max_input_age.
@@ -240,6 +288,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         one_writer(node.writer_check::<SupportingForce>("supporting_force", true, None)),
         one_writer(node.writer_check::<FluidPressure>("pressure", true, None)),
         node.writer_check::<Clock>("/clock", true, None),
+        node.writer_check::<ControllerState>("controller_state_held", true, None),
     ];
     let (diag_tx, mut diag_rx) = tokio::sync::mpsc::channel::<ControllerOutput>(256);
     let stop = Arc::new(AtomicBool::new(false));
@@ -250,9 +299,12 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         force,
         pressure,
         clock,
+        held,
         checks,
         cmd_pub,
+        state_pub,
         cmd_failed: brake_node::ros::SendFailures::new("valve_command"),
+        state_failed: brake_node::ros::SendFailures::new("controller_state"),
         frame: node.namespace.trim_start_matches('/').to_string(),
         diagnostics: diag_tx,
         stop: stop.clone(),

@@ -228,6 +228,9 @@ pub enum PlantInput {
     Malformed { topic: String, message: String },
     /// A sample refused for its writer (a second writer, a wrong type).
     Refused(Rejection),
+    /// `controller_state` (lockstep): the controller's state after the step it stamps,
+    /// kept for a restarted controller and sent back while the plant waits for a command.
+    ControllerState(brake_msgs::ControllerState),
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -243,6 +246,10 @@ pub enum PlantOutput {
     },
     /// A status for `/diagnostics`.
     Diagnostic(brake_node::diagnostics::Diagnostic),
+    /// `controller_state_held` (lockstep): the latest controller state received, sent
+    /// while the plant waits for a `valve_command` (docs/fail_safe.md, "Restart in
+    /// lockstep").
+    HeldControllerState(brake_msgs::ControllerState),
 }
 
 /// How a run ended (also the JSON of `node.summary_file`).
@@ -276,6 +283,11 @@ struct Inputs {
     /// back restarts sim time, it is not rejected).
     clock: InputGuard,
     demand: InputGuard,
+    /// `controller_state`: only order and a stamp not ahead of the step are judged here;
+    /// the controller that takes it back checks its values.
+    controller_state: InputGuard,
+    /// The latest controller state accepted.
+    held: Option<brake_msgs::ControllerState>,
     y: (i64, f64),
     /// When the last valid command was accepted (plant time [ns]).
     command_at: Option<i64>,
@@ -302,6 +314,8 @@ impl Inputs {
             demand: InputGuard::new("force_demand", age)
                 .with_unset_zero_stamps()
                 .with_max_future(cfg.node.max_future_stamp),
+            controller_state: InputGuard::new("controller_state", None).with_max_future(0.0),
+            held: None,
             y: (i64::MIN, 0.0),
             command_at: None,
             latest_demand: None,
@@ -334,6 +348,13 @@ impl Inputs {
                 let y = self.valve.record_from(w, StampUse::Stamped(s), r)?;
                 self.y = (stamp_ns, y);
                 self.command_at = now_ns.or(self.command_at);
+            }
+            PlantInput::ControllerState(m) => {
+                let s = m.header.stamp.as_nanos() as f64 * 1e-9;
+                let r = self.controller_state.judge(w, s, clock).map(|_| ());
+                self.controller_state
+                    .record_from(w, StampUse::Stamped(s), r)?;
+                self.held = Some(m);
             }
             PlantInput::Friction {
                 stamp_ns,
@@ -394,6 +415,7 @@ impl Inputs {
                     "friction" => &mut self.friction,
                     "suspension" => &mut self.suspension,
                     "/clock" => &mut self.clock,
+                    "controller_state" => &mut self.controller_state,
                     _ => &mut self.valve,
                 };
                 guard.record::<()>(0.0, Err(Rejection::Malformed { topic, message }))?;
@@ -404,6 +426,7 @@ impl Inputs {
                     "friction" => &mut self.friction,
                     "suspension" => &mut self.suspension,
                     "clock" => &mut self.clock,
+                    "controller_state" => &mut self.controller_state,
                     _ => &mut self.valve,
                 };
                 guard.count(&e);
@@ -421,9 +444,12 @@ impl Inputs {
             &self.clock,
             &self.demand,
         ];
+        // The held controller state is relayed, not used: its rejections count, its
+        // accepted samples stay out of `accepted` (inputs the plant steps with).
         (
             g.iter().map(|g| g.accepted).sum(),
-            g.iter().map(|g| g.rejected_total()).sum(),
+            g.iter().map(|g| g.rejected_total()).sum::<u64>()
+                + self.controller_state.rejected_total(),
         )
     }
 }
@@ -514,9 +540,24 @@ impl PlantCore {
         self.inputs.mu.0 >= t_ns && self.inputs.geometry.0 >= t_ns
     }
 
-    /// Whether the controller's `valve_command` of the step at `t_ns` arrived.
+    /// Whether the controller's `valve_command` of the step at `t_ns` arrived and, once
+    /// the controller publishes `controller_state`, that step's state too: the plant then
+    /// never steps past a state it does not hold, so the one it holds for a restarted
+    /// controller is always that of the step it waits on or of the step before, whatever
+    /// the order the two topics arrive in (a reliable reader holds samples behind a lost
+    /// one until the repair).
     pub fn has_command_of(&self, t_ns: i64) -> bool {
         self.inputs.y.0 == t_ns
+            && self
+                .inputs
+                .held
+                .as_ref()
+                .is_none_or(|h| h.header.stamp.as_nanos() == t_ns)
+    }
+
+    /// The latest controller state received (lockstep), for a restarted controller.
+    pub fn held_controller_state(&self) -> Option<&brake_msgs::ControllerState> {
+        self.inputs.held.as_ref()
     }
 
     /// The outputs of the current state at `t_ns` [ns] with the latest inputs, which are
@@ -664,6 +705,11 @@ fn wait_for(
             sent += 1;
             if at.topics == ["valve_command"] {
                 core.resends.1 += 1;
+                // While a command is awaited: the state the controller last published, so
+                // a restarted one continues from it (sent at each resend, like the outputs).
+                if let Some(h) = core.held_controller_state() {
+                    emit(io, PlantOutput::HeldControllerState(h.clone()))?;
+                }
             } else {
                 core.resends.0 += 1;
             }
@@ -868,7 +914,11 @@ fn lockstep(
         // generator, seeing the tick repeated, repeats the demand.
         let at = Awaited {
             t_ns,
-            what: "valve_command",
+            what: if core.held_controller_state().is_some() {
+                "valve_command and controller_state"
+            } else {
+                "valve_command"
+            },
             topics: &["valve_command"],
         };
         let ready = |c: &PlantCore| c.has_command_of(t_ns);

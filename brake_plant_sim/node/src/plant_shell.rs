@@ -7,7 +7,8 @@ use crate::plant::{
 };
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{
-    BrakeState, ForceDemand, Friction, Header, SupportingForce, Suspension, Time, ValveCommand,
+    BrakeState, ControllerState, ForceDemand, Friction, Header, SupportingForce, Suspension, Time,
+    ValveCommand,
 };
 use brake_node::ros::{
     forward, forward_from, reader_qos, shutdown_signal, wall_ns, writer_qos, RosNode,
@@ -67,8 +68,10 @@ struct Writers {
     force: Publisher<SupportingForce>,
     pressure: Publisher<FluidPressure>,
     state: Publisher<BrakeState>,
+    /// Lockstep: the controller's last state, for a restarted controller.
+    held: Option<Publisher<ControllerState>>,
     /// Samples each writer could not send.
-    failed: [brake_node::ros::SendFailures; 4],
+    failed: [brake_node::ros::SendFailures; 5],
 }
 
 /// The plant's readers (`/clock` is made with the forwarding, only when followed).
@@ -78,6 +81,8 @@ struct Readers {
     suspension: Subscription<Suspension>,
     /// Real time only: the demand the pressure fallback brakes to.
     demand: Option<Subscription<ForceDemand>>,
+    /// Lockstep only: the controller's state after each step.
+    controller_state: Option<Subscription<ControllerState>>,
 }
 
 /// Node and topics: the writers and readers of the plant, on the QoS of its settings.
@@ -95,8 +100,21 @@ fn open_topics(node: &mut RosNode, cfg: &PlantNodeConfig) -> anyhow::Result<(Wri
         force: node.publisher::<SupportingForce>("supporting_force", &fast_out)?,
         pressure: node.publisher::<FluidPressure>("pressure", &fast_out)?,
         state: node.publisher::<BrakeState>("brake_state", &out)?,
-        failed: ["/clock", "supporting_force", "pressure", "brake_state"]
-            .map(brake_node::ros::SendFailures::new),
+        held: match mode {
+            TimingMode::Lockstep => Some(node.publisher::<ControllerState>(
+                "controller_state_held",
+                &brake_node::ros::held_state_qos(),
+            )?),
+            TimingMode::RealTime => None,
+        },
+        failed: [
+            "/clock",
+            "supporting_force",
+            "pressure",
+            "brake_state",
+            "controller_state_held",
+        ]
+        .map(brake_node::ros::SendFailures::new),
     };
     let readers = Readers {
         valve: node.subscription::<ValveCommand>("valve_command", &fast_in)?,
@@ -108,6 +126,12 @@ fn open_topics(node: &mut RosNode, cfg: &PlantNodeConfig) -> anyhow::Result<(Wri
                 node.subscription::<ForceDemand>("force_demand", &brake_node::ros::reliable_qos())?,
             ),
             TimingMode::Lockstep => None,
+        },
+        controller_state: match mode {
+            TimingMode::Lockstep => {
+                Some(node.subscription::<ControllerState>("controller_state", &inp)?)
+            }
+            TimingMode::RealTime => None,
         },
     };
     Ok((writers, readers))
@@ -183,6 +207,11 @@ impl Writers {
                 };
                 self.failed[3].note(self.state.async_publish(msg).await);
             }
+            PlantOutput::HeldControllerState(m) => {
+                if let Some(p) = &self.held {
+                    self.failed[4].note(p.async_publish(m).await);
+                }
+            }
             PlantOutput::Diagnostic(d) => node.diagnose(&d, brake_node::ros::wall_stamp()).await,
         }
     }
@@ -223,12 +252,31 @@ fn forward_inputs(
     // A SIGKILLed node stays in discovery for its 50 s lease: in real time its restarted
     // successor takes a one-writer topic once the old writer was silent for the watchdog
     // time.
-    let silence = std::time::Duration::from_secs_f64(cfg.node.command_watchdog);
+    // In lockstep the loop stands still without a command, so a restarted controller's
+    // new writer takes valve_command and controller_state once the old one was silent
+    // for node.input_timeout (docs/fail_safe.md, "Restart in lockstep").
+    let silence = std::time::Duration::from_secs_f64(match cfg.node.mode {
+        TimingMode::RealTime => cfg.node.command_watchdog,
+        TimingMode::Lockstep => cfg.node.input_timeout,
+    });
     let one_writer = |check: brake_node::ingress::WriterCheck| match cfg.node.mode {
         TimingMode::RealTime => check.release_after_silence(silence),
         TimingMode::Lockstep => check,
     };
-    let check = one_writer(node.writer_check::<ValveCommand>("valve_command", true, None));
+    let controller_writer =
+        |check: brake_node::ingress::WriterCheck| check.release_after_silence(silence);
+    if let Some(sub) = readers.controller_state {
+        let check =
+            controller_writer(node.writer_check::<ControllerState>("controller_state", true, None));
+        forward(
+            sub,
+            "controller_state",
+            check,
+            tx.clone(),
+            PlantInput::ControllerState,
+        );
+    }
+    let check = controller_writer(node.writer_check::<ValveCommand>("valve_command", true, None));
     forward(
         readers.valve,
         "valve_command",

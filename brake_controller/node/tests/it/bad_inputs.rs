@@ -48,11 +48,18 @@ impl Harness {
     async fn send(&self, i: ControllerInput) {
         self.tx.send(i).await.unwrap();
     }
+    /// The next command or status (the lockstep state published before each command,
+    /// for a restarted controller, is skipped).
     async fn next(&mut self) -> ControllerOutput {
-        tokio::time::timeout(std::time::Duration::from_secs(5), self.rx.recv())
-            .await
-            .expect("controller answered")
-            .expect("channel open")
+        loop {
+            let o = tokio::time::timeout(std::time::Duration::from_secs(5), self.rx.recv())
+                .await
+                .expect("controller answered")
+                .expect("channel open");
+            if !matches!(o, ControllerOutput::State(_)) {
+                return o;
+            }
+        }
     }
     async fn expect_rejection(&mut self, i: ControllerInput, words: &str) {
         self.send(i.clone()).await;

@@ -48,6 +48,7 @@ fn drain(rx: &mut mpsc::Receiver<ControllerOutput>, seen: &mut Seen) {
                 seen.y = spool_position;
             }
             ControllerOutput::Diagnostic(d) => seen.diagnostics.push(d),
+            ControllerOutput::State(_) => {}
         }
     }
 }

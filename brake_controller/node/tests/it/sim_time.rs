@@ -30,6 +30,7 @@ async fn commands_within(
         match o {
             ControllerOutput::Command { stamp_ns, .. } => stamps.push(stamp_ns),
             ControllerOutput::Diagnostic(Diagnostic { message, .. }) => diags.push(message),
+            ControllerOutput::State(_) => {}
         }
     }
     (stamps, diags)
@@ -48,6 +49,7 @@ async fn first_commands(
             Ok(Some(ControllerOutput::Diagnostic(Diagnostic { message, .. }))) => {
                 diags.push(message)
             }
+            Ok(Some(ControllerOutput::State(_))) => {}
             _ => return (stamps, diags),
         }
     }

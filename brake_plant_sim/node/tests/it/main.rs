@@ -6,7 +6,9 @@ mod bad_inputs;
 #[allow(dead_code)]
 mod common;
 mod ingress_rig;
+mod lockstep_controller_restart;
 mod lockstep_matches_in_process;
+mod lockstep_plant_restart;
 mod lockstep_repeats_the_tick;
 mod lockstep_stall_is_reported;
 mod network_delay;

@@ -26,6 +26,9 @@ async fn states_within(rx: &mut mpsc::Receiver<PlantOutput>, wait: Duration) -> 
             PlantOutput::State { stamp_ns, .. } => stamps.push(stamp_ns),
             PlantOutput::Diagnostic(_) => diags += 1,
             PlantOutput::Clock { .. } => panic!("a real-time plant does not publish /clock"),
+            PlantOutput::HeldControllerState(_) => {
+                panic!("a real-time plant holds no controller state")
+            }
         }
     }
     (stamps, diags)
