@@ -365,7 +365,7 @@ mod tests {
     #[test]
     fn default_records_the_unit_and_the_globals() {
         let n = names(&RecorderConfig::default());
-        assert_eq!(n.len(), 9);
+        assert_eq!(n.len(), 10);
         assert!(n.contains(&"/brake/brake_state".to_string()));
         assert!(n.contains(&"/clock".to_string()));
     }
@@ -377,7 +377,7 @@ mod tests {
             ..Default::default()
         };
         let n = names(&cfg);
-        assert_eq!(n.len(), 16);
+        assert_eq!(n.len(), 18);
         assert!(n.contains(&"/car1/bogie1/disc2/valve_command".to_string()));
         let cfg = RecorderConfig {
             namespaces: "/car1/bogie1/disc1,/car1/bogie1/disc2".into(),
