@@ -46,6 +46,7 @@ fn selected_units_with_lz4_and_size_split_decode_in_both_readers() {
     for ns in ["/car1/bogie1/disc1", "/car1/bogie1/disc2"] {
         for t in [
             "brake_state",
+            "controller_state",
             "friction",
             "pressure",
             "supporting_force",
