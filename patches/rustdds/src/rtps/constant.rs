@@ -22,7 +22,11 @@ pub const CACHE_CLEAN_PERIOD: Duration = Duration::from_secs(4);
 // but a Reliable reader withholds every newer sample until the missing one is
 // repaired, and a KEEP_LAST reader may then drop the oldest of them before the
 // application reads them. Fast DDS uses 5 ms, Connext 0.
-pub const NACK_RESPONSE_DELAY: Duration = Duration::from_millis(5);
+// Patched (brake suite, PATCHES.md): 0, as Connext. A lockstep loop waits for every
+// repair, and 5 ms per lost datagram made 5 % loss cost 4-9x the clean wall time.
+// An ACKNACK that comes while a repair round for its reader is pending is still
+// served by that round (schedule_repair_data), so a burst gives no extra rounds.
+pub const NACK_RESPONSE_DELAY: Duration = Duration::ZERO;
 pub const NACK_SUPPRESSION_DURATION: Duration = Duration::from_millis(0);
 
 // Time between two repair rounds (SendRepairData, SendRepairFrags) for one
