@@ -6,13 +6,14 @@
 //! bit. Runs inside a private network namespace with only loopback. Figures printed here
 //! are the "Restart in lockstep" rows of docs/fail_safe.md.
 
+use super::lockstep_rig;
 use brake_msgs::standard::{DiagnosticArray, FluidPressure};
 use brake_msgs::SupportingForce;
 use brake_node::env::DiscoveryRange;
 use brake_node::ros::reliable_qos;
 use brake_test_kit::dds::{runtime, test_node};
 use brake_test_kit::netns::rerun_test_in_netns;
-use brake_test_kit::nodes::{scratch, spawn_node, Procs, Scratch};
+use brake_test_kit::nodes::{scratch, Procs, Scratch};
 use futures::StreamExt;
 use ros2_client::{MessageTypeName, Name};
 use std::collections::BTreeMap;
@@ -50,29 +51,15 @@ struct Run {
 }
 
 fn controller(dir: &Scratch, log: &str) -> Child {
-    spawn_node(
-        "brake_controller",
-        &[
-            "--ros-args",
-            "-p",
-            "node.wait_for_demand:=true",
-            "-p",
-            "node.restore_wait:=2.0",
-        ],
-        &dir.join(log),
-    )
+    lockstep_rig::controller(dir, log, &["node.restore_wait:=2.0"])
 }
 
 fn logs(dir: &Scratch) -> String {
-    ["plant", "controller", "controller2", "disturbance"]
-        .iter()
-        .map(|n| {
-            let text = std::fs::read_to_string(dir.join(format!("{n}.log"))).unwrap_or_default();
-            let tail: Vec<_> = text.lines().rev().take(15).collect();
-            format!("--- {n}\n{}", tail.join("\n"))
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
+    lockstep_rig::log_tails(
+        dir,
+        &["plant", "controller", "controller2", "disturbance"],
+        15,
+    )
 }
 
 /// One lockstep run of [`SCENARIO`]; with `kill`, the controller is SIGKILLed at
@@ -122,27 +109,10 @@ fn run(dir: &Scratch, kill: bool) -> Run {
         let diag = node
             .create_subscription::<DiagnosticArray>(&t_diag, None)
             .unwrap();
-        let sc = scenario_path.to_str().unwrap();
         let mut first = Some(controller(dir, "controller.log"));
         let mut procs = Procs::from(vec![
-            spawn_node(
-                "brake_disturbance",
-                &["--ros-args", "-p", &format!("scenario:={sc}")],
-                &dir.join("disturbance.log"),
-            ),
-            spawn_node(
-                "brake_plant_sim",
-                &[
-                    "--ros-args",
-                    "-p",
-                    "node.wait_for_disturbance:=true",
-                    "-p",
-                    "node.duration:=0.3",
-                    "-p",
-                    "node.wait_for_subscribers:=2",
-                ],
-                &dir.join("plant.log"),
-            ),
+            lockstep_rig::disturbance(dir, &scenario_path),
+            lockstep_rig::plant(dir, "plant.log", 0.3, &[]),
         ]);
         let mut r = Run::default();
         let mut fs = Box::pin(force.async_stream());

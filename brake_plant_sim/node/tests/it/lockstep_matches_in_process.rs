@@ -3,13 +3,14 @@
 //! scenario: the same F_S at every step to 1e-9 relative. Runs inside a private network
 //! namespace with only loopback.
 
+use super::lockstep_rig;
 use brake_msgs::SupportingForce;
 use brake_node::env::DiscoveryRange;
 use brake_node::ros::reliable_qos;
 use brake_plant_sim::scenario::Scenario;
 use brake_test_kit::dds::{runtime, test_node};
 use brake_test_kit::netns::rerun_test_in_netns;
-use brake_test_kit::nodes::{scratch, spawn_node, Procs};
+use brake_test_kit::nodes::{scratch, Procs};
 use futures::StreamExt;
 use ros2_client::{MessageTypeName, Name};
 use std::collections::BTreeMap;
@@ -56,31 +57,10 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
         let sub = node
             .create_subscription::<SupportingForce>(&topic, None)
             .unwrap();
-        let sc = scenario_path.to_str().unwrap();
         let _procs = Procs::from(vec![
-            spawn_node(
-                "brake_controller",
-                &["--ros-args", "-p", "node.wait_for_demand:=true"],
-                &dir.join("controller.log"),
-            ),
-            spawn_node(
-                "brake_disturbance",
-                &["--ros-args", "-p", &format!("scenario:={sc}")],
-                &dir.join("disturbance.log"),
-            ),
-            spawn_node(
-                "brake_plant_sim",
-                &[
-                    "--ros-args",
-                    "-p",
-                    "node.wait_for_disturbance:=true",
-                    "-p",
-                    "node.duration:=0.1",
-                    "-p",
-                    "node.wait_for_subscribers:=2",
-                ],
-                &dir.join("plant.log"),
-            ),
+            lockstep_rig::controller(&dir, "controller.log", &[]),
+            lockstep_rig::disturbance(&dir, &scenario_path),
+            lockstep_rig::plant(&dir, "plant.log", 0.1, &[]),
         ]);
         let mut got = BTreeMap::new();
         let mut stream = Box::pin(sub.async_stream());
@@ -99,24 +79,7 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
         }
         got
     });
-    let logs = || {
-        ["plant", "controller", "disturbance"]
-            .iter()
-            .map(|n| {
-                format!(
-                    "--- {n}\n{}",
-                    std::fs::read_to_string(dir.join(format!("{n}.log")))
-                        .unwrap_or_default()
-                        .lines()
-                        .rev()
-                        .take(15)
-                        .collect::<Vec<_>>()
-                        .join("\n")
-                )
-            })
-            .collect::<Vec<_>>()
-            .join("\n")
-    };
+    let logs = || lockstep_rig::log_tails(&dir, &["plant", "controller", "disturbance"], 15);
     assert_eq!(
         got.len(),
         reference.len(),

@@ -7,13 +7,14 @@
 //! mixed-up state; the run is to be started over (docs/fail_safe.md, "Restart in
 //! lockstep"). Runs inside a private network namespace with only loopback.
 
+use super::lockstep_rig;
 use brake_msgs::standard::DiagnosticArray;
 use brake_msgs::{SupportingForce, ValveCommand};
 use brake_node::env::DiscoveryRange;
 use brake_node::ros::reliable_qos;
 use brake_test_kit::dds::{runtime, test_node};
 use brake_test_kit::netns::rerun_test_in_netns;
-use brake_test_kit::nodes::{scratch, spawn_node, Procs, Scratch};
+use brake_test_kit::nodes::{scratch, Procs, Scratch};
 use futures::StreamExt;
 use ros2_client::{MessageTypeName, Name};
 use std::process::Child;
@@ -27,33 +28,11 @@ friction: {constant: {value: 0.38}}
 ";
 
 fn plant(dir: &Scratch, log: &str) -> Child {
-    spawn_node(
-        "brake_plant_sim",
-        &[
-            "--ros-args",
-            "-p",
-            "node.wait_for_disturbance:=true",
-            "-p",
-            "node.duration:=10.0",
-            "-p",
-            "node.wait_for_subscribers:=2",
-            "-p",
-            "node.input_timeout:=1.0",
-        ],
-        &dir.join(log),
-    )
+    lockstep_rig::plant(dir, log, 10.0, &["node.input_timeout:=1.0"])
 }
 
 fn logs(dir: &Scratch) -> String {
-    ["plant", "plant2", "controller", "disturbance"]
-        .iter()
-        .map(|n| {
-            let text = std::fs::read_to_string(dir.join(format!("{n}.log"))).unwrap_or_default();
-            let tail: Vec<_> = text.lines().rev().take(12).collect();
-            format!("--- {n}\n{}", tail.join("\n"))
-        })
-        .collect::<Vec<_>>()
-        .join("\n")
+    lockstep_rig::log_tails(dir, &["plant", "plant2", "controller", "disturbance"], 12)
 }
 
 #[test]
@@ -80,19 +59,10 @@ fn a_restarted_lockstep_plant_reports_the_stall_at_t0_and_steps_nothing() {
         let force = node.create_subscription::<SupportingForce>(&t_force, None).unwrap();
         let cmd = node.create_subscription::<ValveCommand>(&t_cmd, None).unwrap();
         let diag = node.create_subscription::<DiagnosticArray>(&t_diag, None).unwrap();
-        let sc = scenario_path.to_str().unwrap();
         let mut first = plant(&dir, "plant.log");
         let mut procs = Procs::from(vec![
-            spawn_node(
-                "brake_controller",
-                &["--ros-args", "-p", "node.wait_for_demand:=true"],
-                &dir.join("controller.log"),
-            ),
-            spawn_node(
-                "brake_disturbance",
-                &["--ros-args", "-p", &format!("scenario:={sc}")],
-                &dir.join("disturbance.log"),
-            ),
+            lockstep_rig::controller(&dir, "controller.log", &[]),
+            lockstep_rig::disturbance(&dir, &scenario_path),
         ]);
         let (mut fs, mut cs, mut ds) = (
             Box::pin(force.async_stream()),

@@ -10,6 +10,7 @@ mod lockstep_controller_restart;
 mod lockstep_matches_in_process;
 mod lockstep_plant_restart;
 mod lockstep_repeats_the_tick;
+mod lockstep_rig;
 mod lockstep_stall_is_reported;
 mod network_delay;
 mod network_faults;

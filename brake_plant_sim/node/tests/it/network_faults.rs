@@ -6,6 +6,7 @@
 //! rejected. Wall-time ratios are measured by `scripts/measure_netfault_lockstep.sh`, not
 //! asserted here. One test per fault family.
 
+use super::lockstep_rig;
 use brake_msgs::SupportingForce;
 use brake_node::env::DiscoveryRange;
 use brake_node::ros::reliable_qos;
@@ -13,7 +14,7 @@ use brake_plant_sim::scenario::Scenario;
 use brake_test_kit::dds::{runtime, test_node};
 use brake_test_kit::netfault::{probe, unavailable, Fault, Kind};
 use brake_test_kit::netns::rerun_test_in_netns;
-use brake_test_kit::nodes::{scratch, spawn_node, Procs};
+use brake_test_kit::nodes::{scratch, Procs};
 use futures::StreamExt;
 use ros2_client::{MessageTypeName, Name};
 use std::collections::BTreeMap;
@@ -97,37 +98,16 @@ pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize, [u32; 3
         let sub = node
             .create_subscription::<SupportingForce>(&topic, None)
             .unwrap();
-        let sc = scenario_path.to_str().unwrap();
-        let dur = format!("node.duration:={duration}");
         let sum = format!("node.summary_file:={}", summary.display());
         let procs = Procs::from(vec![
-            spawn_node(
-                "brake_controller",
-                &["--ros-args", "-p", "node.wait_for_demand:=true"],
-                &dir.join("controller.log"),
-            ),
-            spawn_node(
-                "brake_disturbance",
-                &["--ros-args", "-p", &format!("scenario:={sc}")],
-                &dir.join("disturbance.log"),
-            ),
-            spawn_node(
-                "brake_plant_sim",
-                &[
-                    "--ros-args",
-                    "-p",
-                    "node.wait_for_disturbance:=true",
-                    "-p",
-                    &dur,
-                    "-p",
-                    &sum,
-                    "-p",
-                    "node.wait_for_subscribers:=2",
-                    // The writers stay for the test's reader to repair the last steps.
-                    "-p",
-                    "node.at_end:=stay_until_signal",
-                ],
-                &dir.join("plant.log"),
+            lockstep_rig::controller(&dir, "controller.log", &[]),
+            lockstep_rig::disturbance(&dir, &scenario_path),
+            lockstep_rig::plant(
+                &dir,
+                "plant.log",
+                duration,
+                // The writers stay for the test's reader to repair the last steps.
+                &[&sum, "node.at_end:=stay_until_signal"],
             ),
         ]);
         let pids = [procs.0[0].id(), procs.0[1].id(), procs.0[2].id()];
