@@ -93,10 +93,12 @@ fn late_feedback_falls_back_then_closes_within_a_window() {
         assert_eq!(fb_stop, n_stop, "closed-loop commands on frozen feedback");
         if was_closed {
             let closed = closed.unwrap_or_else(|| panic!("never closed again\n{}", logs(&dir)));
-            // The late samples leave the 1 s window 1 s after the stop; 0.5 s for
-            // scheduling.
+            // The late samples leave the 1 s window 1 s after the last of them. On a
+            // loaded host the plant's first samples after the SIGCONT come late too
+            // (CI: closed 1.66 s after it), so 1 s for those and the scheduling; the
+            // defect this rules out is a loop that never closes again.
             assert!(
-                closed - t_cont <= Duration::from_millis(1500),
+                closed - t_cont <= Duration::from_millis(2000),
                 "closed {:?} after SIGCONT",
                 closed - t_cont
             );
