@@ -68,12 +68,12 @@ impl Diagnostic {
 }
 
 /// The rate limit of one component's `/diagnostics` status: at most one per `interval`,
-/// except that a level above the highest one sent in the current interval goes out at
-/// once, so an ERROR is never held back by a recent OK. Within a level a component may
-/// rank its states ([`StatusGate::admit_ranked`]): a rise in rank goes out at once too
-/// (the controller's "plant lost" after its "feedback stale", both ERROR). A new rise
-/// after the state came down (lost, recovered, lost again) goes out at once as well,
-/// once a tenth of the interval has passed since the last status sent: otherwise a
+/// except that a level above the last one sent goes out at once, so an ERROR is never
+/// held back by a recent OK. Within a level a component may rank its states
+/// ([`StatusGate::admit_ranked`]): a rise in rank goes out at once too (the controller's
+/// "plant lost" after its "feedback stale", both ERROR). A new rise after the state came
+/// down below the last status sent (lost, recovered, lost again) goes out at once as
+/// well, once a tenth of the interval has passed since that status: otherwise a
 /// "plant lost" at start-up would hold back the next real loss for up to the interval.
 /// Changes in between are counted and go out with the next periodic status. A state
 /// flapping at the loop's rate thus gives at most about a dozen statuses a second (the
@@ -83,7 +83,7 @@ impl Diagnostic {
 pub struct StatusGate {
     interval_ns: i64,
     last_periodic_ns: Option<i64>,
-    /// Highest (level, rank) sent since the last periodic status.
+    /// (level, rank) of the last status sent.
     sent: (Level, u8),
     /// Lowest (level, rank) seen since the last status sent.
     low: (Level, u8),
@@ -116,8 +116,8 @@ impl StatusGate {
         self.admit_ranked(now, level, 0, changed)
     }
 
-    /// [`StatusGate::admit`] with a `rank` within the level: a status above the highest
-    /// (level, rank) sent in this interval goes out at once.
+    /// [`StatusGate::admit`] with a `rank` within the level: a status above the last
+    /// (level, rank) sent goes out at once.
     pub fn admit_ranked(&mut self, now: i64, level: Level, rank: u8, changed: bool) -> Option<u64> {
         let periodic = self.due(now);
         let state = (level, rank);
@@ -125,10 +125,8 @@ impl StatusGate {
         if periodic || (changed && (state > self.sent || (state > self.low && rearmed))) {
             if periodic {
                 self.last_periodic_ns = Some(now);
-                self.sent = state;
-            } else {
-                self.sent = self.sent.max(state);
             }
+            self.sent = state;
             self.low = state;
             self.last_sent_ns = now;
             return Some(std::mem::take(&mut self.held));
@@ -200,7 +198,9 @@ mod tests {
         assert_eq!(g.admit_ranked(100 * ms, Level::Error, 2, true), Some(0));
         assert_eq!(g.admit_ranked(120 * ms, Level::Ok, 0, true), None);
         assert_eq!(g.admit_ranked(600 * ms, Level::Error, 1, true), Some(1));
-        assert_eq!(g.admit_ranked(700 * ms, Level::Error, 2, true), Some(0));
+        // Lost 98 ms after that stale (the lost age after the margin): a rise over the
+        // last status sent, so at once, rearmed or not (was held up to the interval).
+        assert_eq!(g.admit_ranked(698 * ms, Level::Error, 2, true), Some(0));
     }
 
     /// A state flapping every tick at 2 kHz for 10 s gives at most a few statuses a
