@@ -29,6 +29,29 @@ pub const CACHE_CLEAN_PERIOD: Duration = Duration::from_secs(4);
 pub const NACK_RESPONSE_DELAY: Duration = Duration::ZERO;
 pub const NACK_SUPPRESSION_DURATION: Duration = Duration::from_millis(0);
 
+// Patched (brake suite, PATCHES.md): a reliable reader that has every sample a
+// HEARTBEAT announces acknowledges it at once only if its last ACKNACK to that
+// writer is at least this old; otherwise one ACKNACK goes out when this much time
+// has passed since the last one (RTPS 8.4.2.3.1: "The response may be delayed to
+// avoid message storms"). RustDDS piggybacks a heartbeat that asks for an answer on
+// every reliable DATA, so without this every sample costs a datagram back and its
+// handling on both event loops. A reader that misses a sample still NACKs at once.
+// Fast DDS's default heartbeat response delay is 5 ms too. The environment variable
+// RUSTDDS_ACKNACK_COALESCING_MS overrides it (read once; 0 turns coalescing off, for
+// measuring it side by side).
+pub fn acknack_coalescing_period() -> std::time::Duration {
+  static PERIOD: std::sync::OnceLock<std::time::Duration> = std::sync::OnceLock::new();
+  *PERIOD.get_or_init(|| {
+    std::env::var("RUSTDDS_ACKNACK_COALESCING_MS")
+      .ok()
+      .and_then(|v| v.trim().parse::<f64>().ok())
+      .filter(|ms| ms.is_finite() && (0.0..=1000.0).contains(ms))
+      .map_or(std::time::Duration::from_millis(5), |ms| {
+        std::time::Duration::from_secs_f64(ms / 1000.0)
+      })
+  })
+}
+
 // Time between two repair rounds (SendRepairData, SendRepairFrags) for one
 // reader, and the backoff while the reader's send socket has queued control
 // datagrams. A Writer with a finite, positive Deadline uses a fifth of it,

@@ -66,6 +66,9 @@ use crate::no_security::SecurityPluginsHandle;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum TimedEvent {
   DeadlineMissedCheck,
+  // Patched (brake suite, PATCHES.md): send the positive ACKNACK held back for
+  // this writer by ACKNACK coalescing.
+  DeferredAckNack(GUID),
 }
 
 // Some pieces necessary to construct a reader.
@@ -324,7 +327,44 @@ impl Reader {
         self.handle_requested_deadline_event();
         self.set_requested_deadline_check_timer(); // re-prime timer
       }
+      TimedEvent::DeferredAckNack(writer_guid) => self.send_deferred_acknack(writer_guid),
     }
+  }
+
+  // Patched (brake suite, PATCHES.md): the positive ACKNACK that coalescing held
+  // back, with what is acknowledgeable now. A NACK in the meantime (a missing
+  // sample) already went out at once and cleared the flag.
+  fn send_deferred_acknack(&mut self, writer_guid: GUID) {
+    let reader_id = self.entity_id();
+    let Some(wp) = self.matched_writers.get_mut(&writer_guid) else {
+      return;
+    };
+    if !wp.acknack_deferred {
+      return;
+    }
+    wp.acknack_deferred = false;
+    wp.last_acknack_sent = Some(std::time::Instant::now());
+    let acknack = AckNack {
+      reader_id,
+      writer_id: writer_guid.entity_id,
+      reader_sn_state: SequenceNumberSet::new_empty(wp.all_ackable_before()),
+      count: wp.next_ack_nack_sequence_number(),
+    };
+    let mut locators = std::mem::take(&mut wp.deferred_reply_locators);
+    if locators.is_empty() {
+      locators = wp.unicast_locator_list.clone();
+    }
+    let flags = BitFlags::<ACKNACK_Flags>::from_flag(ACKNACK_Flags::Endianness)
+      | BitFlags::<ACKNACK_Flags>::from_flag(ACKNACK_Flags::Final);
+    self.send_acknack_to(
+      flags,
+      acknack,
+      InfoDestination {
+        guid_prefix: writer_guid.prefix,
+      },
+      &locators,
+      writer_guid,
+    );
   }
 
   pub fn process_command(&mut self) {
@@ -950,6 +990,34 @@ impl Reader {
         // having received all the data samples or may indicate that some data
         // samples are missing. The response may be delayed to avoid message storms.
 
+        // Patched (brake suite, PATCHES.md): ACKNACK coalescing. Nothing is missing
+        // and an ACKNACK went to this writer less than the coalescing period ago: hold
+        // this one back; the timer sends one positive ACKNACK for all held back.
+        if missing_seqnums.is_empty() && !final_flag_set {
+          let now = std::time::Instant::now();
+          if let Some(due) = writer_proxy
+            .last_acknack_sent
+            .map(|t| t + crate::rtps::constant::acknack_coalescing_period())
+            .filter(|due| now < *due)
+          {
+            if !writer_proxy.acknack_deferred {
+              writer_proxy.acknack_deferred = true;
+              writer_proxy.deferred_reply_locators = match mr_state.unicast_reply_locator_list {
+                [] | [Locator::Invalid] => writer_proxy.unicast_locator_list.clone(),
+                others => others.to_vec(),
+              };
+              this.timed_event_timer.borrow_mut().set_timeout(
+                due - now,
+                DpTimerEvent::Reader {
+                  entity_id: this.my_guid.entity_id,
+                  event: TimedEvent::DeferredAckNack(writer_guid),
+                },
+              );
+            }
+            return false;
+          }
+        }
+
         if !missing_seqnums.is_empty() || !final_flag_set {
           let mut partially_received = Vec::new();
           // report of what we have.
@@ -1058,6 +1126,10 @@ impl Reader {
             );
           }
 
+          // Patched (brake suite, PATCHES.md): ACKNACK coalescing bookkeeping; this
+          // one also answers any held back.
+          writer_proxy.last_acknack_sent = Some(std::time::Instant::now());
+          writer_proxy.acknack_deferred = false;
           this.send_acknack_to(
             acknack_flags,
             response_ack_nack,
@@ -1803,6 +1875,49 @@ mod tests {
       .matched_writer(writer_guid)
       .expect("Did not find a matched writer");
     assert_eq!(writer_proxy.sent_ack_nack_count, 3);
+
+    // 8. Patched (brake suite, PATCHES.md): ACKNACK coalescing. The last ACKNACK
+    // counts as just sent (set ahead of now, so that a stalled test host cannot let
+    // the period run out between the calls below).
+    let hold = |reader: &mut Reader| {
+      reader
+        .matched_writers
+        .get_mut(&writer_guid)
+        .unwrap()
+        .last_acknack_sent = Some(std::time::Instant::now() + StdDuration::from_secs(10));
+    };
+    let acks = |reader: &Reader| {
+      let wp = reader.matched_writer(writer_guid).unwrap();
+      (wp.sent_ack_nack_count, wp.acknack_deferred)
+    };
+    hold(&mut reader);
+    // Nothing missing (the writer has nothing before 4): held back, one pending.
+    let hb_3 = Heartbeat {
+      reader_id: reader.entity_id(),
+      writer_id: writer_guid.entity_id,
+      first_sn: SequenceNumber::new(4),
+      last_sn: SequenceNumber::new(3),
+      count: 4,
+    };
+    assert!(!reader.handle_heartbeat_msg(&hb_3, false, &mr_state));
+    assert_eq!(acks(&reader), (3, true));
+    let hb_4 = Heartbeat { count: 5, ..hb_3 };
+    assert!(!reader.handle_heartbeat_msg(&hb_4, false, &mr_state));
+    assert_eq!(acks(&reader), (3, true));
+    // The timer sends one positive ACKNACK for both; a second expiry sends nothing.
+    reader.handle_timed_event(TimedEvent::DeferredAckNack(writer_guid));
+    assert_eq!(acks(&reader), (4, false));
+    reader.handle_timed_event(TimedEvent::DeferredAckNack(writer_guid));
+    assert_eq!(acks(&reader), (4, false));
+    // A missing sample is NACKed at once, within the period too.
+    hold(&mut reader);
+    let hb_5 = Heartbeat {
+      last_sn: SequenceNumber::new(5),
+      count: 6,
+      ..hb_3
+    };
+    assert!(reader.handle_heartbeat_msg(&hb_5, false, &mr_state));
+    assert_eq!(acks(&reader), (5, false));
   }
 
   #[test]

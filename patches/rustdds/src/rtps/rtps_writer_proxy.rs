@@ -75,6 +75,13 @@ pub(crate) struct RtpsWriterProxy {
   // These are used for quick tracking of
   last_received_sequence_number: SequenceNumber,
   last_received_timestamp: Timestamp,
+
+  // Patched (brake suite, PATCHES.md): ACKNACK coalescing. When the last ACKNACK to
+  // this writer went out, whether a positive one is held back for the coalescing
+  // timer, and where to send it (the reply locators of the heartbeat it answers).
+  pub last_acknack_sent: Option<std::time::Instant>,
+  pub acknack_deferred: bool,
+  pub deferred_reply_locators: Vec<Locator>,
 }
 
 impl RtpsWriterProxy {
@@ -97,6 +104,9 @@ impl RtpsWriterProxy {
       ack_base: SequenceNumber::new(1),
       last_received_sequence_number: SequenceNumber::new(0),
       last_received_timestamp: Timestamp::INVALID,
+      last_acknack_sent: None,
+      acknack_deferred: false,
+      deferred_reply_locators: Vec::new(),
     }
   }
 
@@ -331,6 +341,9 @@ impl RtpsWriterProxy {
       ack_base: SequenceNumber::default(),
       last_received_sequence_number: SequenceNumber::new(0),
       last_received_timestamp: Timestamp::INVALID,
+      last_acknack_sent: None,
+      acknack_deferred: false,
+      deferred_reply_locators: Vec::new(),
     }
   } // fn
 
