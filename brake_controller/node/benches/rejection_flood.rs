@@ -2,20 +2,25 @@
 //! inside a private network namespace (loopback only).
 //!
 //! Each round runs the loop (plant and controller processes, default parameters, a
-//! constant 1570.8 N demand) in both timing modes, each twice: undisturbed, then with a
+//! constant 1570.8 N demand) in both timing modes, each three times: undisturbed; with a
 //! second writer publishing `ForceDemand { force: NaN }` on absolute 0.1 ms deadlines
-//! (10 kHz) from the loop's first step to its last. The flood's writer has a DDS
-//! participant of its own (as a second program on the network would), so the bench's
-//! measuring readers do not share its event loop. Every flood sample is rejected by the
-//! controller. Per run: the loop's rate (the controller's `valve_command` arrivals per
-//! second at a best-effort reader, which cannot slow the writer; one command per step in
-//! both modes), the controller's log lines about rejected samples, its `/diagnostics`
-//! arrays and, in real time, its missed periods. The table gives the medians over the
-//! rounds and the flood/undisturbed ratio of the rates per mode.
+//! (10 kHz) from the loop's first step to its last; and with the same flood aimed at a
+//! bystander, a second controller process in namespace `/bystander` that is not in the
+//! loop. The flood's writer has a DDS participant of its own (as a second program on the
+//! network would), so the bench's measuring readers do not share its event loop. Every
+//! flood sample is rejected by the controller it reaches. The bystander runs in all
+//! three runs (idle but for the flood), so the runs differ only in where the flood goes.
+//! Per run: the loop's rate (the controller's `valve_command` arrivals per second at a
+//! best-effort reader, which cannot slow the writer; one command per step in both
+//! modes), the controller's log lines about rejected samples, its `/diagnostics` arrays
+//! and, in real time, its missed periods. The table gives the medians over the rounds
+//! and the ratios of the rates per mode.
 //!
 //! - **lockstep**: the plant waits for each answer, so the rate is the loop's throughput;
 //!   it is bounded by the CPU the loop's processes get next to the flood's sender and
-//!   receiver on the same cores.
+//!   receiver on the same cores. The bystander run puts that load on the machine without
+//!   touching the loop's processes, so flooded / bystander is what the loop's own
+//!   handling of the rejected samples costs it.
 //! - **real time** (2 kHz, 0.5 ms exchange period): the nodes tick on wall-clock
 //!   deadlines; the rate is how many of them the controller keeps under the flood.
 //!
@@ -23,9 +28,11 @@
 //! `BRAKE_BENCH_ROUNDS` (default 3), `BRAKE_BENCH_FLOOD_STEPS` (lockstep steps per run,
 //! default 30 000, about 10-40 s of wall time), `BRAKE_BENCH_FLOOD_SECONDS` (real-time
 //! seconds per run, default 10), `BRAKE_BENCH_FLOOD_HZ` (default 10 000),
-//! `BRAKE_BENCH_FLOOD_MODES` (`lockstep,real_time`).
-//! The flood's own sender shares the machine's cores with the loop, so the figure is an
-//! upper bound on what the rejections themselves cost.
+//! `BRAKE_BENCH_FLOOD_MODES` (`lockstep,real_time`), `BRAKE_BENCH_FLOOD_CPUS` (`shared`,
+//! the default: every process on both cores; `split`: the loop's plant and controller on
+//! CPU 0, this process (flood writer, measuring readers) and the bystander on CPU 1, as
+//! if the flood came from another computer, so flooded / undisturbed is then what the
+//! flood costs the loop's own processes).
 
 mod common;
 
@@ -33,7 +40,7 @@ use brake_msgs::standard::DiagnosticArray;
 use brake_msgs::{ForceDemand, Header, ValveCommand};
 use brake_node::ros::{latest_qos, reliable_qos};
 use brake_node::rt::{RealTimeSettings, Ticker};
-use common::{bench_node, env_f64, pct, reader_thread, spawn, topic};
+use common::{bench_node, env_f64, pct, reader_thread, spawn_in, topic};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -41,6 +48,61 @@ use std::time::{Duration, Instant};
 const DEMAND_N: f64 = 1570.8;
 /// Real-time exchange period [s] (2 kHz, as in the `dds_loop` bench).
 const RT_STEP_S: f64 = 0.0005;
+
+/// Where the flood goes.
+#[derive(Clone, Copy, PartialEq)]
+enum FloodAt {
+    /// No flood.
+    Nobody,
+    /// The loop's controller (`/brake/force_demand`).
+    Loop,
+    /// The bystander controller (`/bystander/force_demand`).
+    Bystander,
+}
+
+impl FloodAt {
+    fn namespace(self) -> &'static str {
+        match self {
+            FloodAt::Bystander => "/bystander",
+            _ => "/brake",
+        }
+    }
+}
+
+/// Which CPUs the processes run on (`taskset -c` lists; `None`: any).
+#[derive(Clone, Copy)]
+struct Cpus {
+    /// The loop's plant and controller.
+    the_loop: Option<&'static str>,
+    /// Everything else: the bystander controller (this process is pinned in `main`).
+    rest: Option<&'static str>,
+}
+
+impl Cpus {
+    /// `BRAKE_BENCH_FLOOD_CPUS=split`: the loop on CPU 0, the rest on CPU 1, as if the
+    /// flood came from another computer; otherwise (`shared`, the default) all share both.
+    fn from_env() -> Self {
+        match std::env::var("BRAKE_BENCH_FLOOD_CPUS").as_deref() {
+            Ok("split") => Cpus {
+                the_loop: Some("0"),
+                rest: Some("1"),
+            },
+            _ => Cpus {
+                the_loop: None,
+                rest: None,
+            },
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self.the_loop {
+            Some(_) => {
+                "split (the loop on CPU 0; flood writer, measuring readers and bystander on CPU 1)"
+            }
+            None => "shared (every process on both CPUs)",
+        }
+    }
+}
 
 #[derive(Clone, Copy, PartialEq)]
 enum Mode {
@@ -81,8 +143,15 @@ struct Run {
 }
 
 /// One run of `mode` for `length` (lockstep steps, or real-time seconds), flooded at
-/// `flood_hz` (0: undisturbed).
-fn run(tag: &str, mode: Mode, length: f64, flood_hz: f64, logs: &std::path::Path) -> Run {
+/// `flood_hz` at `at`.
+fn run(
+    tag: &str,
+    mode: Mode,
+    length: f64,
+    (at, flood_hz): (FloodAt, f64),
+    cpus: Cpus,
+    logs: &std::path::Path,
+) -> Run {
     let tag = format!("{}_{tag}", mode.name());
     let (_ctx, mut node) = bench_node(&format!("bench_flood_{tag}"));
     let stop = Arc::new(AtomicBool::new(false));
@@ -113,21 +182,22 @@ fn run(tag: &str, mode: Mode, length: f64, flood_hz: f64, logs: &std::path::Path
     let arrays = Arc::new(AtomicU64::new(0));
     let missed = Arc::new(Mutex::new(f64::NAN));
     let (n, m2) = (arrays.clone(), missed.clone());
+    // Arrays of the controller the flood reaches; missed periods of the loop's.
+    let flooded_name = format!("{}/brake_controller", at.namespace());
     let diag_reader = reader_thread(
         node.create_subscription::<DiagnosticArray>(&dt, None)
             .unwrap(),
         stop.clone(),
         RealTimeSettings::default(),
         move |m: DiagnosticArray| {
-            let mine: Vec<_> = m
-                .status
-                .iter()
-                .filter(|s| s.name.ends_with("/brake_controller"))
-                .collect();
-            if !mine.is_empty() {
+            if m.status.iter().any(|s| s.name == flooded_name) {
                 n.fetch_add(1, Ordering::Relaxed);
             }
-            for s in mine {
+            for s in m
+                .status
+                .iter()
+                .filter(|s| s.name == "/brake/brake_controller")
+            {
                 if let Some(v) = s.values.iter().find(|k| k.key == "missed_periods") {
                     *m2.lock().unwrap() = v.value.parse().unwrap_or(f64::NAN);
                 }
@@ -149,7 +219,7 @@ fn run(tag: &str, mode: Mode, length: f64, flood_hz: f64, logs: &std::path::Path
     let (_flood_ctx, mut flood_node) = bench_node(&format!("bench_flood_sender_{tag}"));
     let flood_topic = topic(
         &mut flood_node,
-        "/brake",
+        at.namespace(),
         "force_demand",
         "brake_msgs",
         "ForceDemand",
@@ -159,10 +229,19 @@ fn run(tag: &str, mode: Mode, length: f64, flood_hz: f64, logs: &std::path::Path
         .create_publisher::<ForceDemand>(&flood_topic, None)
         .unwrap();
     let controller_log = logs.join(format!("{tag}_controller.log"));
-    let _controller = spawn(
+    let _controller = spawn_in(
         env!("CARGO_BIN_EXE_brake_controller"),
+        None,
+        cpus.the_loop,
         &mode.args(),
         &controller_log.to_string_lossy(),
+    );
+    let _bystander = spawn_in(
+        env!("CARGO_BIN_EXE_brake_controller"),
+        Some("/bystander"),
+        cpus.rest,
+        &mode.args(),
+        &logs.join(format!("{tag}_bystander.log")).to_string_lossy(),
     );
     let t = Instant::now();
     while (demand.get_subscription_count(&node) == 0
@@ -183,8 +262,10 @@ fn run(tag: &str, mode: Mode, length: f64, flood_hz: f64, logs: &std::path::Path
     let mut plant_args = mode.args();
     plant_args.push(format!("node.duration:={duration_s}"));
     let plant_bin = brake_test_kit::netns::sibling_binary("brake_plant_sim");
-    let mut plant = spawn(
+    let mut plant = spawn_in(
         &plant_bin.to_string_lossy(),
+        None,
+        cpus.the_loop,
         &plant_args,
         &logs.join(format!("{tag}_plant.log")).to_string_lossy(),
     );
@@ -194,7 +275,7 @@ fn run(tag: &str, mode: Mode, length: f64, flood_hz: f64, logs: &std::path::Path
         std::thread::sleep(Duration::from_millis(1));
     }
     let flood_stop = Arc::new(AtomicBool::new(false));
-    let sender = (flood_hz > 0.0).then(|| {
+    let sender = (at != FloodAt::Nobody && flood_hz > 0.0).then(|| {
         let flood_stop = flood_stop.clone();
         std::thread::spawn(move || {
             let mut ticker = Ticker::new((1e9 / flood_hz) as i64, 0);
@@ -240,7 +321,12 @@ fn run(tag: &str, mode: Mode, length: f64, flood_hz: f64, logs: &std::path::Path
     } else {
         f64::NAN
     };
-    let log_lines = std::fs::read_to_string(&controller_log)
+    // The log of the controller the flood reached.
+    let flooded_log = match at {
+        FloodAt::Bystander => logs.join(format!("{tag}_bystander.log")),
+        _ => controller_log,
+    };
+    let log_lines = std::fs::read_to_string(&flooded_log)
         .unwrap_or_default()
         .lines()
         .filter(|l| l.contains("rejected sample"))
@@ -262,6 +348,10 @@ fn main() {
         return;
     }
     common::enter_private_netns();
+    let cpus = Cpus::from_env();
+    if let Some(c) = cpus.rest {
+        common::pin_this_process(c);
+    }
     let rounds = env_f64("BRAKE_BENCH_ROUNDS", 3.0).max(1.0) as usize;
     let steps = env_f64("BRAKE_BENCH_FLOOD_STEPS", 30_000.0);
     let seconds = env_f64("BRAKE_BENCH_FLOOD_SECONDS", 10.0);
@@ -278,25 +368,54 @@ fn main() {
     let logs = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("rejection_flood");
     std::fs::create_dir_all(&logs).unwrap();
     println!(
-        "rejection_flood: {rounds} rounds of {steps} lockstep steps / {seconds} s of real time, undisturbed then under a {hz} Hz NaN-demand flood; node logs in {}",
+        "rejection_flood: {rounds} rounds of {steps} lockstep steps / {seconds} s of real time, undisturbed then under a {hz} Hz NaN-demand flood; CPUs {}; node logs in {}",
+        cpus.name(),
         logs.display()
     );
-    let mut results: Vec<(Mode, Vec<Run>, Vec<Run>)> =
-        modes.iter().map(|&m| (m, Vec::new(), Vec::new())).collect();
+    // Per mode: the undisturbed, flooded and bystander-flooded runs of every round.
+    let mut results: Vec<(Mode, [Vec<Run>; 3])> =
+        modes.iter().map(|&m| (m, Default::default())).collect();
     for r in 0..rounds {
-        for (mode, calm, flooded) in results.iter_mut() {
+        for (mode, [calm, flooded, beside]) in results.iter_mut() {
             let length = match mode {
                 Mode::Lockstep => steps,
                 Mode::RealTime => seconds,
             };
-            calm.push(run(&format!("calm{r}"), *mode, length, 0.0, &logs));
-            flooded.push(run(&format!("flood{r}"), *mode, length, hz, &logs));
-            let (c, f) = (calm.last().unwrap(), flooded.last().unwrap());
+            calm.push(run(
+                &format!("calm{r}"),
+                *mode,
+                length,
+                (FloodAt::Nobody, 0.0),
+                cpus,
+                &logs,
+            ));
+            flooded.push(run(
+                &format!("flood{r}"),
+                *mode,
+                length,
+                (FloodAt::Loop, hz),
+                cpus,
+                &logs,
+            ));
+            beside.push(run(
+                &format!("beside{r}"),
+                *mode,
+                length,
+                (FloodAt::Bystander, hz),
+                cpus,
+                &logs,
+            ));
+            let (c, f, b) = (
+                calm.last().unwrap(),
+                flooded.last().unwrap(),
+                beside.last().unwrap(),
+            );
             println!(
-                "round {r} {}: {:.0} -> {:.0} steps/s; flood {} samples in {:.1} s ({:.0} Hz), {} log lines, {} diagnostics arrays, missed periods {} (undisturbed: {} lines, {} arrays, missed {})",
+                "round {r} {}: {:.0} -> {:.0} steps/s (flood at the bystander: {:.0}); flood {} samples in {:.1} s ({:.0} Hz), {} log lines, {} diagnostics arrays, missed periods {} (undisturbed: {} lines, {} arrays, missed {})",
                 mode.name(),
                 c.steps_per_s,
                 f.steps_per_s,
+                b.steps_per_s,
                 f.flood_sent,
                 f.flood_seconds,
                 f.flood_sent as f64 / f.flood_seconds.max(1e-9),
@@ -312,8 +431,11 @@ fn main() {
     let med = |v: &[Run], f: fn(&Run) -> f64| pct(&mut v.iter().map(f).collect::<Vec<_>>(), 0.5);
     println!("\n| mode | run | steps/s (median) | flood rate [Hz] | flood length [s] | controller log lines | controller /diagnostics arrays | missed periods |");
     println!("|---|---|---|---|---|---|---|---|");
-    for (mode, calm, flooded) in &results {
-        for (name, v) in [("undisturbed", calm), ("flooded", flooded)] {
+    for (mode, runs) in &results {
+        for (name, v) in ["undisturbed", "flooded", "flood at the bystander"]
+            .iter()
+            .zip(runs)
+        {
             println!(
                 "| {} | {name} | {:.0} | {:.0} | {:.1} | {:.0} | {:.0} | {:.0} |",
                 mode.name(),
@@ -327,16 +449,16 @@ fn main() {
         }
     }
     println!();
-    for (mode, calm, flooded) in &results {
-        let (c, f) = (
-            med(calm, |r| r.steps_per_s),
-            med(flooded, |r| r.steps_per_s),
-        );
+    for (mode, [calm, flooded, beside]) in &results {
+        let rate = |v: &[Run]| med(v, |r| r.steps_per_s);
+        let (c, f, b) = (rate(calm), rate(flooded), rate(beside));
         println!(
-            "{}: flooded / undisturbed loop rate: {:.3} (drop {:.1} %)",
+            "{}: flooded / undisturbed loop rate: {:.3} (drop {:.1} %); flooded / flood at the bystander: {:.3} (drop {:.1} %, what the loop's own rejections cost)",
             mode.name(),
             f / c,
-            100.0 * (1.0 - f / c)
+            100.0 * (1.0 - f / c),
+            f / b,
+            100.0 * (1.0 - f / b),
         );
     }
 }

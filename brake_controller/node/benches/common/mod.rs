@@ -66,14 +66,52 @@ pub fn node_args(extra: &[String]) -> Vec<String> {
 
 /// Starts node `bin` with `-p` parameters `extra`; in a group so that it is stopped
 /// (SIGINT, then SIGKILL) when the phase ends and logs its summary.
+#[allow(dead_code)] // each bench compiles this module; rejection_flood uses spawn_in only
 pub fn spawn(bin: &str, extra: &[String], log: &str) -> Procs {
+    spawn_in(bin, None, None, extra, log)
+}
+
+/// [`spawn`] in namespace `ns` (`-r __ns:=ns`) and on the CPUs `cpus` (a `taskset -c`
+/// list, e.g. `"0"`) when given.
+pub fn spawn_in(
+    bin: &str,
+    ns: Option<&str>,
+    cpus: Option<&str>,
+    extra: &[String],
+    log: &str,
+) -> Procs {
     let f = std::fs::File::create(log).unwrap();
-    Procs::from(vec![Command::new(bin)
-        .args(node_args(extra))
+    let mut args = node_args(extra);
+    if let Some(ns) = ns {
+        args.extend(["-r".to_string(), format!("__ns:={ns}")]);
+    }
+    // taskset execs the node, so the pid stays the node's and stopping it works alike.
+    let mut cmd = match cpus {
+        Some(c) => {
+            let mut t = Command::new("taskset");
+            t.args(["-c", c, bin]);
+            t
+        }
+        None => Command::new(bin),
+    };
+    Procs::from(vec![cmd
+        .args(args)
         .stdout(Stdio::null())
         .stderr(f)
         .spawn()
         .unwrap_or_else(|e| panic!("starting {bin}: {e}"))])
+}
+
+/// Pins every thread of this process (and so the threads and children it starts later)
+/// to the CPUs `cpus` (a `taskset -c` list).
+#[allow(dead_code)] // used by rejection_flood only
+pub fn pin_this_process(cpus: &str) {
+    let ok = Command::new("taskset")
+        .args(["-a", "-p", "-c", cpus, &std::process::id().to_string()])
+        .stdout(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(ok, "taskset -a -p -c {cpus} on the bench process failed");
 }
 
 pub fn bench_node(name: &str) -> (ros2_client::Context, Node) {
