@@ -6,7 +6,8 @@
 //!
 //! `cargo bench -p launch_scripts --bench soak`. Environment: `BRAKE_SOAK_SECONDS` (total,
 //! default 1800), `BRAKE_SOAK_WARMUP_SECONDS` (default 300), `BRAKE_SOAK_SAMPLE_SECONDS`
-//! (default 30). The nodes are the `brake_launch node <name>` entry points of this
+//! (default 30), `BRAKE_SOAK_RECORDER_PARAMS` (extra recorder parameters, space-separated
+//! `name:=value`, e.g. `max_bag_duration:=300` for a bag split every 5 minutes). The nodes are the `brake_launch node <name>` entry points of this
 //! package's binary, so one release build has all of them. The bag goes to a scratch
 //! directory and is removed afterwards (about 1 GB per 30 minutes); its counts are printed.
 
@@ -109,12 +110,12 @@ fn main() {
         "brake_controller",
         "brake_disturbance",
     ];
-    let recorder = node(
-        &bin,
-        names[0],
-        &["--ros-args", "-p", &out],
-        &dir.join("recorder.log"),
-    );
+    let extra = std::env::var("BRAKE_SOAK_RECORDER_PARAMS").unwrap_or_default();
+    let mut recorder_args = vec!["--ros-args", "-p", out.as_str()];
+    for p in extra.split_whitespace() {
+        recorder_args.extend(["-p", p]);
+    }
+    let recorder = node(&bin, names[0], &recorder_args, &dir.join("recorder.log"));
     std::thread::sleep(Duration::from_secs(1));
     let children = vec![
         recorder,
@@ -138,7 +139,7 @@ fn main() {
     let pids: Vec<u32> = children.iter().map(Child::id).collect();
     let mut procs = Procs::from(children);
     println!(
-        "soak: {} s, warm-up {} s, a sample every {} s, scratch {}",
+        "soak: {} s, warm-up {} s, a sample every {} s, recorder parameters [{extra}], scratch {}",
         total.as_secs(),
         warmup.as_secs(),
         every.as_secs(),
