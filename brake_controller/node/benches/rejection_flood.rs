@@ -80,17 +80,24 @@ struct Cpus {
 
 impl Cpus {
     /// `BRAKE_BENCH_FLOOD_CPUS=split`: the loop on CPU 0, the rest on CPU 1, as if the
-    /// flood came from another computer; otherwise (`shared`, the default) all share both.
+    /// flood came from another computer; `shared` (the default): all share both. Any
+    /// other value ends the bench with a message naming it, so a typo cannot pass for a
+    /// measured placement.
     fn from_env() -> Self {
+        let shared = Cpus {
+            the_loop: None,
+            rest: None,
+        };
         match std::env::var("BRAKE_BENCH_FLOOD_CPUS").as_deref() {
             Ok("split") => Cpus {
                 the_loop: Some("0"),
                 rest: Some("1"),
             },
-            _ => Cpus {
-                the_loop: None,
-                rest: None,
-            },
+            Ok("shared") | Err(_) => shared,
+            Ok(other) => {
+                eprintln!("rejection_flood: BRAKE_BENCH_FLOOD_CPUS={other:?} is neither `shared` nor `split`");
+                std::process::exit(2);
+            }
         }
     }
 
