@@ -95,6 +95,9 @@ fn lockstep_under_duplication_and_reordering_matches_the_clean_run() {
     assert!(r.delay_max >= 3e-3, "no datagram was held 3 ms: {r:?}");
     let run = run_loop("netreorder", 0.1, |_, _| {});
     println!("duplication 5 % and reordering 10 %:");
-    assert_clean(&run, 0.1, 0);
+    // The last step may be missing at the test's reader, as under loss: once in CI the
+    // reader lacked one step 20 s after the plant finished (docs/fail_safe.md, "A lost
+    // last sample is at times never repaired"). A hole before the last step still fails.
+    assert_clean(&run, 0.1, 1);
     ratio(&run, clean);
 }

@@ -74,6 +74,9 @@ pub struct Run {
     pub plant_summary: serde_json::Value,
     /// Every node's log, each headed by its name.
     pub logs: String,
+    /// The run's directory (logs, scenario, plant summary): kept when the test fails on
+    /// this run, removed with it otherwise.
+    pub dir: brake_test_kit::nodes::Scratch,
 }
 
 /// Runs the lockstep loop over `duration` [s] of the scenario; `during(n, pids)` is called
@@ -168,6 +171,7 @@ pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize, [u32; 3
         arrivals,
         plant_summary,
         logs,
+        dir,
     }
 }
 
@@ -183,11 +187,17 @@ pub fn assert_clean(run: &Run, duration: f64, tail: usize) {
         brake_controller::split_loop::split_trace(Default::default(), Default::default(), &sc)
             .unwrap();
     let missing = reference.len().saturating_sub(run.force.len());
+    // Which steps are missing tells a lost tail from a hole in the middle.
+    let absent: Vec<usize> = (0..reference.len())
+        .filter(|k| !run.force.contains_key(&(*k as i64 * 50_000)))
+        .collect();
     assert!(
         missing <= tail,
-        "received {} of {} steps",
+        "received {} of {} steps; missing steps {:?}; the nodes' logs are in {}",
         run.force.len(),
-        reference.len()
+        reference.len(),
+        &absent[..absent.len().min(20)],
+        run.dir.display()
     );
     if missing > 0 {
         println!("  the test's reader lacks the last {missing} steps");
