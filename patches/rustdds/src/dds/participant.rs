@@ -1147,6 +1147,13 @@ impl Drop for DomainParticipantDisc {
 
     debug!("Waiting for Discovery join.");
     if let Ok(handle) = self.discovery_join_handle.try_recv() {
+      // Patched (brake suite, PATCHES.md): Discovery holds a strong reference
+      // while it publishes, so the last reference can be dropped on its own
+      // thread; joining itself would panic (EDEADLK). It is stopping anyway.
+      if handle.thread().id() == std::thread::current().id() {
+        debug!("Dropped on the Discovery thread: not joining itself.");
+        return;
+      }
       handle
         .join()
         .unwrap_or_else(|e| warn!("Failed to join discovery thread: {e:?}"));
