@@ -139,6 +139,91 @@ impl StatusGate {
     }
 }
 
+/// The rate limit of a node's `/diagnostics` arrays: the statuses its components emit
+/// (each already limited by a [`StatusGate`] or a rejection log) are gathered and sent
+/// together, at most one array per `interval`, so a node sends about one array a second
+/// however many of its components report. A status that goes out at once opens an
+/// interval; what comes within it waits for its end and goes out in one array, in the
+/// order it came (nothing is dropped or merged). The exception is an ERROR (or STALE):
+/// it goes out at once, with what waits, unless an ERROR went out less than a tenth of
+/// the interval ago, so a lost plant is on `/diagnostics` as soon as the node knows it,
+/// also right after its "feedback stale" (the [`StatusGate`]'s rise in rank). Rises into
+/// ERROR are already spaced by each component's gate, so they add at most about ten
+/// arrays a second in the worst case, and the rest stays at one. Pure: time comes in as
+/// a parameter [ns].
+#[derive(Debug, Clone)]
+pub struct ArrayBatch<T> {
+    interval_ns: i64,
+    last_sent_ns: Option<i64>,
+    last_error_sent_ns: Option<i64>,
+    pending: Vec<T>,
+    pending_error: bool,
+}
+
+impl<T> ArrayBatch<T> {
+    pub fn new(interval_ns: i64) -> Self {
+        Self {
+            interval_ns: interval_ns.max(1),
+            last_sent_ns: None,
+            last_error_sent_ns: None,
+            pending: Vec::new(),
+            pending_error: false,
+        }
+    }
+
+    /// Adds one status of `level`.
+    pub fn offer(&mut self, status: T, level: Level) {
+        self.pending_error |= level >= Level::Error;
+        self.pending.push(status);
+    }
+
+    fn since(&self, t: Option<i64>, now: i64) -> bool {
+        t.is_none_or(|t| now.saturating_sub(t) >= self.interval_ns)
+    }
+
+    /// The statuses to send as one array at `now`, if an array is due.
+    pub fn take(&mut self, now: i64) -> Option<Vec<T>> {
+        if self.pending.is_empty() {
+            return None;
+        }
+        let urgent = self.pending_error
+            && self
+                .last_error_sent_ns
+                .is_none_or(|t| now.saturating_sub(t) >= self.interval_ns / 10);
+        if !urgent && !self.since(self.last_sent_ns, now) {
+            return None;
+        }
+        self.last_sent_ns = Some(now);
+        if std::mem::take(&mut self.pending_error) {
+            self.last_error_sent_ns = Some(now);
+        }
+        Some(std::mem::take(&mut self.pending))
+    }
+
+    /// Everything waiting, due or not (a node shutting down sends it).
+    pub fn take_all(&mut self) -> Vec<T> {
+        self.pending_error = false;
+        std::mem::take(&mut self.pending)
+    }
+
+    /// When the waiting statuses are due [ns]; `None` when nothing waits.
+    pub fn next_due(&self) -> Option<i64> {
+        if self.pending.is_empty() {
+            return None;
+        }
+        let periodic = self
+            .last_sent_ns
+            .map_or(i64::MIN, |t| t.saturating_add(self.interval_ns));
+        if !self.pending_error {
+            return Some(periodic);
+        }
+        let error = self
+            .last_error_sent_ns
+            .map_or(i64::MIN, |t| t.saturating_add(self.interval_ns / 10));
+        Some(periodic.min(error))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -278,5 +363,65 @@ mod tests {
                 ("rejected".into(), "2".into())
             ]
         );
+    }
+
+    /// One array a second however many statuses come; an ERROR goes out at once unless
+    /// one went out in the last second; nothing is dropped.
+    #[test]
+    fn arrays_are_one_a_second_and_an_error_goes_out_at_once() {
+        let ms = 1_000_000;
+        let mut b = ArrayBatch::new(1000 * ms);
+        b.offer("ok", Level::Ok);
+        assert_eq!(b.take(0), Some(vec!["ok"]), "the first goes out at once");
+        b.offer("warn", Level::Warn);
+        b.offer("warn again", Level::Warn);
+        assert_eq!(b.take(300 * ms), None, "within the interval: waits");
+        assert_eq!(b.next_due(), Some(1000 * ms));
+        b.offer("lost", Level::Error);
+        assert_eq!(
+            b.take(400 * ms),
+            Some(vec!["warn", "warn again", "lost"]),
+            "an ERROR takes what waits with it"
+        );
+        b.offer("ok", Level::Ok);
+        b.offer("lost again", Level::Error);
+        assert_eq!(b.take(450 * ms), None, "a second ERROR within 0.1 s waits");
+        assert_eq!(
+            b.next_due(),
+            Some(500 * ms),
+            "... for the tenth, not the interval"
+        );
+        assert_eq!(
+            b.take(500 * ms),
+            Some(vec!["ok", "lost again"]),
+            "... then goes"
+        );
+        b.offer("ok", Level::Ok);
+        assert_eq!(b.next_due(), Some(1500 * ms));
+        assert_eq!(b.take(1499 * ms), None);
+        assert_eq!(b.take(1500 * ms), Some(vec!["ok"]));
+        assert_eq!(b.take(1500 * ms), None, "nothing waits");
+        assert_eq!(b.next_due(), None);
+        b.offer("late", Level::Warn);
+        assert_eq!(b.take_all(), vec!["late"]);
+        // 10 s of a status every 10 ms, an ERROR (a component's gated rise) every 500 ms:
+        // about 2 arrays a second, every status sent.
+        let mut b = ArrayBatch::new(1000 * ms);
+        let (mut arrays, mut sent) = (0, 0);
+        for k in 0..1000 {
+            let level = if k % 50 == 25 {
+                Level::Error
+            } else {
+                Level::Ok
+            };
+            b.offer(k, level);
+            if let Some(v) = b.take(k * 10 * ms) {
+                arrays += 1;
+                sent += v.len();
+            }
+        }
+        sent += b.take_all().len();
+        assert_eq!(sent, 1000);
+        assert!((20..=21).contains(&arrays), "{arrays} arrays");
     }
 }

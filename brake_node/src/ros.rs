@@ -560,7 +560,95 @@ pub struct RosNode {
     /// Announces the participant to `ROS_STATIC_PEERS`; lives as long as the node.
     _static_peers: Option<static_peers::StaticPeerRelay>,
     spinner: Option<tokio::task::JoinHandle<()>>,
-    diagnostics: Publisher<DiagnosticArray>,
+    diagnostics: Arc<DiagnosticsOut>,
+}
+
+/// The node's `/diagnostics` writer behind its [`crate::diagnostics::ArrayBatch`]: one
+/// array a second at most (an ERROR at once), sent by [`RosNode::diagnose`] when due and
+/// by a timer task for what waits.
+struct DiagnosticsOut {
+    publisher: Publisher<DiagnosticArray>,
+    /// The batch, and the stamp of the latest status offered.
+    batch: Mutex<(
+        crate::diagnostics::ArrayBatch<DiagnosticStatus>,
+        brake_msgs::Time,
+    )>,
+    /// Whether a timer task is waiting to send what waits.
+    flush_armed: std::sync::atomic::AtomicBool,
+    /// Origin of the batch's monotonic time.
+    epoch: std::time::Instant,
+}
+
+impl DiagnosticsOut {
+    fn now_ns(&self) -> i64 {
+        i64::try_from(self.epoch.elapsed().as_nanos()).unwrap_or(i64::MAX)
+    }
+
+    fn lock(
+        &self,
+    ) -> std::sync::MutexGuard<
+        '_,
+        (
+            crate::diagnostics::ArrayBatch<DiagnosticStatus>,
+            brake_msgs::Time,
+        ),
+    > {
+        self.batch.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    async fn send(&self, status: Vec<DiagnosticStatus>, stamp: brake_msgs::Time) {
+        let msg = DiagnosticArray {
+            header: Header {
+                stamp,
+                frame_id: String::new(),
+            },
+            status,
+        };
+        if let Err(e) = self.publisher.async_publish(msg).await {
+            tracing::warn!(error = ?e, "publishing /diagnostics failed");
+        }
+    }
+
+    /// Starts the timer task unless one waits already. It holds only a weak reference
+    /// while it sleeps, so a node shutting down is not kept by it.
+    fn arm(self: &Arc<Self>) {
+        use std::sync::atomic::Ordering;
+        if self.flush_armed.swap(true, Ordering::AcqRel) {
+            return;
+        }
+        let weak = Arc::downgrade(self);
+        tokio::spawn(async move {
+            loop {
+                let wake = {
+                    let Some(out) = weak.upgrade() else { return };
+                    let due = out.lock().0.next_due();
+                    match due {
+                        Some(t) => out.epoch + Duration::from_nanos(t.max(0) as u64),
+                        None => {
+                            out.flush_armed.store(false, Ordering::Release);
+                            // A status offered between the look and the store re-arms.
+                            if out.lock().0.next_due().is_none()
+                                || out.flush_armed.swap(true, Ordering::AcqRel)
+                            {
+                                return;
+                            }
+                            continue;
+                        }
+                    }
+                };
+                tokio::time::sleep_until(wake.into()).await;
+                let Some(out) = weak.upgrade() else { return };
+                let due = {
+                    let mut b = out.lock();
+                    let now = out.now_ns();
+                    b.0.take(now).map(|v| (v, b.1))
+                };
+                if let Some((v, stamp)) = due {
+                    out.send(v, stamp).await;
+                }
+            }
+        });
+    }
 }
 
 impl RosNode {
@@ -664,7 +752,15 @@ impl RosNode {
             _ctx: ctx,
             _static_peers: static_peers,
             spinner: Some(spinner),
-            diagnostics,
+            diagnostics: Arc::new(DiagnosticsOut {
+                publisher: diagnostics,
+                batch: Mutex::new((
+                    crate::diagnostics::ArrayBatch::new(DIAGNOSTICS_ARRAY_INTERVAL_NS),
+                    brake_msgs::Time::default(),
+                )),
+                flush_armed: std::sync::atomic::AtomicBool::new(false),
+                epoch: std::time::Instant::now(),
+            }),
         })
     }
 
@@ -791,7 +887,9 @@ impl RosNode {
         )
     }
 
-    /// Publishes one status on `/diagnostics`.
+    /// Publishes one status on `/diagnostics`: at once when an array is due, otherwise
+    /// with the node's next array (at most one a second, an ERROR at once; see
+    /// [`crate::diagnostics::ArrayBatch`]).
     pub async fn diagnose(&self, d: &crate::diagnostics::Diagnostic, stamp: brake_msgs::Time) {
         let status = DiagnosticStatus {
             level: d.level.as_byte(),
@@ -807,15 +905,17 @@ impl RosNode {
                 })
                 .collect(),
         };
-        let msg = DiagnosticArray {
-            header: Header {
-                stamp,
-                frame_id: String::new(),
-            },
-            status: vec![status],
+        let out = &self.diagnostics;
+        let due = {
+            let mut b = out.lock();
+            b.0.offer(status, d.level);
+            b.1 = stamp;
+            let now = out.now_ns();
+            b.0.take(now).map(|v| (v, b.1))
         };
-        if let Err(e) = self.diagnostics.async_publish(msg).await {
-            tracing::warn!(error = ?e, "publishing /diagnostics failed");
+        match due {
+            Some((v, stamp)) => out.send(v, stamp).await,
+            None => out.arm(),
         }
     }
 
@@ -832,6 +932,14 @@ impl RosNode {
             diagnostics,
             ..
         } = self;
+        // What waits for the next array goes out now.
+        let rest = {
+            let mut b = diagnostics.lock();
+            (b.0.take_all(), b.1)
+        };
+        if !rest.0.is_empty() {
+            diagnostics.send(rest.0, rest.1).await;
+        }
         drop(diagnostics);
         // Dropping the node tells its spinner to stop (once: a manual stop before would
         // make the drop's own request fail on the closed channel, logged as an ERROR).
@@ -846,6 +954,9 @@ impl RosNode {
             .push(_ctx);
     }
 }
+
+/// At most one `/diagnostics` array per node per this interval [ns] (an ERROR at once).
+pub const DIAGNOSTICS_ARRAY_INTERVAL_NS: i64 = 1_000_000_000;
 
 /// ROS contexts (DDS participants) of nodes that were shut down, dropped by [`run_node`]
 /// after its runtime: the last owner of the participant must go after its entities.
