@@ -561,12 +561,21 @@ async fn wait_for_readers(
     }
     let deadline = tokio::time::Instant::now() + Duration::from_secs_f64(opts.wait_timeout);
     // ros2-client has no count for a writer that never matched (and logs an error when
-    // asked): wait for each writer's first match before counting.
-    let first = futures::future::join_all(
-        pubs.values()
-            .map(|(_, p)| p.wait_for_subscription(&node.node)),
-    );
-    let _ = tokio::time::timeout_at(deadline, first).await;
+    // asked): wait for each writer's first match before counting. Its wait can miss the
+    // match for good (it looks again only when a subscription is declared, which can come
+    // before the match is recorded), so it is made anew every 250 ms.
+    loop {
+        let first = futures::future::join_all(
+            pubs.values()
+                .map(|(_, p)| p.wait_for_subscription(&node.node)),
+        );
+        let round = (tokio::time::Instant::now() + Duration::from_millis(250)).min(deadline);
+        if tokio::time::timeout_at(round, first).await.is_ok()
+            || tokio::time::Instant::now() >= deadline
+        {
+            break;
+        }
+    }
     loop {
         let missing: Vec<&str> = pubs
             .values()

@@ -386,12 +386,12 @@ fn write_summary(path: &str, summary: &crate::plant::PlantSummary) {
 }
 
 /// One published topic the plant waits for: name, readers wanted, their count now, and
-/// the writer's first match.
+/// a new wait for the writer's first match.
 type Wanted<'a> = (
     &'static str,
     usize,
     Box<dyn Fn() -> usize + 'a>,
-    futures::future::BoxFuture<'a, ()>,
+    Box<dyn Fn() -> futures::future::BoxFuture<'a, ()> + 'a>,
 );
 
 fn wanted<'a, M: serde::Serialize>(
@@ -404,13 +404,17 @@ fn wanted<'a, M: serde::Serialize>(
         topic,
         readers,
         Box::new(move || publisher.get_subscription_count(node)),
-        Box::pin(publisher.wait_for_subscription(node)),
+        Box::new(move || Box::pin(publisher.wait_for_subscription(node))),
     )
 }
 
 /// Waits until every topic of `wanted` has its readers; false if a signal came first.
 /// Each writer's first match is awaited before counting: until then ros2-client has no
-/// count for it (and logs an error when asked).
+/// count for it (and logs an error when asked). ros2-client 0.12.1's wait can miss the
+/// match for good (it looks again only when a subscription is declared, and the
+/// declaration can come before the match is recorded: a lockstep plant then waited for
+/// ever, seen in the flood bench and a network-fault test), so the wait is made anew
+/// every 250 ms; a new one resolves at once when the match is there.
 async fn wait_for_readers(wanted: Vec<Wanted<'_>>) -> bool {
     if wanted.is_empty() {
         return true;
@@ -421,9 +425,21 @@ async fn wait_for_readers(wanted: Vec<Wanted<'_>>) -> bool {
         .into_iter()
         .map(|(t, w, count, first)| ((t, w, count), first))
         .unzip();
-    tokio::select! {
-        _ = futures::future::join_all(first) => {}
-        _ = shutdown_signal() => return false,
+    let mut rounds = 0u32;
+    loop {
+        let all = futures::future::join_all(first.iter().map(|f| f()));
+        tokio::select! {
+            r = tokio::time::timeout(std::time::Duration::from_millis(250), all) => {
+                if r.is_ok() {
+                    break;
+                }
+            }
+            _ = shutdown_signal() => return false,
+        }
+        rounds += 1;
+        if rounds % 8 == 0 {
+            tracing::info!(wanted = ?shown, "waiting for readers: no match yet");
+        }
     }
     let mut polls = 0u32;
     loop {
