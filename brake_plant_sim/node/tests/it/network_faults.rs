@@ -179,8 +179,9 @@ pub fn run_loop(name: &str, duration: f64, mut during: impl FnMut(usize, [u32; 3
 /// the plant rejected nothing (a resent or duplicated sample is not an attack). Up to
 /// `tail` of the last steps may be missing at the test's reader: under loss, RustDDS at
 /// times never repairs a lost last sample, although its writer stays up (1 run in 7 at
-/// 5 %: the last step still missing 20 s after the plant finished; docs/fail_safe.md,
-/// "Network faults"). Every step before them must be there, and the plant took every step.
+/// 5 %: the last step still missing 20 s after the plant finished, once the last two;
+/// docs/fail_safe.md, "Network faults"). Every step before them must be there, and the
+/// plant took every step.
 pub fn assert_clean(run: &Run, duration: f64, tail: usize) {
     let sc = Scenario::from_yaml(&scenario(duration), "inline").unwrap();
     let reference =
@@ -264,7 +265,9 @@ fn lockstep_under_loss_matches_the_clean_run() {
         let _f = probed(&[Kind::Loss(p)], p, 0.0, if p < 0.1 { 0.015 } else { 0.03 });
         let run = run_loop(&format!("netloss{p}"), duration, |_, _| {});
         println!("loss {:.0} %:", p * 100.0);
-        assert_clean(&run, duration, if p < 0.1 { 1 } else { 10 });
+        // The test's reader may lack the last steps (see `assert_clean`): at 5 % loss one
+        // step in 1 of 7 runs, once two (docs/fail_safe.md, "A lost last sample").
+        assert_clean(&run, duration, if p < 0.1 { 2 } else { 10 });
         let rate = run.force.len() as f64 / run.wall_s.max(1e-9);
         println!(
             "  wall time per step {:.2} x the clean run's",
