@@ -83,15 +83,35 @@ struct DdsIo {
     frame: String,
     diagnostics: tokio::sync::mpsc::Sender<ControllerOutput>,
     stop: Arc<AtomicBool>,
-    /// A reader stopped at [`MAX_TAKE`] in the last poll. Readiness is edge-triggered, so
-    /// no new event would announce the samples left behind: the next wait does not block.
-    backlog: bool,
+    /// The readers to take from, bit `i` for token `i`: set by their readiness events,
+    /// kept while a reader stops at [`MAX_TAKE`] (readiness is edge-triggered, so no new
+    /// event would announce the samples left behind; the next wait then does not block),
+    /// cleared once a reader is empty. Taking only from these spares every wake-up (one
+    /// per sample under a flood of demands) the empty takes of the other readers, each a
+    /// lock of its topic cache and reads of its notification socket.
+    ready: u8,
+    /// Readers that are not registered for wake-ups and are taken from at every wake:
+    /// in lockstep the demand, which a flood would otherwise wake the loop for sample by
+    /// sample (two thread switches each on the loop's core), although a demand only
+    /// matters at the next step. It is taken before the feedback of the same wake, as
+    /// when it woke the loop itself, and within [`crate::IDLE`] when no step comes.
+    unwoken: u8,
 }
 
-impl LoopIo<ControllerInput, ControllerOutput> for DdsIo {
-    fn wait(&mut self, timeout: Duration, buf: &mut Vec<ControllerInput>) -> bool {
-        // Readiness is edge-triggered; `poll` below drains every reader either way.
-        let timeout = if self.backlog {
+/// Reader tokens (bits of [`DdsIo::ready`]).
+const DEMAND: usize = 0;
+const FORCE: usize = 1;
+const PRESSURE: usize = 2;
+const CLOCK: usize = 3;
+const HELD: usize = 4;
+/// Every reader: samples may be there before the first event.
+const ALL_READERS: u8 = 0b1_1111;
+
+impl DdsIo {
+    /// Waits at most `timeout` for readiness events (none if a reader is still behind)
+    /// and marks their readers.
+    fn collect(&mut self, timeout: Duration) -> bool {
+        let timeout = if self.ready != 0 {
             Duration::ZERO
         } else {
             timeout
@@ -102,17 +122,31 @@ impl LoopIo<ControllerInput, ControllerOutput> for DdsIo {
                 return false;
             }
         }
-        self.poll(buf)
+        if self.events.is_empty() && !timeout.is_zero() {
+            // Timed out: take from every reader, as a net under a readiness event that
+            // never came (it costs one round of empty takes per timeout, not per sample).
+            self.ready = ALL_READERS;
+        }
+        for ev in self.events.iter() {
+            if ev.token().0 < 8 {
+                self.ready |= 1 << ev.token().0;
+            }
+        }
+        self.ready |= self.unwoken;
+        true
     }
 
-    fn poll(&mut self, buf: &mut Vec<ControllerInput>) -> bool {
+    /// Takes from the marked readers; a reader that stopped at [`MAX_TAKE`] stays marked.
+    fn take_ready(&mut self, buf: &mut Vec<ControllerInput>) -> bool {
         if self.stop.load(Ordering::Relaxed) {
             return false;
         }
-        let mut more = false;
+        let ready = self.ready;
+        let mut behind = 0u8;
+        let on = |token: usize| ready & (1 << token) != 0;
         let [cd, cf, cp, cc, ch] = &mut self.checks;
-        if let Some(h) = &self.held {
-            more |= drain(h, "controller_state_held", ch, buf, |m, _| {
+        if let Some(h) = self.held.as_ref().filter(|_| on(HELD)) {
+            let more = drain(h, "controller_state_held", ch, buf, |m, _| {
                 ControllerInput::HeldState(crate::StateSnapshot {
                     stamp_ns: m.header.stamp.as_nanos(),
                     spool_position: m.spool_position,
@@ -122,33 +156,54 @@ impl LoopIo<ControllerInput, ControllerOutput> for DdsIo {
                     demand: m.demand,
                 })
             });
+            behind |= u8::from(more) << HELD;
         }
-        if let Some(c) = &self.clock {
-            more |= drain(c, "/clock", cc, buf, |m, _| ControllerInput::Clock {
+        if let Some(c) = self.clock.as_ref().filter(|_| on(CLOCK)) {
+            let more = drain(c, "/clock", cc, buf, |m, _| ControllerInput::Clock {
                 stamp_ns: m.clock.as_nanos(),
             });
+            behind |= u8::from(more) << CLOCK;
         }
-        more |= drain(&self.demand, "force_demand", cd, buf, |m, writer| {
-            ControllerInput::Demand {
-                writer,
-                stamp_ns: m.header.stamp.as_nanos(),
-                force: m.force,
-            }
-        });
-        more |= drain(&self.force, "supporting_force", cf, buf, |m, _| {
-            ControllerInput::SupportingForce {
-                stamp_ns: m.header.stamp.as_nanos(),
-                force: m.force,
-            }
-        });
-        more |= drain(&self.pressure, "pressure", cp, buf, |m, _| {
-            ControllerInput::Pressure {
-                stamp_ns: m.header.stamp.as_nanos(),
-                pressure: m.fluid_pressure,
-            }
-        });
-        self.backlog = more;
+        if on(DEMAND) {
+            let more = drain(&self.demand, "force_demand", cd, buf, |m, writer| {
+                ControllerInput::Demand {
+                    writer,
+                    stamp_ns: m.header.stamp.as_nanos(),
+                    force: m.force,
+                }
+            });
+            behind |= u8::from(more) << DEMAND;
+        }
+        if on(FORCE) {
+            let more = drain(&self.force, "supporting_force", cf, buf, |m, _| {
+                ControllerInput::SupportingForce {
+                    stamp_ns: m.header.stamp.as_nanos(),
+                    force: m.force,
+                }
+            });
+            behind |= u8::from(more) << FORCE;
+        }
+        if on(PRESSURE) {
+            let more = drain(&self.pressure, "pressure", cp, buf, |m, _| {
+                ControllerInput::Pressure {
+                    stamp_ns: m.header.stamp.as_nanos(),
+                    pressure: m.fluid_pressure,
+                }
+            });
+            behind |= u8::from(more) << PRESSURE;
+        }
+        self.ready = behind;
         true
+    }
+}
+
+impl LoopIo<ControllerInput, ControllerOutput> for DdsIo {
+    fn wait(&mut self, timeout: Duration, buf: &mut Vec<ControllerInput>) -> bool {
+        self.collect(timeout) && self.take_ready(buf)
+    }
+
+    fn poll(&mut self, buf: &mut Vec<ControllerInput>) -> bool {
+        self.collect(Duration::ZERO) && self.take_ready(buf)
     }
 
     fn emit(&mut self, o: ControllerOutput) -> bool {
@@ -256,11 +311,17 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     } else {
         None
     };
-    register(&poll, &mut demand, 0)?;
-    register(&poll, &mut force, 1)?;
-    register(&poll, &mut pressure, 2)?;
+    let unwoken = match mode {
+        TimingMode::Lockstep => 1 << DEMAND,
+        TimingMode::RealTime => {
+            register(&poll, &mut demand, DEMAND)?;
+            0
+        }
+    };
+    register(&poll, &mut force, FORCE)?;
+    register(&poll, &mut pressure, PRESSURE)?;
     if let Some(c) = clock.as_mut() {
-        register(&poll, c, 3)?;
+        register(&poll, c, CLOCK)?;
     }
     // Lockstep restart (docs/fail_safe.md, "Restart in lockstep"): the state after each
     // step goes to the plant, which sends the last one back while it waits for a command,
@@ -273,7 +334,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         TimingMode::RealTime => (None, None),
     };
     if let Some(h) = held.as_mut() {
-        register(&poll, h, 4)?;
+        register(&poll, h, HELD)?;
     }
     // Demands may come from several writers; every loop topic and /clock from one.
     // In real time a SIGKILLed plant stays in discovery for its 50 s lease: a restarted
@@ -308,7 +369,8 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         frame: node.namespace.trim_start_matches('/').to_string(),
         diagnostics: diag_tx,
         stop: stop.clone(),
-        backlog: false,
+        ready: ALL_READERS,
+        unwoken,
     };
     let node = Arc::new(node);
     let diag_node = node.clone();
