@@ -94,7 +94,8 @@ struct DdsIo {
     /// in lockstep the demand, which a flood would otherwise wake the loop for sample by
     /// sample (two thread switches each on the loop's core), although a demand only
     /// matters at the next step. It is taken before the feedback of the same wake, as
-    /// when it woke the loop itself, and within [`crate::IDLE`] when no step comes.
+    /// when it woke the loop itself, and within the loop's idle wait (0.1 s) when no step
+    /// comes.
     unwoken: u8,
 }
 
