@@ -1428,6 +1428,10 @@ impl DomainParticipantInner {
         ) {
           Ok(dp_event_loop) => {
             let _ = ev_ready_tx.send(Ok(()));
+            // Patched (brake suite, PATCHES.md): read the coalescing period now, so a
+            // bad RUSTDDS_ACKNACK_COALESCING_MS is reported at start, not at the
+            // first held ACKNACK.
+            let _ = crate::rtps::constant::acknack_coalescing_period();
             dp_event_loop.event_loop();
           }
           Err(e) => {

@@ -42,13 +42,25 @@ pub const NACK_SUPPRESSION_DURATION: Duration = Duration::from_millis(0);
 pub fn acknack_coalescing_period() -> std::time::Duration {
   static PERIOD: std::sync::OnceLock<std::time::Duration> = std::sync::OnceLock::new();
   *PERIOD.get_or_init(|| {
-    std::env::var("RUSTDDS_ACKNACK_COALESCING_MS")
-      .ok()
-      .and_then(|v| v.trim().parse::<f64>().ok())
-      .filter(|ms| ms.is_finite() && (0.0..=1000.0).contains(ms))
-      .map_or(std::time::Duration::from_millis(5), |ms| {
+    let default = std::time::Duration::from_millis(5);
+    let Ok(v) = std::env::var("RUSTDDS_ACKNACK_COALESCING_MS") else {
+      return default;
+    };
+    match v.trim().parse::<f64>() {
+      Ok(ms) if ms.is_finite() && (0.0..=1000.0).contains(&ms) => {
         std::time::Duration::from_secs_f64(ms / 1000.0)
-      })
+      }
+      // A typo must not pass unnoticed: it names the value and what is used instead
+      // (an error, as a bad setting is; a warning would be filtered out by default).
+      _ => {
+        log::error!(
+          "RUSTDDS_ACKNACK_COALESCING_MS={v:?} is not a number of milliseconds in [0, 1000]; \
+           using {} ms",
+          default.as_millis()
+        );
+        default
+      }
+    }
   })
 }
 
