@@ -366,10 +366,16 @@ fn main() {
     let modes: Vec<Mode> = std::env::var("BRAKE_BENCH_FLOOD_MODES")
         .unwrap_or_else(|_| "lockstep,real_time".into())
         .split(',')
-        .filter_map(|m| match m.trim() {
-            "lockstep" => Some(Mode::Lockstep),
-            "real_time" => Some(Mode::RealTime),
-            _ => None,
+        .map(|m| match m.trim() {
+            "lockstep" => Mode::Lockstep,
+            "real_time" => Mode::RealTime,
+            other => {
+                // A typo used to drop the mode silently (and a run of nothing).
+                eprintln!(
+                    "rejection_flood: BRAKE_BENCH_FLOOD_MODES names {other:?}, neither `lockstep` nor `real_time`"
+                );
+                std::process::exit(2);
+            }
         })
         .collect();
     let logs = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("rejection_flood");
