@@ -12,6 +12,8 @@ pub(crate) mod timed_event;
 pub(crate) mod transmit;
 pub(crate) mod writer;
 pub(crate) mod writer_send_buffer;
+// Patched (brake suite, PATCHES.md).
+pub(crate) mod writer_quarantine;
 
 pub(crate) mod message;
 pub(crate) use message::{Message, MessageBuilder};

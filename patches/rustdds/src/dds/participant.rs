@@ -602,6 +602,39 @@ impl DomainParticipant {
     self.dpi.lock().unwrap().discovered_writers()
   }
 
+  /// Patched (brake suite, PATCHES.md): quarantines the remote writer `writer` for
+  /// `duration`. Its DATA and DATA_FRAG submessages are acknowledged and discarded on
+  /// arrival, before they reach any reader's cache, so a writer flooding samples the
+  /// application rejects costs this participant only their reception. A later call
+  /// replaces the quarantine; it ends by itself after `duration`, or with
+  /// [`Self::lift_writer_quarantine`]. Unlike DDS's `ignore_publication`, it is not
+  /// permanent.
+  pub fn quarantine_writer(&self, writer: GUID, duration: std::time::Duration) {
+    self.dpi.lock().unwrap().writer_quarantine().quarantine(
+      writer,
+      duration,
+      std::time::Instant::now(),
+    );
+  }
+
+  /// Patched (brake suite, PATCHES.md): ends `writer`'s quarantine now; the samples it
+  /// discarded, if it was quarantined.
+  pub fn lift_writer_quarantine(&self, writer: GUID) -> Option<u64> {
+    self.dpi.lock().unwrap().writer_quarantine().lift(writer)
+  }
+
+  /// Patched (brake suite, PATCHES.md): the samples of `writer` discarded in its latest
+  /// quarantine, and whether that quarantine is still in force; `None` if it was never
+  /// quarantined (or has been forgotten).
+  pub fn writer_quarantine_status(&self, writer: GUID) -> Option<(u64, bool)> {
+    self
+      .dpi
+      .lock()
+      .unwrap()
+      .writer_quarantine()
+      .status(writer, std::time::Instant::now())
+  }
+
   /// Manually asserts liveliness, affecting all writers with
   /// LIVELINESS QoS of MANUAL_BY_PARTICIPANT created by
   /// this particular participant.
@@ -1077,6 +1110,10 @@ impl DomainParticipantDisc {
     self.dpi.discovered_writers()
   }
 
+  pub(crate) fn writer_quarantine(&self) -> &crate::rtps::writer_quarantine::WriterQuarantine {
+    self.dpi.writer_quarantine()
+  }
+
   pub(crate) fn dds_cache(&self) -> Arc<RwLock<DDSCache>> {
     self.dpi.dds_cache()
   }
@@ -1201,6 +1238,9 @@ pub(crate) struct DomainParticipantInner {
   security_plugins_handle: Option<SecurityPluginsHandle>,
 
   only_networks: Option<Arc<[IpAddr]>>,
+
+  // Patched (brake suite, PATCHES.md): writers whose samples are discarded on arrival.
+  writer_quarantine: Arc<crate::rtps::writer_quarantine::WriterQuarantine>,
 }
 
 impl Drop for DomainParticipantInner {
@@ -1388,6 +1428,8 @@ impl DomainParticipantInner {
     let disc_db_clone = discovery_db.clone();
     let security_plugins_clone = security_plugins_handle.clone();
     let only_networks_for_ev_loop = only_networks.clone();
+    let writer_quarantine = Arc::new(crate::rtps::writer_quarantine::WriterQuarantine::default());
+    let writer_quarantine_for_ev_loop = writer_quarantine.clone();
     let ev_loop_handle = thread::Builder::new()
       .name(format!("RustDDS Participant {participant_id} event loop"))
       .spawn(move || {
@@ -1426,7 +1468,8 @@ impl DomainParticipantInner {
           writer_ready_rx,
           dp_waker,
         ) {
-          Ok(dp_event_loop) => {
+          Ok(mut dp_event_loop) => {
+            dp_event_loop.set_writer_quarantine(writer_quarantine_for_ev_loop);
             let _ = ev_ready_tx.send(Ok(()));
             // Patched (brake suite, PATCHES.md): read the coalescing period now, so a
             // bad RUSTDDS_ACKNACK_COALESCING_MS is reported at start, not at the
@@ -1478,7 +1521,12 @@ impl DomainParticipantInner {
       self_locators,
       security_plugins_handle,
       only_networks,
+      writer_quarantine,
     })
+  }
+
+  pub(crate) fn writer_quarantine(&self) -> &crate::rtps::writer_quarantine::WriterQuarantine {
+    &self.writer_quarantine
   }
 
   pub fn dds_cache(&self) -> Arc<RwLock<DDSCache>> {

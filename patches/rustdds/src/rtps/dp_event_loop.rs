@@ -143,6 +143,14 @@ pub struct DPEventLoop {
 }
 
 impl DPEventLoop {
+  // Patched (brake suite, PATCHES.md): the participant's writer quarantine.
+  pub(crate) fn set_writer_quarantine(
+    &mut self,
+    q: std::sync::Arc<crate::rtps::writer_quarantine::WriterQuarantine>,
+  ) {
+    self.message_receiver.set_writer_quarantine(q);
+  }
+
   // This pub(crate) , because it should be constructed only by DomainParticipant.
   #[allow(clippy::too_many_arguments, clippy::needless_pass_by_value)]
   pub(crate) fn new(

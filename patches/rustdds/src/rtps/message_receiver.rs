@@ -109,6 +109,9 @@ impl Default for MessageReceiverState<'_> {
 /// SUbmessages and forwards data in Entity Submessages to the appropriate
 /// Entities. (See RTPS spec Section 8.3.7)
 pub(crate) struct MessageReceiver {
+  // Patched (brake suite, PATCHES.md): writers whose DATA is acknowledged and
+  // discarded on arrival.
+  writer_quarantine: std::sync::Arc<crate::rtps::writer_quarantine::WriterQuarantine>,
   pub available_readers: BTreeMap<EntityId, Reader>,
   // GuidPrefix sent in this channel needs to be RTPSMessage source_guid_prefix. Writer needs this
   // to locate RTPSReaderProxy if negative acknack.
@@ -144,6 +147,14 @@ pub(crate) struct MessageReceiver {
 }
 
 impl MessageReceiver {
+  // Patched (brake suite, PATCHES.md).
+  pub(crate) fn set_writer_quarantine(
+    &mut self,
+    q: std::sync::Arc<crate::rtps::writer_quarantine::WriterQuarantine>,
+  ) {
+    self.writer_quarantine = q;
+  }
+
   pub fn new(
     participant_guid_prefix: GuidPrefix,
     acknack_sender: WakeSender<(GuidPrefix, AckSubmessage)>,
@@ -152,6 +163,7 @@ impl MessageReceiver {
     interface_observations: Rc<RefCell<InterfaceObservations>>,
   ) -> Self {
     Self {
+      writer_quarantine: Default::default(),
       available_readers: BTreeMap::new(),
       acknack_sender,
       spdp_liveness_sender,
@@ -611,6 +623,25 @@ impl MessageReceiver {
       }
     }
 
+    // Patched (brake suite, PATCHES.md): the sequence number of a DATA / DATA_FRAG of a
+    // quarantined writer (counted as discarded).
+    let quarantined_sn = match &submessage {
+      WriterSubmessage::Data(d, _) => Some(d.writer_sn),
+      WriterSubmessage::DataFrag(d, _) => Some(d.writer_sn),
+      _ => None,
+    }
+    .filter(|_| {
+      self.writer_quarantine.discards(&GUID {
+        prefix: self.source_guid_prefix,
+        entity_id: submessage.sender_entity_id(),
+      })
+    });
+    let quiet_heartbeat = matches!(submessage, WriterSubmessage::Heartbeat(..))
+      && self.writer_quarantine.in_force(&GUID {
+        prefix: self.source_guid_prefix,
+        entity_id: submessage.sender_entity_id(),
+      });
+
     let (mr_state, target_reader, security_plugins) =
       self.partial_message_receiver_state(&target_reader_entity_id);
     let writer_entity_id = submessage.sender_entity_id();
@@ -625,6 +656,14 @@ impl MessageReceiver {
     } else {
       return debug!("No matching reader found for entity id {target_reader_entity_id:?}");
     };
+
+    // Patched (brake suite, PATCHES.md): a quarantined writer's samples are acknowledged
+    // (so it does not resend them) and discarded here, before decoding, the topic cache
+    // and the reader's notification.
+    if let Some(sn) = quarantined_sn {
+      target_reader.acknowledge_discarded(*source_guid, sn);
+      return;
+    }
 
     match submessage {
       WriterSubmessage::Data(data, data_flags) => {
@@ -651,11 +690,15 @@ impl MessageReceiver {
       }
 
       WriterSubmessage::Heartbeat(heartbeat, flags) => {
+        // Patched (brake suite, PATCHES.md): a quarantined writer's HEARTBEAT is still
+        // answered (its samples are acknowledged), but wakes no reader.
+        target_reader.quiet_heartbeat = quiet_heartbeat;
         target_reader.handle_heartbeat_msg(
           &heartbeat,
           flags.contains(HEARTBEAT_Flags::Final),
           &mr_state,
         );
+        target_reader.quiet_heartbeat = false;
       }
 
       WriterSubmessage::Gap(gap, _flags) => {

@@ -104,6 +104,9 @@ impl fmt::Debug for ReaderIngredients {
 }
 
 pub(crate) struct Reader {
+  // Patched (brake suite, PATCHES.md): the HEARTBEAT being handled is a quarantined
+  // writer's (set around the call by the message receiver).
+  pub(crate) quiet_heartbeat: bool,
   // Should the instant be sent?
   notification_sender: crate::mio_source::NotificationSender,
   status_sender: StatusChannelSender<DataReaderStatus>,
@@ -184,6 +187,7 @@ impl Reader {
     }
 
     Self {
+      quiet_heartbeat: false,
       notification_sender: i.notification_sender,
       status_sender: i.status_sender,
       udp_sender,
@@ -968,11 +972,15 @@ impl Reader {
         // remove changes until first_sn.
         writer_proxy.irrelevant_changes_up_to(heartbeat.first_sn);
 
-        let marker_moved = this
-          .acquire_the_topic_cache_guard()
-          .mark_reliably_received_before(writer_guid, writer_proxy.all_ackable_before());
-        if marker_moved {
-          this.notify_cache_change();
+        // Patched (brake suite, PATCHES.md): for a quarantined writer nothing is in the
+        // cache to deliver; its marker moves at its first HEARTBEAT after the quarantine.
+        if !this.quiet_heartbeat {
+          let marker_moved = this
+            .acquire_the_topic_cache_guard()
+            .mark_reliably_received_before(writer_guid, writer_proxy.all_ackable_before());
+          if marker_moved {
+            this.notify_cache_change();
+          }
         }
 
         // let received_before = writer_proxy.all_ackable_before();
@@ -1515,6 +1523,20 @@ impl Reader {
       unicast_locator_list,
       *remote_writer_guid,
     );
+  }
+
+  // Patched (brake suite, PATCHES.md): a sample of a quarantined writer counts as
+  // received, so it is acknowledged and never requested again, but it goes nowhere.
+  pub(crate) fn acknowledge_discarded(&mut self, writer_guid: GUID, sn: SequenceNumber) {
+    if self.like_stateless {
+      return;
+    }
+    let now = Timestamp::now();
+    if let Some(wp) = self.matched_writer_mut(writer_guid) {
+      if !wp.should_ignore_change(sn) {
+        wp.received_changes_add(sn, now);
+      }
+    }
   }
 
   pub fn topic_name(&self) -> &String {
