@@ -270,6 +270,8 @@ pub async fn regress(
                 ControllerOutput::Diagnostic(_) => {}
                 // The state for a restarted controller: not a command to compare.
                 ControllerOutput::State(_) => {}
+                // Replayed inputs have no DDS writer (in-process): never quarantined.
+                ControllerOutput::Quarantine(_) => {}
             }
         }
         (replayed, rejected)

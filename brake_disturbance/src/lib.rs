@@ -35,6 +35,9 @@ pub struct DisturbanceNodeConfig {
     /// Rejections are logged and reported on `/diagnostics` at most once per (topic,
     /// reason) per this interval [s], with the count since the last report; 0 reports each.
     pub report_interval: f64,
+    /// Writers sending nothing but bad samples, many a second, are quarantined: DDS
+    /// discards their samples on arrival for a while (`docs/inputs.md`).
+    pub quarantine: brake_node::ingress::QuarantineSettings,
     /// Once the scenario is run: `exit` or `stay_until_signal` (see the plant's
     /// `node.at_end`).
     pub at_end: brake_node::ros::AtEnd,
@@ -49,6 +52,7 @@ impl Default for DisturbanceNodeConfig {
             publish_rate: 1000.0,
             max_input_age: 0.05,
             report_interval: 1.0,
+            quarantine: Default::default(),
             at_end: brake_node::ros::AtEnd::Exit,
         }
     }
@@ -68,7 +72,8 @@ impl Validate for DisturbanceNodeConfig {
             Rule::Within(0.1, 100_000.0),
         )?;
         check("max_input_age", self.max_input_age, Rule::Positive)?;
-        check("report_interval", self.report_interval, Rule::NonNegative)
+        check("report_interval", self.report_interval, Rule::NonNegative)?;
+        self.quarantine.validate("")
     }
 }
 
@@ -99,6 +104,8 @@ pub enum DisturbanceInput {
 pub enum DisturbanceOutput {
     Sample(DisturbanceSample),
     Diagnostic(brake_node::diagnostics::Diagnostic),
+    /// A writer to quarantine at the node's DDS participant (reported already).
+    Quarantine(brake_node::ingress::Quarantined),
 }
 
 /// Largest plausible vehicle speed [m/s] and disc temperature [K] from `brake_state`.
@@ -158,6 +165,7 @@ struct Guards {
     clock: InputGuard,
     state: InputGuard,
     log: brake_node::ingress::RejectionLog,
+    quarantine: brake_node::ingress::Quarantine,
 }
 
 impl Guards {
@@ -207,6 +215,7 @@ impl DisturbanceCore {
                 log: brake_node::ingress::RejectionLog::new(std::time::Duration::from_secs_f64(
                     cfg.report_interval,
                 )),
+                quarantine: brake_node::ingress::Quarantine::new(cfg.quarantine),
             },
             publish_demand: cfg.publish_demand,
             last: None,
@@ -272,19 +281,36 @@ impl DisturbanceCore {
 /// The generator's view of a [`LoopIo`].
 pub type DisturbanceLoopIo<'a> = dyn LoopIo<DisturbanceInput, DisturbanceOutput> + 'a;
 
-/// Accepts `input` at `now_ns` and reports a rejection; `false` when the outputs closed.
+/// Accepts `input` at `now_ns` and reports a rejection; a writer whose samples are all
+/// rejected, many a second, is quarantined. `false` when the outputs closed.
 fn take(
     core: &mut DisturbanceCore,
     io: &mut DisturbanceLoopIo<'_>,
     input: DisturbanceInput,
     now_ns: i64,
 ) -> bool {
+    // Only refusals name their writer here (the generator's topics have one each).
+    let writer = match &input {
+        DisturbanceInput::Refused(e) => e.writer(),
+        _ => None,
+    };
+    let now = std::time::Instant::now();
     match core.accept(input, now_ns) {
         Ok(()) => true,
-        Err(e) => match core.note_rejection(&e, std::time::Instant::now()) {
-            Some(d) => io.emit(DisturbanceOutput::Diagnostic(d)),
-            None => true,
-        },
+        Err(e) => {
+            if let Some(d) = core.note_rejection(&e, now) {
+                if !io.emit(DisturbanceOutput::Diagnostic(d)) {
+                    return false;
+                }
+            }
+            match writer.and_then(|w| core.guards.quarantine.rejected(w, &e, now)) {
+                Some(q) => {
+                    io.emit(DisturbanceOutput::Diagnostic(q.report()))
+                        && io.emit(DisturbanceOutput::Quarantine(q))
+                }
+                None => true,
+            }
+        }
     }
 }
 

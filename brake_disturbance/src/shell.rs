@@ -93,6 +93,10 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
                     diag_node.diagnose(&d, brake_node::ros::wall_stamp()).await;
                     continue;
                 }
+                DisturbanceOutput::Quarantine(q) => {
+                    diag_node.quarantiner().apply(&q);
+                    continue;
+                }
             };
             let header = Header {
                 stamp: Time::from_nanos(x.stamp_ns),

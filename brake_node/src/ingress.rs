@@ -1,7 +1,8 @@
 //! Who may write a node's input topics, and how rejections are reported without flooding:
 //! one writer per loop topic ([`WriterGate`]), the writer's announced type name
-//! ([`TypeCheck`]), and at most one log line and one `/diagnostics` status per
-//! (topic, reason) per second ([`RejectionLog`]).
+//! ([`TypeCheck`]), at most one log line and one `/diagnostics` status per
+//! (topic, reason) per second ([`RejectionLog`]), and the quarantine of a writer that sends
+//! nothing but bad samples ([`Quarantine`]).
 
 use crate::diagnostics::{Diagnostic, Level};
 use crate::input_guard::{Rejection, WriterId};
@@ -331,6 +332,214 @@ impl RejectionLog {
     }
 }
 
+/// When a writer is quarantined: `node.quarantine.rejections` rejected samples of it
+/// within one second, none accepted; then for `node.quarantine.duration` its samples are
+/// acknowledged and discarded by DDS on arrival (see [`Quarantine`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct QuarantineSettings {
+    /// Rejected samples of one writer within one second, with none of its samples
+    /// accepted in that second, that quarantine it [1]; 0 = never.
+    pub rejections: u64,
+    /// How long a quarantine lasts [s]; then the writer is heard again (and quarantined
+    /// again if it still sends nothing valid).
+    pub duration: f64,
+}
+
+impl Default for QuarantineSettings {
+    fn default() -> Self {
+        Self {
+            rejections: 1000,
+            duration: 5.0,
+        }
+    }
+}
+
+impl QuarantineSettings {
+    pub fn validate(&self, prefix: &str) -> Result<(), brake_params::ParamError> {
+        use brake_params::{check, Rule};
+        check(
+            &format!("{prefix}quarantine.duration"),
+            self.duration,
+            Rule::Within(1e-3, 3600.0),
+        )
+    }
+}
+
+/// A writer the node has quarantined.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Quarantined {
+    pub writer: WriterId,
+    pub topic: String,
+    /// Its rejected samples in the second that decided it.
+    pub rejected: u64,
+    /// The reason of the last one (`Rejection::kind`).
+    pub reason: &'static str,
+    pub duration: Duration,
+}
+
+impl Quarantined {
+    /// The ERROR status that reports it (also logged).
+    pub fn report(&self) -> Diagnostic {
+        let mut d = Diagnostic::new(
+            Level::Error,
+            format!(
+                "quarantined writer {} on {} for {} s: {} rejected samples ({}) within 1 s, none accepted; DDS discards its samples on arrival",
+                self.writer,
+                self.topic,
+                self.duration.as_secs_f64(),
+                self.rejected,
+                self.reason
+            ),
+        );
+        d.values.extend([
+            ("reason".to_string(), "quarantined_writer".to_string()),
+            ("topic".to_string(), self.topic.clone()),
+            ("writer".to_string(), self.writer.to_string()),
+            ("rejected_within_1_s".to_string(), self.rejected.to_string()),
+            ("last_rejection".to_string(), self.reason.to_string()),
+            (
+                "duration_s".to_string(),
+                self.duration.as_secs_f64().to_string(),
+            ),
+        ]);
+        tracing::error!(
+            topic = %self.topic,
+            writer = %self.writer,
+            rejected = self.rejected,
+            reason = self.reason,
+            duration_s = self.duration.as_secs_f64(),
+            "{}",
+            d.message
+        );
+        d
+    }
+}
+
+/// Rejections that say something about a writer's samples themselves. Stamps judged
+/// stale, early or out of order depend on the receiver's clock and the link as much as
+/// on the writer (a delayed link makes every sample of a good plant stale), so they
+/// never quarantine anyone: a quarantine would only delay the recovery.
+fn says_something_about_the_writer(e: &Rejection) -> bool {
+    matches!(
+        e,
+        Rejection::NotFinite { .. }
+            | Rejection::OutOfRange { .. }
+            | Rejection::Malformed { .. }
+            | Rejection::ForeignWriter { .. }
+            | Rejection::WrongType { .. }
+    )
+}
+
+#[derive(Debug, Clone, Copy)]
+struct WriterWindow {
+    start: Instant,
+    rejected: u64,
+    accepted: u64,
+    /// A quarantine in force until then: samples taken before it began are still
+    /// arriving and do not count again.
+    until: Option<Instant>,
+}
+
+/// Writers remembered for the quarantine; beyond, the oldest window is forgotten.
+const MAX_QUARANTINE_WRITERS: usize = 64;
+
+/// Finds "babbling" writers: a writer whose samples are all rejected, many a second
+/// (a flood of NaN demands, a second writer on a loop topic at a high rate). Each such
+/// sample costs the node its decoding and checking, and the DDS participant its cache
+/// and notifications, on the loop's own core; quarantined, it costs DDS only the
+/// datagram. Only writers whose samples are all bad are quarantined, so nothing the
+/// node would have used is discarded. Time is the wall clock's, given by the caller
+/// (the cost is CPU time, whatever the node's clock).
+#[derive(Debug)]
+pub struct Quarantine {
+    settings: QuarantineSettings,
+    writers: BTreeMap<WriterId, WriterWindow>,
+    /// Quarantines decided so far.
+    pub count: u64,
+}
+
+impl Quarantine {
+    pub fn new(settings: QuarantineSettings) -> Self {
+        Self {
+            settings,
+            writers: BTreeMap::new(),
+            count: 0,
+        }
+    }
+
+    pub fn set_settings(&mut self, settings: QuarantineSettings) {
+        self.settings = settings;
+    }
+
+    fn window(&mut self, writer: WriterId, now: Instant) -> &mut WriterWindow {
+        if !self.writers.contains_key(&writer) && self.writers.len() >= MAX_QUARANTINE_WRITERS {
+            let oldest = self
+                .writers
+                .iter()
+                .min_by_key(|(_, w)| w.start)
+                .map(|(k, _)| *k);
+            if let Some(k) = oldest {
+                self.writers.remove(&k);
+            }
+        }
+        let w = self.writers.entry(writer).or_insert(WriterWindow {
+            start: now,
+            rejected: 0,
+            accepted: 0,
+            until: None,
+        });
+        if now.saturating_duration_since(w.start) >= Duration::from_secs(1) {
+            w.start = now;
+            w.rejected = 0;
+            w.accepted = 0;
+        }
+        w
+    }
+
+    /// Notes an accepted sample of `writer` at `now`.
+    pub fn accepted(&mut self, writer: WriterId, now: Instant) {
+        if writer == WriterId::UNKNOWN || self.settings.rejections == 0 {
+            return;
+        }
+        self.window(writer, now).accepted += 1;
+    }
+
+    /// Notes a rejected sample of `writer` at `now`; says whom to quarantine, once the
+    /// writer's second is full of them.
+    pub fn rejected(
+        &mut self,
+        writer: WriterId,
+        e: &Rejection,
+        now: Instant,
+    ) -> Option<Quarantined> {
+        let limit = self.settings.rejections;
+        if writer == WriterId::UNKNOWN || limit == 0 || !says_something_about_the_writer(e) {
+            return None;
+        }
+        let duration = Duration::from_secs_f64(self.settings.duration);
+        let w = self.window(writer, now);
+        if w.until.is_some_and(|u| now < u) {
+            return None;
+        }
+        w.rejected += 1;
+        if w.rejected < limit || w.accepted > 0 {
+            return None;
+        }
+        let rejected = w.rejected;
+        w.until = Some(now + duration);
+        w.rejected = 0;
+        self.count += 1;
+        Some(Quarantined {
+            writer,
+            topic: e.topic().to_string(),
+            rejected,
+            reason: e.kind(),
+            duration,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -340,6 +549,91 @@ mod tests {
             topic: topic.into(),
             field: "force",
             value: f64::NAN,
+        }
+    }
+
+    #[test]
+    fn a_writer_sending_only_bad_samples_is_quarantined_once_per_quarantine() {
+        let bad = WriterId([7; 16]);
+        let mut q = Quarantine::new(QuarantineSettings {
+            rejections: 100,
+            duration: 2.0,
+        });
+        let t0 = Instant::now();
+        let at = |i: u64| t0 + Duration::from_micros(100 * i);
+        let mut verdicts = vec![];
+        for i in 0..1000 {
+            if let Some(v) = q.rejected(bad, &nan("force_demand"), at(i)) {
+                verdicts.push((i, v));
+            }
+        }
+        // The 100th rejection within the second decides; samples still arriving during
+        // the quarantine do not decide again.
+        assert_eq!(verdicts.len(), 1, "{verdicts:?}");
+        assert_eq!(verdicts[0].0, 99);
+        let v = &verdicts[0].1;
+        assert_eq!((v.writer, v.rejected, v.reason), (bad, 100, "not_finite"));
+        assert!(v.report().message.contains(&bad.to_string()));
+        // After the quarantine it is judged afresh.
+        let later = t0 + Duration::from_secs(3);
+        let again = (0..100)
+            .filter_map(|i| q.rejected(bad, &nan("force_demand"), later + Duration::from_micros(i)))
+            .count();
+        assert_eq!(again, 1);
+        assert_eq!(q.count, 2);
+    }
+
+    #[test]
+    fn a_writer_with_valid_samples_or_clock_rejections_is_never_quarantined() {
+        let w = WriterId([8; 16]);
+        let mut q = Quarantine::new(QuarantineSettings {
+            rejections: 10,
+            duration: 1.0,
+        });
+        let t0 = Instant::now();
+        q.accepted(w, t0);
+        for i in 0..100 {
+            assert!(q
+                .rejected(w, &nan("force_demand"), t0 + Duration::from_millis(i))
+                .is_none());
+        }
+        // Stale samples say as much about the link as about the writer.
+        let stale = Rejection::Stale {
+            topic: "supporting_force".into(),
+            stamp: 0.0,
+            age: 1.0,
+            limit: 0.05,
+        };
+        let v = WriterId([9; 16]);
+        for i in 0..100 {
+            assert!(q
+                .rejected(v, &stale, t0 + Duration::from_millis(i))
+                .is_none());
+        }
+        // Unknown writers (in-process, tests) and a limit of 0 quarantine nobody.
+        for i in 0..100 {
+            assert!(q
+                .rejected(WriterId::UNKNOWN, &nan("x"), t0 + Duration::from_millis(i))
+                .is_none());
+        }
+        let mut off = Quarantine::new(QuarantineSettings {
+            rejections: 0,
+            duration: 1.0,
+        });
+        assert!((0..100).all(|i| off
+            .rejected(v, &nan("x"), t0 + Duration::from_millis(i))
+            .is_none()));
+    }
+
+    #[test]
+    fn a_slow_trickle_of_bad_samples_is_not_a_flood() {
+        let w = WriterId([3; 16]);
+        let mut q = Quarantine::new(QuarantineSettings::default());
+        let t0 = Instant::now();
+        // 999 a second for 5 s: just under the limit every second.
+        for i in 0..4995u64 {
+            let t = t0 + Duration::from_micros(i * 1_000_000 / 999 + 1);
+            assert!(q.rejected(w, &nan("force_demand"), t).is_none(), "{i}");
         }
     }
 

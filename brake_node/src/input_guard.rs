@@ -88,6 +88,16 @@ impl Rejection {
         }
     }
 
+    /// The writer a rejection names (a second writer, a wrong type).
+    pub fn writer(&self) -> Option<WriterId> {
+        match self {
+            Rejection::ForeignWriter { writer, .. } | Rejection::WrongType { writer, .. } => {
+                Some(*writer)
+            }
+            _ => None,
+        }
+    }
+
     /// A wrong writer or type is a fault of the set-up (ERROR), a bad value a fault of one
     /// sample (WARN).
     pub fn is_setup_fault(&self) -> bool {

@@ -859,6 +859,16 @@ impl RosNode {
         })
     }
 
+    /// What carries out a [`crate::ingress::Quarantined`] verdict: this node's DDS
+    /// participant acknowledges and discards the writer's samples on arrival for the
+    /// verdict's duration (RustDDS patched, `PATCHES.md`).
+    pub fn quarantiner(&self) -> Quarantiner {
+        Quarantiner {
+            dp: self._ctx.domain_participant(),
+            rt: tokio::runtime::Handle::try_current().ok(),
+        }
+    }
+
     /// The writer checks for a subscription to `M` on `topic`: its type name against what
     /// discovery says each writer announced, and one writer (`single`, the one named by
     /// `owner` or else the first seen) or many.
@@ -1097,6 +1107,43 @@ where
             eprintln!("{name}: error: {e:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// Quarantines writers at the node's DDS participant ([`RosNode::quarantiner`]).
+#[derive(Clone)]
+pub struct Quarantiner {
+    dp: ros2_client::dds::rustdds::DomainParticipant,
+    /// Where the end of a quarantine is awaited (and logged with its discarded count).
+    rt: Option<tokio::runtime::Handle>,
+}
+
+impl Quarantiner {
+    pub fn apply(&self, q: &crate::ingress::Quarantined) {
+        let guid = ros2_client::dds::rustdds::GUID::from_bytes(q.writer.0);
+        self.dp.quarantine_writer(guid, q.duration);
+        let Some(rt) = &self.rt else { return };
+        let (dp, q) = (self.dp.clone(), q.clone());
+        rt.spawn(async move {
+            tokio::time::sleep(q.duration).await;
+            let discarded = dp.writer_quarantine_status(guid).map_or(0, |(n, _)| n);
+            tracing::info!(
+                topic = %q.topic,
+                writer = %q.writer,
+                discarded,
+                "writer {} on {} heard again after its {} s quarantine: {} samples discarded",
+                q.writer,
+                q.topic,
+                q.duration.as_secs_f64(),
+                discarded
+            );
+        });
+    }
+
+    /// The samples discarded in `writer`'s latest quarantine, and whether it is in force.
+    pub fn status(&self, writer: crate::input_guard::WriterId) -> Option<(u64, bool)> {
+        self.dp
+            .writer_quarantine_status(ros2_client::dds::rustdds::GUID::from_bytes(writer.0))
     }
 }
 

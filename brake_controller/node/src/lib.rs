@@ -70,6 +70,9 @@ pub struct ControllerNodeSettings {
     pub loop_qos: LoopQos,
     /// Scheduling of the loop thread (`SCHED_FIFO` priority, spin before deadlines).
     pub realtime: RealTimeSettings,
+    /// Writers sending nothing but bad samples, many a second, are quarantined: DDS
+    /// discards their samples on arrival for a while (`docs/inputs.md`).
+    pub quarantine: brake_node::ingress::QuarantineSettings,
 }
 
 impl Default for ControllerNodeSettings {
@@ -91,6 +94,7 @@ impl Default for ControllerNodeSettings {
             nominal_friction_coefficient: 0.38,
             loop_qos: LoopQos::Reliable,
             realtime: RealTimeSettings::default(),
+            quarantine: Default::default(),
         }
     }
 }
@@ -172,6 +176,7 @@ impl ControllerNodeConfig {
             self.node.max_future_stamp,
             self.node.report_interval,
         )?;
+        self.node.quarantine.validate("node.")?;
         let n = &self.node;
         check(
             "node.nominal_friction_coefficient",
@@ -317,6 +322,19 @@ pub enum ControllerOutput {
     /// Lockstep: the state after the step, published (on `controller_state`) before the
     /// step's command so the plant holds the state of every command it received.
     State(StateSnapshot),
+    /// A writer to quarantine at the node's DDS participant (reported already).
+    Quarantine(brake_node::ingress::Quarantined),
+}
+
+impl ControllerInput {
+    /// The writer known to have sent this input: a demand's, or the one a refusal names.
+    fn writer(&self) -> Option<WriterId> {
+        match self {
+            ControllerInput::Demand { writer, .. } => Some(*writer),
+            ControllerInput::Refused(e) => e.writer(),
+            _ => None,
+        }
+    }
 }
 
 pub struct ControllerIo {
@@ -372,6 +390,7 @@ struct State {
     last_command: Option<ControllerOutput>,
     steps: u64,
     log: RejectionLog,
+    quarantine: brake_node::ingress::Quarantine,
     /// Writer of the demand applied, and when a change of it was last logged.
     demand_writer: Option<WriterId>,
     demand_writer_logged: Option<std::time::Instant>,
@@ -471,6 +490,7 @@ impl State {
             cfg.latency_limits(),
             cfg.node.nominal_friction_coefficient,
         );
+        let quarantine = brake_node::ingress::Quarantine::new(cfg.node.quarantine);
         Ok(Self {
             supervisor,
             status_gate: brake_node::diagnostics::StatusGate::new(1_000_000_000),
@@ -489,6 +509,7 @@ impl State {
             last_command: None,
             steps: 0,
             log,
+            quarantine,
             demand_writer: None,
             demand_writer_logged: None,
             demand_writer_changes: 0,
@@ -1275,6 +1296,7 @@ impl State {
             cfg.latency_limits(),
             cfg.node.nominal_friction_coefficient,
         );
+        self.quarantine.set_settings(cfg.node.quarantine);
         self.cfg = cfg;
         Ok(())
     }
@@ -1357,6 +1379,42 @@ fn report(io: &mut ControllerLoopIo<'_>, st: &mut State, e: &Rejection) -> bool 
     let s = st.summary();
     let counts = (s.accepted, s.rejected);
     brake_node::driver::report(io, &mut st.log, counts, e, ControllerOutput::Diagnostic)
+}
+
+/// Accepts one input judged against `clock`, or reports its rejection; a writer whose
+/// samples are all rejected, many a second, is quarantined. `None` when the outputs
+/// closed, else whether the input was accepted.
+fn admit(
+    io: &mut ControllerLoopIo<'_>,
+    st: &mut State,
+    input: ControllerInput,
+    now_ns: Option<i64>,
+    clock: NodeClock,
+) -> Option<bool> {
+    let writer = input.writer();
+    match st.accept(input, now_ns, clock) {
+        Ok(()) => {
+            if let Some(w) = writer {
+                st.quarantine.accepted(w, std::time::Instant::now());
+            }
+            Some(true)
+        }
+        Err(e) => {
+            if !report(io, st, &e) {
+                return None;
+            }
+            let verdict =
+                writer.and_then(|w| st.quarantine.rejected(w, &e, std::time::Instant::now()));
+            if let Some(q) = verdict {
+                if !io.emit(ControllerOutput::Diagnostic(q.report()))
+                    || !io.emit(ControllerOutput::Quarantine(q))
+                {
+                    return None;
+                }
+            }
+            Some(false)
+        }
+    }
 }
 
 /// How long a blocking wait lasts before the loop looks at parameter updates again.
@@ -1452,11 +1510,10 @@ fn lockstep_round(
             _ => false,
         };
         let (now, clock) = st.lockstep_clock(wall_clock());
-        if let Err(e) = st.accept(input, now, clock) {
-            if !report(io, st, &e) {
-                return false;
-            }
-            continue;
+        match admit(io, st, input, now, clock) {
+            None => return false,
+            Some(false) => continue,
+            Some(true) => {}
         }
         if !st.flush(io) {
             return false;
@@ -1539,9 +1596,9 @@ fn next_period(
                 (now_ns, NodeClock::sim(now_ns.map(secs), secs(wall_ns)))
             }
         };
-        match st.accept(input, now_ns, clock) {
-            Err(e) if !report(io, st, &e) => Taken::Stop,
-            _ => Taken::Taken,
+        match admit(io, st, input, now_ns, clock) {
+            None => Taken::Stop,
+            Some(_) => Taken::Taken,
         }
     });
     if let Period::Due {

@@ -82,6 +82,8 @@ struct DdsIo {
     state_failed: brake_node::ros::SendFailures,
     frame: String,
     diagnostics: tokio::sync::mpsc::Sender<ControllerOutput>,
+    /// Carries out the core's quarantine verdicts at this node's participant.
+    quarantiner: brake_node::ros::Quarantiner,
     stop: Arc<AtomicBool>,
     /// The readers to take from, bit `i` for token `i`: set by their readiness events,
     /// kept while a reader stops at [`MAX_TAKE`] (readiness is edge-triggered, so no new
@@ -242,6 +244,7 @@ impl LoopIo<ControllerInput, ControllerOutput> for DdsIo {
                     self.state_failed.note(p.publish(msg));
                 }
             }
+            ControllerOutput::Quarantine(q) => self.quarantiner.apply(&q),
             d @ ControllerOutput::Diagnostic(_) => {
                 // Never block the loop on /diagnostics: drop a status if the queue is full.
                 if let Err(tokio::sync::mpsc::error::TrySendError::Closed(_)) =
@@ -369,6 +372,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         state_failed: brake_node::ros::SendFailures::new("controller_state"),
         frame: node.namespace.trim_start_matches('/').to_string(),
         diagnostics: diag_tx,
+        quarantiner: node.quarantiner(),
         stop: stop.clone(),
         ready: ALL_READERS,
         unwoken,

@@ -43,6 +43,9 @@ pub struct PlantNodeSettings {
     /// Rejections are logged and reported on `/diagnostics` at most once per (topic,
     /// reason) per this interval [s], with the count since the last report; 0 reports each.
     pub report_interval: f64,
+    /// Writers sending nothing but bad samples, many a second, are quarantined: DDS
+    /// discards their samples on arrival for a while (`docs/inputs.md`).
+    pub quarantine: brake_node::ingress::QuarantineSettings,
     /// Before the first step, wait until this many readers take `supporting_force`
     /// (lockstep: the controller, plus any recorder that must see step 0).
     pub wait_for_subscribers: u32,
@@ -110,6 +113,7 @@ impl Default for PlantNodeSettings {
             max_input_age: 0.05,
             max_future_stamp: DEFAULT_MAX_FUTURE_STAMP,
             report_interval: 1.0,
+            quarantine: Default::default(),
             wait_for_subscribers: 1,
             min_readers_per_topic: 0,
             loop_qos: brake_node::ros::LoopQos::Reliable,
@@ -189,7 +193,8 @@ impl PlantNodeConfig {
             self.node.max_input_age,
             self.node.max_future_stamp,
             self.node.report_interval,
-        )
+        )?;
+        self.node.quarantine.validate("node.")
     }
 }
 
@@ -233,6 +238,17 @@ pub enum PlantInput {
     ControllerState(brake_msgs::ControllerState),
 }
 
+impl PlantInput {
+    /// The writer known to have sent this input: a demand's, or the one a refusal names.
+    fn writer(&self) -> Option<WriterId> {
+        match self {
+            PlantInput::Demand { writer, .. } => Some(*writer),
+            PlantInput::Refused(e) => e.writer(),
+            _ => None,
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub enum PlantOutput {
     /// `/clock` (lockstep).
@@ -246,6 +262,8 @@ pub enum PlantOutput {
     },
     /// A status for `/diagnostics`.
     Diagnostic(brake_node::diagnostics::Diagnostic),
+    /// A writer to quarantine at the node's DDS participant (reported already).
+    Quarantine(brake_node::ingress::Quarantined),
     /// `controller_state_held` (lockstep): the latest controller state received, sent
     /// while the plant waits for a `valve_command` (docs/fail_safe.md, "Restart in
     /// lockstep").
@@ -297,6 +315,7 @@ struct Inputs {
     mu: (i64, f64),
     geometry: (i64, f64, f64),
     log: RejectionLog,
+    quarantine: brake_node::ingress::Quarantine,
 }
 
 impl Inputs {
@@ -327,6 +346,7 @@ impl Inputs {
             mu: (i64::MIN, cfg.node.initial_friction_coefficient),
             geometry: (i64::MIN, 0.0, 0.0),
             log: RejectionLog::new(std::time::Duration::from_secs_f64(cfg.node.report_interval)),
+            quarantine: brake_node::ingress::Quarantine::new(cfg.node.quarantine),
         }
     }
 
@@ -648,19 +668,33 @@ fn emit(io: &mut PlantLoopIo<'_>, o: PlantOutput) -> anyhow::Result<()> {
     }
 }
 
-/// Accepts `input` at `now_ns` and reports a rejection.
+/// Accepts `input` at `now_ns` and reports a rejection; a writer whose samples are all
+/// rejected, many a second, is quarantined.
 fn take(
     core: &mut PlantCore,
     io: &mut PlantLoopIo<'_>,
     input: PlantInput,
     now_ns: Option<i64>,
 ) -> anyhow::Result<()> {
+    let writer = input.writer();
+    let now = std::time::Instant::now();
     match core.accept(input, now_ns) {
-        Ok(()) => Ok(()),
-        Err(e) => match core.note_rejection(&e, std::time::Instant::now()) {
-            Some(d) => emit(io, PlantOutput::Diagnostic(d)),
-            None => Ok(()),
-        },
+        Ok(()) => {
+            if let Some(w) = writer {
+                core.inputs.quarantine.accepted(w, now);
+            }
+            Ok(())
+        }
+        Err(e) => {
+            if let Some(d) = core.note_rejection(&e, now) {
+                emit(io, PlantOutput::Diagnostic(d))?;
+            }
+            if let Some(q) = writer.and_then(|w| core.inputs.quarantine.rejected(w, &e, now)) {
+                emit(io, PlantOutput::Diagnostic(q.report()))?;
+                emit(io, PlantOutput::Quarantine(q))?;
+            }
+            Ok(())
+        }
     }
 }
 

@@ -213,6 +213,7 @@ impl Writers {
                 }
             }
             PlantOutput::Diagnostic(d) => node.diagnose(&d, brake_node::ros::wall_stamp()).await,
+            PlantOutput::Quarantine(q) => node.quarantiner().apply(&q),
         }
     }
 }

@@ -49,6 +49,7 @@ fn drain(rx: &mut mpsc::Receiver<ControllerOutput>, seen: &mut Seen) {
             }
             ControllerOutput::Diagnostic(d) => seen.diagnostics.push(d),
             ControllerOutput::State(_) => {}
+            ControllerOutput::Quarantine(q) => panic!("no writer here sends bad samples: {q:?}"),
         }
     }
 }

@@ -5,5 +5,6 @@ mod bad_inputs;
 mod bad_params;
 mod latency_fallback;
 mod over_the_wire;
+mod quarantine;
 mod ros2_interop;
 mod sim_time;

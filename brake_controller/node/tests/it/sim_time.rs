@@ -31,6 +31,7 @@ async fn commands_within(
             ControllerOutput::Command { stamp_ns, .. } => stamps.push(stamp_ns),
             ControllerOutput::Diagnostic(Diagnostic { message, .. }) => diags.push(message),
             ControllerOutput::State(_) => {}
+            ControllerOutput::Quarantine(q) => panic!("no writer here sends bad samples: {q:?}"),
         }
     }
     (stamps, diags)

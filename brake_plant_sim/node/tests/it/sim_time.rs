@@ -29,6 +29,7 @@ async fn states_within(rx: &mut mpsc::Receiver<PlantOutput>, wait: Duration) -> 
             PlantOutput::HeldControllerState(_) => {
                 panic!("a real-time plant holds no controller state")
             }
+            PlantOutput::Quarantine(q) => panic!("no writer here sends bad samples: {q:?}"),
         }
     }
     (stamps, diags)
