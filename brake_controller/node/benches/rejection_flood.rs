@@ -2,14 +2,16 @@
 //! inside a private network namespace (loopback only).
 //!
 //! Each round runs the loop (plant and controller processes, default parameters, a
-//! constant 1570.8 N demand) in both timing modes, each three times: undisturbed; with a
+//! constant 1570.8 N demand) in both timing modes, each four times: undisturbed; with a
 //! second writer publishing `ForceDemand { force: NaN }` on absolute 0.1 ms deadlines
-//! (10 kHz) from the loop's first step to its last; and with the same flood aimed at a
-//! bystander, a second controller process in namespace `/bystander` that is not in the
-//! loop. The flood's writer has a DDS participant of its own (as a second program on the
+//! (10 kHz) from the loop's first step to its last (the controller quarantines that
+//! writer: its DDS participant discards its samples on arrival, `docs/inputs.md`); the
+//! same with the quarantine off (`node.quarantine.rejections:=0`), so every flood sample
+//! reaches the controller; and with the flood aimed at a bystander, a second controller
+//! process in namespace `/bystander` that is not in the loop. The flood's writer has a DDS participant of its own (as a second program on the
 //! network would), so the bench's measuring readers do not share its event loop. Every
 //! flood sample is rejected by the controller it reaches. The bystander runs in all
-//! three runs (idle but for the flood), so the runs differ only in where the flood goes.
+//! four runs (idle but for the flood), so the runs differ only in where the flood goes.
 //! Per run: the loop's rate (the controller's `valve_command` arrivals per second at a
 //! best-effort reader, which cannot slow the writer; one command per step in both
 //! modes), the controller's log lines about rejected samples, its `/diagnostics` arrays
@@ -54,8 +56,12 @@ const RT_STEP_S: f64 = 0.0005;
 enum FloodAt {
     /// No flood.
     Nobody,
-    /// The loop's controller (`/brake/force_demand`).
+    /// The loop's controller (`/brake/force_demand`), which quarantines the flood's
+    /// writer (the default).
     Loop,
+    /// The loop's controller with the quarantine off (`node.quarantine.rejections:=0`):
+    /// every flood sample reaches it.
+    LoopUnquarantined,
     /// The bystander controller (`/bystander/force_demand`).
     Bystander,
 }
@@ -236,11 +242,15 @@ fn run(
         .create_publisher::<ForceDemand>(&flood_topic, None)
         .unwrap();
     let controller_log = logs.join(format!("{tag}_controller.log"));
+    let mut controller_args = mode.args();
+    if at == FloodAt::LoopUnquarantined {
+        controller_args.push("node.quarantine.rejections:=0".into());
+    }
     let _controller = spawn_in(
         env!("CARGO_BIN_EXE_brake_controller"),
         None,
         cpus.the_loop,
-        &mode.args(),
+        &controller_args,
         &controller_log.to_string_lossy(),
     );
     let _bystander = spawn_in(
@@ -385,11 +395,12 @@ fn main() {
         cpus.name(),
         logs.display()
     );
-    // Per mode: the undisturbed, flooded and bystander-flooded runs of every round.
-    let mut results: Vec<(Mode, [Vec<Run>; 3])> =
+    // Per mode: the undisturbed, flooded (with and without the quarantine) and
+    // bystander-flooded runs of every round.
+    let mut results: Vec<(Mode, [Vec<Run>; 4])> =
         modes.iter().map(|&m| (m, Default::default())).collect();
     for r in 0..rounds {
-        for (mode, [calm, flooded, beside]) in results.iter_mut() {
+        for (mode, [calm, flooded, unquarantined, beside]) in results.iter_mut() {
             let length = match mode {
                 Mode::Lockstep => steps,
                 Mode::RealTime => seconds,
@@ -410,6 +421,14 @@ fn main() {
                 cpus,
                 &logs,
             ));
+            unquarantined.push(run(
+                &format!("open{r}"),
+                *mode,
+                length,
+                (FloodAt::LoopUnquarantined, hz),
+                cpus,
+                &logs,
+            ));
             beside.push(run(
                 &format!("beside{r}"),
                 *mode,
@@ -418,16 +437,18 @@ fn main() {
                 cpus,
                 &logs,
             ));
-            let (c, f, b) = (
+            let (c, f, u, b) = (
                 calm.last().unwrap(),
                 flooded.last().unwrap(),
+                unquarantined.last().unwrap(),
                 beside.last().unwrap(),
             );
             println!(
-                "round {r} {}: {:.0} -> {:.0} steps/s (flood at the bystander: {:.0}); flood {} samples in {:.1} s ({:.0} Hz), {} log lines, {} diagnostics arrays, missed periods {} (undisturbed: {} lines, {} arrays, missed {})",
+                "round {r} {}: {:.0} -> {:.0} steps/s (quarantine off: {:.0}; flood at the bystander: {:.0}); flood {} samples in {:.1} s ({:.0} Hz), {} log lines, {} diagnostics arrays, missed periods {} (undisturbed: {} lines, {} arrays, missed {})",
                 mode.name(),
                 c.steps_per_s,
                 f.steps_per_s,
+                u.steps_per_s,
                 b.steps_per_s,
                 f.flood_sent,
                 f.flood_seconds,
@@ -445,9 +466,14 @@ fn main() {
     println!("\n| mode | run | steps/s (median) | flood rate [Hz] | flood length [s] | controller log lines | controller /diagnostics arrays | missed periods |");
     println!("|---|---|---|---|---|---|---|---|");
     for (mode, runs) in &results {
-        for (name, v) in ["undisturbed", "flooded", "flood at the bystander"]
-            .iter()
-            .zip(runs)
+        for (name, v) in [
+            "undisturbed",
+            "flooded",
+            "flooded, quarantine off",
+            "flood at the bystander",
+        ]
+        .iter()
+        .zip(runs)
         {
             println!(
                 "| {} | {name} | {:.0} | {:.0} | {:.1} | {:.0} | {:.0} | {:.0} |",
@@ -462,14 +488,16 @@ fn main() {
         }
     }
     println!();
-    for (mode, [calm, flooded, beside]) in &results {
+    for (mode, [calm, flooded, unquarantined, beside]) in &results {
         let rate = |v: &[Run]| med(v, |r| r.steps_per_s);
-        let (c, f, b) = (rate(calm), rate(flooded), rate(beside));
+        let (c, f, u, b) = (rate(calm), rate(flooded), rate(unquarantined), rate(beside));
         println!(
-            "{}: flooded / undisturbed loop rate: {:.3} (drop {:.1} %); flooded / flood at the bystander: {:.3} (drop {:.1} %, what the loop's own rejections cost)",
+            "{}: flooded / undisturbed loop rate: {:.3} (drop {:.1} %; quarantine off {:.3}, drop {:.1} %); flooded / flood at the bystander: {:.3} (drop {:.1} %, what the loop's own rejections cost)",
             mode.name(),
             f / c,
             100.0 * (1.0 - f / c),
+            u / c,
+            100.0 * (1.0 - u / c),
             f / b,
             100.0 * (1.0 - f / b),
         );
