@@ -12,6 +12,7 @@ mod lockstep_plant_restart;
 mod lockstep_repeats_the_tick;
 mod lockstep_rig;
 mod lockstep_stall_is_reported;
+mod lost_last_sample;
 mod network_delay;
 mod network_faults;
 mod params_file_bounds;
