@@ -54,6 +54,12 @@ struct QueueState {
 /// Spare buffers kept at most, and their capacity in all [B].
 const SPARE: usize = 8192;
 const SPARE_BYTES: usize = 8 << 20;
+/// A buffer larger than this [B] is freed, not kept as a spare. Buffers go to whichever
+/// topic's sample comes next, so without this bound every rare large sample (a
+/// `/diagnostics` array of a few kB) left one spare inflated for good, and the pool grew
+/// towards 8192 of the largest size seen: the recorder's resident memory rose by about
+/// 10 % over the first 20 minutes of a soak. The loop's samples are 40-200 B of CDR.
+const SPARE_MAX_CAPACITY: usize = 512;
 
 /// Live counters of one topic (own cache line: pumps of different topics run on
 /// different threads).
@@ -586,7 +592,10 @@ fn write_loop(
                 tracing::error!("writing the bag: {e}");
                 break 'run;
             }
-            if spare.len() < SPARE && spare_bytes < SPARE_BYTES {
+            if spare.len() < SPARE
+                && spare_bytes < SPARE_BYTES
+                && r.data.capacity() <= SPARE_MAX_CAPACITY
+            {
                 let mut d = r.data;
                 spare_bytes += d.capacity();
                 d.clear();
