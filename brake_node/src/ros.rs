@@ -1139,12 +1139,6 @@ impl Quarantiner {
             );
         });
     }
-
-    /// The samples discarded in `writer`'s latest quarantine, and whether it is in force.
-    pub fn status(&self, writer: crate::input_guard::WriterId) -> Option<(u64, bool)> {
-        self.dp
-            .writer_quarantine_status(ros2_client::dds::rustdds::GUID::from_bytes(writer.0))
-    }
 }
 
 /// Wall-clock time as a ROS stamp.
