@@ -81,6 +81,8 @@ pub struct DomainParticipantBuilder {
   socket_receive_buffer_size: usize,
   socket_send_buffer_size: usize,
 
+  participant_lease_duration: Duration, // announced in SPDP; we announce every 1/5 of it
+
   #[cfg(feature = "security")]
   security_plugins: Option<SecurityPlugins>,
   #[cfg(feature = "security")]
@@ -95,6 +97,7 @@ impl DomainParticipantBuilder {
       same_host_loopback: true,
       socket_receive_buffer_size: Self::DEFAULT_SOCKET_RECEIVE_BUFFER_SIZE,
       socket_send_buffer_size: Self::DEFAULT_SOCKET_SEND_BUFFER_SIZE,
+      participant_lease_duration: Self::DEFAULT_PARTICIPANT_LEASE_DURATION,
       #[cfg(feature = "security")]
       security_plugins: None,
       #[cfg(feature = "security")]
@@ -163,6 +166,25 @@ impl DomainParticipantBuilder {
     self.socket_send_buffer_size = size;
     self
   }
+
+  /// The participant lease announced in SPDP: how long remote participants keep
+  /// this one (and its readers and writers) after its last announcement. The
+  /// participant announces itself every fifth of it, and checks the leases of
+  /// remote participants at least that often (at most every 2 s). The default
+  /// is 50 s (every 10 s).
+  ///
+  /// A participant that dies without saying goodbye (a killed process, a lost
+  /// host) stays matched for its lease. Its reliable readers acknowledge
+  /// nothing in that time, so a reliable writer with a bounded send window
+  /// stalls once the window is full; a lease of a few seconds bounds that
+  /// stall. Values below 100 ms are raised to 100 ms.
+  pub fn participant_lease_duration(mut self, lease: Duration) -> Self {
+    self.participant_lease_duration = lease.max(Self::MIN_PARTICIPANT_LEASE_DURATION);
+    self
+  }
+
+  pub const DEFAULT_PARTICIPANT_LEASE_DURATION: Duration = Duration::from_secs(50);
+  pub const MIN_PARTICIPANT_LEASE_DURATION: Duration = Duration::from_millis(100);
 
   #[cfg(feature = "security")]
   /// Low-level security configuration, which allows supplying custom plugins.
@@ -358,6 +380,7 @@ impl DomainParticipantBuilder {
     // Construct and start background thread
     let dp_clone = dp.weak_clone();
     let disc_db_clone = dp.discovery_db();
+    let participant_lease_duration = self.participant_lease_duration;
     let discovery_handle = thread::Builder::new()
       .name("RustDDS discovery thread".to_string())
       .spawn(move || {
@@ -372,6 +395,7 @@ impl DomainParticipantBuilder {
           security_plugins_handle,
           discovery_waker,
           discovery_sample_receiver,
+          participant_lease_duration,
         ) {
           discovery.discovery_event_loop(); // run the event loop
         }
@@ -1836,6 +1860,55 @@ mod tests {
     test::{random_data::RandomData, test_domain::test_domain_id},
   };
   use super::DomainParticipant;
+
+  // The lease set on the builder is the one announced, and the participant
+  // announces often enough to keep it: with a 1 s lease and the default 10 s
+  // announcement period, the observer (checking every 2 s) would lose it at
+  // about 2 s. A participant that dies without a goodbye is lost after its
+  // lease; that needs a killed process, so it is tested where processes are.
+  #[test]
+  fn dp_announces_the_participant_lease_set_on_the_builder() {
+    use std::time::{Duration, Instant};
+
+    use crate::dds::{
+      participant::DomainParticipantBuilder,
+      statusevents::{DomainParticipantStatusEvent, StatusEvented},
+    };
+    use crate::structure::entity::RTPSEntity;
+
+    let domain = test_domain_id(48);
+    let observer = DomainParticipant::new(domain).expect("observer");
+    let observed = DomainParticipantBuilder::new(domain)
+      .participant_lease_duration(Duration::from_secs(1))
+      .build()
+      .expect("observed");
+    let prefix = observed.guid().prefix;
+    let events = observer.status_listener();
+    let mut lease = None;
+    let mut lost_at = None;
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_secs(4) {
+      while let Some(e) = events.try_recv_status() {
+        match e {
+          DomainParticipantStatusEvent::ParticipantDiscovered { dpd }
+            if dpd.guid.prefix == prefix =>
+          {
+            lease = dpd.lease_duration;
+          }
+          DomainParticipantStatusEvent::ParticipantLost { id, .. } if id == prefix => {
+            lost_at = Some(start.elapsed());
+          }
+          _ => {}
+        }
+      }
+      std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(lease, Some(crate::Duration::from_secs(1)));
+    assert_eq!(
+      lost_at, None,
+      "a 1 s lease was not kept by its announcements"
+    );
+  }
 
   // TODO: improve basic test when more or the structure is known
   #[test]

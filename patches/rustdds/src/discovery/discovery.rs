@@ -187,7 +187,7 @@ mod no_key {
 #[derive(Clone, Copy, Debug)]
 enum DiscoveryTimerEvent {
   // `reschedule` distinguishes the periodic SPDP announce (true, reschedules
-  // itself at SPDP_PUBLISH_PERIOD) from a one-shot quick response to a newly
+  // itself every spdp_publish_period) from a one-shot quick response to a newly
   // discovered participant (false, does not reschedule).
   SendParticipantInfo {
     reschedule: bool,
@@ -255,6 +255,11 @@ pub(crate) struct Discovery {
   // per-topic timers and the separate participant/topic cleanup and secure
   // resend timers), so discovery uses a single timer background thread.
   discovery_timer: SharedTimer<DiscoveryTimerEvent>,
+  // The lease we announce, the period of our SPDP announcements (a fifth of
+  // it) and the period of the remote-lease check (at most that).
+  participant_lease_duration: StdDuration,
+  spdp_publish_period: StdDuration,
+  participant_cleanup_period: StdDuration,
 
   // If security is enabled, this field contains a SecureDiscovery struct, an appendix
   // which is used for Secure functionality
@@ -301,7 +306,6 @@ pub(crate) struct Discovery {
 impl Discovery {
   const PARTICIPANT_CLEANUP_PERIOD: StdDuration = StdDuration::from_secs(2);
   const TOPIC_CLEANUP_PERIOD: StdDuration = StdDuration::from_secs(60); // timer for cleaning up inactive topics
-  const SPDP_PUBLISH_PERIOD: StdDuration = StdDuration::from_secs(10);
   const CHECK_PARTICIPANT_MESSAGES: StdDuration = StdDuration::from_secs(1);
   #[cfg(feature = "security")]
   const CACHED_SECURE_DISCOVERY_MESSAGE_RESEND_PERIOD: StdDuration = StdDuration::from_secs(1);
@@ -318,7 +322,12 @@ impl Discovery {
     security_plugins_opt: Option<SecurityPluginsHandle>,
     waker: LoopWaker,
     discovery_samples: ReadyReceiver<Token>,
+    participant_lease_duration: StdDuration,
   ) -> CreateResult<Self> {
+    // 5 announcements per lease, so the lease does not break if one or two of
+    // them are lost.
+    let spdp_publish_period = participant_lease_duration / 5;
+    let participant_cleanup_period = Self::PARTICIPANT_CLEANUP_PERIOD.min(spdp_publish_period);
     // helper macro to handle initialization failures.
     macro_rules! try_construct {
       ($constructor:expr, $msg:literal) => {
@@ -621,7 +630,7 @@ impl Discovery {
         DiscoveryTimerEvent::SendParticipantInfo { reschedule: true },
       );
       t.set_timeout(
-        Self::PARTICIPANT_CLEANUP_PERIOD,
+        participant_cleanup_period,
         DiscoveryTimerEvent::ParticipantCleanup,
       );
       t.set_timeout(
@@ -677,6 +686,9 @@ impl Discovery {
       dcps_participant_message, // liveliness messages
 
       discovery_timer,
+      participant_lease_duration,
+      spdp_publish_period,
+      participant_cleanup_period,
 
       security_opt,
       #[cfg(feature = "security")]
@@ -867,7 +879,7 @@ impl Discovery {
                   // quick response does not.
                   if reschedule {
                     self.discovery_timer.borrow_mut().set_timeout(
-                      Self::SPDP_PUBLISH_PERIOD,
+                      self.spdp_publish_period,
                       DiscoveryTimerEvent::SendParticipantInfo { reschedule: true },
                     );
                   }
@@ -875,7 +887,7 @@ impl Discovery {
                 DiscoveryTimerEvent::ParticipantCleanup => {
                   self.participant_cleanup();
                   self.discovery_timer.borrow_mut().set_timeout(
-                    Self::PARTICIPANT_CLEANUP_PERIOD,
+                    self.participant_cleanup_period,
                     DiscoveryTimerEvent::ParticipantCleanup,
                   );
                 }
@@ -1024,7 +1036,7 @@ impl Discovery {
             // returns a permission other than `Allow`, which skips
             // `process_discovered_participant_data` above — and with it the normal
             // "quick SPDP response" optimization. Without that, the remote would
-            // only learn about us on our next *periodic* SPDP (SPDP_PUBLISH_PERIOD),
+            // only learn about us on our next *periodic* SPDP (spdp_publish_period),
             // delaying the authentication handshake by up to a full period. Send an
             // unsolicited one-shot quick SPDP response now (at most once per remote).
             // We only re-announce our own public SPDP data, so this discloses nothing
@@ -1448,12 +1460,12 @@ impl Discovery {
   }
 
   fn spdp_publish(&self, local_dp: &DomainParticipant) {
-    // setting 5 times the duration so lease doesn't break if update fails once or
-    // twice
+    // the lease is 5 times the announcement period, so it does not break if an
+    // announcement is lost once or twice
     let data = SpdpDiscoveredParticipantData::from_local_participant(
       local_dp,
       &self.security_opt,
-      5.0 * Duration::from(Self::SPDP_PUBLISH_PERIOD),
+      Duration::from(self.participant_lease_duration),
     );
 
     #[cfg(feature = "security")]
