@@ -53,7 +53,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let clock_sub = node.subscription::<Clock>("/clock", &rq)?;
     let state_sub = node.subscription::<BrakeState>("brake_state", &rq)?;
     let (in_tx, in_rx) = tokio::sync::mpsc::channel(1024);
-    // A SIGKILLed plant stays in discovery for its 50 s lease: in real time its restarted
+    // A SIGKILLed plant stays in discovery for its lease (5 s by default): in real time its restarted
     // successor takes the one-writer inputs once the old writer was silent for longer than
     // an input may be old.
     let silence = std::time::Duration::from_secs_f64(cfg.max_input_age);

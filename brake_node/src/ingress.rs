@@ -192,8 +192,8 @@ impl WriterCheck {
 
     /// Hands a one-writer topic to the next writer once its owner sent nothing for
     /// `silence` (a writer named by a parameter excepted). For real-time loops: a node
-    /// killed with SIGKILL leaves discovery only when its lease runs out (50 s with
-    /// RustDDS), so without this its restarted successor would be refused that long; an
+    /// killed with SIGKILL leaves discovery only when its lease runs out (5 s for our
+    /// nodes, 20 s for rclpy on Fast DDS), so without this its restarted successor would be refused that long; an
     /// owner silent longer than its inputs may be old has nothing valid left to say.
     pub fn release_after_silence(mut self, silence: Duration) -> Self {
         self.release_after = Some(silence);

@@ -13,8 +13,8 @@ use brake_msgs::Header;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::{
-    Context, ContextOptions, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue,
-    Publisher, QosProfile, Subscription,
+    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, Publisher,
+    QosProfile, Subscription,
 };
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -35,8 +35,9 @@ pub fn reliable_qos() -> QosProfile {
 /// Reliable, volatile, keep-last 10, and a write never waits for room: what every loop
 /// writer offers in real-time mode. RustDDS 0.15.1 admits at most 8192 (its default
 /// `max_samples`) samples that a matched *reliable* reader has not acknowledged, and drops
-/// a reader that stopped acknowledging only when its participant's lease (50 s) runs
-/// out; a full window then makes each write wait `max_blocking_time`. In real time a
+/// a reader that stopped acknowledging only when its participant's lease runs out (5 s
+/// for our nodes, `BRAKE_PARTICIPANT_LEASE`; 20 s for rclpy on Fast DDS); a full window
+/// then makes each write wait `max_blocking_time`. In real time a
 /// sample that cannot go out now is worth nothing later, so it is dropped at once
 /// (`WouldBlock`) instead of stalling the loop (docs/fail_safe.md, "Liveness").
 pub fn realtime_writer_qos() -> QosProfile {
@@ -478,23 +479,19 @@ pub fn make_context(
         }
         DiscoveryRange::Subnet | DiscoveryRange::SystemDefault => None,
     };
-    let ctx = match restricted {
-        Some(nets) => {
-            let dp = DomainParticipantBuilder::new(d.domain_id)
-                .with_only_networks(nets)
-                .build()
-                .map_err(|e| {
-                    anyhow!(
-                        "creating the DDS participant on domain {}: {e:?}",
-                        d.domain_id
-                    )
-                })?;
-            Context::from_domain_participant(dp)
-                .map_err(|e| anyhow!("creating the ROS context: {e:?}"))?
-        }
-        None => Context::with_options(ContextOptions::new().domain_id(d.domain_id))
-            .map_err(|e| anyhow!("creating the ROS context on domain {}: {e:?}", d.domain_id))?,
-    };
+    let mut builder =
+        DomainParticipantBuilder::new(d.domain_id).participant_lease_duration(d.participant_lease);
+    if let Some(nets) = restricted {
+        builder = builder.with_only_networks(nets);
+    }
+    let dp = builder.build().map_err(|e| {
+        anyhow!(
+            "creating the DDS participant on domain {}: {e:?}",
+            d.domain_id
+        )
+    })?;
+    let ctx = Context::from_domain_participant(dp)
+        .map_err(|e| anyhow!("creating the ROS context on domain {}: {e:?}", d.domain_id))?;
     let relay = if d.static_peers.is_empty() {
         None
     } else {
@@ -1273,11 +1270,7 @@ mod qos_tests {
         Startup {
             own_args,
             ros_args,
-            discovery: DiscoveryConfig {
-                domain_id: 0,
-                range: DiscoveryRange::Localhost,
-                static_peers: vec![],
-            },
+            discovery: DiscoveryConfig::localhost(0),
         }
     }
 

@@ -19,9 +19,8 @@ pub fn runtime() -> tokio::runtime::Runtime {
 /// keeps it alive as long as the node.
 pub fn test_node(name: &str, range: DiscoveryRange) -> (Context, Node) {
     let (ctx, _) = brake_node::ros::make_context(&DiscoveryConfig {
-        domain_id: 0,
         range,
-        static_peers: vec![],
+        ..DiscoveryConfig::localhost(0)
     })
     .expect("making the test's DDS context");
     let node = ctx

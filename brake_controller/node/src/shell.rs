@@ -306,7 +306,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     // The demand stays reliable in every mode: it is a setpoint that may come once
     // (`ros2 topic pub --once`), so a lost sample would hold a wrong force for good. A
     // demand writer at tens of Hz fills RustDDS's 8192-sample window only long after a
-    // dead reader's 50 s lease has ended, so this reader cannot freeze it.
+    // dead reader's lease (5 s by default) has ended, so this reader cannot freeze it.
     let mut demand = node.subscription::<ForceDemand>("force_demand", &reliable_qos())?;
     let mut force = node.subscription::<SupportingForce>("supporting_force", &fast)?;
     let mut pressure = node.subscription::<FluidPressure>("pressure", &fast)?;
@@ -341,7 +341,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         register(&poll, h, HELD)?;
     }
     // Demands may come from several writers; every loop topic and /clock from one.
-    // In real time a SIGKILLed plant stays in discovery for its 50 s lease: a restarted
+    // In real time a SIGKILLed plant stays in discovery for its lease (5 s by default): a restarted
     // one takes the feedback topics once the old writer was silent for max_input_age.
     let silence = std::time::Duration::from_secs_f64(cfg.node.max_input_age);
     let one_writer = |check: WriterCheck| match mode {

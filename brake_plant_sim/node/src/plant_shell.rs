@@ -250,7 +250,7 @@ fn forward_inputs(
             }
         });
     }
-    // A SIGKILLed node stays in discovery for its 50 s lease: in real time its restarted
+    // A SIGKILLed node stays in discovery for its lease (5 s by default): in real time its restarted
     // successor takes a one-writer topic once the old writer was silent for the watchdog
     // time.
     // In lockstep the loop stands still without a command, so a restarted controller's

@@ -4,6 +4,7 @@
 mod clean_stop_drops_nothing;
 #[allow(dead_code)]
 mod common;
+mod dead_reader_in_lockstep;
 mod full_disk_stops_recording;
 mod late_recorder_sees_step_zero;
 mod pause_by_param_set;

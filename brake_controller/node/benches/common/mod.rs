@@ -1,7 +1,7 @@
 //! What the DDS benches share: the private network namespace they run in, node
 //! processes that stop cleanly, a bench node with its spinner, and reader threads.
 
-use brake_node::env::{DiscoveryConfig, DiscoveryRange};
+use brake_node::env::DiscoveryConfig;
 use brake_node::ros::make_context;
 use brake_node::rt::RealTimeSettings;
 use brake_test_kit::nodes::Procs;
@@ -115,12 +115,7 @@ pub fn pin_this_process(cpus: &str) {
 }
 
 pub fn bench_node(name: &str) -> (ros2_client::Context, Node) {
-    let (ctx, _) = make_context(&DiscoveryConfig {
-        domain_id: 0,
-        range: DiscoveryRange::Localhost,
-        static_peers: vec![],
-    })
-    .unwrap();
+    let (ctx, _) = make_context(&DiscoveryConfig::localhost(0)).unwrap();
     let mut node = ctx
         .new_node(
             NodeName::new("/brake", name).unwrap(),
