@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 const FORCE: &str = "/brake/supporting_force";
 /// Simulated duration [s]: 8 000 steps, 5-25 s of wall time here. Fewer than the 8 192
 /// samples a writer's window holds for a reader that stopped acknowledging, so the dead
-/// first recorder cannot fill it: past that, a lockstep loop stalls until the dead
-/// participant's lease ends (docs/fail_safe.md, "A dead reader in lockstep").
+/// first recorder cannot fill it; a longer run stalls until the dead participant's lease
+/// ends, which `dead_reader_in_lockstep` bounds (docs/fail_safe.md, "A dead reader in
+/// lockstep").
 const DURATION: f64 = 0.4;
 /// The plant's exchange period [ns] (the default 50 us step).
 const STEP_NS: u64 = 50_000;

@@ -40,12 +40,7 @@ fn late_feedback_falls_back_then_closes_within_a_window() {
         // (realtime_closed_share.rs), and then "closes again" cannot be checked.
         tokio::time::sleep(Duration::from_millis(1500)).await;
         let before = Instant::now();
-        let (n0, c0) = w.seen.lock().unwrap().mode_count(
-            before - Duration::from_millis(500),
-            before,
-            ValveCommand::MODE_HYDROMECHANICAL,
-        );
-        let was_closed = n0 > 0 && c0 == n0;
+        let (was_closed, n0, c0) = w.seen.lock().unwrap().ran_closed_before(before);
         let t_stop = Instant::now();
         signal(plant, libc::SIGSTOP);
         std::thread::sleep(Duration::from_millis(40));

@@ -64,12 +64,7 @@ fn network_delay_beyond_the_margin_falls_back_then_closes_after_the_heal() {
         );
         tokio::time::sleep(Duration::from_millis(1500)).await;
         let before = Instant::now();
-        let (n0, c0) = w.seen.lock().unwrap().mode_count(
-            before - Duration::from_millis(500),
-            before,
-            ValveCommand::MODE_HYDROMECHANICAL,
-        );
-        let was_closed = n0 > 0 && c0 == n0;
+        let (was_closed, n0, c0) = w.seen.lock().unwrap().ran_closed_before(before);
         let (_, p_before) = w
             .seen
             .lock()

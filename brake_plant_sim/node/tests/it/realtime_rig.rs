@@ -60,6 +60,20 @@ impl Seen {
         (w.len(), w.iter().filter(|m| **m == mode).count())
     }
 
+    /// Whether the loop ran closed in the 0.5 s before `t`: at least 95 % of the commands
+    /// in it were `MODE_HYDROMECHANICAL`. On a quiet host 987-1000 of 1000 are (a host
+    /// pause now and then opens a window's p99 for a moment); on a loaded one the loop may
+    /// sit in the fallback throughout (realtime_closed_share.rs), and then the timing of
+    /// leaving and closing again cannot be checked. Returns (closed?, commands, closed).
+    pub fn ran_closed_before(&self, t: Instant) -> (bool, usize, usize) {
+        let (n, c) = self.mode_count(
+            t - Duration::from_millis(500),
+            t,
+            ValveCommand::MODE_HYDROMECHANICAL,
+        );
+        (n > 0 && c * 20 >= n * 19, n, c)
+    }
+
     /// Arrival of the first command at or after `from` with `mode`.
     pub fn first_mode(&self, from: Instant, mode: u8) -> Option<Instant> {
         self.command_modes
