@@ -11,7 +11,7 @@
 
 use crate::common::*;
 use brake_test_kit::netns::rerun_test_in_netns;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const FORCE: &str = "/brake/supporting_force";
 /// Simulated duration [s]: 30 000 steps of 50 us, far more than the 8 192-sample window
@@ -33,36 +33,14 @@ fn a_dead_reader_holds_the_lockstep_loop_back_at_most_its_lease() {
         return;
     }
     let dir = scratch("dead_reader");
-    let (first, second) = (dir.join("first"), dir.join("second"));
-    let done = dir.join("plant_summary.json");
-    let mut rec = start_recorder(&dir, &[format!("output:={}", first.display())]);
-    let summary_param = format!("node.summary_file:={}", done.display());
-    let mut lp = start_loop_with(
+    let run = kill_recorder_mid_run(
         &dir,
         DURATION,
-        None,
-        &["node.at_end:=stay_until_signal", &summary_param],
+        Duration::from_secs(1),
+        Duration::from_secs(150),
     );
-    wait_until_stepping(&dir, &first.join("first_0.mcap"));
-    std::thread::sleep(Duration::from_secs(1));
-    assert!(
-        !done.exists(),
-        "the run ended before the kill; make it longer"
-    );
-    rec.kill().unwrap(); // SIGKILL: no goodbye, its participant stays matched
-    let _ = rec.wait();
-    let t_kill = Instant::now();
-    let rec2 = start_recorder(&dir, &[format!("output:={}", second.display())]);
-    while !done.exists() {
-        assert!(
-            t_kill.elapsed() < Duration::from_secs(150),
-            "the loop did not finish after the recorder was killed:\n{}",
-            read_log(&dir, "plant.log")
-        );
-        assert!(lp.running(), "{}", read_log(&dir, "plant.log"));
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let kill_to_end = t_kill.elapsed().as_secs_f64();
+    let (second, lp, rec2) = (run.second, run.lp, run.second_recorder);
+    let kill_to_end = run.kill_to_end_s;
     let (status, _) = stop_recorder(rec2);
     lp.stop();
     assert!(

@@ -6,7 +6,7 @@
 
 use crate::common::*;
 use brake_test_kit::netns::rerun_test_in_netns;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const FORCE: &str = "/brake/supporting_force";
 /// Simulated duration [s]: 8 000 steps, 5-25 s of wall time here. Fewer than the 8 192
@@ -41,38 +41,13 @@ fn a_restarted_recorder_writes_a_new_complete_bag() {
         return;
     }
     let dir = scratch("rec_restart");
-    let (first, second) = (dir.join("first"), dir.join("second"));
-    let done = dir.join("plant_summary.json");
-    let mut rec = start_recorder(&dir, &[format!("output:={}", first.display())]);
-    let summary_param = format!("node.summary_file:={}", done.display());
-    // The plant stays up after its last step, so the second recorder can still get what
-    // it lacks of the end (as brake_launch runs it).
-    let mut lp = start_loop_with(
+    let run = kill_recorder_mid_run(
         &dir,
         DURATION,
-        None,
-        &["node.at_end:=stay_until_signal", &summary_param],
+        Duration::from_secs(2),
+        Duration::from_secs(120),
     );
-    let file = first.join("first_0.mcap");
-    wait_until_stepping(&dir, &file);
-    std::thread::sleep(Duration::from_secs(2));
-    assert!(
-        !done.exists(),
-        "the run ended before the kill; make it longer"
-    );
-    rec.kill().unwrap(); // SIGKILL
-    let _ = rec.wait();
-    let rec2 = start_recorder(&dir, &[format!("output:={}", second.display())]);
-    let t_kill = Instant::now();
-    while !done.exists() {
-        assert!(
-            t_kill.elapsed() < Duration::from_secs(120),
-            "the loop did not finish after the recorder was killed:\n{}",
-            read_log(&dir, "plant.log")
-        );
-        assert!(lp.running(), "{}", read_log(&dir, "plant.log"));
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (first, second, lp, rec2) = (run.first, run.second, run.lp, run.second_recorder);
     let (status, stdout) = stop_recorder(rec2);
     lp.stop();
     let log = read_log(&dir, "recorder.log");
@@ -112,6 +87,6 @@ fn a_restarted_recorder_writes_a_new_complete_bag() {
         a.len(),
         b[0] / STEP_NS,
         b[b.len() - 1] / STEP_NS,
-        t_kill.elapsed().as_secs_f64()
+        run.kill_to_end_s
     );
 }

@@ -206,3 +206,61 @@ pub fn wait_until_stepping(dir: &Path, file: &Path) {
         std::thread::sleep(Duration::from_millis(10));
     }
 }
+
+/// A lockstep loop of `duration` simulated seconds whose recorder (bag `dir/first`) was
+/// SIGKILLed `stepping` after the loop began to step, with a second recorder (bag
+/// `dir/second`) started at once, run until the plant finished its last step.
+pub struct RecorderKilledMidRun {
+    pub first: std::path::PathBuf,
+    pub second: std::path::PathBuf,
+    /// The loop, still up (its plant stays until signalled, so the second recorder can
+    /// still get what it lacks of the end, as `brake_launch` runs it).
+    pub lp: Loop,
+    pub second_recorder: Child,
+    /// Wall time from the kill to the plant's last step [s].
+    pub kill_to_end_s: f64,
+}
+
+pub fn kill_recorder_mid_run(
+    dir: &Path,
+    duration: f64,
+    stepping: Duration,
+    limit: Duration,
+) -> RecorderKilledMidRun {
+    let (first, second) = (dir.join("first"), dir.join("second"));
+    let done = dir.join("plant_summary.json");
+    let mut rec = start_recorder(dir, &[format!("output:={}", first.display())]);
+    let summary_param = format!("node.summary_file:={}", done.display());
+    let mut lp = start_loop_with(
+        dir,
+        duration,
+        None,
+        &["node.at_end:=stay_until_signal", &summary_param],
+    );
+    wait_until_stepping(dir, &first.join("first_0.mcap"));
+    std::thread::sleep(stepping);
+    assert!(
+        !done.exists(),
+        "the run ended before the kill; make it longer"
+    );
+    rec.kill().unwrap(); // SIGKILL: no goodbye, its participant stays matched
+    let _ = rec.wait();
+    let t_kill = Instant::now();
+    let second_recorder = start_recorder(dir, &[format!("output:={}", second.display())]);
+    while !done.exists() {
+        assert!(
+            t_kill.elapsed() < limit,
+            "the loop did not finish after the recorder was killed:\n{}",
+            read_log(dir, "plant.log")
+        );
+        assert!(lp.running(), "{}", read_log(dir, "plant.log"));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    RecorderKilledMidRun {
+        first,
+        second,
+        lp,
+        second_recorder,
+        kill_to_end_s: t_kill.elapsed().as_secs_f64(),
+    }
+}
