@@ -13,7 +13,14 @@
 //!   NFQUEUE reinjects at verdict time, so a jitter larger than the gap between datagrams
 //!   reorders them. `OUTPUT` on loopback delays every datagram once, both directions.
 //!
-//! Every fault is checked with [`probe`], plain UDP over loopback, before a test relies on it.
+//! On a [`crate::netns::TestHosts`] host, [`Fault::apply_on_link`] puts the same faults on
+//! the host's links only (what arrives over them for loss and partition, what it sends over
+//! them for duplication, delay and reordering; its loopback untouched), duplicates teed to
+//! the host at the link's other end, and the queue program's thread enters the host's
+//! namespace (`setns`) before it binds its queue.
+//!
+//! Every fault is checked with [`probe`] (plain UDP over loopback) or [`probe_link`] (from
+//! one host to another) before a test relies on it.
 
 use std::net::UdpSocket;
 use std::process::Command;
@@ -158,7 +165,7 @@ impl Kind {
 
     /// The rule (table and chain, then match and target) that makes this fault; `queue`:
     /// the NFQUEUE number of a delay or reordering.
-    fn rule(self, queue: u16) -> Result<Vec<String>, String> {
+    fn rule(self, queue: u16, target: Target<'_>) -> Result<Vec<String>, String> {
         let p = |p: f64| {
             if p > 0.0 && p < 1.0 {
                 Ok(p)
@@ -168,27 +175,65 @@ impl Kind {
                 ))
             }
         };
+        // Which datagrams: on loopback all UDP (`-o lo` where a queue program takes them,
+        // so nothing else is queued); on a link what crosses it, never the host's loopback.
+        let (input, output, tee_to) = match target {
+            Target::Loopback => ("INPUT", "OUTPUT -o lo", "127.0.0.1"),
+            Target::Link { peer } => ("INPUT ! -i lo", "OUTPUT ! -o lo", peer),
+        };
+        let dup_output = match target {
+            Target::Loopback => "OUTPUT",
+            Target::Link { .. } => "OUTPUT ! -o lo",
+        };
         Ok(match self {
             Kind::Loss(q) => words(&format!(
-                "INPUT -p udp -m statistic --mode random --probability {} -j DROP",
+                "{input} -p udp -m statistic --mode random --probability {} -j DROP",
                 p(q)?
             )),
             Kind::Duplicate(q) => words(&format!(
-                "-t mangle OUTPUT -p udp -m statistic --mode random --probability {} -j TEE --gateway 127.0.0.1",
+                "-t mangle {dup_output} -p udp -m statistic --mode random --probability {} -j TEE --gateway {tee_to}",
                 p(q)?
             )),
-            Kind::Partition => words("INPUT -p udp -j DROP"),
+            Kind::Partition => words(&format!("{input} -p udp -j DROP")),
             // `--queue-bypass`: while no program listens the datagrams pass (without it they
             // are dropped), so a queue program that died cannot partition the test.
             Kind::Delay { .. } => words(&format!(
-                "OUTPUT -o lo -p udp -j NFQUEUE --queue-num {queue} --queue-bypass"
+                "{output} -p udp -j NFQUEUE --queue-num {queue} --queue-bypass"
             )),
             Kind::Reorder { share, .. } => words(&format!(
-                "OUTPUT -o lo -p udp -m statistic --mode random --probability {} -j NFQUEUE --queue-num {queue} --queue-bypass",
+                "{output} -p udp -m statistic --mode random --probability {} -j NFQUEUE --queue-num {queue} --queue-bypass",
                 p(share)?
             )),
         })
     }
+}
+
+/// Where a fault's rules apply.
+#[derive(Debug, Clone, Copy)]
+enum Target<'a> {
+    /// Every UDP datagram of the namespace (its loopback).
+    Loopback,
+    /// What crosses the host's links; duplicates go to `peer`, the address at the other end.
+    Link { peer: &'a str },
+}
+
+/// Moves the calling thread into the named network namespace (`ip netns`'s
+/// `/run/netns/<ns>`); the sockets it opens afterwards, and the threads it starts, live
+/// there. The rest of the process stays where it was.
+pub fn enter_netns(ns: &str) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    let f = std::fs::File::open(format!("/run/netns/{ns}"))
+        .map_err(|e| std::io::Error::new(e.kind(), format!("/run/netns/{ns}: {e}")))?;
+    // SAFETY: setns with a valid descriptor of a network namespace changes only this
+    // thread's namespace; the descriptor is closed when `f` drops.
+    if unsafe { libc::setns(f.as_raw_fd(), libc::CLONE_NEWNET) } != 0 {
+        let e = std::io::Error::last_os_error();
+        return Err(std::io::Error::new(
+            e.kind(),
+            format!("entering network namespace {ns}: {e}"),
+        ));
+    }
+    Ok(())
 }
 
 /// A queue program: the thread holding and releasing one NFQUEUE's datagrams.
@@ -219,9 +264,10 @@ pub struct QueueStats {
 const PICKUP: Duration = Duration::from_micros(50);
 
 impl QueueProgram {
-    /// Binds queue `num` and starts holding its datagrams `base` +- `jitter` [s]. Returns
-    /// once the queue is bound (before the rule sending to it is added).
-    fn start(num: u16, base: f64, jitter: f64) -> Result<QueueProgram, String> {
+    /// Binds queue `num` (in namespace `ns`, else in this one) and starts holding its
+    /// datagrams `base` +- `jitter` [s]. Returns once the queue is bound (before the rule
+    /// sending to it is added).
+    fn start(num: u16, base: f64, jitter: f64, ns: Option<String>) -> Result<QueueProgram, String> {
         let stop = Arc::new(AtomicBool::new(false));
         let (ready_tx, ready_rx) = mpsc::channel();
         let st = stop.clone();
@@ -230,6 +276,9 @@ impl QueueProgram {
             .spawn(move || {
                 let rt = real_time_thread();
                 let q = (|| {
+                    if let Some(ns) = &ns {
+                        enter_netns(ns)?;
+                    }
                     let mut q = nfq::Queue::open()?;
                     q.bind(num)?;
                     // Metadata only: a verdict needs the id, not the payload.
@@ -390,24 +439,34 @@ impl Fault {
                 "refusing to add iptables rules outside the test's own network namespace".into(),
             );
         }
-        Self::add(None, kinds)
+        Self::add(None, Target::Loopback, kinds)
     }
 
-    /// [`Fault::apply`] on a host of the test's own ([`crate::netns::TestHosts::ns`]).
-    /// Delay and reordering are refused there: their queue program runs in this process,
-    /// which is not in that namespace.
+    /// [`Fault::apply`] on a host of the test's own ([`crate::netns::TestHosts::ns`]), on
+    /// all its input (loopback too). Delay and reordering are refused here: use
+    /// [`Fault::apply_on_link`].
     pub fn apply_on(host_ns: &str, kinds: &[Kind]) -> Result<Fault, String> {
         for k in kinds {
             if k.hold()?.is_some() {
                 return Err(format!(
-                    "{k:?} needs a queue program in the namespace; only Fault::apply makes it"
+                    "{k:?} on a host: only Fault::apply_on_link places its queue program there"
                 ));
             }
         }
-        Self::add(Some(host_ns.to_string()), kinds)
+        Self::add(Some(host_ns.to_string()), Target::Loopback, kinds)
     }
 
-    fn add(ns: Option<String>, kinds: &[Kind]) -> Result<Fault, String> {
+    /// Faults on the links of a host of the test's own, its loopback untouched: loss and
+    /// partition on what arrives over them, duplication, delay and reordering on what the
+    /// host sends over them (apply it on both hosts for both directions). `peer`: the IPv4
+    /// address at the link's other end, where duplicates go.
+    pub fn apply_on_link(host_ns: &str, peer: &str, kinds: &[Kind]) -> Result<Fault, String> {
+        peer.parse::<std::net::Ipv4Addr>()
+            .map_err(|e| format!("peer address {peer:?}: {e}"))?;
+        Self::add(Some(host_ns.to_string()), Target::Link { peer }, kinds)
+    }
+
+    fn add(ns: Option<String>, target: Target<'_>, kinds: &[Kind]) -> Result<Fault, String> {
         let mut f = Fault {
             ns,
             rules: Vec::new(),
@@ -416,10 +475,11 @@ impl Fault {
         for k in kinds {
             let num = NEXT_QUEUE.fetch_add(1, Ordering::Relaxed);
             // Checked before anything is started.
-            let r = k.rule(num)?;
+            let r = k.rule(num, target)?;
             if let Some((base, jitter)) = k.hold()? {
                 // Bound before the rule, so no datagram bypasses the queue meanwhile.
-                f.queues.push(QueueProgram::start(num, base, jitter)?);
+                f.queues
+                    .push(QueueProgram::start(num, base, jitter, f.ns.clone())?);
             }
             iptables(f.ns.as_deref(), "-A", &r)?;
             f.rules.push(r);
@@ -521,12 +581,58 @@ fn quantile(v: &[f64], q: f64) -> f64 {
 /// 20, then 0.5 ms) so the receiver's buffer never overflows, and counts what arrives until
 /// 0.3 s of silence.
 pub fn probe(n: u32) -> std::io::Result<ProbeResult> {
-    let rx = UdpSocket::bind("127.0.0.1:0")?;
-    rx.set_read_timeout(Some(Duration::from_millis(300)))?;
-    let to = rx.local_addr()?;
+    probe_between(None, None, std::net::Ipv4Addr::LOCALHOST, n)
+}
+
+/// [`probe`] from host `from_ns` to the address `to_addr` of host `to_ns` (namespaces of
+/// [`crate::netns::TestHosts`]): what one direction of their link does to a datagram.
+pub fn probe_link(
+    from_ns: &str,
+    to_ns: &str,
+    to_addr: &str,
+    n: u32,
+) -> std::io::Result<ProbeResult> {
+    let addr = to_addr.parse().map_err(|e| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("address {to_addr:?}: {e}"),
+        )
+    })?;
+    probe_between(Some(from_ns), Some(to_ns), addr, n)
+}
+
+fn probe_between(
+    from_ns: Option<&str>,
+    to_ns: Option<&str>,
+    to_addr: std::net::Ipv4Addr,
+    n: u32,
+) -> std::io::Result<ProbeResult> {
     let t0 = Instant::now();
+    let (bound_tx, bound_rx) = mpsc::channel();
+    let to_ns = to_ns.map(str::to_string);
+    // Each end in a thread of its own: it may enter another namespace, and its scheduling
+    // policy is not the caller's (preempted between the time read and the send, a sender
+    // would add to the delay measured).
     let reader = std::thread::spawn(move || {
         real_time_thread();
+        let rx = (|| {
+            if let Some(ns) = &to_ns {
+                enter_netns(ns)?;
+            }
+            let rx = UdpSocket::bind((to_addr, 0))?;
+            rx.set_read_timeout(Some(Duration::from_millis(300)))?;
+            Ok::<_, std::io::Error>(rx)
+        })();
+        let rx = match rx.and_then(|rx| rx.local_addr().map(|a| (rx, a))) {
+            Ok((rx, a)) => {
+                let _ = bound_tx.send(Ok(a));
+                rx
+            }
+            Err(e) => {
+                let _ = bound_tx.send(Err(e));
+                return Default::default();
+            }
+        };
         let mut seen = vec![false; n as usize];
         let (mut received, mut duplicates, mut reordered) = (0u32, 0u32, 0u32);
         let mut highest: Option<u32> = None;
@@ -561,11 +667,17 @@ pub fn probe(n: u32) -> std::io::Result<ProbeResult> {
         delays.sort_by(f64::total_cmp);
         (received, distinct, duplicates, reordered, delays)
     });
-    let tx = UdpSocket::bind("127.0.0.1:0")?;
-    // Its own thread, so the caller's policy is not changed; preempted between the time
-    // read and the send, a sender would add to the delay measured.
+    let to = match bound_rx.recv() {
+        Ok(r) => r?,
+        Err(_) => return Err(std::io::Error::other("probe reader ended before binding")),
+    };
+    let from_ns = from_ns.map(str::to_string);
     let sender = std::thread::spawn(move || {
         real_time_thread();
+        if let Some(ns) = &from_ns {
+            enter_netns(ns)?;
+        }
+        let tx = UdpSocket::bind((std::net::Ipv4Addr::UNSPECIFIED, 0))?;
         for i in 0..n {
             let mut m = [0u8; 12];
             m[..4].copy_from_slice(&i.to_le_bytes());
@@ -602,19 +714,49 @@ mod tests {
 
     #[test]
     fn probabilities_outside_the_open_interval_are_refused() {
-        assert!(Kind::Loss(0.0).rule(1).is_err());
-        assert!(Kind::Duplicate(1.0).rule(1).is_err());
-        assert!(Kind::Loss(f64::NAN).rule(1).is_err());
+        assert!(Kind::Loss(0.0).rule(1, Target::Loopback).is_err());
+        assert!(Kind::Duplicate(1.0).rule(1, Target::Loopback).is_err());
+        assert!(Kind::Loss(f64::NAN).rule(1, Target::Loopback).is_err());
         assert!(Kind::Reorder {
             share: 1.5,
             hold: 0.003
         }
-        .rule(1)
+        .rule(1, Target::Loopback)
         .is_err());
-        assert_eq!(Kind::Loss(0.05).rule(1).unwrap()[0], "INPUT");
         assert_eq!(
-            Kind::Duplicate(0.05).rule(1).unwrap()[..3],
+            Kind::Loss(0.05).rule(1, Target::Loopback).unwrap()[0],
+            "INPUT"
+        );
+        assert_eq!(
+            Kind::Duplicate(0.05).rule(1, Target::Loopback).unwrap()[..3],
             ["-t", "mangle", "OUTPUT"]
+        );
+    }
+
+    #[test]
+    fn link_faults_leave_the_hosts_loopback_alone() {
+        let link = Target::Link { peer: "10.9.9.2" };
+        let loss = Kind::Loss(0.05).rule(1, link).unwrap();
+        assert_eq!(loss[..3], ["INPUT", "!", "-i"], "{loss:?}");
+        let dup = Kind::Duplicate(0.05).rule(1, link).unwrap();
+        assert_eq!(
+            dup[..6],
+            ["-t", "mangle", "OUTPUT", "!", "-o", "lo"],
+            "{dup:?}"
+        );
+        assert!(
+            dup.ends_with(&["--gateway".into(), "10.9.9.2".into()]),
+            "{dup:?}"
+        );
+        let delay = Kind::Delay {
+            mean: 0.002,
+            jitter: 0.001,
+        }
+        .rule(3, link)
+        .unwrap();
+        assert_eq!(delay[..4], ["OUTPUT", "!", "-o", "lo"], "{delay:?}");
+        assert!(
+            Fault::apply_on_link("brake_nohost", "not an address", &[Kind::Partition]).is_err()
         );
     }
 
@@ -635,7 +777,7 @@ mod tests {
             mean: 0.002,
             jitter: 0.0,
         }
-        .rule(7)
+        .rule(7, Target::Loopback)
         .unwrap();
         assert!(
             rule.ends_with(&["7".into(), "--queue-bypass".into()]),

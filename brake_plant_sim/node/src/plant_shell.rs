@@ -451,6 +451,7 @@ async fn wait_for_readers(wanted: Vec<Wanted<'_>>) -> bool {
             .map(|(t, w, h)| format!("{t} {h}/{w}"))
             .collect();
         if short.is_empty() {
+            tracing::info!(wanted = ?shown, "readers matched");
             return true;
         }
         if polls % 40 == 0 {

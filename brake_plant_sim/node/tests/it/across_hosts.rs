@@ -9,28 +9,43 @@
 //!    so without `ROS_STATIC_PEERS` the plant never finds the controller; with it, the
 //!    loop closes.
 
+use brake_test_kit::netfault::{probe_link, Fault, Kind, ProbeResult};
 use brake_test_kit::netns::{sibling_binary, TestHosts};
 use brake_test_kit::nodes::{scratch, Procs, Scratch};
 use std::path::Path;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
-const SCENARIO: &str = "
+/// The scenario of `duration` [s]: a step from released to 50 bar at constant mu.
+fn scenario(duration: f64) -> String {
+    format!(
+        "
 name: two_hosts
-duration: 0.08
-demand: {constant: {value: 1570.8}}
-friction: {constant: {value: 0.38}}
-";
+duration: {duration}
+demand: {{constant: {{value: 1570.8}}}}
+friction: {{constant: {{value: 0.38}}}}
+"
+    )
+}
+
+/// The plant's integration step [s] (its default).
+const STEP: f64 = 50e-6;
 
 struct Run {
     dir: Scratch,
+    /// Simulated time of the run [s].
+    duration: f64,
 }
 
 impl Run {
     fn new(tag: &str) -> Self {
+        Self::lasting(tag, 0.08)
+    }
+
+    fn lasting(tag: &str, duration: f64) -> Self {
         let dir = scratch(tag);
-        std::fs::write(dir.join("scenario.yaml"), SCENARIO).unwrap();
-        Run { dir }
+        std::fs::write(dir.join("scenario.yaml"), scenario(duration)).unwrap();
+        Run { dir, duration }
     }
 
     fn spawn(
@@ -54,14 +69,27 @@ impl Run {
 
     /// Starts controller and disturbance generator on `ctrl_host`, the plant on
     /// `plant_host`, each with its own environment, and waits up to `limit` for the plant
-    /// to finish its 80 ms lockstep run. Returns the plant's summary line, or `None` if
-    /// it had not finished (then all processes are killed).
+    /// to finish its lockstep run. Returns the plant's summary line, or `None` if it had
+    /// not finished (then all processes are killed).
     fn close_loop(
+        &self,
+        hosts: &TestHosts,
+        plant: (usize, &[(&str, &str)]),
+        ctrl: (usize, &[(&str, &str)]),
+        limit: Duration,
+    ) -> Option<String> {
+        self.close_loop_watching(hosts, plant, ctrl, limit, |_| {})
+    }
+
+    /// [`Run::close_loop`], handing the plant's log so far to `watch` every 50 ms while
+    /// the plant runs.
+    fn close_loop_watching(
         &self,
         hosts: &TestHosts,
         (plant_host, plant_env): (usize, &[(&str, &str)]),
         (ctrl_host, ctrl_env): (usize, &[(&str, &str)]),
         limit: Duration,
+        mut watch: impl FnMut(&str),
     ) -> Option<String> {
         let sc = format!("scenario:={}", self.dir.join("scenario.yaml").display());
         let others = Procs::from(vec![
@@ -82,6 +110,7 @@ impl Run {
                 "disturbance.log",
             ),
         ]);
+        let duration = format!("node.duration:={}", self.duration);
         let mut plant = self.spawn(
             hosts,
             plant_host,
@@ -91,7 +120,7 @@ impl Run {
                 "-p",
                 "node.wait_for_disturbance:=true",
                 "-p",
-                "node.duration:=0.08",
+                &duration,
             ],
             plant_env,
             "plant.log",
@@ -106,6 +135,7 @@ impl Run {
                 let _ = plant.wait();
                 break None;
             }
+            watch(&read(&self.dir.join("plant.log")));
             std::thread::sleep(Duration::from_millis(50));
         };
         drop(others);
@@ -133,7 +163,13 @@ fn tail(log: &str) -> String {
 
 /// 80 ms after a step from released to 50 bar the brake holds F_S near the demand.
 fn assert_loop_closed(line: &str) {
-    assert!(line.contains("steps=1600"), "{line}");
+    assert_run_closed(line, 0.08);
+}
+
+/// A run of `duration` [s] took all its steps and holds F_S near the demand at its end.
+fn assert_run_closed(line: &str, duration: f64) {
+    let steps = (duration / STEP).round() as u64;
+    assert!(line.contains(&format!("steps={steps} ")), "{line}");
     let fs: f64 = line
         .split("supporting_force_n=")
         .nth(1)
@@ -276,23 +312,17 @@ fn static_peers_close_the_loop_across_a_router_that_multicast_cannot_cross() {
     );
 }
 
-/// The first test's two hosts with 5 % of the UDP datagrams lost on each host's input
-/// (every datagram crosses one receiver: 5 % per datagram; the rule the loopback probe of
-/// `network_faults` checks): the lockstep loop finishes with the clean run's final state,
-/// to the last digit the summary prints.
-#[test]
-fn a_lossy_veth_link_gives_the_clean_runs_result() {
-    if let Some(why) = brake_test_kit::netfault::unavailable() {
-        eprintln!("SKIPPED: network-fault test without iptables: {why}");
-        return;
-    }
-    let mut hosts = TestHosts::new(&["lossy_a", "lossy_b"]);
+/// Two hosts of this test, `names`, joined by one veth link in `10.<net>.<tag>.0/24`
+/// (multicast routed over it); returns them and their addresses on the link.
+fn linked_pair(names: &[&str; 2], net: u8) -> (TestHosts, [String; 2]) {
+    let mut hosts = TestHosts::new(names);
     let t = hosts.tag();
+    let addrs = [format!("10.{net}.{t}.1"), format!("10.{net}.{t}.2")];
     hosts.link(
         0,
-        &format!("10.234.{t}.1/24"),
+        &format!("{}/24", addrs[0]),
         1,
-        &format!("10.234.{t}.2/24"),
+        &format!("{}/24", addrs[1]),
     );
     for h in 0..2 {
         hosts.ip(
@@ -306,17 +336,72 @@ fn a_lossy_veth_link_gives_the_clean_runs_result() {
             ],
         );
     }
+    (hosts, addrs)
+}
+
+/// The step count and the final state of a plant summary line: the counts of a faulty run
+/// differ (resends), these must not.
+fn final_state(l: &str) -> String {
+    l.split("plant finished")
+        .nth(1)
+        .and_then(|s| {
+            let field = |k: &str| s.split_whitespace().find(|w| w.starts_with(k));
+            Some(format!(
+                "{} {} {}",
+                field("steps=")?,
+                field("supporting_force_n=")?,
+                field("pressure_bar=")?
+            ))
+        })
+        .unwrap_or_else(|| panic!("no final state in {l}"))
+}
+
+/// `kinds` on the link of both hosts (each host's faults on what crosses its end of the
+/// link, so both directions); in place until dropped.
+fn on_link(hosts: &TestHosts, addrs: &[String; 2], kinds: &[Kind]) -> Vec<Fault> {
+    (0..2)
+        .map(|h| {
+            Fault::apply_on_link(hosts.ns(h), &addrs[1 - h], kinds)
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect()
+}
+
+/// Probes both directions of the link (4 000 datagrams each) and prints what was measured.
+fn probe_both_ways(hosts: &TestHosts, addrs: &[String; 2], what: &str) -> [ProbeResult; 2] {
+    [(0, 1), (1, 0)].map(|(from, to)| {
+        let r = probe_link(hosts.ns(from), hosts.ns(to), &addrs[to], 4000).expect("UDP probe");
+        println!(
+            "probe {what}, host {from} -> {to}: loss {:.2} %, duplicates {:.2} %, reordered {:.2} %, one-way delay p1 {:.3} / p50 {:.3} / p99 {:.3} ms",
+            r.loss() * 100.0,
+            r.duplication() * 100.0,
+            r.reordering() * 100.0,
+            r.delay_p01 * 1e3,
+            r.delay_p50 * 1e3,
+            r.delay_p99 * 1e3
+        );
+        r
+    })
+}
+
+/// The first test's two hosts with 5 % of the UDP datagrams lost on each host's input
+/// (every datagram crosses one receiver: 5 % per datagram; the rule the loopback probe of
+/// `network_faults` checks): the lockstep loop finishes with the clean run's final state,
+/// to the last digit the summary prints.
+#[test]
+fn a_lossy_veth_link_gives_the_clean_runs_result() {
+    if let Some(why) = brake_test_kit::netfault::unavailable() {
+        eprintln!("SKIPPED: network-fault test without iptables: {why}");
+        return;
+    }
+    let (hosts, _) = linked_pair(&["lossy_a", "lossy_b"], 234);
     let clean = Run::new("two_hosts_clean")
         .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
         .expect("plant did not finish across the clean link");
     assert_loop_closed(&clean);
     let faults: Vec<_> = (0..2)
         .map(|h| {
-            brake_test_kit::netfault::Fault::apply_on(
-                hosts.ns(h),
-                &[brake_test_kit::netfault::Kind::Loss(0.05)],
-            )
-            .unwrap_or_else(|e| panic!("{e}"))
+            Fault::apply_on(hosts.ns(h), &[Kind::Loss(0.05)]).unwrap_or_else(|e| panic!("{e}"))
         })
         .collect();
     let started = Instant::now();
@@ -325,26 +410,206 @@ fn a_lossy_veth_link_gives_the_clean_runs_result() {
         .expect("plant did not finish across the lossy link");
     drop(faults);
     assert_loop_closed(&lossy);
-    let state = |l: &str| {
-        l.split("plant finished")
-            .nth(1)
-            .and_then(|s| {
-                // The counts differ (resends); the step count and the final state must not.
-                let steps = s.split_whitespace().find(|w| w.starts_with("steps="))?;
-                let fs = s
-                    .split_whitespace()
-                    .find(|w| w.starts_with("supporting_force_n="))?;
-                let p = s
-                    .split_whitespace()
-                    .find(|w| w.starts_with("pressure_bar="))?;
-                Some(format!("{steps} {fs} {p}"))
-            })
-            .unwrap_or_else(|| panic!("no final state in {l}"))
-    };
-    assert_eq!(state(&lossy), state(&clean), "lossy vs clean run");
+    assert_eq!(
+        final_state(&lossy),
+        final_state(&clean),
+        "lossy vs clean run"
+    );
     println!(
         "two hosts, 5 % loss on each host's input: {} in {:.1} s (start included)",
-        state(&lossy),
+        final_state(&lossy),
         started.elapsed().as_secs_f64()
+    );
+}
+
+/// 2 ms +- 1 ms (uniform) on every datagram that crosses the link, each direction (on
+/// each host's output to it; the jitter reorders them): the clean run's final state.
+#[test]
+fn a_delayed_veth_link_gives_the_clean_runs_result() {
+    if let Some(why) = brake_test_kit::netfault::unavailable() {
+        eprintln!("SKIPPED: network-fault test without iptables: {why}");
+        return;
+    }
+    let (hosts, addrs) = linked_pair(&["delay_a", "delay_b"], 235);
+    let clean = Run::new("two_hosts_delay_clean")
+        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
+        .expect("plant did not finish across the clean link");
+    assert_loop_closed(&clean);
+    let faults = on_link(
+        &hosts,
+        &addrs,
+        &[Kind::Delay {
+            mean: 0.002,
+            jitter: 0.001,
+        }],
+    );
+    for (i, r) in probe_both_ways(&hosts, &addrs, "2 ms +- 1 ms")
+        .iter()
+        .enumerate()
+    {
+        r.delay_as_asked(0.002, 0.001)
+            .unwrap_or_else(|e| panic!("direction {i}: {e}"));
+        // Bursts of 20 within microseconds, jitter 2 ms: most datagrams are overtaken.
+        assert!(r.reordering() > 0.3, "a 2 ms jitter reorders: {r:?}");
+    }
+    let started = Instant::now();
+    let delayed = Run::new("two_hosts_delayed")
+        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(300))
+        .expect("plant did not finish across the delaying link");
+    let wall = started.elapsed().as_secs_f64();
+    let queued: Vec<_> = faults.into_iter().flat_map(Fault::heal).collect();
+    assert_loop_closed(&delayed);
+    assert_eq!(
+        final_state(&delayed),
+        final_state(&clean),
+        "delayed vs clean run"
+    );
+    assert!(
+        queued.iter().all(|q| q.queued > 0 && q.errors == 0),
+        "each host's queue program held datagrams without an error: {queued:?}"
+    );
+    println!(
+        "two hosts, 2 ms +- 1 ms each way: {} in {wall:.1} s (start included); queue programs {queued:?}",
+        final_state(&delayed)
+    );
+}
+
+/// 5 % of the datagrams that cross the link duplicated and 10 % held back 3 ms (so
+/// overtaken), each direction: the clean run's final state.
+#[test]
+fn duplication_and_reordering_across_a_veth_link_give_the_clean_runs_result() {
+    if let Some(why) = brake_test_kit::netfault::unavailable() {
+        eprintln!("SKIPPED: network-fault test without iptables: {why}");
+        return;
+    }
+    let (hosts, addrs) = linked_pair(&["reorder_a", "reorder_b"], 236);
+    let clean = Run::new("two_hosts_reorder_clean")
+        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
+        .expect("plant did not finish across the clean link");
+    assert_loop_closed(&clean);
+    let kinds = [
+        Kind::Duplicate(0.05),
+        Kind::Reorder {
+            share: 0.1,
+            hold: 0.003,
+        },
+    ];
+    let faults = on_link(&hosts, &addrs, &kinds);
+    for (i, r) in probe_both_ways(&hosts, &addrs, "5 % duplicated, 10 % held 3 ms")
+        .iter()
+        .enumerate()
+    {
+        // As on loopback (network_delay): 2 points either way, 4-6 standard deviations of
+        // 4 000 datagrams.
+        assert!(
+            (r.duplication() - 0.05).abs() <= 0.02,
+            "direction {i}: {r:?}"
+        );
+        assert!((r.reordering() - 0.1).abs() <= 0.02, "direction {i}: {r:?}");
+        assert_eq!(r.distinct, r.sent, "direction {i}: nothing lost: {r:?}");
+        assert!(r.delay_max >= 3e-3, "direction {i}: none held 3 ms: {r:?}");
+    }
+    let started = Instant::now();
+    let faulty = Run::new("two_hosts_reordered")
+        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(240))
+        .expect("plant did not finish across the duplicating, reordering link");
+    let wall = started.elapsed().as_secs_f64();
+    drop(faults);
+    assert_loop_closed(&faulty);
+    assert_eq!(
+        final_state(&faulty),
+        final_state(&clean),
+        "faulty vs clean run"
+    );
+    println!(
+        "two hosts, 5 % duplicated and 10 % reordered each way: {} in {wall:.1} s (start included)",
+        final_state(&faulty)
+    );
+}
+
+/// The link cut for 2.5 s (beyond the plant's 2 s `node.input_timeout`) in the middle of a
+/// 0.5 s run, then healed: the plant reports the stall, resumes by itself, and ends in the
+/// clean run's final state.
+#[test]
+fn a_veth_link_partition_that_heals_gives_the_clean_runs_result() {
+    if let Some(why) = brake_test_kit::netfault::unavailable() {
+        eprintln!("SKIPPED: network-fault test without iptables: {why}");
+        return;
+    }
+    const DURATION: f64 = 0.5;
+    const CUT: Duration = Duration::from_millis(2500);
+    let (hosts, addrs) = linked_pair(&["part_a", "part_b"], 237);
+    {
+        let f = on_link(&hosts, &addrs, &[Kind::Partition]);
+        for (i, r) in probe_both_ways(&hosts, &addrs, "partition")
+            .iter()
+            .enumerate()
+        {
+            assert_eq!(
+                r.distinct, 0,
+                "direction {i}: the partition lets datagrams through: {r:?}"
+            );
+        }
+        drop(f);
+        for (i, r) in probe_both_ways(&hosts, &addrs, "healed").iter().enumerate() {
+            assert_eq!(
+                r.distinct, r.sent,
+                "direction {i}: healed link loses: {r:?}"
+            );
+        }
+    }
+    let clean = Run::lasting("two_hosts_part_clean", DURATION)
+        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
+        .expect("plant did not finish across the clean link");
+    assert_run_closed(&clean, DURATION);
+    // 0.3 s after the plant's readers matched the run is under way (10 000 steps take
+    // seconds across the link); the plant's own stall report proves the cut came mid-run.
+    let mut matched: Option<Instant> = None;
+    let mut healed: Option<Instant> = None;
+    let mut resumed_after: Option<f64> = None;
+    let cut = Run::lasting("two_hosts_partitioned", DURATION);
+    let cut_run = cut
+        .close_loop_watching(
+            &hosts,
+            (0, &[]),
+            (1, &[]),
+            Duration::from_secs(240),
+            |log| match (matched, healed) {
+                (None, _) if log.contains("readers matched") => matched = Some(Instant::now()),
+                (Some(m), None) if m.elapsed() >= Duration::from_millis(300) => {
+                    let f = on_link(&hosts, &addrs, &[Kind::Partition]);
+                    std::thread::sleep(CUT);
+                    drop(f);
+                    healed = Some(Instant::now());
+                }
+                (_, Some(h)) if resumed_after.is_none() && log.contains("lockstep resumed") => {
+                    resumed_after = Some(h.elapsed().as_secs_f64());
+                }
+                _ => {}
+            },
+        )
+        .expect("plant did not finish after the partition healed");
+    assert!(
+        healed.is_some(),
+        "the plant finished before the cut: {cut_run}"
+    );
+    assert_run_closed(&cut_run, DURATION);
+    assert_eq!(
+        final_state(&cut_run),
+        final_state(&clean),
+        "partitioned vs clean run"
+    );
+    let log = read(&cut.dir.join("plant.log"));
+    assert!(
+        log.contains("of this step"),
+        "no stall report during the 2.5 s cut:\n{}",
+        tail(&log)
+    );
+    println!(
+        "two hosts, link cut 2.5 s mid-run: {}; resumed {} after the heal",
+        final_state(&cut_run),
+        resumed_after.map_or("(seen only in the summary)".to_string(), |s| format!(
+            "<= {s:.2} s"
+        ))
     );
 }
