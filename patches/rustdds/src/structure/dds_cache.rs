@@ -154,6 +154,22 @@ pub(crate) struct TopicCache {
   // Therefore, data before the marker SN can be handed off to a Reliable DataReader.
   // Initially, we consider the marker for each Writer (GUID) to be SequenceNumber::new(1)
   received_reliably_before: BTreeMap<GUID, SequenceNumber>,
+
+  // Patched (brake suite, PATCHES.md): how far each DataReader of a user topic has
+  // taken. A change every one of them has taken is not kept for the History depth:
+  // garbage collection drops it, so a slowly published topic does not fill its cache
+  // with samples nobody will read again. Without takers (builtin topics) the cache
+  // keeps its released behaviour.
+  takers: BTreeMap<u64, Taken>,
+  next_taker: u64,
+}
+
+// What one DataReader has taken: a Reliable one reads each Writer in sequence number
+// order, a BestEffort one in receive-time order.
+#[derive(Debug, Clone)]
+enum Taken {
+  Reliable(BTreeMap<GUID, SequenceNumber>),
+  BestEffort(Timestamp),
 }
 
 impl TopicCache {
@@ -170,6 +186,8 @@ impl TopicCache {
       last_added_instant: Timestamp::ZERO,
       sequence_numbers: BTreeMap::new(),
       received_reliably_before: BTreeMap::new(),
+      takers: BTreeMap::new(),
+      next_taker: 0,
     };
 
     new_self.update_keep_limits(topic_qos);
@@ -209,6 +227,71 @@ impl TopicCache {
     // actual update. This is will only ever increase cache size.
     self.min_keep_samples = max(min_keep_samples, self.min_keep_samples);
     self.max_keep_samples = max(max_keep_samples, self.max_keep_samples);
+  }
+
+  /// Registers a DataReader that takes from this cache; returns its id for
+  /// [`Self::mark_taken`] and [`Self::remove_taker`].
+  pub(crate) fn add_taker(&mut self, reliable: bool) -> u64 {
+    let id = self.next_taker;
+    self.next_taker += 1;
+    let taken = if reliable {
+      Taken::Reliable(BTreeMap::new())
+    } else {
+      Taken::BestEffort(Timestamp::ZERO)
+    };
+    self.takers.insert(id, taken);
+    id
+  }
+
+  /// The DataReader `id` is gone: what it had not taken is no longer held for it.
+  pub(crate) fn remove_taker(&mut self, id: u64) {
+    self.takers.remove(&id);
+  }
+
+  /// The DataReader `id` took the change `sn` of `writer`, received at `instant`.
+  pub(crate) fn mark_taken(
+    &mut self,
+    id: u64,
+    writer: GUID,
+    sn: SequenceNumber,
+    instant: Timestamp,
+  ) {
+    match self.takers.get_mut(&id) {
+      Some(Taken::Reliable(by_writer)) => {
+        let e = by_writer.entry(writer).or_insert(sn);
+        *e = max(*e, sn);
+      }
+      Some(Taken::BestEffort(until)) => *until = max(*until, instant),
+      None => {}
+    }
+  }
+
+  // Whether every registered DataReader has taken the change at `instant`.
+  fn taken_by_all(&self, instant: Timestamp, cc: &CacheChange) -> bool {
+    !self.takers.is_empty()
+      && self.takers.values().all(|t| match t {
+        Taken::Reliable(by_writer) => by_writer
+          .get(&cc.writer_guid)
+          .is_some_and(|sn| cc.sequence_number <= *sn),
+        Taken::BestEffort(until) => instant <= *until,
+      })
+  }
+
+  // Drops the oldest changes as long as every DataReader has taken them.
+  fn remove_taken(&mut self) {
+    let first_kept = self
+      .changes
+      .iter()
+      .find(|(ts, cc)| !self.taken_by_all(**ts, cc))
+      .map(|(ts, _)| *ts);
+    let taken = match first_kept {
+      Some(split) => {
+        let kept = self.changes.split_off(&split);
+        std::mem::replace(&mut self.changes, kept)
+      }
+      None => std::mem::take(&mut self.changes),
+    };
+    taken.values().for_each(|cc| self.remove_sn(cc));
   }
 
   // Returns true if the "reliably_received_before"-marker was actually moved
@@ -294,6 +377,11 @@ impl TopicCache {
       gave_up = true;
     }
     gave_up
+  }
+
+  #[cfg(test)]
+  pub(crate) fn change_count(&self) -> usize {
+    self.changes.len()
   }
 
   pub fn get_change(&self, instant: &Timestamp) -> Option<&CacheChange> {
@@ -491,6 +579,11 @@ impl TopicCache {
     // because they are opaque binary blobs at this point. Therefore, we cannot
     // distinguish between instances, so cannot observe max instance counts.
     // We have to do just with min/max sample counts.
+
+    // Patched (brake suite, PATCHES.md): what every DataReader took goes first.
+    if !self.takers.is_empty() {
+      self.remove_taken();
+    }
 
     let sample_count = self.changes.len();
 
@@ -739,6 +832,70 @@ mod tests {
       ),
     );
     topic_cache.mark_reliably_received_before(writer, SequenceNumber::new(1));
+  }
+
+  // Patched (brake suite, PATCHES.md): a change every DataReader took leaves at the next
+  // garbage collection, however deep the History; one a reader has not taken stays.
+  #[test]
+  fn changes_every_taker_took_leave_the_cache() {
+    let mut tc = TopicCache::new(
+      "Square".to_string(),
+      TypeDesc::new("ShapeType".to_string()),
+      &QosPolicyBuilder::new()
+        .history(History::KeepLast { depth: 1000 })
+        .build(),
+    );
+    let writer = user_writer();
+    let (fast, slow) = (tc.add_taker(true), tc.add_taker(true));
+    let late = tc.add_taker(false);
+    let mut at = Vec::new();
+    for sn in 1..=10 {
+      let t = Timestamp::now();
+      at.push(t);
+      tc.add_change(
+        &t,
+        CacheChange::new(
+          writer,
+          SequenceNumber::new(sn),
+          WriteOptions::default(),
+          DDSData::new(SerializedPayload::default()),
+        ),
+      );
+    }
+    tc.mark_reliably_received_before(writer, SequenceNumber::new(11));
+    let sns = |tc: &TopicCache| -> Vec<i64> {
+      tc.changes
+        .values()
+        .map(|cc| i64::from(cc.sequence_number))
+        .collect()
+    };
+    for sn in 1..=10 {
+      tc.mark_taken(fast, writer, SequenceNumber::new(sn), at[sn as usize - 1]);
+    }
+    tc.mark_taken(slow, writer, SequenceNumber::new(4), at[3]);
+    // The BestEffort taker has taken by receive time up to the 6th.
+    tc.mark_taken(late, writer, SequenceNumber::new(6), at[5]);
+    tc.remove_changes_before(Timestamp::ZERO);
+    assert_eq!(sns(&tc), (5..=10).collect::<Vec<_>>());
+    tc.remove_taker(slow);
+    tc.remove_changes_before(Timestamp::ZERO);
+    assert_eq!(sns(&tc), (7..=10).collect::<Vec<_>>());
+    tc.remove_taker(late);
+    tc.remove_changes_before(Timestamp::ZERO);
+    assert!(sns(&tc).is_empty());
+    // Without takers the History depth holds them, as released.
+    tc.remove_taker(fast);
+    tc.add_change(
+      &Timestamp::now(),
+      CacheChange::new(
+        writer,
+        SequenceNumber::new(11),
+        WriteOptions::default(),
+        DDSData::new(SerializedPayload::default()),
+      ),
+    );
+    tc.remove_changes_before(Timestamp::ZERO);
+    assert_eq!(sns(&tc), [11]);
   }
 
   #[test]

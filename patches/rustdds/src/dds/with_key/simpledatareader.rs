@@ -112,6 +112,10 @@ pub struct SimpleDataReader<D: Keyed, DA: DeserializerAdapter<D> = CDRDeserializ
   data_reader_waker: Arc<Mutex<Option<Waker>>>,
 
   event_source: PollEventSource,
+
+  // Patched (brake suite, PATCHES.md): this reader's id among the topic cache's
+  // takers, so what it took is not kept for it (user topics only).
+  taker: Option<u64>,
 }
 
 impl<D, DA> Drop for SimpleDataReader<D, DA>
@@ -120,6 +124,9 @@ where
   DA: DeserializerAdapter<D>,
 {
   fn drop(&mut self) {
+    if let (Some(id), Ok(mut tc)) = (self.taker, self.topic_cache.lock()) {
+      tc.remove_taker(id);
+    }
     // Tell dp_event_loop
     self.my_subscriber.remove_reader(self.my_guid);
 
@@ -178,6 +185,14 @@ where
         ),
       });
     }
+    let reliable = matches!(
+      qos_policy.reliability(),
+      Some(policy::Reliability::Reliable { .. })
+    );
+    let taker = my_id
+      .entity_kind
+      .is_user_defined()
+      .then(|| topic_cache.lock().unwrap().add_taker(reliable));
 
     Ok(Self {
       my_subscriber: subscriber,
@@ -193,6 +208,7 @@ where
       reader_command,
       data_reader_waker,
       event_source,
+      taker,
     })
   }
   pub(crate) fn set_waker(&self, w: Option<Waker>) {
@@ -348,7 +364,7 @@ where
       Some(policy::Reliability::Reliable { .. })
     );
 
-    let topic_cache = self.acquire_the_topic_cache_guard();
+    let mut topic_cache = self.acquire_the_topic_cache_guard();
 
     let mut read_state_ref = self.read_state.lock().unwrap();
     let latest_instant = read_state_ref.latest_instant;
@@ -382,6 +398,9 @@ where
         read_state_ref
           .last_read_sn
           .insert(writer_guid, sequence_number);
+        if let Some(id) = self.taker {
+          topic_cache.mark_taken(id, writer_guid, sequence_number, timestamp);
+        }
 
         // // Debug sanity check:
         // use crate::Duration;
