@@ -121,7 +121,31 @@ pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
     if let Some(code) = brake_node::cli::answer::<RecorderConfig>(&USAGE, &args) {
         return code;
     }
+    return_large_blocks_when_freed();
     brake_node::ros::run_node(NODE, main_inner(args))
+}
+
+/// Blocks [B] from which glibc's malloc maps memory of its own for each one.
+const MMAP_THRESHOLD: i32 = 128 * 1024;
+
+/// Keeps the bag writer's large buffers out of the malloc arenas. glibc raises its mmap
+/// threshold each time a mapped block is freed (up to 32 MiB), and blocks below the
+/// threshold come from an arena, whose pages stay resident after a free. Each file of a
+/// split bag frees its writer (a 3.7 MB zstd context, chunk buffers of up to
+/// `chunk_size`), so every rotation raised the threshold and left the next file's buffers
+/// in an arena: +150-230 kB resident per file in the split-bag soak. A fixed threshold
+/// (it also fixes the trim threshold) maps every block of 128 KiB or more on its own and
+/// unmaps it when freed. Other allocators are left alone.
+fn return_large_blocks_when_freed() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // SAFETY: mallopt only changes the allocator's tuning; called before any thread
+        // of this node starts.
+        if unsafe { libc::mallopt(libc::M_MMAP_THRESHOLD, MMAP_THRESHOLD) } != 1 {
+            // Logging is not set up yet.
+            eprintln!("{NODE}: mallopt(M_MMAP_THRESHOLD, {MMAP_THRESHOLD}) refused");
+        }
+    }
 }
 
 /// What `--help` says.
