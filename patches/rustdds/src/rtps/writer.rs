@@ -1665,12 +1665,21 @@ impl Writer {
     let first_keeper = if !self.like_stateless {
       // Regular stateful writer behavior
       // All readers have acked up to this point (SequenceNumber)
-      let acked_by_all_readers = self
-        .readers
-        .values()
-        .map(RtpsReaderProxy::acked_up_to_before)
-        .min()
-        .unwrap_or_else(SequenceNumber::zero);
+      let acked_by_all_readers = if self.is_reliable() {
+        self
+          .readers
+          .values()
+          .map(RtpsReaderProxy::acked_up_to_before)
+          .min()
+          .unwrap_or_else(SequenceNumber::zero)
+      } else {
+        // Patched (brake suite, PATCHES.md): a BestEffort Writer is acknowledged
+        // by no one and repairs nothing, so what it sent is kept for its History
+        // depth only. Waiting for acknowledgements kept everything up to the
+        // resource limit: the SPDP Writer held every announcement (8 192 of them,
+        // one a second with a 5 s lease).
+        self.send_buffer.last_change_sequence_number().plus_1()
+      };
       // If all readers have acked all up to before 5, and depth is 5, we need
       // to keep samples 0..4, i.e. from acked_up_to_before - depth .
       let depth_keeper = if let Some(depth) = depth {
@@ -2778,7 +2787,7 @@ mod tests {
         let send_buffer = WriterSendBuffer::new(
           guid,
           "repair_test".to_string(),
-          true, // reliable
+          writer_qos.is_reliable(),
           writer_id.kind().is_built_in(),
           false,
           DEFAULT_WRITER_MAX_SAMPLES,
@@ -2946,6 +2955,29 @@ mod tests {
         self.writer.handle_timed_event(event);
         before - self.unsent()
       }
+    }
+
+    // Patched (brake suite, PATCHES.md): cache cleaning keeps a BestEffort
+    // Writer's History depth (the SPDP Writer's 8), not everything up to the
+    // resource limit; its reader never acknowledges. Released: all 100 kept.
+    #[test]
+    fn best_effort_writer_keeps_only_its_history_depth() {
+      let qos = Discovery::create_spdp_participant_qos();
+      let mut f = Fixture::new(
+        EntityId::SPDP_BUILTIN_PARTICIPANT_WRITER,
+        qos.clone(),
+        EntityId::SPDP_BUILTIN_PARTICIPANT_READER,
+        &qos,
+        100,
+        200,
+        None,
+      );
+      f.writer.handle_cache_cleaning();
+      assert_eq!(f.writer.send_buffer.retained_len(), 8);
+      assert_eq!(
+        f.writer.send_buffer.first_change_sequence_number(),
+        SequenceNumber::new(93)
+      );
     }
 
     // Built-in and user Writers alike answer an ACKNACK only after
