@@ -156,6 +156,11 @@ pub struct BagWriter {
     meta_reserved: u64,
     /// (topics, files) when the reservation was last checked.
     meta_key: (usize, usize),
+    /// The file a split closed, its `sync_data` running on a thread of its own: waiting
+    /// for the disk there stalled the writer (and the queue of a recorder behind it) at
+    /// every split. Joined at the next split and when the bag closes, where its error is
+    /// reported.
+    syncing: Option<(PathBuf, std::thread::JoinHandle<std::io::Result<()>>)>,
 }
 
 fn io(path: &Path, e: std::io::Error) -> BagError {
@@ -206,6 +211,7 @@ impl BagWriter {
             closed: false,
             meta_reserved: 0,
             meta_key: (usize::MAX, 0),
+            syncing: None,
         };
         w.open_next()?;
         w.reserve_metadata()?;
@@ -442,13 +448,30 @@ impl BagWriter {
 
     /// Finishes the open file and starts the next one.
     fn rotate(&mut self) -> Result<(), BagError> {
-        self.finish_open()?;
+        self.wait_synced()?;
+        self.finish_open(true)?;
         self.open_next()?;
         self.reserve_metadata()
     }
 
-    /// Writes the open file's `rosbag2` metadata record, summary and footer, and syncs it.
-    fn finish_open(&mut self) -> Result<(), BagError> {
+    /// Waits for the sync of the file the last split closed.
+    fn wait_synced(&mut self) -> Result<(), BagError> {
+        let Some((path, t)) = self.syncing.take() else {
+            return Ok(());
+        };
+        match t.join() {
+            Ok(r) => r.map_err(|e| io(&path, e)),
+            Err(_) => Err(BagError::io_msg(
+                &path,
+                ErrorKind::Other,
+                "the thread syncing it panicked".into(),
+            )),
+        }
+    }
+
+    /// Writes the open file's `rosbag2` metadata record, summary and footer, and syncs it:
+    /// on a thread of its own when `in_background` (a split; see `syncing`).
+    fn finish_open(&mut self, in_background: bool) -> Result<(), BagError> {
         let Some(mut open) = self.open.take() else {
             return Ok(());
         };
@@ -484,7 +507,16 @@ impl BagWriter {
             .into_inner()
             .into_inner()
             .map_err(|e| io(&path, e.into_error()))?;
-        file.file.sync_data().map_err(|e| io(&path, e))?;
+        if in_background {
+            let f = file.file;
+            let t = std::thread::Builder::new()
+                .name("bag-sync".into())
+                .spawn(move || f.sync_data())
+                .map_err(|e| io(&path, e))?;
+            self.syncing = Some((path, t));
+        } else {
+            file.file.sync_data().map_err(|e| io(&path, e))?;
+        }
         for t in &mut self.topics {
             t.durable = t.written;
         }
@@ -631,8 +663,9 @@ impl BagWriter {
     fn close_inner(&mut self) -> Closed {
         self.closed = true;
         let mut error = None;
+        let synced = self.wait_synced();
         if self.failed.is_none() {
-            if let Err(e) = self.finish_open() {
+            if let Err(e) = synced.and_then(|()| self.finish_open(false)) {
                 self.fail(e);
             }
         }

@@ -555,6 +555,7 @@ fn write_loop(
     let mut last_log_time = 0u64;
     let mut spare: Vec<Vec<u8>> = Vec::with_capacity(SPARE);
     let mut next_flush = Instant::now() + period;
+    let mut files_closed = bag.files().len();
     'run: loop {
         let stop = {
             let Ok(mut g) = q.state.lock() else { break };
@@ -601,6 +602,10 @@ fn write_loop(
                 d.clear();
                 spare.push(d);
             }
+        }
+        if bag.files().len() != files_closed {
+            files_closed = bag.files().len();
+            crate::shell::release_freed_memory();
         }
         if stop {
             break;

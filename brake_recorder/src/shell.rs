@@ -125,6 +125,19 @@ pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
     brake_node::ros::run_node(NODE, main_inner(args))
 }
 
+/// Hands the pages of freed memory in every malloc arena back to the system. Called after
+/// a split bag closed a file: the closed file's chunk index (one entry per chunk, kept
+/// until the file's summary is written) and its writer were freed in the middle of an
+/// arena, where glibc keeps the pages resident; without it the recorder kept the largest
+/// file's worth for good. A few milliseconds, once per file, on the writer thread.
+pub(crate) fn release_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        // SAFETY: malloc_trim only returns free pages of the allocator's own arenas.
+        unsafe { libc::malloc_trim(0) };
+    }
+}
+
 /// Blocks [B] from which glibc's malloc maps memory of its own for each one.
 const MMAP_THRESHOLD: i32 = 128 * 1024;
 
