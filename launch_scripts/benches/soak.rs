@@ -7,7 +7,10 @@
 //! `cargo bench -p launch_scripts --bench soak`. Environment: `BRAKE_SOAK_SECONDS` (total,
 //! default 1800), `BRAKE_SOAK_WARMUP_SECONDS` (default 300), `BRAKE_SOAK_SAMPLE_SECONDS`
 //! (default 30), `BRAKE_SOAK_RECORDER_PARAMS` (extra recorder parameters, space-separated
-//! `name:=value`, e.g. `max_bag_duration:=300` for a bag split every 5 minutes). The nodes are the `brake_launch node <name>` entry points of this
+//! `name:=value`, e.g. `max_bag_duration:=300` for a bag split every 5 minutes),
+//! `BRAKE_SOAK_SMAPS_DIR` (a directory: each sample also copies every process's
+//! `/proc/<pid>/smaps` to `<dir>/<node>/smaps.<seconds>`, for
+//! `scripts/smaps_growth.py <dir>/<node>`, which tells the mappings that grew). The nodes are the `brake_launch node <name>` entry points of this
 //! package's binary, so one release build has all of them. The bag goes to a scratch
 //! directory and is removed afterwards (about 1 GB per 30 minutes); its counts are printed.
 
@@ -46,6 +49,10 @@ fn env_u64(name: &str, default: u64) -> u64 {
 struct Footprint {
     /// Resident set [kB].
     rss_kb: u64,
+    /// Its anonymous part (heap, stacks, other private mappings) [kB]: what a leak grows.
+    /// The rest is file-backed, mostly the binary's and libraries' code, which grows as
+    /// code runs for the first time (a bag's first split, say) and is bounded by their size.
+    anon_kb: u64,
     fds: u64,
     threads: u64,
 }
@@ -62,6 +69,7 @@ fn footprint(pid: u32) -> Option<Footprint> {
     let fds = std::fs::read_dir(format!("/proc/{pid}/fd")).ok()?.count() as u64;
     Some(Footprint {
         rss_kb: field("VmRSS:")?,
+        anon_kb: field("RssAnon:")?,
         fds,
         threads: field("Threads:")?,
     })
@@ -145,9 +153,18 @@ fn main() {
         every.as_secs(),
         dir.path().display()
     );
+    let smaps_dir = std::env::var_os("BRAKE_SOAK_SMAPS_DIR").map(std::path::PathBuf::from);
+    if let Some(d) = &smaps_dir {
+        for n in &names {
+            std::fs::create_dir_all(d.join(n)).expect("smaps directory");
+        }
+    }
     let start = Instant::now();
     let mut at_warmup: Option<Vec<Footprint>> = None;
     let mut last: Vec<Footprint> = vec![Footprint::default(); pids.len()];
+    // The largest RSS from the warm-up on [kB]: a split bag's recorder grows and shrinks
+    // with each file, so the last sample alone can fall low in that cycle.
+    let mut peak: Vec<u64> = vec![0; pids.len()];
     let mut next = start;
     while start.elapsed() < total {
         next += every;
@@ -164,18 +181,34 @@ fn main() {
             }
         }
         let t = start.elapsed();
+        if let Some(d) = &smaps_dir {
+            for (n, pid) in names.iter().zip(&pids) {
+                let to = d.join(n).join(format!("smaps.{}", t.as_secs()));
+                if let Err(e) = std::fs::copy(format!("/proc/{pid}/smaps"), &to) {
+                    eprintln!("soak: copying the smaps of {n} to {}: {e}", to.display());
+                }
+            }
+        }
         println!(
             "soak: {:5.0} s  {}",
             t.as_secs_f64(),
             names
                 .iter()
                 .zip(&last)
-                .map(|(n, f)| format!("{n} {} kB {} fd {} thr", f.rss_kb, f.fds, f.threads))
+                .map(|(n, f)| format!(
+                    "{n} {} kB ({} anon) {} fd {} thr",
+                    f.rss_kb, f.anon_kb, f.fds, f.threads
+                ))
                 .collect::<Vec<_>>()
                 .join(" | ")
         );
         if at_warmup.is_none() && t >= warmup {
             at_warmup = Some(last.clone());
+        }
+        if at_warmup.is_some() {
+            for (p, f) in peak.iter_mut().zip(&last) {
+                *p = (*p).max(f.rss_kb);
+            }
         }
     }
     // The recorder first, while the writers are up to repair what it still lacks.
@@ -183,17 +216,22 @@ fn main() {
     drop(procs);
     let a = at_warmup.unwrap_or_else(|| last.clone());
     println!(
-        "\n| process | RSS at {} s [kB] | RSS at end [kB] | RSS growth | fds | fd growth | threads | thread growth |",
+        "\n| process | RSS at {} s [kB] | RSS at end [kB] | RSS growth | largest RSS after it [kB] | anonymous RSS [kB] | anonymous growth | fds | fd growth | threads | thread growth |",
         warmup.as_secs()
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for (i, n) in names.iter().enumerate() {
         let (x, y) = (a[i], last[i]);
         println!(
-            "| {n} | {} | {} | {:+.2} % | {} -> {} | {:+.2} % | {} -> {} | {:+.2} % |",
+            "| {n} | {} | {} | {:+.2} % | {} ({:+.2} %) | {} -> {} | {:+.2} % | {} -> {} | {:+.2} % | {} -> {} | {:+.2} % |",
             x.rss_kb,
             y.rss_kb,
             growth(x.rss_kb, y.rss_kb),
+            peak[i],
+            growth(x.rss_kb, peak[i]),
+            x.anon_kb,
+            y.anon_kb,
+            growth(x.anon_kb, y.anon_kb),
             x.fds,
             y.fds,
             growth(x.fds, y.fds),
