@@ -145,10 +145,12 @@ const MMAP_THRESHOLD: i32 = 128 * 1024;
 /// threshold each time a mapped block is freed (up to 32 MiB), and blocks below the
 /// threshold come from an arena, whose pages stay resident after a free. Each file of a
 /// split bag frees its writer (a 3.7 MB zstd context, chunk buffers of up to
-/// `chunk_size`), so every rotation raised the threshold and left the next file's buffers
-/// in an arena: +150-230 kB resident per file in the split-bag soak. A fixed threshold
-/// (it also fixes the trim threshold) maps every block of 128 KiB or more on its own and
-/// unmaps it when freed. Other allocators are left alone.
+/// `chunk_size`), so every rotation raised the threshold and put the next file's buffers
+/// in an arena. A fixed threshold (it also fixes the trim threshold) maps every block of
+/// 128 KiB or more on its own and unmaps it when freed. (The larger part of the steps the
+/// split-bag soak showed at each rotation was the writer's stall while the closed file
+/// was synced; `brake_bag` now syncs it on a thread of its own.) Other allocators are left
+/// alone.
 fn return_large_blocks_when_freed() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
