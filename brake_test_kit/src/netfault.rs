@@ -532,6 +532,21 @@ pub struct ProbeResult {
 }
 
 impl ProbeResult {
+    /// One line for a test's output: loss, duplicates, reordered [%], one-way delay p1,
+    /// p50, p99, max [ms].
+    pub fn summary(&self) -> String {
+        format!(
+            "loss {:.2} %, duplicates {:.2} %, reordered {:.2} %, one-way delay p1 {:.3} / p50 {:.3} / p99 {:.3} / max {:.3} ms",
+            self.loss() * 100.0,
+            self.duplication() * 100.0,
+            self.reordering() * 100.0,
+            self.delay_p01 * 1e3,
+            self.delay_p50 * 1e3,
+            self.delay_p99 * 1e3,
+            self.delay_max * 1e3
+        )
+    }
+
     /// Share of the datagrams sent that never arrived [1].
     pub fn loss(&self) -> f64 {
         1.0 - self.distinct as f64 / self.sent as f64

@@ -371,17 +371,25 @@ fn on_link(hosts: &TestHosts, addrs: &[String; 2], kinds: &[Kind]) -> Vec<Fault>
 fn probe_both_ways(hosts: &TestHosts, addrs: &[String; 2], what: &str) -> [ProbeResult; 2] {
     [(0, 1), (1, 0)].map(|(from, to)| {
         let r = probe_link(hosts.ns(from), hosts.ns(to), &addrs[to], 4000).expect("UDP probe");
-        println!(
-            "probe {what}, host {from} -> {to}: loss {:.2} %, duplicates {:.2} %, reordered {:.2} %, one-way delay p1 {:.3} / p50 {:.3} / p99 {:.3} ms",
-            r.loss() * 100.0,
-            r.duplication() * 100.0,
-            r.reordering() * 100.0,
-            r.delay_p01 * 1e3,
-            r.delay_p50 * 1e3,
-            r.delay_p99 * 1e3
-        );
+        println!("probe {what}, host {from} -> {to}: {}", r.summary());
         r
     })
+}
+
+/// The two linked hosts of a fault test (`linked_pair`) and the plant's summary line of a
+/// clean 1 600-step run on them, or `None` (the test is skipped, and says why) where
+/// iptables cannot be had.
+fn hosts_with_a_clean_run(names: &[&str; 2], net: u8) -> Option<(TestHosts, [String; 2], String)> {
+    if let Some(why) = brake_test_kit::netfault::unavailable() {
+        eprintln!("SKIPPED: network-fault test without iptables: {why}");
+        return None;
+    }
+    let (hosts, addrs) = linked_pair(names, net);
+    let clean = Run::new(&format!("two_hosts_{}_clean", names[0]))
+        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
+        .expect("plant did not finish across the clean link");
+    assert_loop_closed(&clean);
+    Some((hosts, addrs, clean))
 }
 
 /// The first test's two hosts with 5 % of the UDP datagrams lost on each host's input
@@ -390,15 +398,9 @@ fn probe_both_ways(hosts: &TestHosts, addrs: &[String; 2], what: &str) -> [Probe
 /// to the last digit the summary prints.
 #[test]
 fn a_lossy_veth_link_gives_the_clean_runs_result() {
-    if let Some(why) = brake_test_kit::netfault::unavailable() {
-        eprintln!("SKIPPED: network-fault test without iptables: {why}");
+    let Some((hosts, _, clean)) = hosts_with_a_clean_run(&["lossy_a", "lossy_b"], 234) else {
         return;
-    }
-    let (hosts, _) = linked_pair(&["lossy_a", "lossy_b"], 234);
-    let clean = Run::new("two_hosts_clean")
-        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
-        .expect("plant did not finish across the clean link");
-    assert_loop_closed(&clean);
+    };
     let faults: Vec<_> = (0..2)
         .map(|h| {
             Fault::apply_on(hosts.ns(h), &[Kind::Loss(0.05)]).unwrap_or_else(|e| panic!("{e}"))
@@ -426,15 +428,9 @@ fn a_lossy_veth_link_gives_the_clean_runs_result() {
 /// each host's output to it; the jitter reorders them): the clean run's final state.
 #[test]
 fn a_delayed_veth_link_gives_the_clean_runs_result() {
-    if let Some(why) = brake_test_kit::netfault::unavailable() {
-        eprintln!("SKIPPED: network-fault test without iptables: {why}");
+    let Some((hosts, addrs, clean)) = hosts_with_a_clean_run(&["delay_a", "delay_b"], 235) else {
         return;
-    }
-    let (hosts, addrs) = linked_pair(&["delay_a", "delay_b"], 235);
-    let clean = Run::new("two_hosts_delay_clean")
-        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
-        .expect("plant did not finish across the clean link");
-    assert_loop_closed(&clean);
+    };
     let faults = on_link(
         &hosts,
         &addrs,
@@ -478,15 +474,10 @@ fn a_delayed_veth_link_gives_the_clean_runs_result() {
 /// overtaken), each direction: the clean run's final state.
 #[test]
 fn duplication_and_reordering_across_a_veth_link_give_the_clean_runs_result() {
-    if let Some(why) = brake_test_kit::netfault::unavailable() {
-        eprintln!("SKIPPED: network-fault test without iptables: {why}");
+    let Some((hosts, addrs, clean)) = hosts_with_a_clean_run(&["reorder_a", "reorder_b"], 236)
+    else {
         return;
-    }
-    let (hosts, addrs) = linked_pair(&["reorder_a", "reorder_b"], 236);
-    let clean = Run::new("two_hosts_reorder_clean")
-        .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
-        .expect("plant did not finish across the clean link");
-    assert_loop_closed(&clean);
+    };
     let kinds = [
         Kind::Duplicate(0.05),
         Kind::Reorder {

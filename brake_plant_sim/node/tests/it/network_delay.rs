@@ -27,16 +27,7 @@ fn ratio(run: &super::network_faults::Run, clean: f64) {
 pub fn probed(kinds: &[Kind]) -> (Fault, ProbeResult) {
     let f = Fault::apply(kinds).unwrap_or_else(|e| panic!("{e}"));
     let r = probe(4000).expect("UDP probe");
-    println!(
-        "probe {kinds:?}: loss {:.2} %, duplicates {:.2} %, reordered {:.2} %, one-way delay p1 {:.3} / p50 {:.3} / p99 {:.3} / max {:.3} ms",
-        r.loss() * 100.0,
-        r.duplication() * 100.0,
-        r.reordering() * 100.0,
-        r.delay_p01 * 1e3,
-        r.delay_p50 * 1e3,
-        r.delay_p99 * 1e3,
-        r.delay_max * 1e3
-    );
+    println!("probe {kinds:?}: {}", r.summary());
     (f, r)
 }
 
