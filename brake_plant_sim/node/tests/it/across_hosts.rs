@@ -188,27 +188,8 @@ fn assert_run_closed(line: &str, duration: f64) {
 
 #[test]
 fn plant_and_controller_on_two_hosts_close_the_loop_over_a_veth_link() {
-    let mut hosts = TestHosts::new(&["host_a", "host_b"]);
-    let t = hosts.tag();
-    hosts.link(
-        0,
-        &format!("10.231.{t}.1/24"),
-        1,
-        &format!("10.231.{t}.2/24"),
-    );
-    for h in 0..2 {
-        // DDS discovery multicast goes out over the veth link.
-        hosts.ip(
-            h,
-            &[
-                "route",
-                "add",
-                "224.0.0.0/4",
-                "dev",
-                &format!("v1{}{t}", ["a", "b"][h]),
-            ],
-        );
-    }
+    // DDS discovery multicast goes out over the veth link.
+    let (hosts, _) = linked_pair(&["host_a", "host_b"], 231);
     let run = Run::new("two_hosts");
     let line = run
         .close_loop(&hosts, (0, &[]), (1, &[]), Duration::from_secs(120))
