@@ -772,6 +772,7 @@ impl Reader {
     );
     if !self.like_stateless {
       let my_entity_id = self.my_guid.entity_id; // to please borrow checker
+      let best_effort = self.reliability == policy::Reliability::BestEffort;
       if let Some(writer_proxy) = self.matched_writer_mut(writer_guid) {
         if writer_proxy.should_ignore_change(writer_sn) {
           // change already present
@@ -786,7 +787,12 @@ impl Reader {
           }
         }
         // Add the change and get the instant
-        writer_proxy.received_changes_add(writer_sn, receive_timestamp);
+        if best_effort {
+          // Patched (brake suite, PATCHES.md): nothing below it is ever repaired.
+          writer_proxy.received_best_effort(writer_sn, receive_timestamp);
+        } else {
+          writer_proxy.received_changes_add(writer_sn, receive_timestamp);
+        }
       } else {
         // no writer proxy found
         debug!(
@@ -1782,6 +1788,86 @@ mod tests {
       cc_from_cache, &cc_locally_built,
       "The content of the cache change in the topic cache not as expected"
     );
+  }
+
+  // Patched (brake suite, PATCHES.md): a best-effort Reader that matched a Writer
+  // after its first sample keeps no per-sample record, and refuses a late sample.
+  #[test]
+  fn best_effort_reader_tracks_no_received_changes() {
+    let dds_cache = Arc::new(RwLock::new(DDSCache::new()));
+    let topic_name = "test_name";
+    let qos_policy = QosPolicies::builder()
+      .reliability(policy::Reliability::BestEffort)
+      .history(policy::History::KeepLast { depth: 10 })
+      .build();
+    let topic_cache_handle = dds_cache.write().unwrap().add_new_topic(
+      topic_name.to_string(),
+      TypeDesc::new("test_type".to_string()),
+      &qos_policy,
+    );
+    let (notification_sender, _notification_receiver) =
+      crate::mio_source::notification_channel(100);
+    let (_notification_event_source, notification_event_sender) =
+      mio_source::make_poll_channel().unwrap();
+    let (status_sender, _status_receiver) = sync_status_channel::<DataReaderStatus>(4).unwrap();
+    let (participant_status_sender, _participant_status_receiver) =
+      sync_status_channel(16).unwrap();
+    let (_reader_command_sender, reader_command_receiver) =
+      wake_channel::<ReaderCommand>(10, &LoopWaker::new());
+    let reader_guid = GUID::dummy_test_guid(EntityKind::READER_NO_KEY_USER_DEFINED);
+    let reader_ing = ReaderIngredients {
+      guid: reader_guid,
+      notification_sender,
+      status_sender,
+      topic_name: topic_name.to_string(),
+      topic_cache_handle,
+      like_stateless: false,
+      qos_policy: qos_policy.clone(),
+      data_reader_command_receiver: reader_command_receiver,
+      data_reader_waker: Arc::new(Mutex::new(None)),
+      poll_event_sender: notification_event_sender,
+      security_plugins: None,
+      discovery_notify: None,
+    };
+    let mut reader = Reader::new(
+      reader_ing,
+      Rc::new(UDPSender::new(0).unwrap()),
+      new_shared_timer(),
+      participant_status_sender,
+    );
+    let writer_guid = GUID::dummy_test_guid(EntityKind::WRITER_NO_KEY_USER_DEFINED);
+    let mr_state = MessageReceiverState {
+      source_guid_prefix: writer_guid.prefix,
+      source_timestamp: Some(Timestamp::INVALID),
+      ..Default::default()
+    };
+    reader.matched_writer_add(writer_guid, EntityId::UNKNOWN, vec![], vec![], &qos_policy);
+    let data_flags = BitFlags::<DATA_Flags>::from_flag(DATA_Flags::Data);
+    let data = |sn: i64| Data {
+      reader_id: reader_guid.entity_id,
+      writer_id: writer_guid.entity_id,
+      writer_sn: SequenceNumber::new(sn),
+      ..Data::default()
+    };
+
+    // Joined late (first sample 58), sample 100 lost on the way.
+    for sn in (58..=10_000).filter(|sn| *sn != 100) {
+      reader.handle_data_msg(data(sn), data_flags, &mr_state);
+    }
+    let proxy = reader.matched_writers.get(&writer_guid).unwrap();
+    // The released code kept one entry per sample above sample 1: 8 192 here.
+    assert_eq!(proxy.tracked_changes_count(), 0);
+    assert_eq!(reader.seqnum_instant_map.len(), 10_000 - 58);
+
+    // Sample 100 arriving now is older than the newest: not delivered.
+    reader.handle_data_msg(data(100), data_flags, &mr_state);
+    assert!(!reader
+      .seqnum_instant_map
+      .contains_key(&SequenceNumber::new(100)));
+    reader.handle_data_msg(data(10_001), data_flags, &mr_state);
+    assert!(reader
+      .seqnum_instant_map
+      .contains_key(&SequenceNumber::new(10_001)));
   }
 
   #[test]

@@ -234,6 +234,26 @@ impl RtpsWriterProxy {
     self.enforce_change_map_cap();
   }
 
+  // Patched (brake suite, PATCHES.md): marks DATA as received by a BestEffort Reader.
+  // A best-effort StatefulReader accepts only sequence numbers above the last one it
+  // received and never asks for the ones it skipped (RTPS 2.5 Section 8.4.12.1.4, its
+  // `expected_seq_num`), so nothing needs tracking: everything up to `seq_num` is done
+  // with (only GAP markers above it stay). Tracking it as a reliable Reader does kept
+  // one entry per sample received above the first gap (a Reader that matched a Writer
+  // after its first sample has one from the start), up to
+  // MAX_TRACKED_CHANGES_PER_WRITER: 8 192 per matched Writer.
+  pub fn received_best_effort(&mut self, seq_num: SequenceNumber, receive_timestamp: Timestamp) {
+    if seq_num > self.last_received_sequence_number {
+      self.last_received_sequence_number = seq_num;
+      self.last_received_timestamp = receive_timestamp;
+    }
+    if seq_num >= self.ack_base {
+      self.ack_base = seq_num + SequenceNumber::new(1);
+      // On over what a GAP declared irrelevant just above; drops everything below.
+      self.advance_ack_base();
+    }
+  }
+
   // Used to add individual irrelevant changes from GAP message
   pub fn set_irrelevant_change(&mut self, seq_num: SequenceNumber) {
     // If sequence number is still in the relevant range,
@@ -446,6 +466,25 @@ mod bounded_map_tests {
       "changes map grew unbounded on contiguous delivery: {} entries",
       wp.tracked_changes_count()
     );
+  }
+
+  // Patched (brake suite, PATCHES.md): a best-effort Reader that matched after the
+  // Writer's first sample tracks nothing, and drops what is older than the newest.
+  #[test]
+  fn best_effort_reception_tracks_nothing() {
+    let mut wp = test_proxy();
+    // Joined late: the first sample seen is 58, and 100 is lost on the way.
+    for i in (58..=20_000).filter(|i| *i != 100) {
+      let sn = SequenceNumber::new(i);
+      assert!(!wp.should_ignore_change(sn), "sample {i} refused");
+      wp.received_best_effort(sn, Timestamp::INVALID);
+    }
+    assert_eq!(wp.tracked_changes_count(), 0);
+    assert_eq!(wp.all_ackable_before(), SequenceNumber::new(20_001));
+    // Late (the lost 100 arriving now) and repeated samples are refused.
+    assert!(wp.should_ignore_change(SequenceNumber::new(100)));
+    assert!(wp.should_ignore_change(SequenceNumber::new(20_000)));
+    assert!(!wp.should_ignore_change(SequenceNumber::new(20_001)));
   }
 
   // Regression: with a permanently missing sample (best-effort loss) ack_base
