@@ -20,54 +20,33 @@ impl CryptographicBuiltin {
     self.crypto_handle_counter
   }
 
-  fn get_or_generate_matched_remote_endpoint_crypto_handle(
+  // Patched (brake suite, PATCHES.md): every matched remote endpoint gets a handle of
+  // its own. The released code kept one per (local endpoint, remote participant) pair,
+  // so a second remote endpoint of the same participant matched to the same local one
+  // (two readers of `/clock` in one ROS node: its own and ros2-client's) got the first
+  // one's handle, and registering it failed ("already associated with
+  // receiver-specific encode key materials"): no keys, no samples for either.
+  fn generate_matched_remote_endpoint_crypto_handle(
     &mut self,
     remote_participant_crypto_handle: ParticipantCryptoHandle,
     local_endpoint_crypto_handle: EndpointCryptoHandle,
   ) -> EndpointCryptoHandle {
-    // If a corresponding handle exists, get and return
-    if let Some(remote_endpoint_crypto_handle) = self
+    let remote_endpoint_crypto_handle = self.generate_crypto_handle();
+    // Associate it with the remote participant
+    self.endpoint_to_participant.insert(
+      remote_endpoint_crypto_handle,
+      remote_participant_crypto_handle,
+    );
+    // Associate it with the local endpoint
+    self
+      .matched_local_endpoint
+      .insert(remote_endpoint_crypto_handle, local_endpoint_crypto_handle);
+    self
       .matched_remote_endpoint
-      .get(&local_endpoint_crypto_handle)
-      .and_then(|remote_participant_to_remote_endpoint| {
-        remote_participant_to_remote_endpoint.get(&remote_participant_crypto_handle)
-      })
-    {
-      *remote_endpoint_crypto_handle
-    } else {
-      // Otherwise generate a new handle
-      let remote_endpoint_crypto_handle = self.generate_crypto_handle();
-      // Associate it with the remote participant
-      self.endpoint_to_participant.insert(
-        remote_endpoint_crypto_handle,
-        remote_participant_crypto_handle,
-      );
-      // Associate it with the local endpoint
-      self
-        .matched_local_endpoint
-        .insert(remote_endpoint_crypto_handle, local_endpoint_crypto_handle);
-      // Insert it to the HashMap corresponding to the local endpoint
-      if let Some(remote_participant_to_remote_endpoint) = self
-        .matched_remote_endpoint
-        .get_mut(&local_endpoint_crypto_handle)
-      {
-        remote_participant_to_remote_endpoint.insert(
-          remote_participant_crypto_handle,
-          remote_endpoint_crypto_handle,
-        );
-      } else {
-        // Create a new HashMap if one does not yet exist
-        self.matched_remote_endpoint.insert(
-          local_endpoint_crypto_handle,
-          HashMap::from([(
-            remote_participant_crypto_handle,
-            remote_endpoint_crypto_handle,
-          )]),
-        );
-      }
-      // Return the generated handle
-      remote_endpoint_crypto_handle
-    }
+      .entry(local_endpoint_crypto_handle)
+      .or_default()
+      .insert(remote_endpoint_crypto_handle);
+    remote_endpoint_crypto_handle
   }
 
   fn is_volatile(properties: &[Property]) -> bool {
@@ -246,19 +225,19 @@ impl CryptographicBuiltin {
       if let Some(matched_local_endpoint_crypto_handle) =
         self.matched_local_endpoint.remove(&endpoint_crypto_handle)
       {
-        if let Some(remote_participant_to_remote_endpoint) = self
+        if let Some(remote_endpoints) = self
           .matched_remote_endpoint
           .get_mut(&matched_local_endpoint_crypto_handle)
         {
-          remote_participant_to_remote_endpoint.remove(&participant_crypto_handle);
+          remote_endpoints.remove(&endpoint_crypto_handle);
         }
       }
       // If the endpoint is local, unregister all associated remote entities as they serve no
       // purpose on their own. TODO: should we do this or just sever the association?
-      else if let Some(remote_participant_to_remote_endpoint) =
+      else if let Some(remote_endpoints) =
         self.matched_remote_endpoint.remove(&endpoint_crypto_handle)
       {
-        for remote_endpoint_crypto_handle in remote_participant_to_remote_endpoint.values() {
+        for remote_endpoint_crypto_handle in remote_endpoints.iter() {
           self.unregister_endpoint(EndpointInfo {
             crypto_handle: *remote_endpoint_crypto_handle,
             kind: endpoint_info.kind.opposite(),
@@ -439,13 +418,11 @@ impl CryptoKeyFactory for CryptographicBuiltin {
       .get_common_encode_key_materials(&local_datawriter_crypto_handle)
       .cloned()?;
 
-    // Find a handle for the remote datareader corresponding to the (remote
-    // participant, local datawriter) pair, or generate a new one
-    let remote_datareader_crypto_handle = self
-      .get_or_generate_matched_remote_endpoint_crypto_handle(
-        remote_participant_crypto_handle,
-        local_datawriter_crypto_handle,
-      );
+    // A new handle for this remote datareader (patched, see above)
+    let remote_datareader_crypto_handle = self.generate_matched_remote_endpoint_crypto_handle(
+      remote_participant_crypto_handle,
+      local_datawriter_crypto_handle,
+    );
 
     let receiver_specific_encode_key_materials = match common_encode_key_materials {
       CommonEncodeKeyMaterials::Volatile(use_256_bit_key) => {
@@ -575,10 +552,9 @@ impl CryptoKeyFactory for CryptographicBuiltin {
       .get_common_encode_key_materials(&local_datareader_crypto_handle)
       .cloned()?;
 
-    // Find a handle for the remote datawriter corresponding to the (remote
-    // participant, local datareader) pair, or generate a new one
+    // A new handle for this remote datawriter (patched, see above)
     let remote_datawriter_crypto_handle: DatareaderCryptoHandle = self
-      .get_or_generate_matched_remote_endpoint_crypto_handle(
+      .generate_matched_remote_endpoint_crypto_handle(
         remote_participant_crypto_handle,
         local_datareader_crypto_handle,
       );
@@ -696,5 +672,63 @@ impl CryptoKeyFactory for CryptographicBuiltin {
       kind: EndpointKind::DataReader,
     });
     Ok(())
+  }
+}
+
+// Patched (brake suite, PATCHES.md): two remote endpoints of one participant matched to
+// one local endpoint (a ROS node with two readers of `/clock`) get a handle each.
+#[cfg(test)]
+mod tests {
+  use crate::security::{
+    access_control::types::*,
+    authentication::types::*,
+    cryptographic::{cryptographic_builtin::CryptographicBuiltin, cryptographic_plugin::*},
+  };
+
+  fn secret() -> SharedSecretHandle {
+    SharedSecretHandle {
+      shared_secret: SharedSecret::dummy(),
+      challenge1: Challenge::dummy(),
+      challenge2: Challenge::dummy(),
+    }
+  }
+
+  #[test]
+  fn each_matched_remote_endpoint_of_one_participant_gets_its_own_handle() {
+    let mut crypto = CryptographicBuiltin::new();
+    let local = crypto
+      .register_local_participant(1, 1, &[], ParticipantSecurityAttributes::empty())
+      .unwrap();
+    let remote = crypto
+      .register_matched_remote_participant(local, 2, 2, secret())
+      .unwrap();
+    let writer = crypto
+      .register_local_datawriter(local, &[], EndpointSecurityAttributes::empty())
+      .unwrap();
+    let reader = crypto
+      .register_local_datareader(local, &[], EndpointSecurityAttributes::empty())
+      .unwrap();
+    // The released code failed the second of each with "already associated".
+    let r1 = crypto
+      .register_matched_remote_datareader(writer, remote, secret(), false)
+      .unwrap();
+    let r2 = crypto
+      .register_matched_remote_datareader(writer, remote, secret(), false)
+      .unwrap();
+    assert_ne!(r1, r2);
+    let w1 = crypto
+      .register_matched_remote_datawriter(reader, remote, secret())
+      .unwrap();
+    let w2 = crypto
+      .register_matched_remote_datawriter(reader, remote, secret())
+      .unwrap();
+    assert_ne!(w1, w2);
+    // Both remote readers get tokens for the writer, and unregistering one leaves the
+    // other registered.
+    assert!(crypto.create_local_datawriter_crypto_tokens(writer, r1).is_ok());
+    assert!(crypto.create_local_datawriter_crypto_tokens(writer, r2).is_ok());
+    crypto.unregister_datareader(r1).unwrap();
+    assert!(crypto.create_local_datawriter_crypto_tokens(writer, r1).is_err());
+    assert!(crypto.create_local_datawriter_crypto_tokens(writer, r2).is_ok());
   }
 }
