@@ -37,6 +37,9 @@ pub struct DiscoveryConfig {
     pub static_peers: Vec<Ipv4Addr>,
     /// The participant lease announced in discovery, from `BRAKE_PARTICIPANT_LEASE` [s].
     pub participant_lease: Duration,
+    /// The checked enclave directory when the node runs secured (DDS Security with the
+    /// enclave's files; `ROS_SECURITY_*` and `--enclave`, see `brake_security`).
+    pub security: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -68,6 +71,7 @@ impl DiscoveryConfig {
             range: DiscoveryRange::Localhost,
             static_peers: Vec::new(),
             participant_lease: Duration::from_secs_f64(DEFAULT_PARTICIPANT_LEASE_S),
+            security: None,
         }
     }
 
@@ -121,6 +125,7 @@ impl DiscoveryConfig {
             range,
             static_peers,
             participant_lease: Duration::from_secs_f64(participant_lease),
+            security: None,
         })
     }
 

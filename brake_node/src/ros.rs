@@ -245,12 +245,37 @@ pub fn startup() -> anyhow::Result<Startup> {
 pub fn startup_from(args: Vec<String>) -> anyhow::Result<Startup> {
     let (own_args, ros_args) = split_args(args).context("parsing --ros-args")?;
     init_tracing(ros_args.log_level.as_deref());
-    let discovery = DiscoveryConfig::from_env().context("reading the ROS 2 environment")?;
+    let mut discovery = DiscoveryConfig::from_env().context("reading the ROS 2 environment")?;
+    discovery.security = security_from_env(ros_args.enclave.as_deref())?;
     Ok(Startup {
         own_args,
         ros_args,
         discovery,
     })
+}
+
+/// The enclave directory to run secured with, from `ROS_SECURITY_*` and `--enclave`, its
+/// files checked first (`brake_security::decide`): an error under `Enforce` when they
+/// cannot be used, a warning and `None` under `Permissive`.
+pub fn security_from_env(enclave_arg: Option<&str>) -> anyhow::Result<Option<std::path::PathBuf>> {
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let env = brake_security::SecurityEnv::from_process();
+    match brake_security::decide(&env, enclave_arg, now)? {
+        brake_security::Decision::Off => Ok(None),
+        brake_security::Decision::Unsecured { reason } => {
+            tracing::warn!(
+                "SECURITY WARNING: running unsecured (ROS_SECURITY_STRATEGY is not Enforce): {reason}"
+            );
+            Ok(None)
+        }
+        brake_security::Decision::Secured(c) => {
+            tracing::info!(enclave = env.enclave(enclave_arg), subject = %c.subject, valid_until = %c.not_after, dir = %c.dir.display(), "secured");
+            Ok(Some(c.dir))
+        }
+    }
 }
 
 /// A node's parameters: defaults, then every `--params-file` (its entry for this node's
@@ -483,6 +508,15 @@ pub fn make_context(
         DomainParticipantBuilder::new(d.domain_id).participant_lease_duration(d.participant_lease);
     if let Some(nets) = restricted {
         builder = builder.with_only_networks(nets);
+    }
+    if let Some(dir) = &d.security {
+        // The enclave's files under the names rmw_dds_common uses; keys are unencrypted.
+        builder = builder.builtin_security(
+            ros2_client::dds::rustdds::DomainParticipantSecurityConfigFiles::with_ros_default_names(
+                dir,
+                String::new(),
+            ),
+        );
     }
     let dp = builder.build().map_err(|e| {
         anyhow!(

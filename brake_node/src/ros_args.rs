@@ -24,6 +24,8 @@ pub struct RosArgs {
     pub params_files: Vec<String>,
     /// `--log-level LEVEL` (global) if given.
     pub log_level: Option<String>,
+    /// `--enclave PATH` (`-e`): the security enclave, as rcl reads it.
+    pub enclave: Option<String>,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -102,6 +104,12 @@ pub fn split_args(
                         message: e.to_string(),
                     })?;
                 ros.params.push((name, value));
+            }
+            "-e" | "--enclave" => {
+                let v = it
+                    .next()
+                    .ok_or_else(|| RosArgsError::MissingValue { flag: a.clone() })?;
+                ros.enclave = Some(v);
             }
             "--params-file" => {
                 let v = it
@@ -210,6 +218,20 @@ mod tests {
         assert_eq!(r.params[1].1.as_f64(), Some(1500.0));
         assert_eq!(r.params_files, s(&["p.yaml"]));
         assert_eq!(r.log_level.as_deref(), Some("debug"));
+    }
+
+    #[test]
+    fn takes_the_enclave_in_both_spellings_and_needs_its_value() {
+        let (_, r) = split_args(s(&["b", "--ros-args", "--enclave", "/brake/plant"])).unwrap();
+        assert_eq!(r.enclave.as_deref(), Some("/brake/plant"));
+        let (_, r) = split_args(s(&["b", "--ros-args", "-e", "/x", "-e", "/y"])).unwrap();
+        assert_eq!(r.enclave.as_deref(), Some("/y"));
+        let (_, r) = split_args(s(&["b"])).unwrap();
+        assert_eq!(r.enclave, None);
+        assert_eq!(
+            split_args(s(&["b", "--ros-args", "-e"])).unwrap_err(),
+            RosArgsError::MissingValue { flag: "-e".into() }
+        );
     }
 
     #[test]

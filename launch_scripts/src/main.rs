@@ -61,6 +61,15 @@ pub struct Args {
     /// Do not record a bag (and so do not analyse the run).
     #[arg(long)]
     no_record: bool,
+    /// Run every node secured (SROS2: DDS Security, one enclave per node, strategy
+    /// Enforce), with a keystore made for the run in <run dir>/keystore unless --keystore
+    /// names one.
+    #[arg(long)]
+    secure: bool,
+    /// With --secure: an existing keystore (brake_keystore or `ros2 security`) holding an
+    /// enclave for every node of the run (`brake_keystore policy` lists them).
+    #[arg(long, requires = "secure")]
+    keystore: Option<PathBuf>,
 }
 
 /// A finite, non-negative number of seconds below a day (what `Duration` can hold).
@@ -98,12 +107,52 @@ fn resolve(args: &Args) -> anyhow::Result<(plan::Resolved, Scenario)> {
 fn launch(args: Args) -> anyhow::Result<()> {
     let (resolved, scenario) = resolve(&args)?;
     let plan = plan::plan(&args, &resolved);
+    supervise::create_dirs(&plan)?;
+    if plan.keystore.is_some() {
+        eprintln!(
+            "brake_launch: warning: --secure does not yet complete a run: the secured nodes              authenticate and check their files, but a lockstep loop of four secured              processes stalls at its first step (RustDDS's key exchange; docs/security.md)"
+        );
+    }
+    if let Some(ks) = &plan.keystore {
+        if args.keystore.is_none() {
+            make_run_keystore(&plan, ks, resolved.unix_time_s as i64)?;
+        }
+    }
     let stop = supervise::stop_on_signals()?;
     let finished = supervise::supervise(&plan, &stop, Duration::from_secs_f64(args.stop_timeout))?;
     match &plan.recorder {
         Some(rec) => report_run(&plan, rec, &scenario, &finished),
         None => Ok(()),
     }
+}
+
+/// The keystore of a `--secure` run: the suite's policy for the run's units, one enclave
+/// per node it starts.
+fn make_run_keystore(plan: &plan::Plan, dir: &std::path::Path, now: i64) -> anyhow::Result<()> {
+    let namespaces: Vec<&str> = plan.units.iter().map(|u| u.namespace.as_str()).collect();
+    let policy = brake_security::product::policy_xml(&namespaces);
+    let enclaves = brake_security::policy::parse(&policy)?;
+    let domain: u16 = match std::env::var("ROS_DOMAIN_ID") {
+        Ok(v) if !v.trim().is_empty() => v
+            .trim()
+            .parse()
+            .with_context(|| format!("ROS_DOMAIN_ID=`{v}`: expected an integer"))?,
+        _ => 0,
+    };
+    let ks = brake_security::Keystore::create(dir, domain, now)
+        .with_context(|| format!("making the run's keystore {}", dir.display()))?;
+    std::fs::write(dir.join("policy.xml"), &policy)
+        .with_context(|| format!("writing {}", dir.join("policy.xml").display()))?;
+    for e in plan.processes().filter_map(|p| p.enclave.as_deref()) {
+        let grants = enclaves
+            .iter()
+            .find(|x| x.path == e)
+            .map(|x| x.grants.clone())
+            .with_context(|| format!("the suite's policy has no enclave {e}"))?;
+        ks.create_enclave(e, &grants, domain, now)?;
+    }
+    println!("brake_launch: secured, keystore {}", dir.display());
+    Ok(())
 }
 
 /// After a recorded run: the recorder's counts, and the bag analysed per unit next to it.

@@ -71,6 +71,8 @@ pub struct ProcessPlan {
     pub end_summary: Option<PathBuf>,
     /// Scheduling niceness the process starts with (0: the launcher's own).
     pub nice: i32,
+    /// Its security enclave (`--enclave`) in a `--secure` run.
+    pub enclave: Option<String>,
 }
 
 /// The recorder of a recorded run.
@@ -104,6 +106,9 @@ pub struct Plan {
     pub discovery_range: String,
     pub recorder: Option<RecorderPlan>,
     pub units: Vec<UnitPlan>,
+    /// The keystore of a `--secure` run (every process gets `ROS_SECURITY_*` and its
+    /// enclave).
+    pub keystore: Option<PathBuf>,
 }
 
 impl Plan {
@@ -152,10 +157,25 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
         .discovery_env
         .clone()
         .unwrap_or_else(|| args.discovery.to_uppercase());
-    let env = vec![(
+    let mut env = vec![(
         "ROS_AUTOMATIC_DISCOVERY_RANGE".to_string(),
         discovery_range.clone(),
     )];
+    let keystore = args.secure.then(|| {
+        args.keystore
+            .clone()
+            .unwrap_or_else(|| run_dir.join("keystore"))
+    });
+    if let Some(ks) = &keystore {
+        env.extend([
+            ("ROS_SECURITY_ENABLE".to_string(), "true".to_string()),
+            ("ROS_SECURITY_STRATEGY".to_string(), "Enforce".to_string()),
+            (
+                "ROS_SECURITY_KEYSTORE".to_string(),
+                ks.display().to_string(),
+            ),
+        ]);
+    }
     let record = !args.no_record;
     let namespaces: Vec<String> = (1..=args.units).map(|u| namespace(u, args.units)).collect();
     // A unit's process is named and logged by namespace and node; the recorder by node.
@@ -172,6 +192,13 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
         };
         let mut a = vec!["node".to_string(), role.node().to_string()];
         a.extend(ros_args);
+        let enclave = keystore.as_ref().map(|_| match ns {
+            Some(ns) => brake_security::product::enclave_of(ns, role.node()),
+            None => brake_security::product::RECORDER_ENCLAVE.to_string(),
+        });
+        if let Some(e) = &enclave {
+            a.extend(["--enclave".to_string(), e.clone()]);
+        }
         ProcessPlan {
             label,
             role,
@@ -187,6 +214,7 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
             // fit, and a writer repairs a lost last sample only if its multicast heartbeat
             // arrives).
             nice: if record && ns.is_some() { LOOP_NICE } else { 0 },
+            enclave,
         }
     };
     let recorder = record.then(|| {
@@ -291,6 +319,7 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
         discovery_range,
         recorder,
         units,
+        keystore,
     }
 }
 
@@ -332,6 +361,52 @@ mod tests {
         args.windows(2)
             .filter(|w| w[0] == "-r")
             .find_map(|w| w[1].strip_prefix(&key))
+    }
+
+    #[test]
+    fn a_secure_run_gives_every_process_the_security_environment_and_its_own_enclave() {
+        let p = plan_for(&["--units", "2", "--secure", "--run-dir", "/tmp/r"]);
+        assert_eq!(p.keystore.as_deref(), Some(Path::new("/tmp/r/keystore")));
+        let policy = brake_security::product::policy_xml(
+            &p.units
+                .iter()
+                .map(|u| u.namespace.as_str())
+                .collect::<Vec<_>>(),
+        );
+        let in_policy: Vec<String> = brake_security::policy::parse(&policy)
+            .unwrap()
+            .into_iter()
+            .map(|e| e.path)
+            .collect();
+        let mut seen = BTreeSet::new();
+        for proc in p.processes() {
+            let e = proc.enclave.clone().unwrap();
+            let at = proc.args.iter().position(|a| a == "--enclave").unwrap();
+            assert_eq!(proc.args[at + 1], e);
+            assert!(at > proc.args.iter().position(|a| a == "--ros-args").unwrap());
+            assert!(in_policy.contains(&e), "{e} is not in the policy");
+            assert!(seen.insert(e.clone()), "{e} used twice");
+            for (k, v) in [
+                ("ROS_SECURITY_ENABLE", "true"),
+                ("ROS_SECURITY_STRATEGY", "Enforce"),
+                ("ROS_SECURITY_KEYSTORE", "/tmp/r/keystore"),
+            ] {
+                assert!(
+                    proc.env.contains(&(k.into(), v.into())),
+                    "{}: {k}",
+                    proc.label
+                );
+            }
+        }
+        assert_eq!(seen.len(), 1 + 2 * 3);
+        let given = plan_for(&["--secure", "--keystore", "/ks"]);
+        assert_eq!(given.keystore.as_deref(), Some(Path::new("/ks")));
+        assert!(Args::try_parse_from(["brake_launch", "--keystore", "/ks"]).is_err());
+        let plain = plan_for(&[]);
+        assert!(plain.keystore.is_none());
+        assert!(plain
+            .processes()
+            .all(|p| p.enclave.is_none() && !p.args.iter().any(|a| a == "--enclave")));
     }
 
     #[test]

@@ -141,8 +141,9 @@ fn stop_where(procs: &mut [Proc], which: impl Fn(&Proc) -> bool, timeout: Durati
     }
 }
 
-/// Creates the run directory (which must not exist) and the log directory.
-fn create_dirs(plan: &Plan) -> anyhow::Result<()> {
+/// Creates the run directory (which must not exist) and the log directory: before
+/// anything of the run is written ([`supervise`] expects them).
+pub fn create_dirs(plan: &Plan) -> anyhow::Result<()> {
     if let Some(parent) = plan.run_dir.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
             .with_context(|| format!("creating {}", parent.display()))?;
@@ -167,13 +168,12 @@ pub struct Finished {
     pub steps: BTreeMap<String, u64>,
 }
 
-/// Runs `plan` to the end of the scenario.
+/// Runs `plan` to the end of the scenario, in the directories [`create_dirs`] made.
 pub fn supervise(
     plan: &Plan,
     stop: &AtomicBool,
     stop_timeout: Duration,
 ) -> anyhow::Result<Finished> {
-    create_dirs(plan)?;
     println!(
         "brake_launch: scenario `{}` ({} s sim time), {} unit(s) ({} processes), discovery {}, \
          run directory {}, logs in {}",

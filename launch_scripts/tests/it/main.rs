@@ -6,6 +6,7 @@ mod common;
 mod launch_files_are_valid;
 mod launch_no_record;
 mod launch_run_dir;
+mod launch_secure;
 mod launch_stops_all_when_a_node_fails;
 mod launch_stops_on_sigint;
 mod launch_two_units;

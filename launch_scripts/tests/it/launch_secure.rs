@@ -1,0 +1,215 @@
+//! Security at the command line (inside a private network namespace): a node whose enclave
+//! is broken refuses to start under `ROS_SECURITY_STRATEGY=Enforce`, naming the file and
+//! the fault, and runs unsecured with a warning under Permissive. `brake_launch --secure`
+//! runs every node in its own enclave of a keystore made for the run; its lockstep bag is
+//! to hold the same messages, to the byte, as an unsecured run's (not yet: see below).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns;
+
+/// Per topic, the (header stamp, CDR bytes) of every message, sorted and without repeats
+/// (a lockstep plant re-announces a step after a pause: same stamp, same bytes).
+fn payloads(bag: &Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
+    let reader = brake_bag::reader::BagReader::open(bag)
+        .unwrap_or_else(|e| panic!("opening {}: {e}", bag.display()));
+    let mut by_topic: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
+    for m in reader.messages() {
+        let m = m.unwrap_or_else(|e| panic!("reading {}: {e}", bag.display()));
+        by_topic
+            .entry(m.topic)
+            .or_default()
+            .push((m.publish_time, m.data));
+    }
+    for v in by_topic.values_mut() {
+        v.sort();
+        v.dedup();
+    }
+    by_topic
+}
+
+// The acceptance test of a secured loop. It fails today: the plant cannot decrypt the
+// generator's samples and the run stalls at its first step (RustDDS's key exchange with
+// four secured participants; PATCHES.md, patch 12, "Not enough yet").
+#[test]
+#[ignore = "a secured lockstep loop stalls at its first step (RustDDS key exchange); docs/security.md"]
+fn a_secured_run_records_the_same_messages_as_an_unsecured_one() {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "a_secured_run_records_the_same_messages_as_an_unsecured_one",
+    ) {
+        return;
+    }
+    let dir = scratch("secure");
+    let plain = dir.join("plain");
+    let out = launch(&dir, &["--run-dir", plain.to_str().unwrap()]);
+    assert_success(&out, &plain.join("logs"));
+    let secured = dir.join("secured");
+    let t0 = std::time::Instant::now();
+    let out = launch(&dir, &["--secure", "--run-dir", secured.to_str().unwrap()]);
+    assert_success(&out, &secured.join("logs"));
+    println!("secured run: {:.1} s", t0.elapsed().as_secs_f64());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let keystore = secured.join("keystore");
+    assert!(
+        stdout.contains(&format!("secured, keystore {}", keystore.display())),
+        "{stdout}"
+    );
+    for (log, enclave) in [
+        ("brake_recorder.log", "/brake_recorder"),
+        ("brake_brake_controller.log", "/brake/brake_controller"),
+        ("brake_brake_disturbance.log", "/brake/brake_disturbance"),
+        ("brake_brake_plant_sim.log", "/brake/brake_plant_sim"),
+    ] {
+        let text = std::fs::read_to_string(secured.join("logs").join(log)).unwrap();
+        let line = text
+            .lines()
+            .find(|l| l.contains(" secured"))
+            .unwrap_or_else(|| panic!("{log}: no `secured` line:\n{text}"));
+        assert!(
+            line.contains(&format!("enclave={enclave}")),
+            "{log}: {line}"
+        );
+        assert!(line.contains(&format!("CN={enclave}")), "{log}: {line}");
+    }
+    assert_unit_complete(&stamps(&secured.join("bag")), "/brake");
+    let a = payloads(&plain.join("bag"));
+    let b = payloads(&secured.join("bag"));
+    let loop_topics = [
+        "/brake/brake_state",
+        "/brake/supporting_force",
+        "/brake/pressure",
+        "/brake/valve_command",
+        "/brake/force_demand",
+        "/brake/friction",
+    ];
+    for t in loop_topics {
+        let (x, y) = (&a[t], &b[t]);
+        assert_eq!(x.len(), y.len(), "{t}: messages, plain vs secured");
+        let first_diff = x.iter().zip(y).position(|(p, q)| p != q);
+        assert_eq!(first_diff, None, "{t}: first message that differs");
+    }
+    println!(
+        "equal: {}",
+        loop_topics
+            .iter()
+            .map(|t| format!("{t} {}", a[*t].len()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+}
+
+/// A keystore with the suite's enclaves for `/brake`, made by the library (what the
+/// launcher and `brake_keystore` do), at `now` [s since 1970].
+fn keystore(dir: &Path, now: i64) -> brake_security::Keystore {
+    let ks = brake_security::Keystore::create(dir, 0, now).unwrap();
+    let policy = brake_security::product::policy_xml(&["/brake"]);
+    for e in brake_security::policy::parse(&policy).unwrap() {
+        ks.create_enclave(&e.path, &e.grants, 0, now).unwrap();
+    }
+    ks
+}
+
+fn unix_now() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs() as i64
+}
+
+/// The controller node with `ROS_SECURITY_*` for `keystore` and strategy `strategy`:
+/// exit code (or `None` if still running after `wait`) and its stderr.
+fn controller(keystore: &Path, strategy: &str, wait: std::time::Duration) -> (Option<i32>, String) {
+    let log = keystore.with_extension(format!("{strategy}.log"));
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_brake_launch"))
+        .args([
+            "node",
+            "brake_controller",
+            "--ros-args",
+            "--enclave",
+            "/brake/brake_controller",
+        ])
+        .env("ROS_SECURITY_ENABLE", "true")
+        .env("ROS_SECURITY_STRATEGY", strategy)
+        .env("ROS_SECURITY_KEYSTORE", keystore)
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .stderr(std::fs::File::create(&log).unwrap())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    let code = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s.code();
+        }
+        if t0.elapsed() > wait {
+            brake_test_kit::nodes::interrupt(&mut child, std::time::Duration::from_secs(3));
+            break None;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
+    (code, std::fs::read_to_string(&log).unwrap())
+}
+
+#[test]
+fn a_broken_enclave_stops_the_node_under_enforce_and_warns_under_permissive() {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "a_broken_enclave_stops_the_node_under_enforce_and_warns_under_permissive",
+    ) {
+        return;
+    }
+    let dir = scratch("secure_refusals");
+    let now = unix_now();
+    let ks = dir.join("ks");
+    let store = keystore(&ks, now);
+    let enclave = ks.join("enclaves/brake/brake_controller");
+    let long = std::time::Duration::from_secs(20);
+
+    // Tampered permissions: one granted topic changed after signing.
+    let p7s = enclave.join("permissions.p7s");
+    let good = std::fs::read_to_string(&p7s).unwrap();
+    std::fs::write(
+        &p7s,
+        good.replacen("rt/brake/pressure", "rt/brake/pressurX", 1),
+    )
+    .unwrap();
+    let (code, err) = controller(&ks, "Enforce", long);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("SECURITY ERROR")
+            && err.contains(&p7s.display().to_string())
+            && err.contains("not signed by permissions_ca.cert.pem"),
+        "{err}"
+    );
+    // Permissive: a warning naming the same file, then the node runs (unsecured).
+    let (code, err) = controller(&ks, "Permissive", std::time::Duration::from_secs(4));
+    assert_eq!(code, None, "still running after 4 s:\n{err}");
+    assert!(
+        err.contains("SECURITY WARNING") && err.contains(&p7s.display().to_string()),
+        "{err}"
+    );
+    assert!(err.contains("node up"), "{err}");
+    std::fs::write(&p7s, &good).unwrap();
+
+    // An expired certificate: the enclave's identity made 3 651 days ago.
+    let policy = brake_security::product::policy_xml(&["/brake"]);
+    let grants = brake_security::policy::grants_for(&policy, "/brake/brake_controller").unwrap();
+    store
+        .create_enclave("/brake/brake_controller", &grants, 0, now - 3651 * 86_400)
+        .unwrap();
+    let (code, err) = controller(&ks, "Enforce", long);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains(&enclave.join("cert.pem").display().to_string()) && err.contains("expired"),
+        "{err}"
+    );
+
+    // No such enclave, and a missing keystore variable's counterpart: no directory.
+    std::fs::remove_dir_all(&enclave).unwrap();
+    let (code, err) = controller(&ks, "Enforce", long);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(err.contains("does not exist"), "{err}");
+    println!("refusals as expected");
+}
