@@ -81,6 +81,20 @@ impl SecurityEnv {
     }
 }
 
+/// The domain governance and permissions are written for: `ROS_DOMAIN_ID` read through
+/// `get`, as the nodes read it (unset or empty: 0; otherwise an integer from 0 to 232).
+pub fn domain_id(get: impl Fn(&str) -> Option<String>) -> Result<u16, EnvError> {
+    match get("ROS_DOMAIN_ID").map(|s| s.trim().to_string()) {
+        None => Ok(0),
+        Some(s) if s.is_empty() => Ok(0),
+        Some(s) => s
+            .parse::<u16>()
+            .ok()
+            .filter(|d| *d <= 232)
+            .ok_or(EnvError::DomainId(s)),
+    }
+}
+
 /// `<keystore>/enclaves/<enclave>`.
 pub fn enclave_path(keystore: &Path, enclave: &str) -> PathBuf {
     let mut p = keystore.join("enclaves");
@@ -126,6 +140,8 @@ pub enum EnvError {
     NoKeystore,
     #[error("enclave `{name}` {why}")]
     BadEnclave { name: String, why: String },
+    #[error("ROS_DOMAIN_ID=`{0}`: expected an integer from 0 to 232")]
+    DomainId(String),
 }
 
 #[cfg(test)]
@@ -173,6 +189,16 @@ mod tests {
             e.enclave_dir(Some("/brake/plant")).unwrap(),
             PathBuf::from("/ks/enclaves/rig/driver")
         );
+    }
+
+    #[test]
+    fn the_domain_id_is_read_as_the_nodes_read_it() {
+        let id = |v: &str| domain_id(|_| Some(v.to_string()));
+        assert_eq!(domain_id(|_| None), Ok(0));
+        assert_eq!(id(" "), Ok(0));
+        assert_eq!(id(" 42 "), Ok(42));
+        assert_eq!(id("233"), Err(EnvError::DomainId("233".into())));
+        assert!(id("x").unwrap_err().to_string().contains("`x`"));
     }
 
     #[test]

@@ -77,13 +77,7 @@ const DEFAULT_POLICY: &str = r#"<policy version="0.2.0"><enclaves><enclave path=
 </profile></profiles></enclave></enclaves></policy>"#;
 
 fn domain_id() -> Result<u16> {
-    match std::env::var("ROS_DOMAIN_ID") {
-        Ok(v) if !v.trim().is_empty() => v
-            .trim()
-            .parse()
-            .with_context(|| format!("ROS_DOMAIN_ID=`{v}`: expected an integer")),
-        _ => Ok(0),
-    }
+    Ok(env::domain_id(|k| std::env::var(k).ok())?)
 }
 
 fn now() -> i64 {

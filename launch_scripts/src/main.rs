@@ -132,13 +132,7 @@ fn make_run_keystore(plan: &plan::Plan, dir: &std::path::Path, now: i64) -> anyh
     let namespaces: Vec<&str> = plan.units.iter().map(|u| u.namespace.as_str()).collect();
     let policy = brake_security::product::policy_xml(&namespaces);
     let enclaves = brake_security::policy::parse(&policy)?;
-    let domain: u16 = match std::env::var("ROS_DOMAIN_ID") {
-        Ok(v) if !v.trim().is_empty() => v
-            .trim()
-            .parse()
-            .with_context(|| format!("ROS_DOMAIN_ID=`{v}`: expected an integer"))?,
-        _ => 0,
-    };
+    let domain = brake_security::env::domain_id(|k| std::env::var(k).ok())?;
     let ks = brake_security::Keystore::create(dir, domain, now)
         .with_context(|| format!("making the run's keystore {}", dir.display()))?;
     std::fs::write(dir.join("policy.xml"), &policy)
