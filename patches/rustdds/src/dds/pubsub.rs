@@ -562,10 +562,16 @@ impl InnerPublisher {
     #[cfg(feature = "security")]
     if let Some(sec_handle) = self.security_plugins_handle.as_ref() {
       // Security is enabled.
-      // Check are we allowed to create the DataWriter from Access control
+      // Check are we allowed to create the DataWriter from Access control.
+      // Patched (brake suite, PATCHES.md): the domain id is read before the security
+      // plugins are locked. As an argument it was read with the plugins locked, and
+      // reading it locks the participant, while `create_topic` locks the participant
+      // and then the plugins: two threads creating a topic and an endpoint at once
+      // deadlocked the participant for good.
+      let domain_id = dp.domain_id();
       let check_res = sec_handle.get_plugins().check_create_datawriter(
         guid.prefix,
-        dp.domain_id(),
+        domain_id,
         topic.name(),
         &writer_qos,
       );
@@ -1178,9 +1184,11 @@ impl InnerSubscriber {
     if let Some(sec_handle) = self.security_plugins_handle.as_ref() {
       // Security is enabled.
       // Check are we allowed to create the DataReader from Access control
+      // (the domain id first, as for the DataWriter above).
+      let domain_id = dp.domain_id();
       let check_res = sec_handle.get_plugins().check_create_datareader(
         reader_guid.prefix,
-        dp.domain_id(),
+        domain_id,
         topic.name(),
         &qos,
       );

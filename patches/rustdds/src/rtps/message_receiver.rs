@@ -761,7 +761,12 @@ impl MessageReceiver {
               source_guid,
               &reader.guid(),
             )
-            .map_err(|e| error!("{e:?}")),
+            .map_err(|e| {
+              error!(
+                "DATA payload from {source_guid:?} to {:?}: {e:?}",
+                reader.guid()
+              )
+            }),
           None => Ok(encoded_payload),
         },
       )
@@ -977,31 +982,44 @@ impl MessageReceiver {
             if receiver_entity_id == EntityId::UNKNOWN {
               let sending_writer_entity_id = decoded_writer_submessage.sender_entity_id();
 
-              if let Some(target_reader)=self.available_readers.values().find(|target_reader| {
-                (
-                // Reader must contain the writer
-                target_reader.contains_writer(sending_writer_entity_id)
+              // Patched (brake suite, PATCHES.md): every local reader the decoding
+              // approved gets the submessage, as the unprotected path above does. With
+              // `find` only the first reader of a writer got it, so a second local reader
+              // of one remote writer (a node's own /clock reader beside ros2-client's)
+              // never received a sample.
+              let plugins = security_plugins_handle.get_plugins();
+              let approved_target_entity_ids: Vec<EntityId> = self
+                .available_readers
+                .values()
+                .filter(|target_reader| {
+                  // Reader must contain the writer
+                  (target_reader.contains_writer(sending_writer_entity_id)
                     // But there are two exceptions:
                     // 1. SPDP reader must read from unknown SPDP writers
-                    //  TODO: This logic here is uglyish. Can we just inject a
-                    //  presupposed writer (proxy) to the built-in reader as it is created?
                     || (sending_writer_entity_id == EntityId::SPDP_BUILTIN_PARTICIPANT_WRITER
                       && target_reader.entity_id() == EntityId::SPDP_BUILTIN_PARTICIPANT_READER)
                     // 2. ParticipantStatelessReader does not contain any writers, since it is stateless
                     || (sending_writer_entity_id == EntityId::P2P_BUILTIN_PARTICIPANT_STATELESS_WRITER
-                      && target_reader.entity_id() == EntityId::P2P_BUILTIN_PARTICIPANT_STATELESS_READER)
+                      && target_reader.entity_id() == EntityId::P2P_BUILTIN_PARTICIPANT_STATELESS_READER))
+                    && plugins.confirm_local_endpoint_guid(
+                      &approved_receiving_datareader_crypto_handles,
+                      &GUID {
+                        prefix: self.dest_guid_prefix,
+                        entity_id: target_reader.entity_id(),
+                      },
                     )
-                    &&
-                    security_plugins_handle.get_plugins()
-                    .confirm_local_endpoint_guid(&approved_receiving_datareader_crypto_handles,
-                      &GUID { prefix: self.dest_guid_prefix,entity_id: target_reader.entity_id() })
-              }){
-                self.handle_writer_submessage(target_reader.entity_id(), decoded_writer_submessage);
-              }else{
+                })
+                .map(Reader::entity_id)
+                .collect();
+              drop(plugins);
+              if approved_target_entity_ids.is_empty() {
                 debug!(
                   "No matching reader found for writer submessage from {sending_writer_entity_id:?} \
                    (receiver entity id is UNKNOWN)"
                 );
+              }
+              for target_entity_id in approved_target_entity_ids {
+                self.handle_writer_submessage(target_entity_id, decoded_writer_submessage.clone());
               }
             } else {
               let receiver_guid = GUID {

@@ -770,11 +770,9 @@ impl CryptoTransform for CryptographicBuiltin {
     // or
     // CryptoHeader + CryptoContent + CryptoFooter
     //
-    // We can detect which one it is from CryptoHeader contents.
-    // splitting to the three parts has to be done by byte offset, because
-    // SerializedPayload does not have a length marker, but both header and footer
-    // have a fixed length. Footer is not allowed to have receiver specific MACs
-    // here, which makes its size fixed.
+    // We can detect which one it is from CryptoHeader contents. Header and footer
+    // have a fixed length (the footer is not allowed to have receiver specific
+    // MACs here); where the footer starts is worked out below.
 
     let head_len = BuiltinCryptoHeader::serialized_len();
     let foot_len = BuiltinCryptoFooter::minimal_serialized_len();
@@ -785,10 +783,8 @@ impl CryptoTransform for CryptographicBuiltin {
       return Err(security_error("Encoded payload smaller than minimum size"));
     }
     let (header_bytes, content_and_footer_bytes) = encoded_buffer.split_at(head_len);
-    let (content_bytes, footer_bytes) =
-      content_and_footer_bytes.split_at(content_and_footer_bytes.len() - foot_len);
 
-    // Deserialize crypto header and footer
+    // Deserialize crypto header
 
     // .read_from_buffer() does not need endianness, because BuiltinCryptoHeader
     // only contains byte-oriented data, which is insensitive to endianness.
@@ -803,7 +799,48 @@ impl CryptoTransform for CryptographicBuiltin {
       builtin_crypto_header_extra: BuiltinCryptoHeaderExtra(initialization_vector),
     } = crypto_header.try_into()?;
 
-    let BuiltinCryptoFooter { common_mac, .. } = BuiltinCryptoFooter::try_from(footer_bytes)?;
+    // Patched (brake suite, PATCHES.md): the DATA submessage pads its serialized
+    // payload to a multiple of 4 bytes (RTPS 9.4.1), and the receiver cannot tell
+    // the padding from the payload, so the footer is not always the last bytes of
+    // the buffer. With encryption the CryptoContent carries its length, which
+    // places the footer exactly; with a MAC only, the candidates are the footer
+    // at the end and before 1-3 bytes of zero padding, and the MAC decides.
+    let candidates: Vec<(&[u8], &[u8])> = match transformation_kind {
+      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES128_GCM
+      | BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GCM => {
+        let content_len = content_and_footer_bytes
+          .get(..4)
+          .map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]) as usize)
+          .ok_or_else(|| security_error("Encoded payload has no CryptoContent length"))?;
+        let content_end = content_len
+          .checked_add(4)
+          .filter(|end| end + foot_len <= content_and_footer_bytes.len())
+          .ok_or_else(|| {
+            security_error("CryptoContent length runs past the end of the encoded payload")
+          })?;
+        let trailing = content_and_footer_bytes.len() - content_end - foot_len;
+        if trailing > 3 {
+          return Err(security_error(
+            "Encoded payload has more than alignment padding after its CryptoFooter",
+          ));
+        }
+        let (content, rest) = content_and_footer_bytes.split_at(content_end);
+        vec![(content, &rest[..foot_len])]
+      }
+      _ => (0..=3)
+        .filter(|padding| padding + foot_len <= content_and_footer_bytes.len())
+        .filter(|padding| {
+          content_and_footer_bytes[content_and_footer_bytes.len() - padding..]
+            .iter()
+            .all(|b| *b == 0)
+        })
+        .map(|padding| {
+          let (content, rest) =
+            content_and_footer_bytes.split_at(content_and_footer_bytes.len() - padding - foot_len);
+          (content, &rest[..foot_len])
+        })
+        .collect(),
+    };
 
     // Get the payload decode key material
     let decode_key_material = self.session_decode_crypto_materials(
@@ -826,23 +863,135 @@ impl CryptoTransform for CryptographicBuiltin {
 
     let decode_key = &decode_key_material.session_key;
 
-    match transformation_kind {
-      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_NONE => {
-        Err(create_security_error_and_log!(
-          "Transformation kind NONE found in decode_serialized_payload. If the transformation \
-           kind is NONE, this method should not have been called."
-        ))
+    let mut last_error = security_error("Encoded payload smaller than minimum size");
+    for (content_bytes, footer_bytes) in candidates {
+      let BuiltinCryptoFooter { common_mac, .. } = BuiltinCryptoFooter::try_from(footer_bytes)?;
+      let decoded = match transformation_kind {
+        BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_NONE => {
+          Err(create_security_error_and_log!(
+            "Transformation kind NONE found in decode_serialized_payload. If the transformation \
+             kind is NONE, this method should not have been called."
+          ))
+        }
+        BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES128_GMAC
+        | BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GMAC => {
+          validate_mac(decode_key, initialization_vector, content_bytes, common_mac)
+            // if validate_mac succeeds, then map result to content bytes
+            .map(|()| Vec::from(content_bytes))
+        }
+        BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES128_GCM
+        | BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GCM => {
+          let ciphertext = CryptoContent::read_from_buffer(content_bytes)?.data;
+          decrypt(decode_key, initialization_vector, &ciphertext, common_mac)
+        }
+      };
+      match decoded {
+        Ok(plain) => return Ok(plain),
+        Err(e) => last_error = e,
       }
-      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES128_GMAC
-      | BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GMAC => {
-        validate_mac(decode_key, initialization_vector, content_bytes, common_mac)
-          // if validate_mac succeeds, then map result to content bytes
-          .map(|()| Vec::from(content_bytes))
+    }
+    Err(last_error)
+  }
+}
+
+// Patched (brake suite, PATCHES.md): a DATA submessage pads its serialized payload to
+// a multiple of 4 bytes, so an encoded payload can arrive with 1-3 bytes after its
+// CryptoFooter.
+#[cfg(test)]
+mod tests {
+  use crate::{
+    security::{
+      access_control::{
+        access_control_builtin::types::BuiltinPluginEndpointSecurityAttributes, types::*,
+      },
+      authentication::types::*,
+      cryptographic::{cryptographic_builtin::CryptographicBuiltin, cryptographic_plugin::*},
+    },
+  };
+  use crate::messages::submessages::elements::parameter_list::ParameterList;
+
+  fn secret() -> SharedSecretHandle {
+    SharedSecretHandle {
+      shared_secret: SharedSecret::dummy(),
+      challenge1: Challenge::dummy(),
+      challenge2: Challenge::dummy(),
+    }
+  }
+
+  fn protected(encrypted: bool) -> EndpointSecurityAttributes {
+    EndpointSecurityAttributes {
+      is_payload_protected: true,
+      plugin_endpoint_attributes: BuiltinPluginEndpointSecurityAttributes {
+        is_submessage_encrypted: false,
+        is_submessage_origin_authenticated: false,
+        is_payload_encrypted: encrypted,
       }
-      BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES128_GCM
-      | BuiltinCryptoTransformationKind::CRYPTO_TRANSFORMATION_KIND_AES256_GCM => {
-        let ciphertext = CryptoContent::read_from_buffer(content_bytes)?.data;
-        decrypt(decode_key, initialization_vector, &ciphertext, common_mac)
+      .into(),
+      ..EndpointSecurityAttributes::empty()
+    }
+  }
+
+  /// A writer and a reader of one participant, the reader holding the writer's tokens
+  /// (as after a key exchange): (crypto, local writer, local reader, remote writer).
+  fn matched(encrypted: bool) -> (CryptographicBuiltin, u32, u32, u32) {
+    let mut crypto = CryptographicBuiltin::new();
+    let local = crypto
+      .register_local_participant(1, 1, &[], ParticipantSecurityAttributes::empty())
+      .unwrap();
+    let remote = crypto
+      .register_matched_remote_participant(local, 2, 2, secret())
+      .unwrap();
+    let writer = crypto
+      .register_local_datawriter(local, &[], protected(encrypted))
+      .unwrap();
+    let reader = crypto
+      .register_local_datareader(local, &[], protected(encrypted))
+      .unwrap();
+    let remote_reader = crypto
+      .register_matched_remote_datareader(writer, remote, secret(), false)
+      .unwrap();
+    let remote_writer = crypto
+      .register_matched_remote_datawriter(reader, remote, secret())
+      .unwrap();
+    let tokens = crypto
+      .create_local_datawriter_crypto_tokens(writer, remote_reader)
+      .unwrap();
+    crypto
+      .set_remote_datawriter_crypto_tokens(reader, remote_writer, tokens)
+      .unwrap();
+    (crypto, writer, reader, remote_writer)
+  }
+
+  #[test]
+  fn a_padded_encoded_payload_decodes() {
+    for encrypted in [true, false] {
+      let (crypto, writer, reader, remote_writer) = matched(encrypted);
+      // 9 bytes: a CDR encapsulation header, a u32 and a u8.
+      let plain = vec![0, 1, 0, 0, 7, 0, 0, 0, 1];
+      let (encoded, _) = crypto
+        .encode_serialized_payload(plain.clone(), writer)
+        .unwrap();
+      for padding in 0..=3 {
+        let mut received = encoded.clone();
+        received.extend(std::iter::repeat_n(0u8, padding));
+        let decoded = crypto
+          .decode_serialized_payload(received, ParameterList::new(), reader, remote_writer)
+          .unwrap_or_else(|e| panic!("encrypted={encrypted}, {padding} bytes of padding: {e:?}"));
+        assert_eq!(decoded, plain, "encrypted={encrypted}, padding {padding}");
+      }
+      // More than alignment padding, or a changed byte, is refused.
+      let mut tampered = encoded.clone();
+      let last = tampered.len() - 20; // inside the common MAC
+      tampered[last] ^= 1;
+      assert!(crypto
+        .decode_serialized_payload(tampered, ParameterList::new(), reader, remote_writer)
+        .is_err());
+      if encrypted {
+        let mut long = encoded.clone();
+        long.extend([0u8; 4]);
+        assert!(crypto
+          .decode_serialized_payload(long, ParameterList::new(), reader, remote_writer)
+          .is_err());
       }
     }
   }
