@@ -1965,6 +1965,25 @@ impl Discovery {
       return;
     }
 
+    // Patched (brake suite, PATCHES.md): DCPSTopic has no secure counterpart in DDS
+    // Security, so its samples go out in plain text, topic and type name included. A
+    // topic whose discovery is protected must not be announced there: its readers and
+    // writers are announced (encrypted) on the secure SEDP topics, which is all a remote
+    // participant needs to match them.
+    #[cfg(feature = "security")]
+    if let Some(security) = self.security_opt.as_ref() {
+      let protected = security
+        .security_plugins
+        .get_plugins()
+        .get_topic_sec_attributes(security.local_participant_guid.prefix, topic_name)
+        // Unknown: protect rather than leak.
+        .map_or(true, |attributes| attributes.is_discovery_protected);
+      if protected {
+        debug!("Topic {topic_name} has protected discovery: not published to DCPSTopic");
+        return;
+      }
+    }
+
     match self.dcps_topic.writer.write(topic_data.clone(), None) {
       Ok(()) => {
         debug!("Published topic {topic_name} to DCPSTopic");
