@@ -32,6 +32,11 @@ pub struct DisturbanceNodeConfig {
     pub publish_rate: f64,
     /// Real time: reject `brake_state` older than this [s].
     pub max_input_age: f64,
+    /// Before its first sample, wait until `friction`, `suspension` and (with
+    /// `publish_demand`) `force_demand` each have at least this many readers (0: do not
+    /// wait). `brake_launch` sets 2 when it records (the loop's reader and the recorder),
+    /// so the bag starts at step 0 however late the recorder's readers match.
+    pub min_readers_per_topic: u32,
     /// Rejections are logged and reported on `/diagnostics` at most once per (topic,
     /// reason) per this interval [s], with the count since the last report; 0 reports each.
     pub report_interval: f64,
@@ -51,6 +56,7 @@ impl Default for DisturbanceNodeConfig {
             mode: TimingMode::Lockstep,
             publish_rate: 1000.0,
             max_input_age: 0.05,
+            min_readers_per_topic: 0,
             report_interval: 1.0,
             quarantine: Default::default(),
             at_end: brake_node::ros::AtEnd::Exit,

@@ -52,6 +52,23 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let demand_pub = node.publisher::<ForceDemand>("force_demand", &wq)?;
     let clock_sub = node.subscription::<Clock>("/clock", &rq)?;
     let state_sub = node.subscription::<BrakeState>("brake_state", &rq)?;
+    let every = cfg.min_readers_per_topic as usize;
+    let mut wanted = vec![
+        brake_node::ros::wanted("friction", every, &mu_pub, &node.node),
+        brake_node::ros::wanted("suspension", every, &geo_pub, &node.node),
+    ];
+    if cfg.publish_demand {
+        wanted.push(brake_node::ros::wanted(
+            "force_demand",
+            every,
+            &demand_pub,
+            &node.node,
+        ));
+    }
+    wanted.retain(|(_, w, _, _)| *w > 0);
+    if !brake_node::ros::wait_for_readers(wanted).await {
+        return Ok(());
+    }
     let (in_tx, in_rx) = tokio::sync::mpsc::channel(1024);
     // A SIGKILLed plant stays in discovery for its lease (5 s by default): in real time its restarted
     // successor takes the one-writer inputs once the old writer was silent for longer than

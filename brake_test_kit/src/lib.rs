@@ -13,7 +13,9 @@
 //! * [`dds`] (feature `dds`): the runtime and the test's own ros2-client node.
 //! * [`ros2_env`]: the Python ROS 2 environment (rclpy on Fast DDS, the Cyclone DDS
 //!   binding, bag readers) that `scripts/setup_ros2_env.sh` installs.
+//! * [`capture`]: a packet capture of loopback, for tests of what crosses the wire.
 
+pub mod capture;
 #[cfg(feature = "dds")]
 pub mod dds;
 pub mod netfault;

@@ -108,11 +108,6 @@ fn launch(args: Args) -> anyhow::Result<()> {
     let (resolved, scenario) = resolve(&args)?;
     let plan = plan::plan(&args, &resolved);
     supervise::create_dirs(&plan)?;
-    if plan.keystore.is_some() {
-        eprintln!(
-            "brake_launch: warning: --secure does not yet complete a run: the secured nodes              authenticate and check their files, but a lockstep loop of four secured              processes stalls at its first step (RustDDS's key exchange; docs/security.md)"
-        );
-    }
     if let Some(ks) = &plan.keystore {
         if args.keystore.is_none() {
             make_run_keystore(&plan, ks, resolved.unix_time_s as i64)?;

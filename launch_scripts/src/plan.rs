@@ -244,9 +244,12 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
     });
     // Each plant waits for its controller (and the recorder) to read supporting_force and,
     // when recording, for the recorder's reader on every topic it publishes, so that each
-    // unit's bag starts at step 0.
+    // unit's bag starts at step 0; the controller and the disturbance generator wait the
+    // same way for their loop reader and the recorder on theirs (with SROS2 the recorder
+    // matches a node only after authenticating it, which no head start covers).
     let readers = format!("node.wait_for_subscribers:={}", 1 + u32::from(record));
     let every_topic = format!("node.min_readers_per_topic:={}", 2 * u32::from(record));
+    let every_topic_disturbance = format!("min_readers_per_topic:={}", 2 * u32::from(record));
     let plant_params = r.params_dir.join("brake_plant_sim.yaml");
     let controller_params = r.params_dir.join("brake_controller.yaml");
     let units = namespaces
@@ -267,6 +270,8 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
                     controller_params.display().to_string(),
                     "-p".into(),
                     "node.wait_for_demand:=true".into(),
+                    "-p".into(),
+                    every_topic.clone(),
                 ]),
                 None,
             );
@@ -278,6 +283,8 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
                     format!("scenario:={}", r.scenario_path.display()),
                     "-p".into(),
                     format!("at_end:={STAY_UNTIL_SIGNAL}"),
+                    "-p".into(),
+                    every_topic_disturbance.clone(),
                 ]),
                 None,
             );
@@ -443,6 +450,15 @@ mod tests {
         // Controller and recorder read supporting_force; the recorder every topic.
         assert_eq!(param(&plant.args, "node.wait_for_subscribers"), Some("2"));
         assert_eq!(param(&plant.args, "node.min_readers_per_topic"), Some("2"));
+        // Controller and generator wait for their loop reader and the recorder too.
+        let (controller, disturbance) = (&u.processes[0], &u.processes[1]);
+        assert_eq!(controller.label, "/brake/brake_controller");
+        assert_eq!(
+            param(&controller.args, "node.min_readers_per_topic"),
+            Some("2")
+        );
+        assert_eq!(disturbance.label, "/brake/brake_disturbance");
+        assert_eq!(param(&disturbance.args, "min_readers_per_topic"), Some("2"));
         assert_eq!(
             param(&plant.args, "node.wait_for_disturbance"),
             Some("true")
@@ -552,6 +568,11 @@ mod tests {
         let plant = &p.units[0].processes[2];
         assert_eq!(param(&plant.args, "node.wait_for_subscribers"), Some("1"));
         assert_eq!(param(&plant.args, "node.min_readers_per_topic"), Some("0"));
+        let controller = &p.units[0].processes[0];
+        assert_eq!(
+            param(&controller.args, "node.min_readers_per_topic"),
+            Some("0")
+        );
         // Nothing to yield to.
         assert_eq!(plant.nice, 0);
     }

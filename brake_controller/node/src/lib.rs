@@ -35,6 +35,12 @@ pub struct ControllerNodeSettings {
     /// (ERROR) [s]. 0 (default): no wait, a held state is taken if it came before the
     /// first step (a rig that starts at t > 0 holds no state for it).
     pub restore_wait: f64,
+    /// Before its first command, wait until `valve_command` and (lockstep)
+    /// `controller_state` each have at least this many readers (0: do not wait).
+    /// `brake_launch` sets 2 when it records (the plant and the recorder), so the bag
+    /// has the first command however late the recorder's readers match (with SROS2,
+    /// authentication and key exchange delay them by a second or more).
+    pub min_readers_per_topic: u32,
     /// Reject feedback and demands older than this in real-time mode [s].
     pub max_input_age: f64,
     /// Reject inputs stamped further than this ahead of the controller's clock [s]
@@ -80,6 +86,7 @@ impl Default for ControllerNodeSettings {
         Self {
             mode: TimingMode::Lockstep,
             wait_for_demand: false,
+            min_readers_per_topic: 0,
             max_input_age: 0.05,
             max_future_stamp: 1e-3,
             report_interval: 1.0,

@@ -340,6 +340,25 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     if let Some(h) = held.as_mut() {
         register(&poll, h, HELD)?;
     }
+    let every = cfg.node.min_readers_per_topic as usize;
+    let mut wanted = vec![brake_node::ros::wanted(
+        "valve_command",
+        every,
+        &cmd_pub,
+        &node.node,
+    )];
+    if let Some(p) = &state_pub {
+        wanted.push(brake_node::ros::wanted(
+            "controller_state",
+            every,
+            p,
+            &node.node,
+        ));
+    }
+    wanted.retain(|(_, w, _, _)| *w > 0);
+    if !brake_node::ros::wait_for_readers(wanted).await {
+        return Ok(());
+    }
     // Demands may come from several writers; every loop topic and /clock from one.
     // In real time a SIGKILLed plant stays in discovery for its lease (5 s by default): a restarted
     // one takes the feedback topics once the old writer was silent for max_input_age.

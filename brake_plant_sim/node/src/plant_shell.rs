@@ -11,7 +11,8 @@ use brake_msgs::{
     ValveCommand,
 };
 use brake_node::ros::{
-    forward, forward_from, reader_qos, shutdown_signal, wall_ns, writer_qos, RosNode,
+    forward, forward_from, reader_qos, wait_for_readers, wall_ns, wanted, writer_qos, RosNode,
+    Wanted,
 };
 use ros2_client::{Publisher, Subscription};
 use std::sync::{Arc, Mutex};
@@ -383,84 +384,5 @@ fn write_summary(path: &str, summary: &crate::plant::PlantSummary) {
         .and_then(|()| std::fs::rename(&tmp, path));
     if let Err(e) = written {
         tracing::warn!(path, error = %e, "cannot write the run summary (node.summary_file)");
-    }
-}
-
-/// One published topic the plant waits for: name, readers wanted, their count now, and
-/// a new wait for the writer's first match.
-type Wanted<'a> = (
-    &'static str,
-    usize,
-    Box<dyn Fn() -> usize + 'a>,
-    Box<dyn Fn() -> futures::future::BoxFuture<'a, ()> + 'a>,
-);
-
-fn wanted<'a, M: serde::Serialize>(
-    topic: &'static str,
-    readers: usize,
-    publisher: &'a ros2_client::Publisher<M>,
-    node: &'a ros2_client::Node,
-) -> Wanted<'a> {
-    (
-        topic,
-        readers,
-        Box::new(move || publisher.get_subscription_count(node)),
-        Box::new(move || Box::pin(publisher.wait_for_subscription(node))),
-    )
-}
-
-/// Waits until every topic of `wanted` has its readers; false if a signal came first.
-/// Each writer's first match is awaited before counting: until then ros2-client has no
-/// count for it (and logs an error when asked). ros2-client 0.12.1's wait can miss the
-/// match for good (it looks again only when a subscription is declared, and the
-/// declaration can come before the match is recorded: a lockstep plant then waited for
-/// ever, seen in the flood bench and a network-fault test), so the wait is made anew
-/// every 250 ms; a new one resolves at once when the match is there.
-async fn wait_for_readers(wanted: Vec<Wanted<'_>>) -> bool {
-    if wanted.is_empty() {
-        return true;
-    }
-    let shown: Vec<(&str, usize)> = wanted.iter().map(|(t, w, _, _)| (*t, *w)).collect();
-    tracing::info!(wanted = ?shown, "waiting for readers");
-    let (counts, first): (Vec<_>, Vec<_>) = wanted
-        .into_iter()
-        .map(|(t, w, count, first)| ((t, w, count), first))
-        .unzip();
-    let mut rounds = 0u32;
-    loop {
-        let all = futures::future::join_all(first.iter().map(|f| f()));
-        tokio::select! {
-            r = tokio::time::timeout(std::time::Duration::from_millis(250), all) => {
-                if r.is_ok() {
-                    break;
-                }
-            }
-            _ = shutdown_signal() => return false,
-        }
-        rounds += 1;
-        if rounds % 8 == 0 {
-            tracing::info!(wanted = ?shown, "waiting for readers: no match yet");
-        }
-    }
-    let mut polls = 0u32;
-    loop {
-        let short: Vec<String> = counts
-            .iter()
-            .map(|(t, w, count)| (t, w, count()))
-            .filter(|(_, w, h)| h < w)
-            .map(|(t, w, h)| format!("{t} {h}/{w}"))
-            .collect();
-        if short.is_empty() {
-            tracing::info!(wanted = ?shown, "readers matched");
-            return true;
-        }
-        if polls % 40 == 0 {
-            tracing::info!(short = ?short, "waiting for readers");
-        }
-        polls += 1;
-        tokio::select! {
-            _ = tokio::time::sleep(std::time::Duration::from_millis(50)) => {}
-            _ = shutdown_signal() => return false,
-        }
     }
 }

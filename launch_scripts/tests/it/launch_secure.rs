@@ -1,14 +1,49 @@
 //! Security at the command line (inside a private network namespace): a node whose enclave
 //! is broken refuses to start under `ROS_SECURITY_STRATEGY=Enforce`, naming the file and
 //! the fault, and runs unsecured with a warning under Permissive. `brake_launch --secure`
-//! runs every node in its own enclave of a keystore made for the run; its lockstep bag is
-//! to hold the same messages, to the byte, as an unsecured run's (not yet: see below).
+//! runs every node in its own enclave of a keystore made for the run; its lockstep bag
+//! holds the same messages, to the byte, as an unsecured run's.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::common::*;
+use brake_test_kit::capture::Capture;
 use brake_test_kit::netns::rerun_test_in_netns;
+
+/// Bytes kept per capture: a short run sends a few MB (loopback shows each datagram twice).
+const CAPTURE_LIMIT: usize = 256 << 20;
+
+/// Authentication handshake frames (their tokens' property `c.perm`): DDS Security sends
+/// the signed permissions document in the clear there (9.3.2.5), and it names every
+/// topic the participant is granted. What a grant allows is thus visible; what is
+/// published, by whom and with which data is not.
+const HANDSHAKE: &[&[u8]] = &[b"c.perm"];
+
+/// What must not cross the wire in plain bytes when the loop is secured: the loop's DDS
+/// topic and type names (SEDP), and the step demand of the scenario (1570.796 N, as the
+/// little-endian float64 of a ForceDemand's CDR). The enclave names are not among them:
+/// every participant's certificate, subject `CN=<enclave>`, crosses in the clear in the
+/// authentication handshake, as DDS Security specifies.
+fn wire_needles() -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = [
+        "rt/brake/force_demand",
+        "rt/brake/valve_command",
+        "rt/brake/supporting_force",
+        "rt/brake/brake_state",
+        "rt/clock",
+        "brake_msgs::msg::dds_::ForceDemand_",
+        "brake_msgs::msg::dds_::ValveCommand_",
+    ]
+    .iter()
+    .map(|s| (format!("`{s}`"), s.as_bytes().to_vec()))
+    .collect();
+    v.push((
+        "the demand 1570.796 N".into(),
+        1570.796f64.to_le_bytes().to_vec(),
+    ));
+    v
+}
 
 /// Per topic, the (header stamp, CDR bytes) of every message, sorted and without repeats
 /// (a lockstep plant re-announces a step after a pause: same stamp, same bytes).
@@ -30,11 +65,9 @@ fn payloads(bag: &Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
     by_topic
 }
 
-// The acceptance test of a secured loop. It fails today: the plant cannot decrypt the
-// generator's samples and the run stalls at its first step (RustDDS's key exchange with
-// four secured participants; PATCHES.md, patch 12, "Not enough yet").
+// The acceptance test of a secured loop: four secured processes, each in its own
+// enclave, record the same loop messages, to the byte, as the unsecured run.
 #[test]
-#[ignore = "a secured lockstep loop stalls at its first step (RustDDS key exchange); docs/security.md"]
 fn a_secured_run_records_the_same_messages_as_an_unsecured_one() {
     if !rerun_test_in_netns(
         module_path!(),
@@ -44,13 +77,55 @@ fn a_secured_run_records_the_same_messages_as_an_unsecured_one() {
     }
     let dir = scratch("secure");
     let plain = dir.join("plain");
+    let capture = Capture::start("lo", CAPTURE_LIMIT).expect("capturing on lo");
     let out = launch(&dir, &["--run-dir", plain.to_str().unwrap()]);
+    let plain_wire = capture.stop();
     assert_success(&out, &plain.join("logs"));
     let secured = dir.join("secured");
     let t0 = std::time::Instant::now();
+    let capture = Capture::start("lo", CAPTURE_LIMIT).expect("capturing on lo");
     let out = launch(&dir, &["--secure", "--run-dir", secured.to_str().unwrap()]);
+    let secured_wire = capture.stop();
     assert_success(&out, &secured.join("logs"));
     println!("secured run: {:.1} s", t0.elapsed().as_secs_f64());
+    // On the wire: the unsecured run shows the topic and type names and the demand in
+    // plain bytes (so the search can find them); the secured run shows none of them, from
+    // its first datagram to its last (discovery, data, shutdown).
+    let needles = wire_needles();
+    for (what, needle) in &needles {
+        let n = plain_wire.count(needle);
+        assert!(
+            n > 0,
+            "unsecured run: {what} not found on the wire (the search is broken)"
+        );
+    }
+    let seen: Vec<String> = needles
+        .iter()
+        .map(|(what, needle)| (what, secured_wire.count_except(needle, HANDSHAKE)))
+        .filter(|(_, n)| *n > 0)
+        .map(|(what, n)| format!("{what} in {n} frames"))
+        .collect();
+    // The handshake frames carry the permissions document, topic names and all (the
+    // assertion above allows them and nothing else).
+    let in_handshakes = secured_wire.count(b"rt/brake/force_demand");
+    assert!(
+        in_handshakes > 0,
+        "secured run: no handshake with permissions seen"
+    );
+    assert!(
+        seen.is_empty(),
+        "secured run: plaintext on the wire ({} frames, {} bytes captured): {seen:?}",
+        secured_wire.0.len(),
+        secured_wire.bytes()
+    );
+    println!(
+        "wire: {} needles in {} unsecured frames, none in {} secured frames ({} bytes) but \
+         the {in_handshakes} handshake frames with permissions",
+        needles.len(),
+        plain_wire.0.len(),
+        secured_wire.0.len(),
+        secured_wire.bytes()
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     let keystore = secured.join("keystore");
     assert!(
@@ -69,7 +144,7 @@ fn a_secured_run_records_the_same_messages_as_an_unsecured_one() {
             .find(|l| l.contains(" secured"))
             .unwrap_or_else(|| panic!("{log}: no `secured` line:\n{text}"));
         assert!(
-            line.contains(&format!("enclave={enclave}")),
+            line.contains(&format!("enclave=\"{enclave}\"")),
             "{log}: {line}"
         );
         assert!(line.contains(&format!("CN={enclave}")), "{log}: {line}");
