@@ -32,6 +32,24 @@ pub fn test_node(name: &str, range: DiscoveryRange) -> (Context, Node) {
     (ctx, node)
 }
 
+/// [`test_node`] on a participant secured with the enclave files in `enclave_dir`
+/// (DDS Security, as a node under `ROS_SECURITY_ENABLE=true` runs), localhost discovery:
+/// a test's enrolled, or foreign, participant.
+pub fn secured_test_node(name: &str, enclave_dir: &std::path::Path) -> (Context, Node) {
+    let (ctx, _) = brake_node::ros::make_context(&DiscoveryConfig {
+        security: Some(enclave_dir.to_path_buf()),
+        ..DiscoveryConfig::localhost(0)
+    })
+    .expect("making the test's secured DDS context");
+    let node = ctx
+        .new_node(
+            NodeName::new("/brake", name).expect("a valid test node name"),
+            NodeOptions::new().enable_rosout(false),
+        )
+        .expect("making the test's node");
+    (ctx, node)
+}
+
 /// Spins `node` on the current runtime (graph events, its parameter services), for tests
 /// that need more of it than plain readers and writers.
 pub fn spin(node: &mut Node) {

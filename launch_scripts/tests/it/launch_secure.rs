@@ -4,7 +4,6 @@
 //! runs every node in its own enclave of a keystore made for the run; its lockstep bag
 //! holds the same messages, to the byte, as an unsecured run's.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::common::*;
@@ -43,26 +42,6 @@ fn wire_needles() -> Vec<(String, Vec<u8>)> {
         1570.796f64.to_le_bytes().to_vec(),
     ));
     v
-}
-
-/// Per topic, the (header stamp, CDR bytes) of every message, sorted and without repeats
-/// (a lockstep plant re-announces a step after a pause: same stamp, same bytes).
-fn payloads(bag: &Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
-    let reader = brake_bag::reader::BagReader::open(bag)
-        .unwrap_or_else(|e| panic!("opening {}: {e}", bag.display()));
-    let mut by_topic: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
-    for m in reader.messages() {
-        let m = m.unwrap_or_else(|e| panic!("reading {}: {e}", bag.display()));
-        by_topic
-            .entry(m.topic)
-            .or_default()
-            .push((m.publish_time, m.data));
-    }
-    for v in by_topic.values_mut() {
-        v.sort();
-        v.dedup();
-    }
-    by_topic
 }
 
 // The acceptance test of a secured loop: four secured processes, each in its own
@@ -150,48 +129,8 @@ fn a_secured_run_records_the_same_messages_as_an_unsecured_one() {
         assert!(line.contains(&format!("CN={enclave}")), "{log}: {line}");
     }
     assert_unit_complete(&stamps(&secured.join("bag")), "/brake");
-    let a = payloads(&plain.join("bag"));
-    let b = payloads(&secured.join("bag"));
-    let loop_topics = [
-        "/brake/brake_state",
-        "/brake/supporting_force",
-        "/brake/pressure",
-        "/brake/valve_command",
-        "/brake/force_demand",
-        "/brake/friction",
-    ];
-    for t in loop_topics {
-        let (x, y) = (&a[t], &b[t]);
-        assert_eq!(x.len(), y.len(), "{t}: messages, plain vs secured");
-        let first_diff = x.iter().zip(y).position(|(p, q)| p != q);
-        assert_eq!(first_diff, None, "{t}: first message that differs");
-    }
-    println!(
-        "equal: {}",
-        loop_topics
-            .iter()
-            .map(|t| format!("{t} {}", a[*t].len()))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-}
-
-/// A keystore with the suite's enclaves for `/brake`, made by the library (what the
-/// launcher and `brake_keystore` do), at `now` [s since 1970].
-fn keystore(dir: &Path, now: i64) -> brake_security::Keystore {
-    let ks = brake_security::Keystore::create(dir, 0, now).unwrap();
-    let policy = brake_security::product::policy_xml(&["/brake"]);
-    for e in brake_security::policy::parse(&policy).unwrap() {
-        ks.create_enclave(&e.path, &e.grants, 0, now).unwrap();
-    }
-    ks
-}
-
-fn unix_now() -> i64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_secs() as i64
+    let equal = assert_same_loop_messages(&plain.join("bag"), &secured.join("bag"));
+    println!("equal: {equal}");
 }
 
 /// The controller node with `ROS_SECURITY_*` for `keystore` and strategy `strategy`:

@@ -170,3 +170,74 @@ fn missing(stamps: &[u64], n: i64, dt: i64) -> String {
         .collect::<Vec<_>>()
         .join(", ")
 }
+
+/// Per topic, the (header stamp, CDR bytes) of every message, sorted and without repeats
+/// (a lockstep plant re-announces a step after a pause: same stamp, same bytes).
+pub fn payloads(bag: &Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
+    let reader = brake_bag::reader::BagReader::open(bag)
+        .unwrap_or_else(|e| panic!("opening {}: {e}", bag.display()));
+    let mut by_topic: BTreeMap<String, Vec<(u64, Vec<u8>)>> = BTreeMap::new();
+    for m in reader.messages() {
+        let m = m.unwrap_or_else(|e| panic!("reading {}: {e}", bag.display()));
+        by_topic
+            .entry(m.topic)
+            .or_default()
+            .push((m.publish_time, m.data));
+    }
+    for v in by_topic.values_mut() {
+        v.sort();
+        v.dedup();
+    }
+    by_topic
+}
+
+/// The loop topics whose messages a lockstep run must reproduce to the byte.
+pub const LOOP_TOPICS: [&str; 6] = [
+    "/brake/brake_state",
+    "/brake/supporting_force",
+    "/brake/pressure",
+    "/brake/valve_command",
+    "/brake/force_demand",
+    "/brake/friction",
+];
+
+/// Panics naming the first loop topic whose messages differ between the bags `a` and `b`;
+/// returns how many each topic has.
+pub fn assert_same_loop_messages(a: &Path, b: &Path) -> String {
+    let (x, y) = (payloads(a), payloads(b));
+    for t in LOOP_TOPICS {
+        let (p, q) = (&x[t], &y[t]);
+        assert_eq!(
+            p.len(),
+            q.len(),
+            "{t}: messages, {} vs {}",
+            a.display(),
+            b.display()
+        );
+        let first_diff = p.iter().zip(q).position(|(m, n)| m != n);
+        assert_eq!(first_diff, None, "{t}: first message that differs");
+    }
+    LOOP_TOPICS
+        .iter()
+        .map(|t| format!("{t} {}", x[*t].len()))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// A keystore with the suite's enclaves for `/brake`, made by the library (what the
+/// launcher and `brake_keystore` do), at `now` [s since 1970].
+pub fn keystore(dir: &Path, now: i64) -> brake_security::Keystore {
+    let ks = brake_security::Keystore::create(dir, 0, now).unwrap();
+    let policy = brake_security::product::policy_xml(&["/brake"]);
+    for e in brake_security::policy::parse(&policy).unwrap() {
+        ks.create_enclave(&e.path, &e.grants, 0, now).unwrap();
+    }
+    ks
+}
+
+pub fn unix_now() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs() as i64
+}
