@@ -94,7 +94,13 @@ fn profile_xml(out: &mut String, ns: &str, p: &Profile) {
     publish.extend(["/diagnostics", "/rosout", "/parameter_events"]);
     topics(out, "publish", &publish);
     let mut subscribe: Vec<&str> = p.subscribe.to_vec();
-    subscribe.push("/parameter_events");
+    // Every node reads `/clock`: a ros2-client node's spinner subscribes it whatever
+    // `use_sim_time` says, and cannot start without it.
+    for t in ["/clock", "/parameter_events"] {
+        if !subscribe.contains(&t) {
+            subscribe.push(t);
+        }
+    }
     topics(out, "subscribe", &subscribe);
     out.push_str("          <services reply=\"ALLOW\">\n");
     for s in PARAMETER_SERVICES {

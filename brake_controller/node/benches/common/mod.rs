@@ -1,16 +1,18 @@
 //! What the DDS benches share: the private network namespace they run in, node
 //! processes that stop cleanly, a bench node with its spinner, and reader threads.
 
+use brake_msgs::{ForceDemand, Header, SupportingForce, Time};
 use brake_node::env::DiscoveryConfig;
-use brake_node::ros::make_context;
+use brake_node::ros::{make_context, reliable_qos};
 use brake_node::rt::RealTimeSettings;
+use brake_node::rt::Ticker;
 use brake_test_kit::nodes::Procs;
 use ros2_client::dds::rustdds::mio1;
 use ros2_client::{MessageTypeName, Name, Node, NodeName, NodeOptions, Subscription};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// Outside the bench's private namespace: builds the plant binary (another package) next
 /// to this bench's profile, installs `ddsperf` (the peer `dds_loop` measures against) when
@@ -71,6 +73,31 @@ pub fn spawn(bin: &str, extra: &[String], log: &str) -> Procs {
     spawn_in(bin, None, None, extra, log)
 }
 
+/// [`spawn`] secured (`ROS_SECURITY_*`, strategy Enforce) in the enclave `enclave` of
+/// `keystore`, or unsecured with `None`.
+#[allow(dead_code)] // security_cost only
+pub fn spawn_secured(
+    bin: &str,
+    extra: &[String],
+    log: &str,
+    secured: Option<(&std::path::Path, &str)>,
+) -> Procs {
+    let f = std::fs::File::create(log).unwrap();
+    let mut cmd = Command::new(bin);
+    cmd.args(node_args(extra));
+    if let Some((keystore, enclave)) = secured {
+        cmd.args(["--enclave", enclave])
+            .env("ROS_SECURITY_ENABLE", "true")
+            .env("ROS_SECURITY_STRATEGY", "Enforce")
+            .env("ROS_SECURITY_KEYSTORE", keystore);
+    }
+    Procs::from(vec![cmd
+        .stdout(Stdio::null())
+        .stderr(f)
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {bin}: {e}"))])
+}
+
 /// [`spawn`] in namespace `ns` (`-r __ns:=ns`) and on the CPUs `cpus` (a `taskset -c`
 /// list, e.g. `"0"`) when given.
 pub fn spawn_in(
@@ -114,8 +141,22 @@ pub fn pin_this_process(cpus: &str) {
     assert!(ok, "taskset -a -p -c {cpus} on the bench process failed");
 }
 
+#[allow(dead_code)] // security_cost uses bench_node_in only
 pub fn bench_node(name: &str) -> (ros2_client::Context, Node) {
-    let (ctx, _) = make_context(&DiscoveryConfig::localhost(0)).unwrap();
+    bench_node_in(name, None)
+}
+
+/// [`bench_node`] on a participant secured with the enclave files in `enclave_dir`
+/// (DDS Security, as a node under `ROS_SECURITY_ENABLE=true`), or unsecured with `None`.
+pub fn bench_node_in(
+    name: &str,
+    enclave_dir: Option<&std::path::Path>,
+) -> (ros2_client::Context, Node) {
+    let (ctx, _) = make_context(&DiscoveryConfig {
+        security: enclave_dir.map(std::path::Path::to_path_buf),
+        ..DiscoveryConfig::localhost(0)
+    })
+    .unwrap();
     let mut node = ctx
         .new_node(
             NodeName::new("/brake", name).unwrap(),
@@ -169,4 +210,106 @@ pub fn reader_thread<M: serde::de::DeserializeOwned + Send + 'static>(
             }
         }
     })
+}
+
+/// The rig's period: 2 kHz [ns].
+pub const PERIOD_NS: i64 = 500_000;
+
+/// A header stamp of `ns` [ns].
+pub fn stamp(ns: i64) -> Time {
+    Time::from_nanos(ns)
+}
+
+/// A rig on `node` (the plant's side of the loop): publishes `supporting_force` every
+/// [`PERIOD_NS`] on absolute deadlines for `seconds` s after a 1 s warm-up, once the
+/// controller's reader matched, calling `on_send` with each stamp it sends after the
+/// warm-up; returns (deadlines missed, samples sent).
+#[allow(dead_code)] // rejection_flood does not use it
+pub fn rig(
+    node: (ros2_client::Context, Node),
+    qos: &ros2_client::QosProfile,
+    seconds: f64,
+    rt: RealTimeSettings,
+    wall_stamps: bool,
+    on_send: impl Fn(i64) + Send + 'static,
+) -> std::thread::JoinHandle<(u64, u64)> {
+    let (_c, mut n) = node;
+    if rt.fifo_priority > 0 {
+        brake_node::rt::set_fifo_on_threads_named("RustDDS", (rt.fifo_priority - 1).max(1) as i32);
+    }
+    let fs_t = topic(
+        &mut n,
+        "/brake",
+        "supporting_force",
+        "brake_msgs",
+        "SupportingForce",
+        qos,
+    );
+    let fs_pub = n.create_publisher::<SupportingForce>(&fs_t, None).unwrap();
+    let start = Instant::now();
+    while fs_pub.get_subscription_count(&n) == 0 && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    std::thread::spawn(move || {
+        let _keep = (_c, n);
+        rt.apply_to_current_thread();
+        let total = ((seconds + 1.0) * 1e9 / PERIOD_NS as f64) as u64;
+        let warm = (1e9 / PERIOD_NS as f64) as u64;
+        let mut ticker = Ticker::new(PERIOD_NS, brake_node::timing::nanos_of_secs(rt.spin));
+        let mut sent = 0;
+        let mut missed_at_warm = 0;
+        let mut fs = 0.0;
+        for k in 0..total {
+            ticker.wait();
+            if k == warm {
+                missed_at_warm = ticker.missed;
+            }
+            let s = if wall_stamps {
+                brake_node::ros::wall_ns()
+            } else {
+                1_000_000_000 + k as i64 * PERIOD_NS
+            };
+            if k >= warm {
+                on_send(s);
+                sent += 1;
+            }
+            // A crude rig so the controller sees a closing loop: F_S follows the demand.
+            fs += 0.0005 * 5.2e6 * 1e-3 * (1570.8 - fs) / 520.0;
+            let _ = fs_pub.publish(SupportingForce {
+                header: Header {
+                    stamp: stamp(s),
+                    frame_id: String::new(),
+                },
+                force: fs,
+            });
+        }
+        (ticker.missed - missed_at_warm, sent)
+    })
+}
+
+/// Publishes a demand of 1570.8 N on `node` once the controller's reader matched; the
+/// publisher is returned so that the caller keeps it (and its sample) alive.
+#[allow(dead_code)] // rejection_flood does not use it
+pub fn send_demand(node: &mut Node) -> ros2_client::Publisher<ForceDemand> {
+    let t = topic(
+        node,
+        "/brake",
+        "force_demand",
+        "brake_msgs",
+        "ForceDemand",
+        &reliable_qos(),
+    );
+    let p = node.create_publisher::<ForceDemand>(&t, None).unwrap();
+    let start = Instant::now();
+    while p.get_subscription_count(node) == 0 && start.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    p.publish(ForceDemand {
+        header: Header::default(),
+        force: 1570.8,
+    })
+    .unwrap();
+    p
 }

@@ -27,19 +27,16 @@
 mod common;
 
 use brake_msgs::standard::{Clock, DiagnosticArray};
-use brake_msgs::{ForceDemand, Header, SupportingForce, Time, ValveCommand};
+use brake_msgs::ValveCommand;
 use brake_node::ros::{reliable_qos, LoopQos};
 use brake_node::rt::{monotonic_ns, RealTimeSettings, Ticker};
 use brake_test_kit::peer::{self, cpu_share_during, Windows};
-use common::{bench_node, env_f64, pct, reader_thread, spawn, topic};
-use ros2_client::Node;
+use common::{bench_node, env_f64, pct, reader_thread, rig, send_demand, spawn, topic, PERIOD_NS};
 use std::collections::HashMap;
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-const PERIOD_NS: i64 = 500_000;
 
 fn udp_floor(n: usize, rt: &RealTimeSettings) -> Vec<f64> {
     let server = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -72,97 +69,6 @@ fn udp_floor(n: usize, rt: &RealTimeSettings) -> Vec<f64> {
         })
     };
     h.join().unwrap()
-}
-
-fn stamp(ns: i64) -> Time {
-    Time::from_nanos(ns)
-}
-
-/// Rig thread: publishes F_S on absolute 0.5 ms deadlines for `seconds` + 1 s of warm-up;
-/// `on_send(stamp_ns)` runs just before each measured publish. Returns (missed, sent).
-fn rig(
-    qos: &ros2_client::QosProfile,
-    seconds: f64,
-    rt: RealTimeSettings,
-    wall_stamps: bool,
-    on_send: impl Fn(i64) + Send + 'static,
-) -> std::thread::JoinHandle<(u64, u64)> {
-    let (_c, mut n) = bench_node("bench_rig");
-    if rt.fifo_priority > 0 {
-        brake_node::rt::set_fifo_on_threads_named("RustDDS", (rt.fifo_priority - 1).max(1) as i32);
-    }
-    let fs_t = topic(
-        &mut n,
-        "/brake",
-        "supporting_force",
-        "brake_msgs",
-        "SupportingForce",
-        qos,
-    );
-    let fs_pub = n.create_publisher::<SupportingForce>(&fs_t, None).unwrap();
-    let start = Instant::now();
-    while fs_pub.get_subscription_count(&n) == 0 && start.elapsed() < Duration::from_secs(20) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(200));
-    std::thread::spawn(move || {
-        let _keep = (_c, n);
-        rt.apply_to_current_thread();
-        let total = ((seconds + 1.0) * 1e9 / PERIOD_NS as f64) as u64;
-        let warm = (1e9 / PERIOD_NS as f64) as u64;
-        let mut ticker = Ticker::new(PERIOD_NS, brake_node::timing::nanos_of_secs(rt.spin));
-        let mut sent = 0;
-        let mut missed_at_warm = 0;
-        let mut fs = 0.0;
-        for k in 0..total {
-            ticker.wait();
-            if k == warm {
-                missed_at_warm = ticker.missed;
-            }
-            let s = if wall_stamps {
-                brake_node::ros::wall_ns()
-            } else {
-                1_000_000_000 + k as i64 * PERIOD_NS
-            };
-            if k >= warm {
-                on_send(s);
-                sent += 1;
-            }
-            // A crude rig so the controller sees a closing loop: F_S follows the demand.
-            fs += 0.0005 * 5.2e6 * 1e-3 * (1570.8 - fs) / 520.0;
-            let _ = fs_pub.publish(SupportingForce {
-                header: Header {
-                    stamp: stamp(s),
-                    frame_id: String::new(),
-                },
-                force: fs,
-            });
-        }
-        (ticker.missed - missed_at_warm, sent)
-    })
-}
-
-fn send_demand(node: &mut Node) -> ros2_client::Publisher<ForceDemand> {
-    let t = topic(
-        node,
-        "/brake",
-        "force_demand",
-        "brake_msgs",
-        "ForceDemand",
-        &reliable_qos(),
-    );
-    let p = node.create_publisher::<ForceDemand>(&t, None).unwrap();
-    let start = Instant::now();
-    while p.get_subscription_count(node) == 0 && start.elapsed() < Duration::from_secs(20) {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(100));
-    p.publish(ForceDemand {
-        header: Header::default(),
-        force: 1570.8,
-    })
-    .unwrap();
-    p
 }
 
 fn main() {
@@ -359,9 +265,16 @@ fn main() {
             }
         });
         let s3 = sent_at.clone();
-        let rig = rig(&vq, seconds, rt.clone(), false, move |s| {
-            s3.lock().unwrap().insert(s, monotonic_ns());
-        });
+        let rig = rig(
+            bench_node("bench_rig"),
+            &vq,
+            seconds,
+            rt.clone(),
+            false,
+            move |s| {
+                s3.lock().unwrap().insert(s, monotonic_ns());
+            },
+        );
         let ((missed, sent), cpu) = cpu_share_during(_c.0[0].id(), || rig.join().unwrap());
         std::thread::sleep(Duration::from_millis(300));
         stop.store(true, Ordering::Relaxed);
@@ -419,7 +332,14 @@ fn main() {
         // The controller reports its cumulative figures once a second: the rig keeps
         // publishing 1.5 s past the measured window so that the last report received
         // covers the window with fresh feedback (after the rig stops, the age would grow).
-        let rig = rig(&loop_qos.profile(), seconds + 1.5, rt.clone(), true, |_| {});
+        let rig = rig(
+            bench_node("bench_rig"),
+            &loop_qos.profile(),
+            seconds + 1.5,
+            rt.clone(),
+            true,
+            |_| {},
+        );
         let ((missed, _), cpu) = cpu_share_during(_c.0[0].id(), || rig.join().unwrap());
         stop.store(true, Ordering::Relaxed);
         th.join().unwrap();
