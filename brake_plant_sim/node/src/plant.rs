@@ -33,7 +33,8 @@ pub struct PlantNodeSettings {
     /// lost sample only after its next heartbeat, up to 1 s later); after
     /// [`RESENDS_AT_FIRST_PAUSE`] resends the pause doubles up to [`RESEND_MAX`]. A few ms:
     /// above a step's round trip on one host, far below the heartbeat (docs/fail_safe.md,
-    /// "Network faults").
+    /// "Network faults"). A floor: when the recent steps waited longer, the first resend
+    /// waits twice their median (`Pacing`).
     pub lockstep_resend: f64,
     /// Reject inputs older than this in real-time mode [s].
     pub max_input_age: f64,
@@ -719,12 +720,13 @@ fn wait_for(
     at: Awaited<'_>,
     ready: impl Fn(&PlantCore) -> bool,
     again: &[PlantOutput],
-    (resend, timeout): (std::time::Duration, std::time::Duration),
+    pacing: &mut Pacing,
     writers: &WritersOf,
 ) -> anyhow::Result<bool> {
     let max_pause = std::time::Duration::from_secs_f64(RESEND_MAX);
+    let timeout = pacing.timeout;
     let start = std::time::Instant::now();
-    let mut pause = resend;
+    let mut pause = pacing.first_pause();
     let mut sent = 0u32;
     let mut next_send = start + pause;
     let mut next_report = start + timeout;
@@ -767,11 +769,59 @@ fn wait_for(
             take(core, io, i, Some(at.t_ns))?;
         }
     }
+    pacing.record(start.elapsed());
     if stalled {
         let d = stall(Level::Ok, at.t_ns, start.elapsed(), at.what, None);
         emit(io, PlantOutput::Diagnostic(d))?;
     }
     Ok(true)
+}
+
+/// How many recent lockstep waits the first resend is judged on.
+const RECENT_WAITS: usize = 32;
+
+/// The pace of a lockstep wait: the stall report interval and the first resend. The
+/// first resend of a step comes after `node.lockstep_resend` or, when the loop's recent
+/// waits were longer (a loaded host, a secured loop: answers that take 5 ms on a busy
+/// 2-core machine), after twice their median: a resend before the answer can come only
+/// adds traffic, and a secured loop that resent each step every 2 ms crawled (8 926
+/// repeated steps of 4 000, not done in 120 s, while another build ran). The median is
+/// not moved by the few steps a lost sample delays, so loss repair keeps its pace.
+struct Pacing {
+    resend: std::time::Duration,
+    timeout: std::time::Duration,
+    waits: [std::time::Duration; RECENT_WAITS],
+    count: usize,
+}
+
+impl Pacing {
+    fn new(resend: std::time::Duration, timeout: std::time::Duration) -> Self {
+        Self {
+            resend,
+            timeout,
+            waits: [std::time::Duration::ZERO; RECENT_WAITS],
+            count: 0,
+        }
+    }
+
+    /// The pause before a step's first resend.
+    fn first_pause(&self) -> std::time::Duration {
+        let n = self.count.min(RECENT_WAITS);
+        if n < RECENT_WAITS / 4 {
+            return self.resend;
+        }
+        let mut recent = self.waits;
+        let recent = &mut recent[..n];
+        recent.sort_unstable();
+        (recent[n / 2] * 2)
+            .max(self.resend)
+            .min(std::time::Duration::from_secs_f64(RESEND_MAX))
+    }
+
+    fn record(&mut self, wait: std::time::Duration) {
+        self.waits[self.count % RECENT_WAITS] = wait;
+        self.count += 1;
+    }
 }
 
 /// The writers the shell sees on a topic (the name as the plant subscribes it), as
@@ -909,7 +959,7 @@ fn lockstep(
 ) -> anyhow::Result<()> {
     let dt_ns = brake_node::timing::nanos_of_secs(cfg.integration.step);
     let end = end_ns(cfg);
-    let timing = (
+    let mut pacing = Pacing::new(
         std::time::Duration::from_secs_f64(cfg.node.lockstep_resend),
         std::time::Duration::from_secs_f64(cfg.node.input_timeout),
     );
@@ -933,7 +983,7 @@ fn lockstep(
                 at,
                 ready,
                 std::slice::from_ref(&tick),
-                timing,
+                &mut pacing,
                 writers,
             )? {
                 return Ok(());
@@ -956,7 +1006,15 @@ fn lockstep(
             topics: &["valve_command"],
         };
         let ready = |c: &PlantCore| c.has_command_of(t_ns);
-        if !wait_for(core, io, at, ready, &[tick, published], timing, writers)? {
+        if !wait_for(
+            core,
+            io,
+            at,
+            ready,
+            &[tick, published],
+            &mut pacing,
+            writers,
+        )? {
             return Ok(());
         }
         core.step(1);
@@ -1053,6 +1111,39 @@ mod core_tests {
             stamp_ns,
             spool_position,
         }
+    }
+
+    #[test]
+    fn the_first_resend_follows_the_median_wait_not_its_outliers() {
+        use std::time::Duration;
+        let ms = Duration::from_millis;
+        let mut p = Pacing::new(ms(2), ms(2000));
+        // Too few waits yet: the configured pause.
+        for _ in 0..7 {
+            p.record(ms(10));
+        }
+        assert_eq!(p.first_pause(), ms(2));
+        // Fast steps: the configured pause is the floor.
+        let mut p = Pacing::new(ms(2), ms(2000));
+        for _ in 0..RECENT_WAITS {
+            p.record(Duration::from_micros(300));
+        }
+        assert_eq!(p.first_pause(), ms(2));
+        // Slow steps (a loaded host): twice their median.
+        for _ in 0..RECENT_WAITS {
+            p.record(ms(5));
+        }
+        assert_eq!(p.first_pause(), ms(10));
+        // A quarter of the steps delayed by a lost sample do not move it.
+        for i in 0..RECENT_WAITS {
+            p.record(if i % 4 == 0 { ms(200) } else { ms(5) });
+        }
+        assert_eq!(p.first_pause(), ms(10));
+        // Never beyond the longest pause.
+        for _ in 0..RECENT_WAITS {
+            p.record(Duration::from_secs(1));
+        }
+        assert_eq!(p.first_pause(), Duration::from_secs_f64(RESEND_MAX));
     }
 
     #[test]

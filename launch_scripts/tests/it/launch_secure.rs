@@ -2,7 +2,9 @@
 //! is broken refuses to start under `ROS_SECURITY_STRATEGY=Enforce`, naming the file and
 //! the fault, and runs unsecured with a warning under Permissive. `brake_launch --secure`
 //! runs every node in its own enclave of a keystore made for the run; its lockstep bag
-//! holds the same messages, to the byte, as an unsecured run's.
+//! holds the same messages, to the byte, as an unsecured run's, the third-party bag
+//! readers read it alike, and no topic name, type name or demand crosses the wire in
+//! plain bytes.
 
 use std::path::Path;
 
@@ -48,7 +50,7 @@ fn wire_needles() -> Vec<(String, Vec<u8>)> {
 // enclave, record the same loop messages, to the byte, as the unsecured run.
 #[test]
 fn a_secured_run_records_the_same_messages_as_an_unsecured_one() {
-    if !rerun_test_in_netns(
+    if !brake_test_kit::netns::rerun_test_in_netns_with_ros2_env(
         module_path!(),
         "a_secured_run_records_the_same_messages_as_an_unsecured_one",
     ) {
@@ -131,6 +133,36 @@ fn a_secured_run_records_the_same_messages_as_an_unsecured_one() {
     assert_unit_complete(&stamps(&secured.join("bag")), "/brake");
     let equal = assert_same_loop_messages(&plain.join("bag"), &secured.join("bag"));
     println!("equal: {equal}");
+    // The third-party readers (rosbags, mcap-ros2) read both bags alike.
+    let counts = |bag: &Path| {
+        let out = brake_test_kit::ros2_env::python(&format!(
+            "tests/interop/read_bag.py '{}'",
+            bag.display()
+        ))
+        .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(
+            out.status.success(),
+            "read_bag.py {}: {text}\n{}",
+            bag.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_str(text.lines().last().unwrap_or_default())
+            .unwrap_or_else(|e| panic!("read_bag.py: {e}: {text}"));
+        (v["rosbags"].clone(), v["mcap_ros2"].clone())
+    };
+    // Every message of every loop topic, as many as our own reader finds (the raw
+    // counts, re-announced steps included, differ from run to run).
+    for bag in [plain.join("bag"), secured.join("bag")] {
+        let (rosbags, mcap_ros2) = counts(&bag);
+        let ours = message_counts(&bag);
+        for t in LOOP_TOPICS {
+            let n = serde_json::json!(ours[t]);
+            assert_eq!(rosbags[t], n, "rosbags: {t} in {}", bag.display());
+            assert_eq!(mcap_ros2[t], n, "mcap_ros2: {t} in {}", bag.display());
+        }
+    }
+    println!("third-party readers: every loop message of both bags");
 }
 
 /// The controller node with `ROS_SECURITY_*` for `keystore` and strategy `strategy`:

@@ -33,8 +33,8 @@ struct Heard {
     created: Vec<&'static str>,
     brake_state: usize,
     supporting_force: usize,
-    /// Writers it discovered outside its own participant on the loop's topics but
-    /// [`ROGUE_TOPICS`].
+    /// Most writers it discovered at once outside its own participant, on the loop's
+    /// topics but [`ROGUE_TOPICS`].
     loop_writers: usize,
 }
 
@@ -78,7 +78,26 @@ fn rogue(
             stamp: Time { sec: 0, nanosec: 0 },
             frame_id: "rogue".into(),
         };
+        let own = ros2_client::dds::rustdds::RTPSEntity::guid(&ctx.domain_participant()).prefix;
+        let loop_writers = || {
+            ctx.domain_participant()
+                .discovered_writers()
+                .iter()
+                .filter(|w| w.writer_proxy.remote_writer_guid.prefix != own)
+                .filter(|w| {
+                    let t = w.publication_topic_data.topic_name.as_str();
+                    // The rogues see each other's demand and valve command writers.
+                    (t.starts_with("rt/brake/") || t == "rt/clock") && !ROGUE_TOPICS.contains(&t)
+                })
+                .count()
+        };
+        let mut round = 0u32;
         while !stop.load(Ordering::Relaxed) {
+            // While the loop runs (its writers leave discovery when it ends).
+            if round % 20 == 0 {
+                heard.loop_writers = heard.loop_writers.max(loop_writers());
+            }
+            round += 1;
             if let Some(d) = &demand {
                 let _ = d.publish(ForceDemand {
                     header: header(),
@@ -101,18 +120,6 @@ fn rogue(
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        let own = ros2_client::dds::rustdds::RTPSEntity::guid(&ctx.domain_participant()).prefix;
-        heard.loop_writers = ctx
-            .domain_participant()
-            .discovered_writers()
-            .iter()
-            .filter(|w| w.writer_proxy.remote_writer_guid.prefix != own)
-            .filter(|w| {
-                let t = w.publication_topic_data.topic_name.as_str();
-                // The rogues see each other's demand and valve command writers.
-                (t.starts_with("rt/brake/") || t == "rt/clock") && !ROGUE_TOPICS.contains(&t)
-            })
-            .count();
         drop(node);
         drop(ctx);
         heard

@@ -191,6 +191,18 @@ pub fn payloads(bag: &Path) -> BTreeMap<String, Vec<(u64, Vec<u8>)>> {
     by_topic
 }
 
+/// Per topic, how many messages the bag holds (repeats included).
+pub fn message_counts(bag: &Path) -> BTreeMap<String, usize> {
+    let reader = brake_bag::reader::BagReader::open(bag)
+        .unwrap_or_else(|e| panic!("opening {}: {e}", bag.display()));
+    let mut n: BTreeMap<String, usize> = BTreeMap::new();
+    for m in reader.messages() {
+        let m = m.unwrap_or_else(|e| panic!("reading {}: {e}", bag.display()));
+        *n.entry(m.topic).or_default() += 1;
+    }
+    n
+}
+
 /// The loop topics whose messages a lockstep run must reproduce to the byte.
 pub const LOOP_TOPICS: [&str; 6] = [
     "/brake/brake_state",
