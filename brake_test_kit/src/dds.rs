@@ -18,11 +18,18 @@ pub fn runtime() -> tokio::runtime::Runtime {
 /// off (the test's node is not a node under test). The context is returned so the caller
 /// keeps it alive as long as the node.
 pub fn test_node(name: &str, range: DiscoveryRange) -> (Context, Node) {
-    let (ctx, _) = brake_node::ros::make_context(&DiscoveryConfig {
-        range,
-        ..DiscoveryConfig::localhost(0)
-    })
-    .expect("making the test's DDS context");
+    node_on(
+        name,
+        DiscoveryConfig {
+            range,
+            ..DiscoveryConfig::localhost(0)
+        },
+    )
+}
+
+/// A node `/brake/<name>`, rosout off, on a new context with discovery `d`.
+fn node_on(name: &str, d: DiscoveryConfig) -> (Context, Node) {
+    let (ctx, _) = brake_node::ros::make_context(&d).expect("making the test's DDS context");
     let node = ctx
         .new_node(
             NodeName::new("/brake", name).expect("a valid test node name"),
@@ -36,18 +43,13 @@ pub fn test_node(name: &str, range: DiscoveryRange) -> (Context, Node) {
 /// (DDS Security, as a node under `ROS_SECURITY_ENABLE=true` runs), localhost discovery:
 /// a test's enrolled, or foreign, participant.
 pub fn secured_test_node(name: &str, enclave_dir: &std::path::Path) -> (Context, Node) {
-    let (ctx, _) = brake_node::ros::make_context(&DiscoveryConfig {
-        security: Some(enclave_dir.to_path_buf()),
-        ..DiscoveryConfig::localhost(0)
-    })
-    .expect("making the test's secured DDS context");
-    let node = ctx
-        .new_node(
-            NodeName::new("/brake", name).expect("a valid test node name"),
-            NodeOptions::new().enable_rosout(false),
-        )
-        .expect("making the test's node");
-    (ctx, node)
+    node_on(
+        name,
+        DiscoveryConfig {
+            security: Some(enclave_dir.to_path_buf()),
+            ..DiscoveryConfig::localhost(0)
+        },
+    )
 }
 
 /// Spins `node` on the current runtime (graph events, its parameter services), for tests

@@ -21,11 +21,13 @@
 #[path = "common/mod.rs"]
 mod common;
 
-use brake_msgs::standard::Clock;
 use brake_msgs::ValveCommand;
 use brake_node::ros::reliable_qos;
 use brake_node::rt::{monotonic_ns, RealTimeSettings};
-use common::{bench_node_in, env_f64, pct, reader_thread, rig, send_demand, spawn_secured, topic};
+use common::{
+    bench_node_in, env_f64, pct, reader_thread, rig, send_demand, spawn_secured, steps_per_second,
+    topic, ClockArrivals,
+};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -87,26 +89,7 @@ fn lockstep(v: Variant<'_>, steps: u64, logs: &Path, round: usize) -> (f64, f64)
         "brake_disturbance",
         v.enclave_dir("/brake/brake_disturbance").as_deref(),
     );
-    let stop = Arc::new(AtomicBool::new(false));
-    let arrivals: Arc<Mutex<Vec<Instant>>> = Default::default();
-    let ct = topic(
-        &mut bnode,
-        "/",
-        "clock",
-        "rosgraph_msgs",
-        "Clock",
-        &reliable_qos(),
-    );
-    let sub = bnode.create_subscription::<Clock>(&ct, None).unwrap();
-    let a = arrivals.clone();
-    let th = reader_thread(
-        sub,
-        stop.clone(),
-        RealTimeSettings::default(),
-        move |_m: Clock| {
-            a.lock().unwrap().push(Instant::now());
-        },
-    );
+    let clock = ClockArrivals::start(&mut bnode, RealTimeSettings::default());
     let t0 = Instant::now();
     let _c = spawn_node(
         env!("CARGO_BIN_EXE_brake_controller"),
@@ -125,23 +108,10 @@ fn lockstep(v: Variant<'_>, steps: u64, logs: &Path, round: usize) -> (f64, f64)
         v,
         "brake_plant_sim",
     );
-    while t0.elapsed() < Duration::from_secs(180) {
-        if let Ok(Some(_)) = plant.0[0].try_wait() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    std::thread::sleep(Duration::from_millis(200));
-    stop.store(true, Ordering::Relaxed);
-    th.join().unwrap();
-    let a = arrivals.lock().unwrap();
-    if a.len() > 100 {
-        (
-            (a[0] - t0).as_secs_f64(),
-            (a.len() - 1) as f64 / (a[a.len() - 1] - a[0]).as_secs_f64(),
-        )
-    } else {
-        (f64::NAN, f64::NAN)
+    let a = clock.after_exit_of(&mut plant, Duration::from_secs(180));
+    match a.first() {
+        Some(first) => ((*first - t0).as_secs_f64(), steps_per_second(&a)),
+        None => (f64::NAN, f64::NAN),
     }
 }
 

@@ -313,3 +313,72 @@ pub fn send_demand(node: &mut Node) -> ros2_client::Publisher<ForceDemand> {
     .unwrap();
     p
 }
+
+/// The arrival times of `/clock` at a bench node's reader: a lockstep plant's steps.
+#[allow(dead_code)] // rejection_flood does not use it
+pub struct ClockArrivals {
+    arrivals: Arc<std::sync::Mutex<Vec<Instant>>>,
+    stop: Arc<AtomicBool>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+#[allow(dead_code)] // rejection_flood does not use it
+impl ClockArrivals {
+    /// Starts reading `/clock` on `node` (reliable), on a thread with `rt`.
+    pub fn start(node: &mut Node, rt: RealTimeSettings) -> Self {
+        let ct = topic(
+            node,
+            "/",
+            "clock",
+            "rosgraph_msgs",
+            "Clock",
+            &reliable_qos(),
+        );
+        let sub = node
+            .create_subscription::<brake_msgs::standard::Clock>(&ct, None)
+            .unwrap();
+        let arrivals: Arc<std::sync::Mutex<Vec<Instant>>> = Default::default();
+        let stop = Arc::new(AtomicBool::new(false));
+        let a = arrivals.clone();
+        let thread = reader_thread(
+            sub,
+            stop.clone(),
+            rt,
+            move |_m: brake_msgs::standard::Clock| {
+                a.lock().unwrap().push(Instant::now());
+            },
+        );
+        Self {
+            arrivals,
+            stop,
+            thread,
+        }
+    }
+
+    /// Waits (at most `limit`) until `plant` exited and 200 ms more for its last ticks,
+    /// stops reading and returns the arrivals.
+    pub fn after_exit_of(self, plant: &mut Procs, limit: Duration) -> Vec<Instant> {
+        let t = Instant::now();
+        while t.elapsed() < limit {
+            if let Ok(Some(_)) = plant.0[0].try_wait() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        self.stop.store(true, Ordering::Relaxed);
+        self.thread.join().unwrap();
+        let a = self.arrivals.lock().unwrap().clone();
+        a
+    }
+}
+
+/// Steps per second of arrivals `a` (NaN for fewer than 100).
+#[allow(dead_code)] // rejection_flood does not use it
+pub fn steps_per_second(a: &[Instant]) -> f64 {
+    if a.len() > 100 {
+        (a.len() - 1) as f64 / (a[a.len() - 1] - a[0]).as_secs_f64()
+    } else {
+        f64::NAN
+    }
+}

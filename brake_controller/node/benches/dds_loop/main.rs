@@ -26,12 +26,15 @@
 #[path = "../common/mod.rs"]
 mod common;
 
-use brake_msgs::standard::{Clock, DiagnosticArray};
+use brake_msgs::standard::DiagnosticArray;
 use brake_msgs::ValveCommand;
 use brake_node::ros::{reliable_qos, LoopQos};
 use brake_node::rt::{monotonic_ns, RealTimeSettings, Ticker};
 use brake_test_kit::peer::{self, cpu_share_during, Windows};
-use common::{bench_node, env_f64, pct, reader_thread, rig, send_demand, spawn, topic, PERIOD_NS};
+use common::{
+    bench_node, env_f64, pct, reader_thread, rig, send_demand, spawn, steps_per_second, topic,
+    ClockArrivals, PERIOD_NS,
+};
 use std::collections::HashMap;
 use std::net::UdpSocket;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -178,21 +181,7 @@ fn main() {
     // 2. Lockstep steps per second: the plant is the time master; count its /clock.
     let lockstep_rate = {
         let (_bctx, mut bnode) = bench_node("bench_lockstep");
-        let stop = Arc::new(AtomicBool::new(false));
-        let arrivals: Arc<Mutex<Vec<Instant>>> = Default::default();
-        let ct = topic(
-            &mut bnode,
-            "/",
-            "clock",
-            "rosgraph_msgs",
-            "Clock",
-            &reliable_qos(),
-        );
-        let sub = bnode.create_subscription::<Clock>(&ct, None).unwrap();
-        let a = arrivals.clone();
-        let th = reader_thread(sub, stop.clone(), rt.clone(), move |_m: Clock| {
-            a.lock().unwrap().push(Instant::now());
-        });
+        let clock = ClockArrivals::start(&mut bnode, rt.clone());
         let _c = spawn(
             env!("CARGO_BIN_EXE_brake_controller"),
             &[
@@ -213,22 +202,7 @@ fn main() {
             ],
             &log("lockstep_plant.log"),
         );
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(120) {
-            if let Ok(Some(_)) = plant.0[0].try_wait() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        std::thread::sleep(Duration::from_millis(200));
-        stop.store(true, Ordering::Relaxed);
-        th.join().unwrap();
-        let a = arrivals.lock().unwrap();
-        if a.len() > 100 {
-            (a.len() - 1) as f64 / (a[a.len() - 1] - a[0]).as_secs_f64()
-        } else {
-            f64::NAN
-        }
+        steps_per_second(&clock.after_exit_of(&mut plant, Duration::from_secs(120)))
     };
 
     eprintln!("dds_loop: phase 3. Round trip:");
