@@ -31,6 +31,8 @@ const ERROR: u8 = 2;
 /// 100 periods at 2 kHz, against about 1 ms for the age to pass the margin plus the 5 ms
 /// the command itself takes to the test's node; the rest is for a loaded host.
 const DETECT: Duration = Duration::from_millis(50);
+/// The controller's `node.latency_recover_fraction` (the default).
+const RECOVER: f64 = 0.7;
 
 fn value(v: &str, key: &str) -> Option<f64> {
     v.split(' ')
@@ -161,8 +163,27 @@ fn network_delay_beyond_the_margin_falls_back_then_closes_after_the_heal() {
         // of the pressure before the fault at the same operating point.
         assert!((f_fb - DEMAND).abs() <= 0.03 * DEMAND, "F_S in the fallback {f_fb} N");
         assert!((p_fb - p_before).abs() <= 0.03 * p_before, "p in the fallback {p_fb} Pa vs {p_before} Pa");
-        if was_closed {
-            let closed = closed.unwrap_or_else(|| panic!("never closed again\n{}", logs(&dir)));
+        // The supervisor's p99 of the effective delay over its window, as a share of the
+        // margin, in the statuses from 1 s after the heal (the window free of the fault):
+        // it closes again only below RECOVER. A host that keeps it above (its own pauses,
+        // seen in 1 of 3 runs on the shared 2 cores) rightly keeps the fallback.
+        let after_heal_p99 = s
+            .diagnostics
+            .iter()
+            .filter(|(t, _, _, _)| *t >= t_heal + Duration::from_secs(1))
+            .filter_map(|(_, _, _, v)| Some(value(v, "delay_p99_ms")? / value(v, "delay_margin_ms")?))
+            .fold(f64::NAN, f64::min);
+        if was_closed && closed.is_none() && after_heal_p99 >= RECOVER {
+            println!(
+                "not closed again: the window's p99 after the heal stayed at {after_heal_p99:.2} of the margin or more (recovery below {RECOVER}; loaded host)"
+            );
+        } else if was_closed {
+            let closed = closed.unwrap_or_else(|| {
+                panic!(
+                    "never closed again, though the p99 fell to {after_heal_p99:.2} of the margin\n{}",
+                    logs(&dir)
+                )
+            });
             // The late delays leave the 1 s window 1 s after the heal; 0.5 s for scheduling.
             assert!(
                 closed - t_heal <= Duration::from_millis(1500),
