@@ -16,6 +16,8 @@ Run inside a private network namespace with the plant and controller nodes up
    back restores MODE_HYDROMECHANICAL.
 Prints one line per check and exits non-zero on the first failure.
 """
+import time
+
 import rclpy
 from rclpy.node import Node
 
@@ -73,7 +75,9 @@ def main():
 
     # 4. Effects of live parameter sets on the commands
     cmds = []
-    node.create_subscription(ValveCommand, f"{NS}/valve_command", lambda m: cmds.append(m), 100)
+    # Deep enough for a second of commands: rclpy may fall behind the lockstep loop (about
+    # 4 000 commands/s) on a loaded host, and a keep-last reader then loses the oldest.
+    node.create_subscription(ValveCommand, f"{NS}/valve_command", lambda m: cmds.append(m), 5000)
     spin_until(node, lambda: len(cmds) > 10, TIMEOUT_S, "valve_command samples")
 
     def stamp(m):
@@ -91,32 +95,44 @@ def main():
 
     STEP_N = 2000.0
     WINDOW_S = 0.002
+    MAX_GAP_S = 5e-4  # ten lockstep steps of 50 us (integration.step), one command each
 
     def spool_travel_after_step():
         """Spool travel [m] in the first WINDOW_S of sim time after the controller takes
-        up a step of the demand from DEMAND_N to STEP_N."""
-        settle_at(DEMAND_N)
-        start = len(cmds)
-        msg.force = STEP_N
-        found = {}
+        up a step of the demand from DEMAND_N to STEP_N. The step must be seen between two
+        commands at most MAX_GAP_S apart: the controller's valve_command writer keeps the
+        last 10 samples (2-3 ms of lockstep), so a starved rclpy loses some on a loaded
+        host. Up to 0.5 ms of the 2 ms window unseen changes the travel by at most a
+        quarter, against the factor 7 between the two dampings; a larger gap is measured
+        again, not guessed."""
+        for attempt in range(8):
+            settle_at(DEMAND_N)
+            start = len(cmds) - 1  # the last command before the step: the pair may straddle it
+            msg.force = STEP_N
+            found = {}
 
-        def measured():
-            pub.publish(msg)
-            new = cmds[start:]
-            if "t0" not in found:
-                for prev, m in zip(new, new[1:]):
-                    if m.set_force - prev.set_force > 0.5 * (STEP_N - DEMAND_N):
-                        found["t0"], found["y0"] = stamp(m), prev.spool_position
-                        break
+            def measured():
+                pub.publish(msg)
+                new = cmds[start:]
+                if "t0" not in found:
+                    for prev, m in zip(new, new[1:]):
+                        if m.set_force - prev.set_force > 0.5 * (STEP_N - DEMAND_N):
+                            found["t0"], found["y0"] = stamp(m), prev.spool_position
+                            found["gap"] = stamp(m) - stamp(prev)
+                            break
+                    return False
+                later = [m for m in new if stamp(m) >= found["t0"] + WINDOW_S]
+                if later:
+                    found["travel"] = later[0].spool_position - found["y0"]
+                    return True
                 return False
-            later = [m for m in new if stamp(m) >= found["t0"] + WINDOW_S]
-            if later:
-                found["travel"] = later[0].spool_position - found["y0"]
-                return True
-            return False
 
-        spin_until(node, measured, TIMEOUT_S, "the spool's response to a demand step")
-        return found["travel"]
+            spin_until(node, measured, TIMEOUT_S, "the spool's response to a demand step")
+            if found["gap"] <= MAX_GAP_S:
+                return found["travel"]
+            print(f"damping: attempt {attempt + 1}: commands around the step lost "
+                  f"({found['gap'] * 1e3:.3f} ms between the two seen), measuring again", flush=True)
+        fail("eight demand steps in a row with the commands around the step lost")
 
     set_param("spool.damping", 1650.0)
     fast = spool_travel_after_step()
@@ -132,19 +148,31 @@ def main():
     def modes_after(start):
         return {m.mode for m in cmds[start:]}
 
+    def try_until(predicate, what):
+        """Spins until `predicate()`; fails with `what()` (the modes seen) after TIMEOUT_S."""
+        end = time.monotonic() + TIMEOUT_S
+        while time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if predicate():
+                return
+        fail(what())
+
     set_param("mode", "open_loop")
     start = len(cmds)
     settle_at(DEMAND_N, tolerance=0.05)
-    spin_until(node, lambda: len(cmds) > start + 200, TIMEOUT_S, "commands after the switch")
-    last = cmds[-100:]
-    if {m.mode for m in last} != {ValveCommand.MODE_OPEN_LOOP}:
-        fail(f"modes after mode:=open_loop: {modes_after(start)}")
+
+    def last_modes_are(mode):
+        # The reader may lag the loop by up to its depth: wait until the newest 100
+        # commands all carry the new law, rather than judging a backlog from before the set.
+        return lambda: len(cmds) > start + 200 and {m.mode for m in cmds[-100:]} == {mode}
+
+    try_until(last_modes_are(ValveCommand.MODE_OPEN_LOOP),
+              lambda: f"modes after mode:=open_loop: {modes_after(start)}")
     s = states[-1]
     set_param("mode", "hydromechanical")
     start = len(cmds)
-    spin_until(node, lambda: len(cmds) > start + 200, TIMEOUT_S, "commands after switching back")
-    if {m.mode for m in cmds[-100:]} != {ValveCommand.MODE_HYDROMECHANICAL}:
-        fail(f"modes after mode:=hydromechanical: {modes_after(start)}")
+    try_until(last_modes_are(ValveCommand.MODE_HYDROMECHANICAL),
+              lambda: f"modes after mode:=hydromechanical: {modes_after(start)}")
     print(f"mode: open_loop commands MODE_OPEN_LOOP with F_S = {s.supporting_force:.1f} N, "
           f"back to MODE_HYDROMECHANICAL", flush=True)
 
