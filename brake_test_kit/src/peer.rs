@@ -65,6 +65,14 @@ impl Windows {
     /// `[8024] 2.000  vm:8014 size 32 mean 98.5us min 37.1us 50% 69.0us 90% 133.3us 99% 698.9us max 1988.0us cnt 1918`,
     /// keeping those that end after `skip_until` [s] of its run (the first one holds the
     /// matching). Lines of another shape (participants, CPU, timeouts) are skipped.
+    ///
+    /// ddsperf prints *half* the round trip: its pong listener records `(t_now -
+    /// source_timestamp) / 2`, an estimate of the one-way latency (`process_pong` in
+    /// Cyclone's `src/tools/ddsperf/ddsperf.c`). Each figure is doubled here, so that
+    /// both stacks' windows hold whole round trips. (A scheduler trace agrees: one
+    /// ddsperf round trip spans ping's write, pong's receive thread and ping's receive
+    /// thread, about twice the printed figure; and halved, ddsperf's round trip came out
+    /// shorter than a raw UDP ping-pong on the same loopback.)
     pub fn of_ddsperf(out: &str, skip_until: f64) -> Windows {
         let mut w = Windows::default();
         for line in out.lines() {
@@ -82,7 +90,7 @@ impl Windows {
                 after(key)
                     .and_then(|v| v.strip_suffix("us"))
                     .and_then(|v| v.parse::<f64>().ok())
-                    .map(|us| us * 1e-3)
+                    .map(|half_us| 2.0 * half_us * 1e-3)
             };
             let (Some(p50), Some(p99), Some(max), Some(cnt)) = (
                 ms("50%"),
@@ -258,10 +266,11 @@ mod tests {
         let w = Windows::of_ddsperf(out, 1.0);
         assert_eq!(w.count(), 1918 + 1838);
         assert_eq!(w.p50.len(), 2);
-        assert!((w.p99[0] - 0.698895).abs() < 1e-12);
+        // The printed 698.895 us is half the round trip.
+        assert!((w.p99[0] - 2.0 * 0.698895).abs() < 1e-12);
         // Median of two windows by nearest rank: the upper one (rank 0.5 rounds to 1).
-        assert!((w.median_p50() - 0.069049).abs() < 1e-12);
-        assert!((w.worst_max() - 2.373064).abs() < 1e-12);
+        assert!((w.median_p50() - 2.0 * 0.069049).abs() < 1e-12);
+        assert!((w.worst_max() - 2.0 * 2.373064).abs() < 1e-12);
     }
 
     #[test]

@@ -41,7 +41,83 @@ pub fn enter_private_netns() {
         if let Err(e) = brake_test_kit::netns::install_debian_tool("ddsperf", "cyclonedds-tools") {
             eprintln!("bench: {e}");
         }
+        if std::env::var_os("BRAKE_BENCH_TRACE").is_some() {
+            if let Err(e) = brake_test_kit::netns::install_debian_tool("perf", "linux-perf") {
+                eprintln!("bench: {e}");
+            }
+        }
     });
+}
+
+/// A scheduler trace of one second, `after` from now, on a thread of its own: `perf sched
+/// record -a` into `dir/name.data`, then its `perf sched timehist -w` text into
+/// `dir/name.txt`, whose path the thread returns (an error says what failed). The traced
+/// second is slower than the others (every switch and wake-up is recorded), so a traced
+/// run is for the budget, not for the figures.
+#[allow(dead_code)] // only dds_loop traces
+pub fn sched_trace_later(
+    name: &str,
+    after: Duration,
+    dir: &std::path::Path,
+) -> std::thread::JoinHandle<Result<std::path::PathBuf, String>> {
+    let (data, text) = (
+        dir.join(format!("{name}.data")),
+        dir.join(format!("{name}.txt")),
+    );
+    std::thread::spawn(move || {
+        std::thread::sleep(after);
+        let rec = Command::new("perf")
+            .args(["sched", "record", "-a", "-o"])
+            .arg(&data)
+            .args(["--", "sleep", "1"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .map_err(|e| format!("perf sched record: {e} (linux-perf)"))?;
+        if !rec.success() {
+            return Err(format!("perf sched record exited with {rec}"));
+        }
+        let out = Command::new("perf")
+            .args(["sched", "timehist", "-w", "-i"])
+            .arg(&data)
+            .stderr(Stdio::null())
+            .output()
+            .map_err(|e| format!("perf sched timehist: {e}"))?;
+        std::fs::write(&text, &out.stdout).map_err(|e| format!("{}: {e}", text.display()))?;
+        let _ = std::fs::remove_file(&data);
+        Ok(text)
+    })
+}
+
+/// The round trip's budget from a trace of [`sched_trace_later`]: the table of
+/// `scripts/round_trip_budget.py` (hop by hop, the thread the timer wakes as `start`, the
+/// one that takes the answer as `end`), or why there is none.
+#[allow(dead_code)] // only dds_loop traces
+pub fn round_trip_budget(
+    trace: std::thread::JoinHandle<Result<std::path::PathBuf, String>>,
+    start: &str,
+    end: &str,
+    sides: &str,
+    title: &str,
+) -> String {
+    let text = match trace.join() {
+        Ok(Ok(t)) => t,
+        Ok(Err(e)) => return format!("{title}: no trace: {e}"),
+        Err(_) => return format!("{title}: the trace thread panicked"),
+    };
+    let script = brake_test_kit::ros2_env::repo_root().join("scripts/round_trip_budget.py");
+    match Command::new("python3")
+        .arg(script)
+        .arg(&text)
+        .args([
+            "--start", start, "--end", end, "--sides", sides, "--title", title,
+        ])
+        .output()
+    {
+        Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout).into_owned(),
+        Ok(o) => format!("{title}: {}", String::from_utf8_lossy(&o.stderr).trim()),
+        Err(e) => format!("{title}: python3: {e}"),
+    }
 }
 
 /// The `p` quantile by nearest rank, as the peer's windows are cut
@@ -196,20 +272,25 @@ pub fn reader_thread<M: serde::de::DeserializeOwned + Send + 'static>(
     rt: RealTimeSettings,
     mut f: impl FnMut(M) + Send + 'static,
 ) -> std::thread::JoinHandle<()> {
-    std::thread::spawn(move || {
-        rt.apply_to_current_thread();
-        let mut poll = mio1::Poll::new().unwrap();
-        poll.registry()
-            .register(&mut sub, mio1::Token(0), mio1::Interest::READABLE)
-            .unwrap();
-        let mut events = mio1::Events::with_capacity(4);
-        while !stop.load(Ordering::Relaxed) {
-            let _ = poll.poll(&mut events, Some(Duration::from_millis(50)));
-            while let Ok(Some((m, _))) = sub.take() {
-                f(m);
+    // Named so that a scheduler trace finds the round trip's last hop
+    // (scripts/round_trip_budget.py).
+    std::thread::Builder::new()
+        .name("bench reader".into())
+        .spawn(move || {
+            rt.apply_to_current_thread();
+            let mut poll = mio1::Poll::new().unwrap();
+            poll.registry()
+                .register(&mut sub, mio1::Token(0), mio1::Interest::READABLE)
+                .unwrap();
+            let mut events = mio1::Events::with_capacity(4);
+            while !stop.load(Ordering::Relaxed) {
+                let _ = poll.poll(&mut events, Some(Duration::from_millis(50)));
+                while let Ok(Some((m, _))) = sub.take() {
+                    f(m);
+                }
             }
-        }
-    })
+        })
+        .unwrap()
 }
 
 /// The rig's period: 2 kHz [ns].
@@ -251,41 +332,45 @@ pub fn rig(
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(200));
-    std::thread::spawn(move || {
-        let _keep = (_c, n);
-        rt.apply_to_current_thread();
-        let total = ((seconds + 1.0) * 1e9 / PERIOD_NS as f64) as u64;
-        let warm = (1e9 / PERIOD_NS as f64) as u64;
-        let mut ticker = Ticker::new(PERIOD_NS, brake_node::timing::nanos_of_secs(rt.spin));
-        let mut sent = 0;
-        let mut missed_at_warm = 0;
-        let mut fs = 0.0;
-        for k in 0..total {
-            ticker.wait();
-            if k == warm {
-                missed_at_warm = ticker.missed;
+    // Named: its timer wake-up starts a round trip in a scheduler trace.
+    std::thread::Builder::new()
+        .name("bench rig".into())
+        .spawn(move || {
+            let _keep = (_c, n);
+            rt.apply_to_current_thread();
+            let total = ((seconds + 1.0) * 1e9 / PERIOD_NS as f64) as u64;
+            let warm = (1e9 / PERIOD_NS as f64) as u64;
+            let mut ticker = Ticker::new(PERIOD_NS, brake_node::timing::nanos_of_secs(rt.spin));
+            let mut sent = 0;
+            let mut missed_at_warm = 0;
+            let mut fs = 0.0;
+            for k in 0..total {
+                ticker.wait();
+                if k == warm {
+                    missed_at_warm = ticker.missed;
+                }
+                let s = if wall_stamps {
+                    brake_node::ros::wall_ns()
+                } else {
+                    1_000_000_000 + k as i64 * PERIOD_NS
+                };
+                if k >= warm {
+                    on_send(s);
+                    sent += 1;
+                }
+                // A crude rig so the controller sees a closing loop: F_S follows the demand.
+                fs += 0.0005 * 5.2e6 * 1e-3 * (1570.8 - fs) / 520.0;
+                let _ = fs_pub.publish(SupportingForce {
+                    header: Header {
+                        stamp: stamp(s),
+                        frame_id: String::new(),
+                    },
+                    force: fs,
+                });
             }
-            let s = if wall_stamps {
-                brake_node::ros::wall_ns()
-            } else {
-                1_000_000_000 + k as i64 * PERIOD_NS
-            };
-            if k >= warm {
-                on_send(s);
-                sent += 1;
-            }
-            // A crude rig so the controller sees a closing loop: F_S follows the demand.
-            fs += 0.0005 * 5.2e6 * 1e-3 * (1570.8 - fs) / 520.0;
-            let _ = fs_pub.publish(SupportingForce {
-                header: Header {
-                    stamp: stamp(s),
-                    frame_id: String::new(),
-                },
-                force: fs,
-            });
-        }
-        (ticker.missed - missed_at_warm, sent)
-    })
+            (ticker.missed - missed_at_warm, sent)
+        })
+        .unwrap()
 }
 
 /// Publishes a demand of 1570.8 N on `node` once the controller's reader matched; the

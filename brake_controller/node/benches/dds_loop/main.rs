@@ -83,6 +83,8 @@ fn main() {
     let seconds = env_f64("BRAKE_BENCH_SECONDS", 10.0);
     let fifo = env_f64("BRAKE_BENCH_FIFO", 0.0) as i64;
     let spin = env_f64("BRAKE_BENCH_SPIN", 0.0);
+    // A scheduler trace of one second of the round trip and of ddsperf, for the budget.
+    let trace = std::env::var_os("BRAKE_BENCH_TRACE").is_some() && seconds >= 5.0;
     let lockstep_steps = env_f64("BRAKE_BENCH_LOCKSTEP_STEPS", 5000.0) as u64;
     let loop_qos = match std::env::var("BRAKE_BENCH_QOS").as_deref() {
         Ok("best_effort") => LoopQos::BestEffort,
@@ -207,7 +209,7 @@ fn main() {
 
     eprintln!("dds_loop: phase 3. Round trip:");
     // 3. Round trip: the controller answers each stamp (lockstep), the rig runs at 2 kHz.
-    let (samples, rt_missed, rt_sent, rt_cpu) = {
+    let (samples, rt_missed, rt_sent, rt_cpu, traced_ours) = {
         let (_bctx, mut bnode) = bench_node("bench_roundtrip");
         let _c = spawn(
             env!("CARGO_BIN_EXE_brake_controller"),
@@ -249,18 +251,24 @@ fn main() {
                 s3.lock().unwrap().insert(s, monotonic_ns());
             },
         );
+        // The rig starts sending after its 1 s warm-up and the 0.2 s after matching.
+        let traced =
+            trace.then(|| common::sched_trace_later("roundtrip", Duration::from_secs(3), &logs));
         let ((missed, sent), cpu) = cpu_share_during(_c.0[0].id(), || rig.join().unwrap());
         std::thread::sleep(Duration::from_millis(300));
         stop.store(true, Ordering::Relaxed);
         th.join().unwrap();
         let v = rtts.lock().unwrap().clone();
-        (v, missed, sent, cpu)
+        (v, missed, sent, cpu, traced)
     };
     let mut rtt: Vec<f64> = samples.iter().map(|s| s.1).collect();
     let ours = Windows::of_samples(&samples);
     let answered = rtt.len();
 
     eprintln!("dds_loop: phase 5 (before 4). The peer: ddsperf ping/pong");
+    // ddsperf matches for 1 s before its measured windows.
+    let traced_peer =
+        trace.then(|| common::sched_trace_later("ddsperf", Duration::from_secs(3), &logs));
     let peer = peer::run(seconds, fifo, &logs);
     let (d50, d99, dmax) = (pct(&mut rtt, 0.5), pct(&mut rtt, 0.99), pct(&mut rtt, 1.0));
 
@@ -388,6 +396,30 @@ fn main() {
                 "CPU at 2 kHz [% of one core]: controller {rt_cpu:.1} (round trip) / {realtime_cpu:.1} (real time)"
             );
         }
+    }
+    if let Some(t) = traced_ours {
+        println!(
+            "{}",
+            common::round_trip_budget(
+                t,
+                "bench rig",
+                "bench reader",
+                "bench,brake_controller",
+                "this project, traced"
+            )
+        );
+    }
+    if let Some(t) = traced_peer {
+        println!(
+            "{}",
+            common::round_trip_budget(
+                t,
+                "ddsperf",
+                "recvUC",
+                "ddsperf ping,ddsperf pong",
+                "ddsperf, traced"
+            )
+        );
     }
     println!("\nlockstep (plant + controller, {lockstep_steps} steps): {lockstep_rate:.0} steps/s");
     println!(
