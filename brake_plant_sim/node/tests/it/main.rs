@@ -25,6 +25,7 @@ mod realtime_network_delay;
 mod realtime_plant_loss;
 mod realtime_plant_stopped;
 mod realtime_rig;
+mod realtime_step_response;
 mod rejection_flood;
 mod second_writer;
 mod sim_time;
