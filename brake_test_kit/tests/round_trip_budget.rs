@@ -31,14 +31,30 @@ fn the_budget_attributes_each_hop_of_a_known_trace() {
         .output()
         .expect("python3");
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     // rig: woken at 0, on a CPU from 2 us, wakes loop at 10 us.
-    assert!(text.contains("| 1 | rig (bench) | 2.0 | 8.0 | 0.0 | 10.0 |"), "{text}");
+    assert!(
+        text.contains("| 1 | rig (bench) | 2.0 | 8.0 | 0.0 | 10.0 |"),
+        "{text}"
+    );
     // loop: woken at 10, runs 15-40 us, wakes reader at 35 us.
-    assert!(text.contains("| 2 | loop (node) | 5.0 | 20.0 | 0.0 | 25.0 |"), "{text}");
+    assert!(
+        text.contains("| 2 | loop (node) | 5.0 | 20.0 | 0.0 | 25.0 |"),
+        "{text}"
+    );
     // reader: woken at 35, runs 40-60 us, the end of the round trip.
-    assert!(text.contains("| 3 | reader (bench) | 5.0 | 20.0 | 0.0 | 25.0 |"), "{text}");
+    assert!(
+        text.contains("| 3 | reader (bench) | 5.0 | 20.0 | 0.0 | 25.0 |"),
+        "{text}"
+    );
     assert!(text.contains("**60.0**"), "{text}");
-    assert!(text.contains("1 complete, 0 on other routes, 1 not followed"), "{text}");
+    assert!(
+        text.contains("1 complete, 0 on other routes, 1 not followed"),
+        "{text}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
