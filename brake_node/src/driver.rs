@@ -116,6 +116,34 @@ where
         .map_err(|e| anyhow::anyhow!("{name} loop thread: {e}"))?
 }
 
+/// Runs the synchronous loop `f` on a thread of its own named `name` (a loop thread that
+/// takes from its DDS readers itself, [`crate::polled_readers`]) and awaits its result.
+/// Dropping the returned future (a signal) sets `stop`, which the loop's I/O checks at
+/// every wait, so that it ends within one wait.
+pub async fn run_on_thread<R: Send + 'static>(
+    name: &'static str,
+    stop: Arc<AtomicBool>,
+    f: impl FnOnce() -> anyhow::Result<R> + Send + 'static,
+) -> anyhow::Result<R> {
+    struct StopOnDrop(Arc<AtomicBool>);
+    impl Drop for StopOnDrop {
+        fn drop(&mut self) {
+            self.0.store(true, Ordering::Relaxed);
+        }
+    }
+    let _stop_on_drop = StopOnDrop(stop);
+    let (done_tx, done_rx) = tokio::sync::oneshot::channel();
+    std::thread::Builder::new()
+        .name(name.into())
+        .spawn(move || {
+            let _ = done_tx.send(f());
+        })
+        .map_err(|e| anyhow::anyhow!("starting the {name} thread: {e}"))?;
+    done_rx
+        .await
+        .map_err(|_| anyhow::anyhow!("the {name} thread died"))?
+}
+
 /// Notes a rejected input in `log` with the core's running counts and emits the status it
 /// is due (at most one per (topic, reason) per report interval) wrapped by `wrap`. `false`
 /// when the outputs closed.

@@ -9,6 +9,7 @@ pub mod ingress;
 pub mod input_guard;
 pub mod names;
 pub mod param_tree;
+pub mod polled_readers;
 pub mod ros;
 pub mod ros_args;
 pub mod rt;

@@ -299,6 +299,19 @@ pub enum ControllerInput {
     HeldState(StateSnapshot),
 }
 
+impl brake_node::ros::MalformedInput for ControllerInput {
+    fn malformed(topic: &str, message: String) -> Self {
+        ControllerInput::Malformed {
+            topic: topic.to_string(),
+            message,
+        }
+    }
+
+    fn refused(e: Rejection) -> Self {
+        ControllerInput::Refused(e)
+    }
+}
+
 /// The controller's state after one lockstep step (`brake_msgs/ControllerState`): all
 /// the next step needs, so a restarted controller continues bit-identically.
 #[derive(Debug, Clone, Copy, PartialEq)]

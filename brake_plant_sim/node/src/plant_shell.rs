@@ -2,19 +2,16 @@
 //! `pressure` (sensor_msgs/FluidPressure), `brake_state` and, in lockstep, `/clock`;
 //! subscribes `valve_command`, `friction`, `suspension`. Default namespace `/brake`.
 
-use crate::plant::{
-    run_with_writers, PlantInput, PlantIo, PlantNodeConfig, PlantOutput, TimingMode,
-};
+use crate::plant::{PlantInput, PlantNodeConfig, PlantOutput, TimingMode};
 use brake_msgs::standard::{Clock, FluidPressure};
 use brake_msgs::{
     BrakeState, ControllerState, ForceDemand, Friction, Header, SupportingForce, Suspension, Time,
     ValveCommand,
 };
-use brake_node::ros::{
-    forward, forward_from, reader_qos, wait_for_readers, wall_ns, wanted, writer_qos, RosNode,
-    Wanted,
-};
+use brake_node::polled_readers::PolledReaders;
+use brake_node::ros::{reader_qos, wait_for_readers, wall_ns, wanted, writer_qos, RosNode, Wanted};
 use ros2_client::{Publisher, Subscription};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 const NODE: &str = "brake_plant_sim";
@@ -42,7 +39,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         return Ok(());
     }
     let follow_clock = use_sim_time && cfg.node.mode == TimingMode::RealTime;
-    let inputs = forward_inputs(&mut node, readers, follow_clock, &cfg)?;
+    let inputs = polled_inputs(&mut node, readers, follow_clock, &cfg)?;
     run(node, writers, inputs, cfg, use_sim_time).await
 }
 
@@ -75,7 +72,7 @@ struct Writers {
     failed: [brake_node::ros::SendFailures; 5],
 }
 
-/// The plant's readers (`/clock` is made with the forwarding, only when followed).
+/// The plant's readers (`/clock` is added with the polled readers, only when followed).
 struct Readers {
     valve: Subscription<ValveCommand>,
     friction: Subscription<Friction>,
@@ -155,12 +152,20 @@ impl Writers {
         .collect()
     }
 
-    /// Publishes one output of the core.
-    async fn publish(&self, node: &RosNode, frame: &str, o: PlantOutput) {
+    /// Publishes one output of the core from the loop thread; a status goes to `diagnostics`
+    /// (published by the async side; dropped if its queue is full, never blocking the loop),
+    /// a quarantine verdict to `quarantiner`.
+    fn publish(
+        &self,
+        frame: &str,
+        o: PlantOutput,
+        diagnostics: &tokio::sync::mpsc::Sender<brake_node::diagnostics::Diagnostic>,
+        quarantiner: &brake_node::ros::Quarantiner,
+    ) {
         match o {
             PlantOutput::Clock { stamp_ns } => {
                 let clock = Time::from_nanos(stamp_ns);
-                self.failed[0].note(self.clock.async_publish(Clock { clock }).await);
+                self.failed[0].note(self.clock.publish(Clock { clock }));
             }
             PlantOutput::State {
                 stamp_ns,
@@ -172,22 +177,16 @@ impl Writers {
                     stamp: Time::from_nanos(stamp_ns),
                     frame_id: frame.to_string(),
                 };
-                let r = self
-                    .force
-                    .async_publish(SupportingForce {
-                        header: header.clone(),
-                        force: outputs.supporting_force,
-                    })
-                    .await;
+                let r = self.force.publish(SupportingForce {
+                    header: header.clone(),
+                    force: outputs.supporting_force,
+                });
                 self.failed[1].note(r);
-                let r = self
-                    .pressure
-                    .async_publish(FluidPressure {
-                        header: header.clone(),
-                        fluid_pressure: outputs.pressure,
-                        variance: 0.0,
-                    })
-                    .await;
+                let r = self.pressure.publish(FluidPressure {
+                    header: header.clone(),
+                    fluid_pressure: outputs.pressure,
+                    variance: 0.0,
+                });
                 self.failed[2].note(r);
                 let msg = BrakeState {
                     header,
@@ -206,50 +205,80 @@ impl Writers {
                     suspension_travel: inputs.suspension_travel,
                     arm_length_change: inputs.arm_length_change,
                 };
-                self.failed[3].note(self.state.async_publish(msg).await);
+                self.failed[3].note(self.state.publish(msg));
             }
             PlantOutput::HeldControllerState(m) => {
                 if let Some(p) = &self.held {
-                    self.failed[4].note(p.async_publish(m).await);
+                    self.failed[4].note(p.publish(m));
                 }
             }
-            PlantOutput::Diagnostic(d) => node.diagnose(&d, brake_node::ros::wall_stamp()).await,
-            PlantOutput::Quarantine(q) => node.quarantiner().apply(&q),
+            PlantOutput::Diagnostic(d) => {
+                let _ = diagnostics.try_send(d);
+            }
+            PlantOutput::Quarantine(q) => quarantiner.apply(&q),
         }
     }
 }
 
-/// Pumps the readers (and `/clock` when the plant follows it) into one channel, each behind
-/// its writer check (one writer per topic).
-fn forward_inputs(
+/// The plant loop's [`brake_node::driver::LoopIo`] on DDS: its readers, taken from on the
+/// loop thread, and its writers, written from it.
+struct DdsIo {
+    readers: PolledReaders<PlantInput>,
+    writers: Writers,
+    frame: String,
+    diagnostics: tokio::sync::mpsc::Sender<brake_node::diagnostics::Diagnostic>,
+    quarantiner: brake_node::ros::Quarantiner,
+    /// Set when the node stops on a signal: the loop ends within one wait.
+    stop: Arc<AtomicBool>,
+}
+
+impl brake_node::driver::LoopIo<PlantInput, PlantOutput> for DdsIo {
+    fn wait(&mut self, timeout: std::time::Duration, buf: &mut Vec<PlantInput>) -> bool {
+        !self.stop.load(Ordering::Relaxed) && self.readers.wait(timeout, buf)
+    }
+
+    fn poll(&mut self, buf: &mut Vec<PlantInput>) -> bool {
+        self.wait(std::time::Duration::ZERO, buf)
+    }
+
+    fn emit(&mut self, o: PlantOutput) -> bool {
+        self.writers
+            .publish(&self.frame, o, &self.diagnostics, &self.quarantiner);
+        !self.stop.load(Ordering::Relaxed)
+    }
+}
+
+/// The readers (and `/clock` when the plant follows it) for the loop thread, each behind its
+/// writer check (one writer per topic), every one waking the loop.
+fn polled_inputs(
     node: &mut RosNode,
     readers: Readers,
     follow_clock: bool,
     cfg: &PlantNodeConfig,
-) -> anyhow::Result<tokio::sync::mpsc::Receiver<PlantInput>> {
-    let (tx, rx) = tokio::sync::mpsc::channel::<PlantInput>(1024);
+) -> anyhow::Result<PolledReaders<PlantInput>> {
+    let mut polled = PolledReaders::new()?;
     if let Some(sub) = readers.demand {
         let check = node.writer_check::<ForceDemand>("force_demand", false, None);
-        forward_from(
+        polled.add(
             sub,
             "force_demand",
             check,
-            tx.clone(),
+            true,
             |m: ForceDemand, writer| PlantInput::Demand {
                 writer,
                 stamp_ns: m.header.stamp.as_nanos(),
                 force: m.force,
             },
-        );
+        )?;
     }
     if follow_clock {
         let clock_sub = node.subscription::<Clock>("/clock", &reader_qos(cfg.node.mode))?;
         let check = node.writer_check::<Clock>("/clock", true, None);
-        forward(clock_sub, "/clock", check, tx.clone(), |m: Clock| {
+        polled.add(clock_sub, "/clock", check, true, |m: Clock, _| {
             PlantInput::Clock {
                 stamp_ns: m.clock.as_nanos(),
             }
-        });
+        })?;
     }
     // A SIGKILLed node stays in discovery for its lease (5 s by default): in real time its restarted
     // successor takes a one-writer topic once the old writer was silent for the watchdog
@@ -270,77 +299,78 @@ fn forward_inputs(
     if let Some(sub) = readers.controller_state {
         let check =
             controller_writer(node.writer_check::<ControllerState>("controller_state", true, None));
-        forward(
-            sub,
-            "controller_state",
-            check,
-            tx.clone(),
-            PlantInput::ControllerState,
-        );
+        polled.add(sub, "controller_state", check, true, |m, _| {
+            PlantInput::ControllerState(m)
+        })?;
     }
     let check = controller_writer(node.writer_check::<ValveCommand>("valve_command", true, None));
-    forward(
+    polled.add(
         readers.valve,
         "valve_command",
         check,
-        tx.clone(),
-        |m: ValveCommand| PlantInput::Valve {
+        true,
+        |m: ValveCommand, _| PlantInput::Valve {
             stamp_ns: m.header.stamp.as_nanos(),
             spool_position: m.spool_position,
         },
-    );
+    )?;
     let check = one_writer(node.writer_check::<Friction>("friction", true, None));
-    forward(
+    polled.add(
         readers.friction,
         "friction",
         check,
-        tx.clone(),
-        |m: Friction| PlantInput::Friction {
+        true,
+        |m: Friction, _| PlantInput::Friction {
             stamp_ns: m.header.stamp.as_nanos(),
             friction_coefficient: m.friction_coefficient,
         },
-    );
+    )?;
     let check = one_writer(node.writer_check::<Suspension>("suspension", true, None));
-    forward(
+    polled.add(
         readers.suspension,
         "suspension",
         check,
-        tx,
-        |m: Suspension| PlantInput::Suspension {
+        true,
+        |m: Suspension, _| PlantInput::Suspension {
             stamp_ns: m.header.stamp.as_nanos(),
             suspension_travel: m.suspension_travel,
             arm_length_change: m.arm_length_change,
         },
-    );
-    Ok(rx)
+    )?;
+    Ok(polled)
 }
 
-/// Run and summary: the core on `inputs` with a task publishing its outputs, until the
-/// duration is run (then `node.at_end`) or a signal; the summary is logged and written to
+/// Run and summary: the core on its own thread, taking from `readers` and writing to
+/// `writers` itself (only `/diagnostics` goes through the async side), until the duration
+/// is run (then `node.at_end`) or a signal; the summary is logged and written to
 /// `node.summary_file`.
 async fn run(
     node: RosNode,
     writers: Writers,
-    inputs: tokio::sync::mpsc::Receiver<PlantInput>,
+    readers: PolledReaders<PlantInput>,
     cfg: PlantNodeConfig,
     use_sim_time: bool,
 ) -> anyhow::Result<()> {
     let frame = node.namespace.trim_start_matches('/').to_string();
     // Who the lockstep loop waits on, for its stall report.
     let writers_of = Some(node.writer_lookup());
+    let (diag_tx, mut diag_rx) = tokio::sync::mpsc::channel(256);
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut io = DdsIo {
+        readers,
+        writers,
+        frame,
+        diagnostics: diag_tx,
+        quarantiner: node.quarantiner(),
+        stop: stop.clone(),
+    };
     let node = Arc::new(node);
-    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<PlantOutput>(1024);
-    let publisher_node = node.clone();
+    let diag_node = node.clone();
     let publisher = tokio::spawn(async move {
-        while let Some(o) = out_rx.recv().await {
-            writers.publish(&publisher_node, &frame, o).await;
+        while let Some(d) = diag_rx.recv().await {
+            diag_node.diagnose(&d, brake_node::ros::wall_stamp()).await;
         }
     });
-    let io = PlantIo {
-        inputs,
-        outputs: out_tx,
-        wall_clock: wall_ns,
-    };
     tracing::info!(mode = ?cfg.node.mode, step = cfg.integration.step, substeps = cfg.integration.substeps, "plant running");
     let lockstep = cfg.node.mode == TimingMode::Lockstep;
     let at_end = cfg.node.at_end;
@@ -349,7 +379,9 @@ async fn run(
         NODE,
         node,
         publisher,
-        run_with_writers(cfg, io, use_sim_time, writers_of),
+        brake_node::driver::run_on_thread("plant loop", stop, move || {
+            crate::plant::drive(cfg, &mut io, wall_ns, use_sim_time, writers_of)
+        }),
         at_end,
         |s| {
             tracing::info!(
