@@ -83,6 +83,16 @@ impl<I, O> LoopIo<I, O> for ChannelIo<I, O> {
     }
 }
 
+/// Sets its flag when dropped: how a loop learns that whoever awaited it gave up (a
+/// signal dropped the node's core future).
+struct StopOnDrop(Arc<AtomicBool>);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
 /// Runs the synchronous loop `f` on a blocking thread of the current runtime with a
 /// [`ChannelIo`] on `inputs` and `outputs`: how each node's async `run` drives its core.
 /// Dropping the returned future tells the loop to stop (see [`ChannelIo::stop`]).
@@ -97,12 +107,6 @@ where
     O: Send + 'static,
     R: Send + 'static,
 {
-    struct StopOnDrop(Arc<AtomicBool>);
-    impl Drop for StopOnDrop {
-        fn drop(&mut self) {
-            self.0.store(true, Ordering::Relaxed);
-        }
-    }
     let stop = Arc::new(AtomicBool::new(false));
     let _stop_on_drop = StopOnDrop(stop.clone());
     let mut io = ChannelIo {
@@ -125,12 +129,6 @@ pub async fn run_on_thread<R: Send + 'static>(
     stop: Arc<AtomicBool>,
     f: impl FnOnce() -> anyhow::Result<R> + Send + 'static,
 ) -> anyhow::Result<R> {
-    struct StopOnDrop(Arc<AtomicBool>);
-    impl Drop for StopOnDrop {
-        fn drop(&mut self) {
-            self.0.store(true, Ordering::Relaxed);
-        }
-    }
     let _stop_on_drop = StopOnDrop(stop);
     let (done_tx, done_rx) = tokio::sync::oneshot::channel();
     std::thread::Builder::new()
