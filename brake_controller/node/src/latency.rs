@@ -261,6 +261,13 @@ impl LatencySupervisor {
         WindowStats::of(self.ring.iter().map(|s| s.delay).collect())
     }
 
+    /// p50/p99/max of the effective delay as a share of the margin at each tick [1]: the
+    /// quantity the state is judged on. It differs from `delay_stats().p99 / margin()` when
+    /// the margin moved within the window (it follows the friction estimate).
+    pub fn share_stats(&self) -> WindowStats {
+        WindowStats::of(self.ring.iter().map(|s| s.ratio).collect())
+    }
+
     /// p50/p99/max of the feedback age [s] over the window.
     pub fn age_stats(&self) -> WindowStats {
         WindowStats::of(self.ring.iter().map(|s| s.age).collect())
@@ -428,6 +435,55 @@ mod tests {
             (s.margin().unwrap() - m45).abs() < 0.1e-3,
             "{:?}",
             s.estimate
+        );
+    }
+
+    /// The reported share of the margin is what the state is judged on, also when the
+    /// margin moved within the window: at 100 bar, a fault at mu 0.45 (margin 1.29 ms)
+    /// falls back; mu back to 0.38 (margin 4.73 ms) while the fault samples are still in
+    /// the window: the state holds on the old ticks' shares, which `share_stats` reports
+    /// and the delay p99 over today's margin (the window's delays against 4.73 ms) hides.
+    #[test]
+    fn the_reported_share_is_the_one_the_state_is_judged_on() {
+        let l = limits();
+        let law = ControllerParams::default();
+        let demand = 100e5 * std::f64::consts::PI * 0.01 * 0.01;
+        let mut s = LatencySupervisor::new(law, l, 0.38);
+        let period = 0.5e-3;
+        let mut k = 0i64;
+        let mut tick = |s: &mut LatencySupervisor, age: f64, mu: f64| {
+            s.observe(age, period, k * 500_000, demand, Some(mu));
+            k += 1;
+        };
+        for _ in 0..2000 {
+            tick(&mut s, 0.2e-3, 0.45);
+        }
+        assert_eq!(s.state, LatencyState::Normal);
+        // 1.5 ms of age for 0.1 s: 1.3 x the margin at mu 0.45.
+        for _ in 0..200 {
+            tick(&mut s, 1.5e-3, 0.45);
+        }
+        assert_eq!(s.state, LatencyState::Fallback);
+        // mu back to 0.38 and quiet delays: 0.4 s later the fault (10 % of the window) is
+        // still in it.
+        for _ in 0..800 {
+            tick(&mut s, 0.2e-3, 0.38);
+        }
+        assert_eq!(s.state, LatencyState::Fallback);
+        let share = s.share_stats().p99;
+        let over_today = s.delay_stats().p99 / s.margin().unwrap();
+        assert!(share >= l.recover, "share {share}");
+        assert!(over_today < l.recover, "delay p99 / margin {over_today}");
+        // Once the fault left the window, both agree and the loop is closed.
+        for _ in 0..2000 {
+            tick(&mut s, 0.2e-3, 0.38);
+        }
+        assert_eq!(s.state, LatencyState::Normal);
+        let share = s.share_stats().p99;
+        let over_today = s.delay_stats().p99 / s.margin().unwrap();
+        assert!(
+            (share - over_today).abs() < 1e-9 && share < l.warn,
+            "{share} {over_today}"
         );
     }
 

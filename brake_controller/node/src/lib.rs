@@ -1193,9 +1193,10 @@ impl State {
                 latency::LatencyState::Fallback => parts.push((
                     Level::Error,
                     format!(
-                        "feedback delay too close to the delay margin (p99 {} ms of {} ms over the last {} s): holding the feedforward spool position",
+                        "feedback delay too close to the delay margin (p99 {} ms of {} ms, {:.2} of the margin at each tick, over the last {} s): holding the feedforward spool position",
                         ms(d.p99),
                         ms(margin),
+                        s.share_stats().p99,
                         self.cfg.node.latency_window
                     ),
                 )),
@@ -1239,6 +1240,11 @@ impl State {
                 ("delay_p50_ms".into(), ms(d.p50)),
                 ("delay_p99_ms".into(), ms(d.p99)),
                 ("delay_max_ms".into(), ms(d.max)),
+                // What the latency state is judged on (thresholds node.latency_*_fraction).
+                (
+                    "delay_p99_share_of_margin".into(),
+                    format!("{:.3}", s.share_stats().p99),
+                ),
                 ("feedback_age_p50_ms".into(), ms(a.p50)),
                 ("feedback_age_p99_ms".into(), ms(a.p99)),
                 ("feedback_age_max_ms".into(), ms(a.max)),

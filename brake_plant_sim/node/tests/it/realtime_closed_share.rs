@@ -55,7 +55,10 @@ fn run(rate: Rate) {
         let (n, closed) = s.mode_count(from, to, ValveCommand::MODE_HYDROMECHANICAL);
         assert!(n > 1000, "{n} commands in 5 s at {rate:?}\n{}", logs(&dir));
         let share = closed as f64 / n as f64;
-        // (level, message, p99 / margin, last effective delay / margin) of the statuses.
+        // (level, message, p99 of the delay's share of the margin, last effective delay /
+        // margin) of the statuses. The share is taken at each tick's margin, which follows
+        // the friction estimate: the window's delay p99 over today's margin is not what
+        // the supervisor decided on (it differed by 8 % in a CI run, 0.65 against 0.7).
         let statuses: Vec<(u8, String, f64, f64)> = s
             .diagnostics
             .iter()
@@ -65,7 +68,7 @@ fn run(rate: Rate) {
                 Some((
                     *l,
                     m.clone(),
-                    value(v, "delay_p99_ms")? / margin,
+                    value(v, "delay_p99_share_of_margin")?,
                     value(v, "feedback_delay_ms")? / margin,
                 ))
             })
@@ -73,7 +76,7 @@ fn run(rate: Rate) {
         let worst = statuses.iter().map(|s| s.2).fold(0.0, f64::max);
         let best = statuses.iter().map(|s| s.2).fold(f64::INFINITY, f64::min);
         println!(
-            "{rate:?}: {closed} of {n} commands closed-loop in 5 s ({:.1} %); p99 / margin of the {} statuses {best:.2} .. {worst:.2}",
+            "{rate:?}: {closed} of {n} commands closed-loop in 5 s ({:.1} %); p99 share of the margin in the {} statuses {best:.2} .. {worst:.2}",
             100.0 * share,
             statuses.len(),
         );

@@ -164,14 +164,14 @@ fn network_delay_beyond_the_margin_falls_back_then_closes_after_the_heal() {
         assert!((f_fb - DEMAND).abs() <= 0.03 * DEMAND, "F_S in the fallback {f_fb} N");
         assert!((p_fb - p_before).abs() <= 0.03 * p_before, "p in the fallback {p_fb} Pa vs {p_before} Pa");
         // The supervisor's p99 of the effective delay over its window, as a share of the
-        // margin, in the statuses from 1 s after the heal (the window free of the fault):
+        // margin at each tick (what it decides on), in the statuses from 1 s after the heal (the window free of the fault):
         // it closes again only below RECOVER. A host that keeps it above (its own pauses,
         // seen in 1 of 3 runs on the shared 2 cores) rightly keeps the fallback.
         let after_heal_p99 = s
             .diagnostics
             .iter()
             .filter(|(t, _, _, _)| *t >= t_heal + Duration::from_secs(1))
-            .filter_map(|(_, _, _, v)| Some(value(v, "delay_p99_ms")? / value(v, "delay_margin_ms")?))
+            .filter_map(|(_, _, _, v)| value(v, "delay_p99_share_of_margin"))
             .fold(f64::NAN, f64::min);
         if was_closed && closed.is_none() && after_heal_p99 >= RECOVER {
             println!(

@@ -177,6 +177,7 @@ fn real_time_with_its_defaults_follows_a_demand_step_within_two_percent() {
             "delay_max_ms",
             "feedback_age_p99_ms",
             "delay_margin_ms",
+            "delay_p99_share_of_margin",
         ] {
             let v = value(&values, key);
             assert!(
