@@ -8,8 +8,9 @@
 use brake_test_kit::netns::sibling_binary;
 use std::process::Command;
 
-const BINARIES: [&str; 7] = [
+const BINARIES: [&str; 8] = [
     "brake_plant_sim",
+    "brake_unit",
     "brake_controller",
     "brake_disturbance",
     "brake_recorder",

@@ -210,7 +210,8 @@ fn report_run(
 }
 
 /// The nodes `brake_launch node <name>` runs.
-const NODES: &str = "brake_plant_sim, brake_controller, brake_disturbance, brake_recorder";
+const NODES: &str =
+    "brake_plant_sim, brake_unit, brake_controller, brake_disturbance, brake_recorder";
 
 /// `brake_launch node <name> [--ros-args ...]`: runs one node in this process, as the
 /// launcher spawns them.
@@ -230,6 +231,7 @@ fn node(argv: &[String]) -> ExitCode {
             ExitCode::SUCCESS
         }
         "brake_plant_sim" => brake_plant_sim_node::plant_shell::node_main(args),
+        "brake_unit" => brake_plant_sim_node::plant_shell::unit_main(args),
         "brake_disturbance" => brake_disturbance::shell::node_main(args),
         "brake_controller" => brake_controller_node::shell::node_main(args),
         "brake_recorder" => brake_recorder::shell::node_main(args),

@@ -6,3 +6,4 @@
 pub mod fallback;
 pub mod plant;
 pub mod plant_shell;
+pub mod unit;

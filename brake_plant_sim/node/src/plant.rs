@@ -312,6 +312,9 @@ struct Inputs {
     command_at: Option<i64>,
     /// The last valid demand [N] and when it was received (plant time [ns]).
     latest_demand: Option<(i64, f64)>,
+    /// The step time the last valid demand applies from [ns]: its stamp, or its receipt
+    /// for a demand stamped zero (a composed unit in lockstep waits on it).
+    demand_stamp: i64,
     max_demand: f64,
     mu: (i64, f64),
     geometry: (i64, f64, f64),
@@ -339,6 +342,7 @@ impl Inputs {
             y: (i64::MIN, 0.0),
             command_at: None,
             latest_demand: None,
+            demand_stamp: i64::MIN,
             max_demand: crate::fallback::fallback_params(
                 &cfg.plant_params(),
                 cfg.node.initial_friction_coefficient,
@@ -427,6 +431,10 @@ impl Inputs {
                 let f = self.demand.record_from(writer, used, r)?;
                 let at = now_ns.unwrap_or(stamp_ns);
                 self.latest_demand = Some((at, crate::fallback::effective_demand(f)));
+                self.demand_stamp = match used {
+                    StampUse::Stamped(_) => stamp_ns,
+                    _ => at,
+                };
             }
             // Time, not a sample: the real-time loop consumes it before `accept`.
             PlantInput::Clock { .. } => {}
@@ -497,7 +505,42 @@ pub struct PlantCore {
     /// Lockstep: times a step's outputs were sent again, waiting for the disturbance and
     /// for the command.
     resends: (u64, u64),
+    /// A composed unit's valve, stepped with the plant; `None`: the split plant, whose
+    /// spool position comes on `valve_command`.
+    composed: Option<Composed>,
 }
+
+/// The valve of a composed unit (`brake_unit`): the hydromechanical law stepped in-process
+/// with the plant as one coupled model, as the paper simulated it.
+#[derive(Debug, Clone)]
+pub struct InProcessValve {
+    pub law: brake_controller::valve::ControllerParams,
+    /// Lockstep: each step waits for a `force_demand` stamped with it.
+    pub wait_for_demand: bool,
+    /// Exchange periods between two published states (at least 1).
+    pub publish_every: u64,
+}
+
+struct Composed {
+    lp: brake_controller::closed_loop::BrakeLoop,
+    spool: brake_controller::valve::SpoolState,
+    wait_for_demand: bool,
+    publish_every: u64,
+    /// Demand held with the inputs of the last publish [N].
+    demand: f64,
+    /// Whether the last publish's linkage pose was in range (else the neutral pose is
+    /// stepped with, as the split plant does).
+    pose_in_range: bool,
+    /// Step count at which the next state goes out.
+    next_publish: u64,
+    emergency_demand: f64,
+    deadman_ns: Option<i64>,
+    /// Time of the first publish [ns]: a demand never received counts from it.
+    started_ns: Option<i64>,
+}
+
+/// Why a composed unit stopped stepping.
+pub type StepError = brake_controller::closed_loop::SimError;
 
 impl PlantCore {
     pub fn new(cfg: &PlantNodeConfig) -> Result<Self, ParamError> {
@@ -522,7 +565,69 @@ impl PlantCore {
                 &cfg.plant_params(),
                 cfg.node.initial_friction_coefficient,
             )?,
+            composed: None,
         })
+    }
+
+    /// A composed unit: the plant of `cfg` with `valve` stepped in-process.
+    pub fn composed(cfg: &PlantNodeConfig, valve: InProcessValve) -> Result<Self, ParamError> {
+        let mut core = Self::new(cfg)?;
+        core.composed = Some(Composed {
+            lp: brake_controller::closed_loop::BrakeLoop::new(cfg.plant_params(), valve.law)?,
+            spool: Default::default(),
+            wait_for_demand: valve.wait_for_demand,
+            publish_every: valve.publish_every.max(1),
+            demand: 0.0,
+            pose_in_range: true,
+            next_publish: 0,
+            emergency_demand: cfg.node.emergency_demand,
+            deadman_ns: (cfg.node.demand_deadman > 0.0)
+                .then(|| brake_node::timing::nanos_of_secs(cfg.node.demand_deadman)),
+            started_ns: None,
+        });
+        Ok(core)
+    }
+
+    /// Whether this core is a composed unit (valve in-process).
+    pub fn is_composed(&self) -> bool {
+        self.composed.is_some()
+    }
+
+    /// Whether a composed unit has what its step at `t_ns` waits for: the demand stamped
+    /// with it (with `unit.wait_for_demand`), and the disturbance (with
+    /// `node.wait_for_disturbance`, `wait_disturbance`).
+    pub fn has_unit_inputs_of(&self, t_ns: i64, wait_disturbance: bool) -> bool {
+        let demand = self
+            .composed
+            .as_ref()
+            .is_none_or(|c| !c.wait_for_demand || self.inputs.demand_stamp >= t_ns);
+        demand && (!wait_disturbance || self.has_disturbance_of(t_ns))
+    }
+
+    /// A composed unit: whether the state of this step goes out (every
+    /// `unit.publish_rate`); the split plant publishes every step.
+    pub fn publish_due(&mut self) -> bool {
+        let k = self.k;
+        match self.composed.as_mut() {
+            None => true,
+            Some(c) if k >= c.next_publish => {
+                c.next_publish = (k / c.publish_every + 1) * c.publish_every;
+                true
+            }
+            Some(_) => false,
+        }
+    }
+
+    /// The demand a composed unit acts on at `t_ns`: the latest valid one (0 before any),
+    /// or `node.emergency_demand` once `node.demand_deadman` has passed without one
+    /// (never received: since the first publish).
+    fn unit_demand(&self, t_ns: i64, c: &Composed) -> f64 {
+        let latest = self.inputs.latest_demand;
+        let since = t_ns.saturating_sub(latest.map_or(c.started_ns.unwrap_or(t_ns), |l| l.0));
+        match c.deadman_ns {
+            Some(d) if since > d => c.emergency_demand,
+            _ => latest.map_or(0.0, |l| l.1),
+        }
     }
 
     /// Real time, after [`PlantCore::publish`] at `t_ns` and before [`PlantCore::step`]
@@ -586,15 +691,28 @@ impl PlantCore {
     /// the neutral pose used.
     pub fn publish(&mut self, t_ns: i64) -> Result<PlantOutput, LinkageError> {
         let (dy, dx) = (self.inputs.geometry.1, self.inputs.geometry.2);
+        let mut in_range = true;
         let pose = match self.plant.pose(dy, dx) {
             Ok(p) => p,
             Err(e) => {
                 tracing::error!("linkage: {e}");
+                in_range = false;
                 self.plant.pose(0.0, 0.0)?
             }
         };
+        let spool_position = match self.composed.take() {
+            Some(mut c) => {
+                c.started_ns.get_or_insert(t_ns);
+                c.demand = self.unit_demand(t_ns, &c);
+                c.pose_in_range = in_range;
+                let y = c.spool.position;
+                self.composed = Some(c);
+                y
+            }
+            None => self.inputs.y.1,
+        };
         let u = PlantInputs {
-            spool_position: self.inputs.y.1,
+            spool_position,
             friction_coefficient: self.inputs.mu.1,
             suspension_travel: dy,
             arm_length_change: dx,
@@ -614,15 +732,48 @@ impl PlantCore {
     /// Integrates `periods` RK4 steps from the state last published, with the inputs held
     /// then and the spool position of the latest command (in lockstep: the answer to that
     /// step). Nothing before the first [`PlantCore::publish`].
-    pub fn step(&mut self, periods: i64) {
+    ///
+    /// A composed unit integrates plant and valve together (the coupled model of
+    /// `brake_controller::closed_loop`, step for step what its `run_scenario` does) with
+    /// the demand held at the publish; it fails only when that model diverges.
+    pub fn step(&mut self, periods: i64) -> Result<(), StepError> {
         let Some((mut u, pose)) = self.held else {
-            return;
+            return Ok(());
         };
+        if let Some(c) = self.composed.as_mut() {
+            let (dy, dx) = if c.pose_in_range {
+                (u.suspension_travel, u.arm_length_change)
+            } else {
+                (0.0, 0.0)
+            };
+            let inputs = brake_controller::closed_loop::LoopInputs {
+                demand: c.demand,
+                friction_coefficient: u.friction_coefficient,
+                suspension_travel: dy,
+                arm_length_change: dx,
+                drive_torque: u.drive_torque,
+            };
+            let dt = self.plant.params().integration.step;
+            for _ in 0..periods {
+                let s = brake_controller::closed_loop::LoopState {
+                    time: self.k as f64 * dt,
+                    step_index: self.k,
+                    spool: c.spool,
+                    plant: self.state,
+                };
+                let next = c.lp.step(&s, &inputs)?;
+                c.spool = next.spool;
+                self.state = next.plant;
+                self.k += 1;
+            }
+            return Ok(());
+        }
         u.spool_position = self.inputs.y.1;
         for _ in 0..periods {
             self.state = self.plant.step(&self.state, &u, &pose);
             self.k += 1;
         }
+        Ok(())
     }
 
     /// Steps integrated so far.
@@ -935,7 +1086,49 @@ pub fn drive(
     use_sim_time: bool,
     writers: WritersOf,
 ) -> anyhow::Result<PlantSummary> {
-    let mut core = PlantCore::new(&cfg)?;
+    let core = PlantCore::new(&cfg)?;
+    drive_core(cfg, core, io, wall_clock, use_sim_time, writers)
+}
+
+/// [`drive`] for a composed unit: the plant of `cfg` with `valve` in-process.
+pub fn drive_unit(
+    cfg: PlantNodeConfig,
+    valve: InProcessValve,
+    io: &mut PlantLoopIo<'_>,
+    wall_clock: fn() -> i64,
+    use_sim_time: bool,
+    writers: WritersOf,
+) -> anyhow::Result<PlantSummary> {
+    let core = PlantCore::composed(&cfg, valve)?;
+    drive_core(cfg, core, io, wall_clock, use_sim_time, writers)
+}
+
+/// [`run_with_clock`] for a composed unit (tests drive it on channels).
+pub async fn run_unit(
+    cfg: PlantNodeConfig,
+    valve: InProcessValve,
+    io: PlantIo,
+    use_sim_time: bool,
+) -> anyhow::Result<PlantSummary> {
+    let PlantIo {
+        inputs,
+        outputs,
+        wall_clock,
+    } = io;
+    brake_node::driver::run_on_channels("unit", inputs, outputs, move |io| {
+        drive_unit(cfg, valve, io, wall_clock, use_sim_time, None)
+    })
+    .await
+}
+
+fn drive_core(
+    cfg: PlantNodeConfig,
+    mut core: PlantCore,
+    io: &mut PlantLoopIo<'_>,
+    wall_clock: fn() -> i64,
+    use_sim_time: bool,
+    writers: WritersOf,
+) -> anyhow::Result<PlantSummary> {
     match cfg.node.mode {
         TimingMode::Lockstep => lockstep(&cfg, &mut core, io, &writers)?,
         TimingMode::RealTime => real_time(&cfg, &mut core, io, wall_clock, use_sim_time)?,
@@ -970,6 +1163,12 @@ fn lockstep(
         }
         let tick = PlantOutput::Clock { stamp_ns: t_ns };
         emit(io, tick.clone())?;
+        if core.is_composed() {
+            if !composed_lockstep_step(cfg, core, io, writers, &mut pacing, t_ns, tick)? {
+                return Ok(());
+            }
+            continue;
+        }
         if cfg.node.wait_for_disturbance {
             let at = Awaited {
                 t_ns,
@@ -1017,8 +1216,47 @@ fn lockstep(
         )? {
             return Ok(());
         }
-        core.step(1);
+        core.step(1)?;
     }
+}
+
+/// One lockstep step of a composed unit at `t_ns`, its `tick` sent: waits for what the
+/// step needs (disturbance, demand), publishes when due and integrates plant and valve.
+/// `false` when the inputs closed.
+fn composed_lockstep_step(
+    cfg: &PlantNodeConfig,
+    core: &mut PlantCore,
+    io: &mut PlantLoopIo<'_>,
+    writers: &WritersOf,
+    pacing: &mut Pacing,
+    t_ns: i64,
+    tick: PlantOutput,
+) -> anyhow::Result<bool> {
+    let disturbance = cfg.node.wait_for_disturbance;
+    let demand = core.composed.as_ref().is_some_and(|c| c.wait_for_demand);
+    let (what, topics): (&str, &[&str]) = match (disturbance, demand) {
+        (true, true) => (
+            "friction, suspension and force_demand",
+            &["friction", "suspension", "force_demand"],
+        ),
+        (true, false) => ("friction and suspension", &["friction", "suspension"]),
+        (false, true) => ("force_demand", &["force_demand"]),
+        (false, false) => ("", &[]),
+    };
+    if disturbance || demand {
+        let at = Awaited { t_ns, what, topics };
+        let ready = |c: &PlantCore| c.has_unit_inputs_of(t_ns, disturbance);
+        let again = std::slice::from_ref(&tick);
+        if !wait_for(core, io, at, ready, again, pacing, writers)? {
+            return Ok(false);
+        }
+    }
+    let published = core.publish(t_ns)?;
+    if core.publish_due() {
+        emit(io, published)?;
+    }
+    core.step(1)?;
+    Ok(true)
 }
 
 /// How long a sim-time wait for `/clock` lasts before the loop looks again.
@@ -1069,12 +1307,17 @@ fn real_time(
             }
         }
         let published = core.publish(t_ns)?;
-        emit(io, published)?;
-        let periods = periods.clamp(1, 10_000);
-        for d in core.supervise(t_ns, periods) {
-            emit(io, PlantOutput::Diagnostic(d))?;
+        if core.publish_due() {
+            emit(io, published)?;
         }
-        core.step(periods);
+        let periods = periods.clamp(1, 10_000);
+        // The watchdog stands in for a rig's valve driver; a composed unit has its valve.
+        if !core.is_composed() {
+            for d in core.supervise(t_ns, periods) {
+                emit(io, PlantOutput::Diagnostic(d))?;
+            }
+        }
+        core.step(periods)?;
     }
     if let Some(e) = failed {
         return Err(e);
@@ -1169,10 +1412,10 @@ mod core_tests {
             c.accept(valve(0, 1e-3), Some(0)).unwrap();
         }
         once.publish(0).unwrap();
-        once.step(3);
+        once.step(3).unwrap();
         for k in 0..3 {
             thrice.publish(k * dt).unwrap();
-            thrice.step(1);
+            thrice.step(1).unwrap();
         }
         assert_eq!(once.steps(), 3);
         assert_eq!(once.state, thrice.state, "bit-identical integration");
@@ -1182,14 +1425,14 @@ mod core_tests {
     fn the_step_integrates_the_command_answering_the_published_outputs() {
         let cfg = PlantNodeConfig::default();
         let mut core = PlantCore::new(&cfg).unwrap();
-        core.step(1);
+        core.step(1).unwrap();
         assert_eq!(core.steps(), 0, "nothing to integrate before a publish");
         core.publish(0).unwrap();
         assert!(!core.has_command_of(0));
         core.accept(valve(0, 2e-3), Some(0)).unwrap();
         assert!(core.has_command_of(0));
         let before = core.state;
-        core.step(1);
+        core.step(1).unwrap();
         assert_ne!(core.state, before);
         // A command outside the spool stroke is refused and counted; the state is kept.
         let e = core.accept(valve(nanos(&cfg), 1.0), Some(nanos(&cfg)));

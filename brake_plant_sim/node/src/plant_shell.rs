@@ -1,6 +1,9 @@
 //! `brake_plant_sim`: the brake plant as a ROS 2 node. Publishes `supporting_force`,
 //! `pressure` (sensor_msgs/FluidPressure), `brake_state` and, in lockstep, `/clock`;
 //! subscribes `valve_command`, `friction`, `suspension`. Default namespace `/brake`.
+//!
+//! The same shell runs `brake_unit`, the composed unit ([`crate::unit`]): the plant with
+//! its valve in-process, subscribing `force_demand` instead of `valve_command`.
 
 use crate::plant::{PlantInput, PlantNodeConfig, PlantOutput, TimingMode};
 use brake_msgs::standard::{Clock, FluidPressure};
@@ -15,14 +18,31 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 const NODE: &str = "brake_plant_sim";
+const UNIT_NODE: &str = "brake_unit";
 
 /// Runs the node with the process arguments `args` (program name first).
 pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
     if let Some(code) = brake_node::cli::answer::<PlantNodeConfig>(&USAGE, &args) {
         return code;
     }
-    brake_node::ros::run_node(NODE, main_inner(args))
+    brake_node::ros::run_node(NODE, main_inner(args, false))
 }
+
+/// Runs the composed unit with the process arguments `args` (program name first).
+pub fn unit_main(args: Vec<String>) -> std::process::ExitCode {
+    if let Some(code) = brake_node::cli::answer::<crate::unit::UnitNodeConfig>(&UNIT_USAGE, &args) {
+        return code;
+    }
+    brake_node::ros::run_node(UNIT_NODE, main_inner(args, true))
+}
+
+/// What `brake_unit --help` says.
+pub const UNIT_USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
+    name: UNIT_NODE,
+    version: env!("CARGO_PKG_VERSION"),
+    about: "a composed brake unit: plant and hydromechanical valve in one node, the loop closed in-process at the model's step; time master in lockstep",
+    topics: "in:  force_demand (brake_msgs/ForceDemand), friction (brake_msgs/Friction),\n     suspension (brake_msgs/Suspension)\nout: supporting_force (brake_msgs/SupportingForce), pressure (sensor_msgs/FluidPressure),\n     brake_state (brake_msgs/BrakeState), every unit.publish_rate; /clock\n     (rosgraph_msgs/Clock, lockstep), /diagnostics (diagnostic_msgs/DiagnosticArray)",
+};
 
 /// What `--help` says.
 pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
@@ -32,15 +52,54 @@ pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
     topics: "in:  valve_command (brake_msgs/ValveCommand), friction (brake_msgs/Friction),\n     suspension (brake_msgs/Suspension), force_demand (brake_msgs/ForceDemand, real time:\n     the demand of the pressure fallback when valve_command stops)\nout: supporting_force (brake_msgs/SupportingForce), pressure (sensor_msgs/FluidPressure),\n     brake_state (brake_msgs/BrakeState), /clock (rosgraph_msgs/Clock, lockstep),\n     /diagnostics (diagnostic_msgs/DiagnosticArray)",
 };
 
-async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
-    let (mut node, cfg, use_sim_time) = configure(args)?;
-    let (writers, readers) = open_topics(&mut node, &cfg)?;
+async fn main_inner(args: Vec<String>, composed: bool) -> anyhow::Result<()> {
+    let (mut node, cfg, valve, use_sim_time) = if composed {
+        configure_unit(args)?
+    } else {
+        let (node, cfg, sim) = configure(args)?;
+        (node, cfg, None, sim)
+    };
+    let (writers, readers) = open_topics(&mut node, &cfg, composed)?;
     if !wait_for_readers(writers.wanted(&cfg, &node.node)).await {
         return Ok(());
     }
     let follow_clock = use_sim_time && cfg.node.mode == TimingMode::RealTime;
     let inputs = polled_inputs(&mut node, readers, follow_clock, &cfg)?;
-    run(node, writers, inputs, cfg, use_sim_time).await
+    run(node, writers, inputs, cfg, valve, use_sim_time).await
+}
+
+/// [`configure`] for the composed unit: its parameters (the plant's, the controller's law
+/// and `unit.*`), frozen while it runs as the plant's are. A unit waits for no reader of
+/// `supporting_force` unless `node.wait_for_subscribers` is given: nothing in it needs one.
+fn configure_unit(
+    args: Vec<String>,
+) -> anyhow::Result<(
+    RosNode,
+    PlantNodeConfig,
+    Option<crate::plant::InProcessValve>,
+    bool,
+)> {
+    let start = brake_node::ros::startup_from(args)?;
+    let mut tree = brake_node::ros::load_params::<crate::unit::UnitNodeConfig>(&start, UNIT_NODE)?;
+    let mode = tree.config().node.mode;
+    brake_node::ros::apply_realtime_step_default(&start, UNIT_NODE, mode, &mut tree)?;
+    let unit = tree.config().clone();
+    let use_sim_time = brake_node::ros::use_sim_time(&start, UNIT_NODE)?;
+    let mut cfg = unit.plant_config();
+    if !brake_node::ros::param_given(&start, UNIT_NODE, "node.wait_for_subscribers")? {
+        cfg.node.wait_for_subscribers = 0;
+    }
+    let frozen =
+        tree.frozen("unit parameters are fixed while the node runs; restart it with the new value");
+    let (tx, _rx) = tokio::sync::watch::channel(unit.clone());
+    let node = RosNode::new(&start, UNIT_NODE, Arc::new(Mutex::new(frozen)), tx)?;
+    tracing::info!(
+        publish_every = unit.publish_every(),
+        wait_for_demand = unit.unit.wait_for_demand,
+        law = ?unit.mode,
+        "composed unit: valve in-process"
+    );
+    Ok((node, cfg, Some(unit.valve()), use_sim_time))
 }
 
 /// Parse and configure: the arguments, the parameter file and `-p` overrides (refused if
@@ -74,10 +133,11 @@ struct Writers {
 
 /// The plant's readers (`/clock` is added with the polled readers, only when followed).
 struct Readers {
-    valve: Subscription<ValveCommand>,
+    /// The split plant only (a composed unit has its valve).
+    valve: Option<Subscription<ValveCommand>>,
     friction: Subscription<Friction>,
     suspension: Subscription<Suspension>,
-    /// Real time only: the demand the pressure fallback brakes to.
+    /// Real time: the demand the pressure fallback brakes to; a composed unit's demand.
     demand: Option<Subscription<ForceDemand>>,
     /// Lockstep only: the controller's state after each step.
     controller_state: Option<Subscription<ControllerState>>,
@@ -85,9 +145,16 @@ struct Readers {
 
 /// Node and topics: the writers and readers of the plant, on the QoS of its settings.
 /// In real time writers never wait and readers are best effort, so a dead peer cannot
-/// freeze the plant nor the plant a peer (`brake_node::ros::writer_qos`).
-fn open_topics(node: &mut RosNode, cfg: &PlantNodeConfig) -> anyhow::Result<(Writers, Readers)> {
+/// freeze the plant nor the plant a peer (`brake_node::ros::writer_qos`). A `composed`
+/// unit has no `valve_command`, `controller_state` or `controller_state_held`, and takes
+/// `force_demand` in both modes.
+fn open_topics(
+    node: &mut RosNode,
+    cfg: &PlantNodeConfig,
+    composed: bool,
+) -> anyhow::Result<(Writers, Readers)> {
     let mode = cfg.node.mode;
+    let split_lockstep = mode == TimingMode::Lockstep && !composed;
     let (out, inp) = (writer_qos(mode), reader_qos(mode));
     let (fast_out, fast_in) = (
         cfg.node.loop_qos.writer(mode),
@@ -98,12 +165,12 @@ fn open_topics(node: &mut RosNode, cfg: &PlantNodeConfig) -> anyhow::Result<(Wri
         force: node.publisher::<SupportingForce>("supporting_force", &fast_out)?,
         pressure: node.publisher::<FluidPressure>("pressure", &fast_out)?,
         state: node.publisher::<BrakeState>("brake_state", &out)?,
-        held: match mode {
-            TimingMode::Lockstep => Some(node.publisher::<ControllerState>(
+        held: match split_lockstep {
+            true => Some(node.publisher::<ControllerState>(
                 "controller_state_held",
                 &brake_node::ros::held_state_qos(),
             )?),
-            TimingMode::RealTime => None,
+            false => None,
         },
         failed: [
             "/clock",
@@ -115,21 +182,22 @@ fn open_topics(node: &mut RosNode, cfg: &PlantNodeConfig) -> anyhow::Result<(Wri
         .map(brake_node::ros::SendFailures::new),
     };
     let readers = Readers {
-        valve: node.subscription::<ValveCommand>("valve_command", &fast_in)?,
+        valve: match composed {
+            false => Some(node.subscription::<ValveCommand>("valve_command", &fast_in)?),
+            true => None,
+        },
         friction: node.subscription::<Friction>("friction", &inp)?,
         suspension: node.subscription::<Suspension>("suspension", &inp)?,
-        demand: match mode {
+        demand: match mode == TimingMode::RealTime || composed {
             // Reliable, as the controller's: a setpoint may come only once.
-            TimingMode::RealTime => Some(
+            true => Some(
                 node.subscription::<ForceDemand>("force_demand", &brake_node::ros::reliable_qos())?,
             ),
-            TimingMode::Lockstep => None,
+            false => None,
         },
-        controller_state: match mode {
-            TimingMode::Lockstep => {
-                Some(node.subscription::<ControllerState>("controller_state", &inp)?)
-            }
-            TimingMode::RealTime => None,
+        controller_state: match split_lockstep {
+            true => Some(node.subscription::<ControllerState>("controller_state", &inp)?),
+            false => None,
         },
     };
     Ok((writers, readers))
@@ -303,17 +371,16 @@ fn polled_inputs(
             PlantInput::ControllerState(m)
         })?;
     }
-    let check = controller_writer(node.writer_check::<ValveCommand>("valve_command", true, None));
-    polled.add(
-        readers.valve,
-        "valve_command",
-        check,
-        true,
-        |m: ValveCommand, _| PlantInput::Valve {
-            stamp_ns: m.header.stamp.as_nanos(),
-            spool_position: m.spool_position,
-        },
-    )?;
+    if let Some(sub) = readers.valve {
+        let check =
+            controller_writer(node.writer_check::<ValveCommand>("valve_command", true, None));
+        polled.add(sub, "valve_command", check, true, |m: ValveCommand, _| {
+            PlantInput::Valve {
+                stamp_ns: m.header.stamp.as_nanos(),
+                spool_position: m.spool_position,
+            }
+        })?;
+    }
     let check = one_writer(node.writer_check::<Friction>("friction", true, None));
     polled.add(
         readers.friction,
@@ -349,8 +416,10 @@ async fn run(
     writers: Writers,
     readers: PolledReaders<PlantInput>,
     cfg: PlantNodeConfig,
+    valve: Option<crate::plant::InProcessValve>,
     use_sim_time: bool,
 ) -> anyhow::Result<()> {
+    let name = if valve.is_some() { UNIT_NODE } else { NODE };
     let frame = node.namespace.trim_start_matches('/').to_string();
     // Who the lockstep loop waits on, for its stall report.
     let writers_of = Some(node.writer_lookup());
@@ -371,16 +440,17 @@ async fn run(
             diag_node.diagnose(&d, brake_node::ros::wall_stamp()).await;
         }
     });
-    tracing::info!(mode = ?cfg.node.mode, step = cfg.integration.step, substeps = cfg.integration.substeps, "plant running");
+    tracing::info!(mode = ?cfg.node.mode, step = cfg.integration.step, substeps = cfg.integration.substeps, composed = valve.is_some(), "plant running");
     let lockstep = cfg.node.mode == TimingMode::Lockstep;
     let at_end = cfg.node.at_end;
     let summary_file = cfg.node.summary_file.clone();
     brake_node::ros::run_until_signal(
-        NODE,
+        name,
         node,
         publisher,
-        brake_node::driver::run_on_thread("plant loop", stop, move || {
-            crate::plant::drive(cfg, &mut io, wall_ns, use_sim_time, writers_of)
+        brake_node::driver::run_on_thread("plant loop", stop, move || match valve {
+            None => crate::plant::drive(cfg, &mut io, wall_ns, use_sim_time, writers_of),
+            Some(v) => crate::plant::drive_unit(cfg, v, &mut io, wall_ns, use_sim_time, writers_of),
         }),
         at_end,
         |s| {

@@ -30,5 +30,8 @@ mod rejection_flood;
 mod second_writer;
 mod sim_time;
 mod stop_and_continue;
+mod unit_lockstep_over_dds;
+mod unit_matches_in_process;
+mod unit_realtime_step;
 mod wall_stamped_demand;
 mod wrong_type;
