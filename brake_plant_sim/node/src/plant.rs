@@ -1066,13 +1066,33 @@ pub async fn run_with_writers(
     use_sim_time: bool,
     writers: WritersOf,
 ) -> anyhow::Result<PlantSummary> {
+    on_channels(cfg, None, io, use_sim_time, writers).await
+}
+
+/// [`run_with_clock`] for a composed unit (tests drive it on channels).
+pub async fn run_unit(
+    cfg: PlantNodeConfig,
+    valve: InProcessValve,
+    io: PlantIo,
+    use_sim_time: bool,
+) -> anyhow::Result<PlantSummary> {
+    on_channels(cfg, Some(valve), io, use_sim_time, None).await
+}
+
+async fn on_channels(
+    cfg: PlantNodeConfig,
+    valve: Option<InProcessValve>,
+    io: PlantIo,
+    use_sim_time: bool,
+    writers: WritersOf,
+) -> anyhow::Result<PlantSummary> {
     let PlantIo {
         inputs,
         outputs,
         wall_clock,
     } = io;
     brake_node::driver::run_on_channels("plant", inputs, outputs, move |io| {
-        drive(cfg, io, wall_clock, use_sim_time, writers)
+        drive_with(cfg, valve, io, wall_clock, use_sim_time, writers)
     })
     .await
 }
@@ -1086,39 +1106,24 @@ pub fn drive(
     use_sim_time: bool,
     writers: WritersOf,
 ) -> anyhow::Result<PlantSummary> {
-    let core = PlantCore::new(&cfg)?;
-    drive_core(cfg, core, io, wall_clock, use_sim_time, writers)
+    drive_with(cfg, None, io, wall_clock, use_sim_time, writers)
 }
 
-/// [`drive`] for a composed unit: the plant of `cfg` with `valve` in-process.
-pub fn drive_unit(
+/// [`drive`], for a composed unit when `valve` is given: the plant of `cfg` with the valve
+/// in-process.
+pub fn drive_with(
     cfg: PlantNodeConfig,
-    valve: InProcessValve,
+    valve: Option<InProcessValve>,
     io: &mut PlantLoopIo<'_>,
     wall_clock: fn() -> i64,
     use_sim_time: bool,
     writers: WritersOf,
 ) -> anyhow::Result<PlantSummary> {
-    let core = PlantCore::composed(&cfg, valve)?;
+    let core = match valve {
+        Some(v) => PlantCore::composed(&cfg, v)?,
+        None => PlantCore::new(&cfg)?,
+    };
     drive_core(cfg, core, io, wall_clock, use_sim_time, writers)
-}
-
-/// [`run_with_clock`] for a composed unit (tests drive it on channels).
-pub async fn run_unit(
-    cfg: PlantNodeConfig,
-    valve: InProcessValve,
-    io: PlantIo,
-    use_sim_time: bool,
-) -> anyhow::Result<PlantSummary> {
-    let PlantIo {
-        inputs,
-        outputs,
-        wall_clock,
-    } = io;
-    brake_node::driver::run_on_channels("unit", inputs, outputs, move |io| {
-        drive_unit(cfg, valve, io, wall_clock, use_sim_time, None)
-    })
-    .await
 }
 
 fn drive_core(

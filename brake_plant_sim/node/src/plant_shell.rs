@@ -448,9 +448,8 @@ async fn run(
         name,
         node,
         publisher,
-        brake_node::driver::run_on_thread("plant loop", stop, move || match valve {
-            None => crate::plant::drive(cfg, &mut io, wall_ns, use_sim_time, writers_of),
-            Some(v) => crate::plant::drive_unit(cfg, v, &mut io, wall_ns, use_sim_time, writers_of),
+        brake_node::driver::run_on_thread("plant loop", stop, move || {
+            crate::plant::drive_with(cfg, valve, &mut io, wall_ns, use_sim_time, writers_of)
         }),
         at_end,
         |s| {

@@ -16,17 +16,9 @@ use ros2_client::{MessageTypeName, Name};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-const SCENARIO: &str = "
-name: lockstep_check
-duration: 0.1
-demand: {ramp: {start_time: 0.0, duration: 0.02, from: 0.0, to: 1570.8}}
-friction: {sinusoid: {offset: 0.36, amplitude: 0.02, frequency: 50.0}}
-suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.004, frequency: 30.0}}
-arm_length_change: {ramp: {start_time: 0.0, duration: 0.1, from: 0.0, to: 0.003}}
-";
-
 #[test]
 fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
+    let scenario_text = crate::common::check_scenario("lockstep_check", 0.1);
     if !rerun_test_in_netns(
         module_path!(),
         "lockstep_multi_process_run_reproduces_the_in_process_split_loop",
@@ -35,8 +27,8 @@ fn lockstep_multi_process_run_reproduces_the_in_process_split_loop() {
     }
     let dir = scratch("lockstep");
     let scenario_path = dir.join("scenario.yaml");
-    std::fs::write(&scenario_path, SCENARIO).unwrap();
-    let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
+    std::fs::write(&scenario_path, &scenario_text).unwrap();
+    let scenario = Scenario::from_yaml(&scenario_text, "inline").unwrap();
     let reference = brake_controller::split_loop::split_trace(
         Default::default(),
         Default::default(),

@@ -18,18 +18,9 @@ use ros2_client::{MessageTypeName, Name};
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-const SCENARIO: &str = "
-name: unit_lockstep_check
-duration: 0.05
-record_period: 0.00005
-demand: {ramp: {start_time: 0.0, duration: 0.02, from: 0.0, to: 1570.8}}
-friction: {sinusoid: {offset: 0.36, amplitude: 0.02, frequency: 50.0}}
-suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.004, frequency: 30.0}}
-arm_length_change: {ramp: {start_time: 0.0, duration: 0.1, from: 0.0, to: 0.003}}
-";
-
 #[test]
 fn a_composed_unit_over_dds_in_lockstep_is_the_in_process_coupled_model() {
+    let scenario_text = crate::common::check_scenario("unit_lockstep_check", 0.05);
     if !rerun_test_in_netns(
         module_path!(),
         "a_composed_unit_over_dds_in_lockstep_is_the_in_process_coupled_model",
@@ -38,8 +29,8 @@ fn a_composed_unit_over_dds_in_lockstep_is_the_in_process_coupled_model() {
     }
     let dir = scratch("unit_lockstep");
     let scenario_path = dir.join("scenario.yaml");
-    std::fs::write(&scenario_path, SCENARIO).unwrap();
-    let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
+    std::fs::write(&scenario_path, &scenario_text).unwrap();
+    let scenario = Scenario::from_yaml(&scenario_text, "inline").unwrap();
     let unit = UnitNodeConfig::default();
     let mut lp = brake_controller::closed_loop::BrakeLoop::new(
         unit.plant_config().plant_params(),

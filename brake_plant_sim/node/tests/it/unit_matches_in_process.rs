@@ -12,23 +12,14 @@ use brake_plant_sim::scenario::Scenario;
 use brake_plant_sim_node::plant::{run_unit, PlantInput, PlantOutput};
 use brake_plant_sim_node::unit::UnitNodeConfig;
 
-const SCENARIO: &str = "
-name: unit_check
-duration: 0.1
-record_period: 0.00005
-demand: {ramp: {start_time: 0.0, duration: 0.02, from: 0.0, to: 1570.8}}
-friction: {sinusoid: {offset: 0.36, amplitude: 0.02, frequency: 50.0}}
-suspension_travel: {sinusoid: {offset: 0.0, amplitude: 0.004, frequency: 30.0}}
-arm_length_change: {ramp: {start_time: 0.0, duration: 0.1, from: 0.0, to: 0.003}}
-";
-
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1.0)
 }
 
 #[tokio::test]
 async fn a_composed_unit_in_lockstep_is_the_in_process_coupled_model() {
-    let scenario = Scenario::from_yaml(SCENARIO, "inline").unwrap();
+    let scenario_text = crate::common::check_scenario("unit_check", 0.1);
+    let scenario = Scenario::from_yaml(&scenario_text, "inline").unwrap();
     let mut unit = UnitNodeConfig::default();
     unit.node.wait_for_disturbance = true;
     unit.node.duration = scenario.duration;

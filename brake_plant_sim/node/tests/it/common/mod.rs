@@ -34,3 +34,20 @@ pub fn plant_io(
     };
     (tx, rx, io)
 }
+
+/// The scenario the lockstep equality tests run (`name`, `duration` [s]): a demand ramp to
+/// 50 bar of set pressure, mu swinging at 50 Hz, suspension at 30 Hz, a growing support
+/// arm, recorded every 50 us step.
+pub fn check_scenario(name: &str, duration: f64) -> String {
+    format!(
+        "
+name: {name}
+duration: {duration}
+record_period: 0.00005
+demand: {{ramp: {{start_time: 0.0, duration: 0.02, from: 0.0, to: 1570.8}}}}
+friction: {{sinusoid: {{offset: 0.36, amplitude: 0.02, frequency: 50.0}}}}
+suspension_travel: {{sinusoid: {{offset: 0.0, amplitude: 0.004, frequency: 30.0}}}}
+arm_length_change: {{ramp: {{start_time: 0.0, duration: 0.1, from: 0.0, to: 0.003}}}}
+"
+    )
+}
