@@ -27,18 +27,23 @@ trait Take<I>: Send {
     fn take(&mut self, buf: &mut Vec<I>) -> bool;
 }
 
-struct Reader<M, F> {
+/// A reader whose samples (and refusals) are mapped into `J` and then wrapped into the
+/// loop's input `I` (a container tags each with its unit).
+struct Reader<M, F, J, W> {
     sub: Subscription<M>,
     topic: &'static str,
     check: WriterCheck,
     map: F,
+    wrap: W,
+    _j: std::marker::PhantomData<fn() -> J>,
 }
 
-impl<M, I, F> Take<I> for Reader<M, F>
+impl<M, I, F, J, W> Take<I> for Reader<M, F, J, W>
 where
     M: serde::de::DeserializeOwned + 'static,
-    I: MalformedInput,
-    F: FnMut(M, WriterId) -> I + Send,
+    J: MalformedInput,
+    F: FnMut(M, WriterId) -> J + Send,
+    W: Fn(J) -> I + Send,
     Subscription<M>: Send,
 {
     fn take(&mut self, buf: &mut Vec<I>) -> bool {
@@ -46,14 +51,14 @@ where
             match self.sub.take_seed(StrictCdr::<M>::new()) {
                 Ok(Some((m, info))) => {
                     let w = writer_of(&info);
-                    buf.push(match self.check.check(w) {
+                    buf.push((self.wrap)(match self.check.check(w) {
                         Ok(()) => (self.map)(m, w),
-                        Err(e) => I::refused(e),
-                    })
+                        Err(e) => J::refused(e),
+                    }))
                 }
                 Ok(None) => return false,
                 // RustDDS gives no writer for a sample it could not decode.
-                Err(e) => buf.push(I::malformed(self.topic, format!("{e:?}"))),
+                Err(e) => buf.push((self.wrap)(J::malformed(self.topic, format!("{e:?}")))),
             }
         }
         true
@@ -65,34 +70,27 @@ pub struct PolledReaders<I> {
     poll: mio1::Poll,
     events: mio1::Events,
     readers: Vec<Box<dyn Take<I>>>,
-    /// The readers to take from, bit `i` for reader `i`: set by their readiness events,
+    /// The readers to take from, one flag per reader: set by their readiness events,
     /// kept while a reader stops at [`MAX_TAKE`] (readiness is edge-triggered, so no new
     /// event would announce the samples left behind, and the next wait does not block),
     /// cleared once a reader is empty. Taking only from these spares each wake-up the
-    /// empty takes of the others (each a lock of its topic cache).
-    ready: u64,
+    /// empty takes of the others (each a lock of its topic cache): with the hundreds of
+    /// readers of a container of units, the take of one sample is one reader's.
+    ready: Vec<bool>,
+    /// How many of `ready` are set.
+    ready_count: usize,
     /// Readers taken from at every wake-up without waking the loop themselves.
-    unwoken: u64,
+    unwoken: Vec<bool>,
 }
 
 impl<I: MalformedInput> PolledReaders<I> {
-    pub fn new() -> anyhow::Result<Self> {
-        Ok(Self {
-            poll: mio1::Poll::new().map_err(|e| anyhow::anyhow!("mio poll: {e}"))?,
-            events: mio1::Events::with_capacity(16),
-            readers: Vec::new(),
-            ready: 0,
-            unwoken: 0,
-        })
-    }
-
     /// Adds `sub` (topic name `topic` for the errors), its samples checked by `check` and
     /// mapped by `map`. With `wakes` its samples wake the loop; without, it is taken from
     /// at every wake-up of the others and at every timeout. Samples may be there before
     /// the first event, so a new reader is taken from at the next wait.
     pub fn add<M>(
         &mut self,
-        mut sub: Subscription<M>,
+        sub: Subscription<M>,
         topic: &'static str,
         check: WriterCheck,
         wakes: bool,
@@ -102,31 +100,84 @@ impl<I: MalformedInput> PolledReaders<I> {
         M: serde::de::DeserializeOwned + 'static,
         Subscription<M>: Send,
     {
+        self.add_wrapped(sub, topic, check, wakes, map, |i| i)
+    }
+}
+
+impl<I> PolledReaders<I> {
+    pub fn new() -> anyhow::Result<Self> {
+        Ok(Self {
+            poll: mio1::Poll::new().map_err(|e| anyhow::anyhow!("mio poll: {e}"))?,
+            events: mio1::Events::with_capacity(256),
+            readers: Vec::new(),
+            ready: Vec::new(),
+            ready_count: 0,
+            unwoken: Vec::new(),
+        })
+    }
+
+    fn set_ready(&mut self, i: usize) {
+        if let Some(r) = self.ready.get_mut(i) {
+            if !*r {
+                *r = true;
+                self.ready_count += 1;
+            }
+        }
+    }
+
+    /// [`Self::add`] for a reader whose samples map into `J` (which names its malformed
+    /// and refused samples) and are then wrapped into the loop's input by `wrap`: a
+    /// container's loop tags each unit's inputs with the unit.
+    pub fn add_wrapped<M, J: MalformedInput + 'static>(
+        &mut self,
+        mut sub: Subscription<M>,
+        topic: &'static str,
+        check: WriterCheck,
+        wakes: bool,
+        map: impl FnMut(M, WriterId) -> J + Send + 'static,
+        wrap: impl Fn(J) -> I + Send + 'static,
+    ) -> anyhow::Result<()>
+    where
+        M: serde::de::DeserializeOwned + 'static,
+        Subscription<M>: Send,
+        I: 'static,
+    {
         let i = self.readers.len();
-        anyhow::ensure!(i < 64, "more than 64 readers on one loop thread");
         if wakes {
             self.poll
                 .registry()
                 .register(&mut sub, mio1::Token(i), mio1::Interest::READABLE)
                 .map_err(|e| anyhow::anyhow!("registering the reader of {topic}: {e}"))?;
-        } else {
-            self.unwoken |= 1 << i;
         }
-        self.ready |= 1 << i;
+        self.unwoken.push(!wakes);
+        self.ready.push(false);
+        self.set_ready(i);
         self.readers.push(Box::new(Reader {
             sub,
             topic,
             check,
             map,
+            wrap,
+            _j: std::marker::PhantomData,
         }));
         Ok(())
+    }
+
+    /// Readers added.
+    pub fn len(&self) -> usize {
+        self.readers.len()
+    }
+
+    /// Whether no reader was added.
+    pub fn is_empty(&self) -> bool {
+        self.readers.is_empty()
     }
 
     /// Waits at most `timeout` for readiness events (not at all while a reader is still
     /// behind) and appends the samples of the readers that have some to `buf`. `false` if
     /// the poll failed (logged), which ends the loop.
     pub fn wait(&mut self, timeout: Duration, buf: &mut Vec<I>) -> bool {
-        let timeout = if self.ready != 0 {
+        let timeout = if self.ready_count != 0 {
             Duration::ZERO
         } else {
             timeout
@@ -140,21 +191,24 @@ impl<I: MalformedInput> PolledReaders<I> {
         if self.events.is_empty() && !timeout.is_zero() {
             // Timed out: take from every reader, a net under a readiness event that never
             // came (one round of empty takes per timeout, not per sample).
-            self.ready = u64::MAX;
+            self.ready.fill(true);
+            self.ready_count = self.ready.len();
         }
         for ev in self.events.iter() {
-            if ev.token().0 < 64 {
-                self.ready |= 1 << ev.token().0;
+            if let Some(r) = self.ready.get_mut(ev.token().0) {
+                *r = true;
             }
         }
-        let ready = self.ready | self.unwoken;
-        let mut behind = 0u64;
+        self.ready_count = 0;
         for (i, r) in self.readers.iter_mut().enumerate() {
-            if ready & (1 << i) != 0 && r.take(buf) {
-                behind |= 1 << i;
+            if !(self.ready[i] || self.unwoken[i]) {
+                continue;
             }
+            // Still behind after MAX_TAKE: taken from again at the next wait.
+            let behind = r.take(buf);
+            self.ready[i] = behind;
+            self.ready_count += usize::from(behind);
         }
-        self.ready = behind;
         true
     }
 }

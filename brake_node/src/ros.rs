@@ -589,7 +589,7 @@ pub struct RosNode {
     pub node: Node,
     _ctx: Context,
     /// Announces the participant to `ROS_STATIC_PEERS`; lives as long as the node.
-    _static_peers: Option<static_peers::StaticPeerRelay>,
+    _static_peers: Option<Arc<static_peers::StaticPeerRelay>>,
     spinner: Option<tokio::task::JoinHandle<()>>,
     diagnostics: Arc<DiagnosticsOut>,
 }
@@ -682,6 +682,29 @@ impl DiagnosticsOut {
     }
 }
 
+/// One DDS participant (with its static-peer relay) that several nodes of a process share:
+/// ROS 2 composition, as a container of brake units runs them.
+#[derive(Clone)]
+pub struct SharedContext {
+    ctx: Context,
+    static_peers: Option<Arc<static_peers::StaticPeerRelay>>,
+}
+
+impl SharedContext {
+    /// The participant of `start`'s discovery settings ([`make_context`]).
+    pub fn new(start: &Startup) -> anyhow::Result<Self> {
+        let (ctx, relay) = make_context(&start.discovery)?;
+        Ok(Self {
+            ctx,
+            static_peers: relay.map(Arc::new),
+        })
+    }
+
+    pub fn context(&self) -> &Context {
+        &self.ctx
+    }
+}
+
 impl RosNode {
     /// Creates the node `default_name` (renamed by `__node`, placed by `__ns`, default
     /// namespace `/brake`) with the parameters of `params`, served for `ros2 param`. Every
@@ -695,17 +718,37 @@ impl RosNode {
     where
         T: Serialize + DeserializeOwned + Clone + Send + Sync + 'static,
     {
+        let shared = SharedContext::new(start)?;
+        Self::on_context(&shared, start, default_name, None, params, updates)
+    }
+
+    /// [`Self::new`] on a participant shared with other nodes of the process, in
+    /// `namespace` when given (else `__ns`, else `/brake`).
+    pub fn on_context<T>(
+        shared: &SharedContext,
+        start: &Startup,
+        default_name: &str,
+        namespace: Option<&str>,
+        params: Arc<Mutex<ParamTree<T>>>,
+        updates: tokio::sync::watch::Sender<T>,
+    ) -> anyhow::Result<Self>
+    where
+        T: Serialize + DeserializeOwned + Clone + Send + Sync + 'static,
+    {
         let name = start
             .ros_args
             .node_name
             .clone()
             .unwrap_or_else(|| default_name.to_string());
-        let namespace = start
-            .ros_args
-            .namespace
-            .clone()
-            .unwrap_or_else(|| names::DEFAULT_NAMESPACE.to_string());
-        let (ctx, static_peers) = make_context(&start.discovery)?;
+        let namespace = match namespace {
+            Some(n) => n.to_string(),
+            None => start
+                .ros_args
+                .namespace
+                .clone()
+                .unwrap_or_else(|| names::DEFAULT_NAMESPACE.to_string()),
+        };
+        let (ctx, static_peers) = (shared.ctx.clone(), shared.static_peers.clone());
         let sim_time = use_sim_time(start, default_name)?;
         let mut opts = NodeOptions::new()
             .enable_rosout(true)
@@ -1036,11 +1079,28 @@ pub async fn run_until_signal<S>(
     at_end: AtEnd,
     report: impl FnOnce(&S),
 ) -> anyhow::Result<()> {
+    run_nodes_until_signal(name, vec![node], vec![publisher], core, at_end, report).await
+}
+
+/// [`run_until_signal`] for the nodes of one process (a container of units on one
+/// participant), each with its publishing task; every node is stopped at the end.
+pub async fn run_nodes_until_signal<S>(
+    name: &str,
+    nodes: Vec<Arc<RosNode>>,
+    publishers: Vec<tokio::task::JoinHandle<()>>,
+    core: impl std::future::Future<Output = anyhow::Result<S>>,
+    at_end: AtEnd,
+    report: impl FnOnce(&S),
+) -> anyhow::Result<()> {
     let result = tokio::select! {
         r = core => Some(r),
         _ = shutdown_signal() => None,
     };
-    let _ = tokio::time::timeout(Duration::from_secs(1), publisher).await;
+    let _ = tokio::time::timeout(
+        Duration::from_secs(1),
+        futures::future::join_all(publishers),
+    )
+    .await;
     match result {
         Some(Ok(s)) => {
             // Registered before the report, which may tell a supervisor to stop us.
@@ -1060,9 +1120,12 @@ pub async fn run_until_signal<S>(
         Some(Err(e)) => return Err(e),
         None => tracing::info!("{name} stopped by signal"),
     }
-    // The publisher task held the other reference; once it has ended the node is ours.
-    if let Ok(n) = Arc::try_unwrap(node) {
-        n.shutdown().await;
+    // The publisher tasks held the other references; once they have ended the nodes are
+    // ours.
+    for node in nodes {
+        if let Ok(n) = Arc::try_unwrap(node) {
+            n.shutdown().await;
+        }
     }
     Ok(())
 }

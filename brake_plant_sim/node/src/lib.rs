@@ -3,6 +3,8 @@
 //! `fallback` (the pure valve driver that takes over when the controller is lost, real
 //! time) and `plant_shell` (the thin DDS shell its binary runs).
 
+pub mod container;
+mod container_shell;
 pub mod fallback;
 pub mod plant;
 pub mod plant_shell;

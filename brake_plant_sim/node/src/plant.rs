@@ -812,7 +812,7 @@ pub struct PlantIo {
 /// The plant's view of a [`LoopIo`].
 pub type PlantLoopIo<'a> = dyn LoopIo<PlantInput, PlantOutput> + 'a;
 
-fn emit(io: &mut PlantLoopIo<'_>, o: PlantOutput) -> anyhow::Result<()> {
+pub(crate) fn emit(io: &mut PlantLoopIo<'_>, o: PlantOutput) -> anyhow::Result<()> {
     if io.emit(o) {
         Ok(())
     } else {
@@ -822,7 +822,7 @@ fn emit(io: &mut PlantLoopIo<'_>, o: PlantOutput) -> anyhow::Result<()> {
 
 /// Accepts `input` at `now_ns` and reports a rejection; a writer whose samples are all
 /// rejected, many a second, is quarantined.
-fn take(
+pub(crate) fn take(
     core: &mut PlantCore,
     io: &mut PlantLoopIo<'_>,
     input: PlantInput,
@@ -1141,7 +1141,7 @@ fn drive_core(
     Ok(core.summary())
 }
 
-fn end_ns(cfg: &PlantNodeConfig) -> Option<i64> {
+pub(crate) fn end_ns(cfg: &PlantNodeConfig) -> Option<i64> {
     (cfg.node.duration > 0.0).then(|| brake_node::timing::nanos_of_secs(cfg.node.duration))
 }
 
@@ -1265,7 +1265,7 @@ fn composed_lockstep_step(
 }
 
 /// How long a sim-time wait for `/clock` lasts before the loop looks again.
-const IDLE: std::time::Duration = std::time::Duration::from_millis(100);
+pub(crate) const IDLE: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// Real time: one step per period of the wall clock (a [`brake_node::rt::Ticker`] on this
 /// thread) or of `/clock`, with the inputs that arrived meanwhile judged against that

@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 const NODE: &str = "brake_plant_sim";
-const UNIT_NODE: &str = "brake_unit";
+pub(crate) const UNIT_NODE: &str = "brake_unit";
 
 /// Runs the node with the process arguments `args` (program name first).
 pub fn node_main(args: Vec<String>) -> std::process::ExitCode {
@@ -54,7 +54,13 @@ pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
 
 async fn main_inner(args: Vec<String>, composed: bool) -> anyhow::Result<()> {
     let (mut node, cfg, valve, use_sim_time) = if composed {
-        configure_unit(args)?
+        let (start, tree, cfg) = load_unit(args)?;
+        let base = start.ros_args.namespace.as_deref();
+        if let Some(namespaces) = tree.config().container.namespaces(base) {
+            return crate::container_shell::run(start, tree, cfg, namespaces).await;
+        }
+        let (node, valve, sim) = unit_node(&start, tree)?;
+        (node, cfg, Some(valve), sim)
     } else {
         let (node, cfg, sim) = configure(args)?;
         (node, cfg, None, sim)
@@ -71,35 +77,51 @@ async fn main_inner(args: Vec<String>, composed: bool) -> anyhow::Result<()> {
 /// [`configure`] for the composed unit: its parameters (the plant's, the controller's law
 /// and `unit.*`), frozen while it runs as the plant's are. A unit waits for no reader of
 /// `supporting_force` unless `node.wait_for_subscribers` is given: nothing in it needs one.
-fn configure_unit(
+pub(crate) fn load_unit(
     args: Vec<String>,
 ) -> anyhow::Result<(
-    RosNode,
+    brake_node::ros::Startup,
+    brake_node::param_tree::ParamTree<crate::unit::UnitNodeConfig>,
     PlantNodeConfig,
-    Option<crate::plant::InProcessValve>,
-    bool,
 )> {
     let start = brake_node::ros::startup_from(args)?;
     let mut tree = brake_node::ros::load_params::<crate::unit::UnitNodeConfig>(&start, UNIT_NODE)?;
     let mode = tree.config().node.mode;
     brake_node::ros::apply_realtime_step_default(&start, UNIT_NODE, mode, &mut tree)?;
-    let unit = tree.config().clone();
-    let use_sim_time = brake_node::ros::use_sim_time(&start, UNIT_NODE)?;
+    let unit = tree.config();
     let mut cfg = unit.plant_config();
     if !brake_node::ros::param_given(&start, UNIT_NODE, "node.wait_for_subscribers")? {
         cfg.node.wait_for_subscribers = 0;
     }
-    let frozen =
-        tree.frozen("unit parameters are fixed while the node runs; restart it with the new value");
-    let (tx, _rx) = tokio::sync::watch::channel(unit.clone());
-    let node = RosNode::new(&start, UNIT_NODE, Arc::new(Mutex::new(frozen)), tx)?;
     tracing::info!(
         publish_every = unit.publish_every(),
         wait_for_demand = unit.unit.wait_for_demand,
         law = ?unit.mode,
+        units = unit.container.units(),
         "composed unit: valve in-process"
     );
-    Ok((node, cfg, Some(unit.valve()), use_sim_time))
+    Ok((start, tree, cfg))
+}
+
+/// A unit's parameters as its node serves them: frozen while it runs.
+pub(crate) fn frozen_unit_params(
+    tree: brake_node::param_tree::ParamTree<crate::unit::UnitNodeConfig>,
+) -> Arc<Mutex<brake_node::param_tree::ParamTree<crate::unit::UnitNodeConfig>>> {
+    Arc::new(Mutex::new(tree.frozen(
+        "unit parameters are fixed while the node runs; restart it with the new value",
+    )))
+}
+
+/// The node of a single composed unit, its valve and whether it runs on sim time.
+fn unit_node(
+    start: &brake_node::ros::Startup,
+    tree: brake_node::param_tree::ParamTree<crate::unit::UnitNodeConfig>,
+) -> anyhow::Result<(RosNode, crate::plant::InProcessValve, bool)> {
+    let unit = tree.config().clone();
+    let use_sim_time = brake_node::ros::use_sim_time(start, UNIT_NODE)?;
+    let (tx, _rx) = tokio::sync::watch::channel(unit.clone());
+    let node = RosNode::new(start, UNIT_NODE, frozen_unit_params(tree), tx)?;
+    Ok((node, unit.valve(), use_sim_time))
 }
 
 /// Parse and configure: the arguments, the parameter file and `-p` overrides (refused if
@@ -120,8 +142,10 @@ fn configure(args: Vec<String>) -> anyhow::Result<(RosNode, PlantNodeConfig, boo
 }
 
 /// The plant's writers.
-struct Writers {
-    clock: Publisher<Clock>,
+pub(crate) struct Writers {
+    /// `None` for a composed unit in real time, which never publishes it (a container's
+    /// units would be as many `/clock` writers).
+    clock: Option<Publisher<Clock>>,
     force: Publisher<SupportingForce>,
     pressure: Publisher<FluidPressure>,
     state: Publisher<BrakeState>,
@@ -132,7 +156,7 @@ struct Writers {
 }
 
 /// The plant's readers (`/clock` is added with the polled readers, only when followed).
-struct Readers {
+pub(crate) struct Readers {
     /// The split plant only (a composed unit has its valve).
     valve: Option<Subscription<ValveCommand>>,
     friction: Subscription<Friction>,
@@ -148,7 +172,7 @@ struct Readers {
 /// freeze the plant nor the plant a peer (`brake_node::ros::writer_qos`). A `composed`
 /// unit has no `valve_command`, `controller_state` or `controller_state_held`, and takes
 /// `force_demand` in both modes.
-fn open_topics(
+pub(crate) fn open_topics(
     node: &mut RosNode,
     cfg: &PlantNodeConfig,
     composed: bool,
@@ -161,7 +185,10 @@ fn open_topics(
         cfg.node.loop_qos.reader(mode),
     );
     let writers = Writers {
-        clock: node.publisher::<Clock>("/clock", &out)?,
+        clock: match composed && mode == TimingMode::RealTime {
+            false => Some(node.publisher::<Clock>("/clock", &out)?),
+            true => None,
+        },
         force: node.publisher::<SupportingForce>("supporting_force", &fast_out)?,
         pressure: node.publisher::<FluidPressure>("pressure", &fast_out)?,
         state: node.publisher::<BrakeState>("brake_state", &out)?,
@@ -209,21 +236,21 @@ impl Writers {
     fn wanted<'a>(&'a self, cfg: &PlantNodeConfig, n: &'a ros2_client::Node) -> Vec<Wanted<'a>> {
         let every = cfg.node.min_readers_per_topic as usize;
         let first = (cfg.node.wait_for_subscribers as usize).max(every);
-        vec![
+        let mut w = vec![
             wanted("supporting_force", first, &self.force, n),
             wanted("pressure", every, &self.pressure, n),
             wanted("brake_state", every, &self.state, n),
-            wanted("/clock", every, &self.clock, n),
-        ]
-        .into_iter()
-        .filter(|(_, w, _, _)| *w > 0)
-        .collect()
+        ];
+        if let Some(c) = &self.clock {
+            w.push(wanted("/clock", every, c, n));
+        }
+        w.into_iter().filter(|(_, w, _, _)| *w > 0).collect()
     }
 
     /// Publishes one output of the core from the loop thread; a status goes to `diagnostics`
     /// (published by the async side; dropped if its queue is full, never blocking the loop),
     /// a quarantine verdict to `quarantiner`.
-    fn publish(
+    pub(crate) fn publish(
         &self,
         frame: &str,
         o: PlantOutput,
@@ -233,7 +260,9 @@ impl Writers {
         match o {
             PlantOutput::Clock { stamp_ns } => {
                 let clock = Time::from_nanos(stamp_ns);
-                self.failed[0].note(self.clock.publish(Clock { clock }));
+                if let Some(w) = &self.clock {
+                    self.failed[0].note(w.publish(Clock { clock }));
+                }
             }
             PlantOutput::State {
                 stamp_ns,
@@ -325,9 +354,23 @@ fn polled_inputs(
     cfg: &PlantNodeConfig,
 ) -> anyhow::Result<PolledReaders<PlantInput>> {
     let mut polled = PolledReaders::new()?;
+    add_inputs(&mut polled, node, readers, follow_clock, cfg, |i| i)?;
+    Ok(polled)
+}
+
+/// [`polled_inputs`] into `polled`, each input wrapped by `wrap` (a container tags it with
+/// its unit).
+pub(crate) fn add_inputs<I: 'static>(
+    polled: &mut PolledReaders<I>,
+    node: &mut RosNode,
+    readers: Readers,
+    follow_clock: bool,
+    cfg: &PlantNodeConfig,
+    wrap: impl Fn(PlantInput) -> I + Clone + Send + 'static,
+) -> anyhow::Result<()> {
     if let Some(sub) = readers.demand {
         let check = node.writer_check::<ForceDemand>("force_demand", false, None);
-        polled.add(
+        polled.add_wrapped(
             sub,
             "force_demand",
             check,
@@ -337,16 +380,22 @@ fn polled_inputs(
                 stamp_ns: m.header.stamp.as_nanos(),
                 force: m.force,
             },
+            wrap.clone(),
         )?;
     }
     if follow_clock {
         let clock_sub = node.subscription::<Clock>("/clock", &reader_qos(cfg.node.mode))?;
         let check = node.writer_check::<Clock>("/clock", true, None);
-        polled.add(clock_sub, "/clock", check, true, |m: Clock, _| {
-            PlantInput::Clock {
+        polled.add_wrapped(
+            clock_sub,
+            "/clock",
+            check,
+            true,
+            |m: Clock, _| PlantInput::Clock {
                 stamp_ns: m.clock.as_nanos(),
-            }
-        })?;
+            },
+            wrap.clone(),
+        )?;
     }
     // A SIGKILLed node stays in discovery for its lease (5 s by default): in real time its restarted
     // successor takes a one-writer topic once the old writer was silent for the watchdog
@@ -367,22 +416,32 @@ fn polled_inputs(
     if let Some(sub) = readers.controller_state {
         let check =
             controller_writer(node.writer_check::<ControllerState>("controller_state", true, None));
-        polled.add(sub, "controller_state", check, true, |m, _| {
-            PlantInput::ControllerState(m)
-        })?;
+        polled.add_wrapped(
+            sub,
+            "controller_state",
+            check,
+            true,
+            |m, _| PlantInput::ControllerState(m),
+            wrap.clone(),
+        )?;
     }
     if let Some(sub) = readers.valve {
         let check =
             controller_writer(node.writer_check::<ValveCommand>("valve_command", true, None));
-        polled.add(sub, "valve_command", check, true, |m: ValveCommand, _| {
-            PlantInput::Valve {
+        polled.add_wrapped(
+            sub,
+            "valve_command",
+            check,
+            true,
+            |m: ValveCommand, _| PlantInput::Valve {
                 stamp_ns: m.header.stamp.as_nanos(),
                 spool_position: m.spool_position,
-            }
-        })?;
+            },
+            wrap.clone(),
+        )?;
     }
     let check = one_writer(node.writer_check::<Friction>("friction", true, None));
-    polled.add(
+    polled.add_wrapped(
         readers.friction,
         "friction",
         check,
@@ -391,9 +450,10 @@ fn polled_inputs(
             stamp_ns: m.header.stamp.as_nanos(),
             friction_coefficient: m.friction_coefficient,
         },
+        wrap.clone(),
     )?;
     let check = one_writer(node.writer_check::<Suspension>("suspension", true, None));
-    polled.add(
+    polled.add_wrapped(
         readers.suspension,
         "suspension",
         check,
@@ -403,8 +463,9 @@ fn polled_inputs(
             suspension_travel: m.suspension_travel,
             arm_length_change: m.arm_length_change,
         },
+        wrap.clone(),
     )?;
-    Ok(polled)
+    Ok(())
 }
 
 /// Run and summary: the core on its own thread, taking from `readers` and writing to

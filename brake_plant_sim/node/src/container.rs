@@ -1,0 +1,121 @@
+//! A container's loop: many composed units ([`crate::plant::PlantCore::composed`]) stepped
+//! by one thread on one real-time deadline, their inputs and outputs tagged with the
+//! unit's index in the thread's share. A container runs several of these loops (one per
+//! core by default), each on its own units, all on the same period.
+//!
+//! A unit whose model diverges is reported and stops; the others go on (one caliper's
+//! fault must not take the train's other brakes with it).
+
+use crate::plant::{
+    end_ns, take, InProcessValve, PlantCore, PlantInput, PlantLoopIo, PlantNodeConfig, PlantOutput,
+    PlantSummary, IDLE,
+};
+use brake_node::diagnostics::{Diagnostic, Level};
+use brake_node::driver::{LoopIo, Pace, Period, Taken};
+use std::time::Duration;
+
+/// The loop's view of the units' I/O: inputs and outputs with the unit they belong to.
+pub type UnitsLoopIo<'a> = dyn LoopIo<(usize, PlantInput), (usize, PlantOutput)> + 'a;
+
+/// One unit's outputs through the container's I/O, for the code a single unit runs with
+/// (the rejection reports of `take`). Waiting is the container loop's, never a unit's.
+struct UnitView<'a, 'b> {
+    io: &'a mut UnitsLoopIo<'b>,
+    unit: usize,
+}
+
+impl LoopIo<PlantInput, PlantOutput> for UnitView<'_, '_> {
+    fn wait(&mut self, _: Duration, _: &mut Vec<PlantInput>) -> bool {
+        true
+    }
+
+    fn poll(&mut self, _: &mut Vec<PlantInput>) -> bool {
+        true
+    }
+
+    fn emit(&mut self, o: PlantOutput) -> bool {
+        self.io.emit((self.unit, o))
+    }
+}
+
+/// Runs `units` composed units of `cfg` and `valve` in real time on the wall clock until
+/// `node.duration` has passed (0: until the I/O closes): at each period, the inputs that
+/// arrived go to their units, then every unit publishes (when due) and steps. Returns the
+/// units' summaries, in order.
+pub fn drive_units(
+    cfg: &PlantNodeConfig,
+    valve: &InProcessValve,
+    units: usize,
+    io: &mut UnitsLoopIo<'_>,
+    wall_clock: fn() -> i64,
+) -> anyhow::Result<Vec<PlantSummary>> {
+    let mut cores = (0..units)
+        .map(|_| PlantCore::composed(cfg, valve.clone()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut stopped = vec![false; units];
+    let dt_ns = brake_node::timing::nanos_of_secs(cfg.integration.step);
+    let end = end_ns(cfg);
+    let mut pace = Pace::new(dt_ns, 0, false);
+    let mut buf = Vec::with_capacity(64);
+    let t0 = wall_clock();
+    let mut failed = None;
+    loop {
+        if end.is_some_and(|e| wall_clock() - t0 >= e) {
+            break;
+        }
+        let period = pace.next(io, &mut buf, IDLE, wall_clock, |io, (u, input), now| {
+            let Some(core) = cores.get_mut(u) else {
+                return Taken::Taken;
+            };
+            let mut view = UnitView { io, unit: u };
+            match take(core, &mut view as &mut PlantLoopIo<'_>, input, now.ns()) {
+                Ok(()) => Taken::Taken,
+                Err(e) => {
+                    failed = Some(e);
+                    Taken::Stop
+                }
+            }
+        });
+        let (t_ns, periods) = match period {
+            Period::Closed => break,
+            Period::NotYet => continue,
+            Period::Due {
+                now_ns, periods, ..
+            } => (now_ns, periods.clamp(1, 10_000)),
+        };
+        for (u, core) in cores.iter_mut().enumerate() {
+            if stopped[u] {
+                continue;
+            }
+            let published = core.publish(t_ns)?;
+            if core.publish_due() && !io.emit((u, published)) {
+                return Ok(summaries(&cores));
+            }
+            if let Err(e) = core.step(periods) {
+                stopped[u] = true;
+                let message = format!("unit stopped: its model failed: {e}");
+                tracing::error!(unit = u, "{message}");
+                if !io.emit((
+                    u,
+                    PlantOutput::Diagnostic(Diagnostic::new(Level::Error, message)),
+                )) {
+                    return Ok(summaries(&cores));
+                }
+            }
+        }
+    }
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    tracing::info!(
+        units,
+        steps = cores.first().map_or(0, PlantCore::steps),
+        missed_periods = pace.wall_missed(),
+        "real-time container loop timing"
+    );
+    Ok(summaries(&cores))
+}
+
+fn summaries(cores: &[PlantCore]) -> Vec<PlantSummary> {
+    cores.iter().map(PlantCore::summary).collect()
+}
