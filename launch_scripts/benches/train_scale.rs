@@ -1,0 +1,397 @@
+//! Train scale: N composed brake units in one container process (`brake_unit` with
+//! `container.*`: one DDS participant, one loop thread per core), against N split units
+//! (a plant and a controller process per unit, each its own participant), in real time at
+//! the default 2 kHz, inside a private network namespace (loopback only).
+//!
+//! Per N: CPU of the unit processes (percent of one core, over the measuring window) and
+//! per unit, their resident memory, the discovery time (from the spawn until the probe has
+//! a `brake_state` from every unit), the age of `brake_state` at the probe's subscriber
+//! (receipt minus stamp, both wall clock: p50 and p99 over every sample of the window),
+//! lost samples (gaps in each writer's sequence numbers) and the real-time deadlines the
+//! loops missed (from their timing lines at the end of the run). Every unit gets a demand
+//! of 50 bar of set pressure; there is no disturbance generator in either shape.
+//!
+//! `cargo bench -p launch_scripts --bench train_scale`. Environment:
+//! `BRAKE_TRAIN_SECONDS` (window, default 10), `BRAKE_TRAIN_COMPOSED` (default
+//! `1,4,16,64,256`), `BRAKE_TRAIN_SPLIT` (default `1,4,16`), `BRAKE_TRAIN_PARAMS` (more
+//! parameters for every unit process, space-separated `name:=value`, e.g.
+//! `integration.step:=0.001 integration.substeps:=20` for a 1 kHz exchange).
+
+use brake_msgs::{BrakeState, ForceDemand, Header};
+use brake_node::env::DiscoveryRange;
+use brake_node::ros::{realtime_reader_qos, reliable_qos};
+use brake_plant_sim_node::unit::ContainerSettings;
+use brake_test_kit::dds::{runtime, test_node};
+use brake_test_kit::nodes::{scratch, Procs};
+use futures::StreamExt;
+use ros2_client::{MessageTypeName, Name};
+use std::process::{Child, Command};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// 50 bar of set pressure [N].
+const DEMAND: f64 = 1570.8;
+
+#[derive(Clone, Copy, PartialEq)]
+enum Shape {
+    Composed,
+    Split,
+}
+
+/// One received `brake_state`: unit, receipt and stamp [ns, wall], sequence number.
+type Seen = (usize, i64, i64, i64);
+
+struct Row {
+    shape: &'static str,
+    units: usize,
+    processes: usize,
+    cpu_percent: f64,
+    rss_mb: f64,
+    discovery_s: f64,
+    age_p50_ms: f64,
+    age_p99_ms: f64,
+    received: usize,
+    lost: i64,
+    missed: u64,
+    periods: u64,
+}
+
+fn env_list(name: &str, default: &str) -> Vec<usize> {
+    std::env::var(name)
+        .unwrap_or_else(|_| default.to_string())
+        .split(',')
+        .filter_map(|s| s.trim().parse().ok())
+        .collect()
+}
+
+fn wall_ns() -> i64 {
+    brake_node::ros::wall_ns()
+}
+
+/// CPU time of `pid` [clock ticks] and resident set [kB].
+fn usage(pid: u32) -> (u64, u64) {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // Fields after the command name, which may hold spaces: utime and stime are 14, 15.
+    let after = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = after.split_whitespace().collect();
+    let ticks = f.get(11).and_then(|x| x.parse::<u64>().ok()).unwrap_or(0)
+        + f.get(12).and_then(|x| x.parse::<u64>().ok()).unwrap_or(0);
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    let rss = status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    (ticks, rss)
+}
+
+fn clock_ticks_per_s() -> f64 {
+    // SAFETY: sysconf reads a constant of the system.
+    let t = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if t > 0 {
+        t as f64
+    } else {
+        100.0
+    }
+}
+
+/// The container layout of `n` units: whole cars of 8 where it can, else one bogie.
+fn layout(n: usize) -> ContainerSettings {
+    let n = n as u32;
+    if n >= 8 && n % 8 == 0 {
+        ContainerSettings {
+            cars: n / 8,
+            ..Default::default()
+        }
+    } else {
+        ContainerSettings {
+            cars: 1,
+            bogies_per_car: 1,
+            discs_per_bogie: n,
+            ..Default::default()
+        }
+    }
+}
+
+fn spawn(bin: &std::path::Path, node: &str, args: &[String], log: &std::path::Path) -> Child {
+    let f = std::fs::File::create(log).expect("node log");
+    Command::new(bin)
+        .arg("node")
+        .arg(node)
+        .args(args)
+        .env("RUST_LOG", "info")
+        .stdout(std::process::Stdio::null())
+        .stderr(f)
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {node}: {e}"))
+}
+
+fn percentile(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
+}
+
+/// The `steps=` and `missed_periods=` of every timing line in `log`.
+fn missed_periods(log: &std::path::Path, line: &str) -> (u64, u64) {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let field = |l: &str, k: &str| {
+        l.split_whitespace()
+            .find_map(|kv| kv.strip_prefix(k))
+            .and_then(|v| v.parse::<u64>().ok())
+            .unwrap_or(0)
+    };
+    text.lines()
+        .filter(|l| l.contains(line))
+        .fold((0, 0), |(s, m), l| {
+            (s + field(l, "steps="), m + field(l, "missed_periods="))
+        })
+}
+
+fn measure(shape: Shape, n: usize, window: Duration) -> Row {
+    let bin = brake_test_kit::netns::sibling_binary("brake_launch");
+    let dir = scratch("train_scale");
+    let warmup = Duration::from_secs(3);
+    let layout = layout(n);
+    let namespaces = match shape {
+        Shape::Composed => layout.namespaces(None).expect("a container layout"),
+        Shape::Split => (1..=n).map(|i| format!("/split/unit{i}")).collect(),
+    };
+    let mut rt = vec!["-p".to_string(), "node.mode:=real_time".to_string()];
+    for p in std::env::var("BRAKE_TRAIN_PARAMS")
+        .unwrap_or_default()
+        .split_whitespace()
+    {
+        rt.extend(["-p".to_string(), p.to_string()]);
+    }
+    runtime().block_on(async {
+        let (_ctx, mut probe) = test_node("train_probe", DiscoveryRange::Subnet);
+        let mut demands = Vec::new();
+        let mut subs = Vec::new();
+        for ns in &namespaces {
+            let t = probe
+                .create_topic(
+                    &Name::new(ns, "force_demand").unwrap(),
+                    MessageTypeName::new("brake_msgs", "ForceDemand"),
+                    &reliable_qos(),
+                )
+                .unwrap();
+            demands.push(probe.create_publisher::<ForceDemand>(&t, None).unwrap());
+            let t = probe
+                .create_topic(
+                    &Name::new(ns, "brake_state").unwrap(),
+                    MessageTypeName::new("brake_msgs", "BrakeState"),
+                    &realtime_reader_qos(),
+                )
+                .unwrap();
+            subs.push(probe.create_subscription::<BrakeState>(&t, None).unwrap());
+        }
+        let seen: Arc<Mutex<Vec<Seen>>> = Arc::default();
+        let first: Arc<Mutex<Vec<Option<Instant>>>> = Arc::new(Mutex::new(vec![None; n]));
+        let mut tasks = Vec::new();
+        for (u, sub) in subs.into_iter().enumerate() {
+            let (seen, first) = (seen.clone(), first.clone());
+            tasks.push(tokio::spawn(async move {
+                let mut s = Box::pin(sub.async_stream());
+                while let Some(r) = s.next().await {
+                    if let Ok((m, info)) = r {
+                        let now = wall_ns();
+                        first.lock().unwrap()[u].get_or_insert_with(Instant::now);
+                        seen.lock().unwrap().push((
+                            u,
+                            now,
+                            m.header.stamp.as_nanos(),
+                            info.sequence_number(),
+                        ));
+                    }
+                }
+            }));
+        }
+        let spawned = Instant::now();
+        let run_for = format!(
+            "node.duration:={}",
+            (window + warmup + Duration::from_secs(120)).as_secs_f64()
+        );
+        let mut children = Vec::new();
+        let mut logs = Vec::new();
+        match shape {
+            Shape::Composed => {
+                let mut args = vec!["--ros-args".to_string()];
+                args.extend(rt.iter().cloned());
+                args.extend([
+                    "-p".into(),
+                    format!("container.cars:={}", layout.cars),
+                    "-p".into(),
+                    format!("container.bogies_per_car:={}", layout.bogies_per_car),
+                    "-p".into(),
+                    format!("container.discs_per_bogie:={}", layout.discs_per_bogie),
+                    "-p".into(),
+                    run_for.clone(),
+                ]);
+                let log = dir.join("container.log");
+                children.push(spawn(&bin, "brake_unit", &args, &log));
+                logs.push((log, "container loop timing"));
+            }
+            Shape::Split => {
+                for (i, ns) in namespaces.iter().enumerate() {
+                    let mut args =
+                        vec!["--ros-args".to_string(), "-r".into(), format!("__ns:={ns}")];
+                    args.extend(rt.iter().cloned());
+                    let mut plant = args.clone();
+                    plant.extend(["-p".into(), run_for.clone()]);
+                    let log = dir.join(format!("plant{i}.log"));
+                    children.push(spawn(&bin, "brake_plant_sim", &plant, &log));
+                    logs.push((log, "real-time plant timing"));
+                    let log = dir.join(format!("controller{i}.log"));
+                    children.push(spawn(&bin, "brake_controller", &args, &log));
+                }
+            }
+        }
+        let pids: Vec<u32> = children.iter().map(Child::id).collect();
+        let procs = Procs::from(children);
+        let send_demands = || {
+            for d in &demands {
+                let _ = d.publish(ForceDemand {
+                    header: Header::default(),
+                    force: DEMAND,
+                });
+            }
+        };
+        // Discovery: until every unit's brake_state has come.
+        let discovered = loop {
+            send_demands();
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            let f = first.lock().unwrap().clone();
+            if f.iter().all(Option::is_some) {
+                break f.iter().flatten().max().map(|t| *t - spawned);
+            }
+            if spawned.elapsed() > Duration::from_secs(180) {
+                break None;
+            }
+        };
+        tokio::time::sleep(warmup).await;
+        send_demands();
+        let hz = clock_ticks_per_s();
+        let cpu0: u64 = pids.iter().map(|p| usage(*p).0).sum();
+        let (t0, w0) = (Instant::now(), wall_ns());
+        let mut next_demand = Instant::now() + Duration::from_secs(1);
+        while t0.elapsed() < window {
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            if Instant::now() >= next_demand {
+                send_demands();
+                next_demand += Duration::from_secs(1);
+            }
+        }
+        let (cpu1, rss): (u64, u64) = pids
+            .iter()
+            .map(|p| usage(*p))
+            .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        let (elapsed, w1) = (t0.elapsed().as_secs_f64(), wall_ns());
+        // The loops' timing lines come when they end: stop them now.
+        drop(procs);
+        for t in tasks {
+            t.abort();
+        }
+        let samples: Vec<Seen> = seen
+            .lock()
+            .unwrap()
+            .iter()
+            .copied()
+            .filter(|s| s.1 >= w0 && s.1 <= w1)
+            .collect();
+        let mut ages: Vec<f64> = samples.iter().map(|s| (s.1 - s.2) as f64 * 1e-6).collect();
+        let mut lost = 0i64;
+        for u in 0..n {
+            let seq: Vec<i64> = samples.iter().filter(|s| s.0 == u).map(|s| s.3).collect();
+            if let (Some(a), Some(b)) = (seq.iter().min(), seq.iter().max()) {
+                lost += (b - a + 1) - seq.len() as i64;
+            } else {
+                lost += (window.as_secs_f64() * 100.0) as i64;
+            }
+        }
+        let (periods, missed) = logs
+            .iter()
+            .map(|(l, line)| missed_periods(l, line))
+            .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        Row {
+            shape: match shape {
+                Shape::Composed => "composed (one container)",
+                Shape::Split => "split (plant + controller per unit)",
+            },
+            units: n,
+            processes: pids.len(),
+            cpu_percent: (cpu1 - cpu0) as f64 / hz / elapsed * 100.0,
+            rss_mb: rss as f64 / 1024.0,
+            discovery_s: discovered.map_or(f64::NAN, |d| d.as_secs_f64()),
+            age_p50_ms: percentile(&mut ages, 0.5),
+            age_p99_ms: percentile(&mut ages, 0.99),
+            received: samples.len(),
+            lost,
+            missed,
+            periods,
+        }
+    })
+}
+
+fn main() {
+    brake_test_kit::netns::rerun_bench_in_netns(|| {});
+    let window = Duration::from_secs(
+        std::env::var("BRAKE_TRAIN_SECONDS")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(10),
+    );
+    let mut rows = Vec::new();
+    for (shape, list) in [
+        (
+            Shape::Composed,
+            env_list("BRAKE_TRAIN_COMPOSED", "1,4,16,64,256"),
+        ),
+        (Shape::Split, env_list("BRAKE_TRAIN_SPLIT", "1,4,16")),
+    ] {
+        for n in list {
+            let r = measure(shape, n, window);
+            println!(
+                "train_scale: {} x{}: cpu {:.1} % ({:.2} %/unit), rss {:.0} MB, discovery {:.2} s, age p50 {:.3} ms p99 {:.3} ms, {} received, {} lost, missed {} of {} periods",
+                r.shape,
+                r.units,
+                r.cpu_percent,
+                r.cpu_percent / r.units as f64,
+                r.rss_mb,
+                r.discovery_s,
+                r.age_p50_ms,
+                r.age_p99_ms,
+                r.received,
+                r.lost,
+                r.missed,
+                r.periods
+            );
+            rows.push(r);
+        }
+    }
+    println!("\n| shape | units | processes | CPU [% of one core] | CPU per unit [%] | RSS [MB] | RSS per unit [MB] | discovery [s] | brake_state age p50 / p99 [ms] | received | lost | deadlines missed |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {} | {:.1} | {:.2} | {:.0} | {:.2} | {:.2} | {:.3} / {:.3} | {} | {} | {} of {} ({:.2} %) |",
+            r.shape,
+            r.units,
+            r.processes,
+            r.cpu_percent,
+            r.cpu_percent / r.units as f64,
+            r.rss_mb,
+            r.rss_mb / r.units as f64,
+            r.discovery_s,
+            r.age_p50_ms,
+            r.age_p99_ms,
+            r.received,
+            r.lost,
+            r.missed,
+            r.periods,
+            100.0 * r.missed as f64 / r.periods.max(1) as f64
+        );
+    }
+}
