@@ -46,6 +46,11 @@ pub struct DisturbanceNodeConfig {
     /// Once the scenario is run: `exit` or `stay_until_signal` (see the plant's
     /// `node.at_end`).
     pub at_end: brake_node::ros::AtEnd,
+    /// Drive a container of units (`cars` > 0, real time): the same layout as the
+    /// `brake_unit` container's, one sample stream per unit in its namespace, each unit's
+    /// random walks reseeded with its index (`Scenario::for_unit`); `threads` is unused
+    /// (one loop thread publishes for all).
+    pub container: brake_node::layout::ContainerLayout,
 }
 
 impl Default for DisturbanceNodeConfig {
@@ -60,6 +65,7 @@ impl Default for DisturbanceNodeConfig {
             report_interval: 1.0,
             quarantine: Default::default(),
             at_end: brake_node::ros::AtEnd::Exit,
+            container: Default::default(),
         }
     }
 }
@@ -79,6 +85,7 @@ impl Validate for DisturbanceNodeConfig {
         )?;
         check("max_input_age", self.max_input_age, Rule::Positive)?;
         check("report_interval", self.report_interval, Rule::NonNegative)?;
+        self.container.validate(self.mode)?;
         self.quarantine.validate("")
     }
 }
@@ -490,6 +497,59 @@ fn real_time(
             return;
         }
     }
+}
+
+/// A container's view of the I/O: inputs and outputs with the unit they belong to.
+pub type UnitsLoopIo<'a> = dyn LoopIo<(usize, DisturbanceInput), (usize, DisturbanceOutput)> + 'a;
+
+/// Real time on the wall clock for a container: one core per scenario of `scenarios` (a
+/// unit's, [`Scenario::for_unit`]), all sampled at each of `publish_rate`'s periods, each
+/// unit's inputs (its `brake_state`) judged by its own core. Returns the samples
+/// published.
+pub fn drive_units(
+    cfg: &DisturbanceNodeConfig,
+    scenarios: &[Scenario],
+    io: &mut UnitsLoopIo<'_>,
+    wall_clock: fn() -> i64,
+) -> u64 {
+    let mut cores: Vec<DisturbanceCore> = scenarios
+        .iter()
+        .map(|s| DisturbanceCore::new(cfg, s))
+        .collect();
+    let period_ns = brake_node::timing::nanos_of_secs(1.0 / cfg.publish_rate);
+    let mut pace = Pace::new(period_ns, 0, false);
+    let mut left = Vec::with_capacity(64);
+    let t0 = wall_clock();
+    loop {
+        let period = pace.next(io, &mut left, IDLE, wall_clock, |io, (u, i), now| {
+            let Some(core) = cores.get_mut(u) else {
+                return Taken::Taken;
+            };
+            match (i, now) {
+                (DisturbanceInput::Clock { .. }, _) => Taken::Taken,
+                (i, Now::Wall(t)) | (i, Now::Sim { wall_ns: t, .. }) => {
+                    let mut view = brake_node::driver::UnitView { io, unit: u };
+                    if take(core, &mut view, i, t) {
+                        Taken::Taken
+                    } else {
+                        Taken::Stop
+                    }
+                }
+            }
+        });
+        let now_ns = match period {
+            Period::Closed => break,
+            Period::NotYet => continue,
+            Period::Due { now_ns, .. } => now_ns,
+        };
+        let t = (now_ns - t0) as f64 * 1e-9;
+        for (u, core) in cores.iter_mut().enumerate() {
+            if !io.emit((u, core.step(now_ns, t))) {
+                return cores.iter().map(DisturbanceCore::samples).sum();
+            }
+        }
+    }
+    cores.iter().map(DisturbanceCore::samples).sum()
 }
 
 impl brake_node::ros::MalformedInput for DisturbanceInput {

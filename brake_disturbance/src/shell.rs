@@ -42,6 +42,15 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let scenario = Scenario::from_yaml(&read_file(path)?, &cfg.scenario)?;
     let frozen = tree.frozen("restart the node to play another scenario");
     let (tx, _rx) = tokio::sync::watch::channel(cfg.clone());
+    let base = start.ros_args.namespace.as_deref();
+    if let Some(namespaces) = cfg.container.namespaces(base) {
+        anyhow::ensure!(
+            !use_sim_time,
+            "use_sim_time: a container's generator runs on the wall clock (container.cars > 0)"
+        );
+        let params = Arc::new(Mutex::new(frozen));
+        return run_container(start, params, tx, cfg, scenario, namespaces).await;
+    }
     let mut node = RosNode::new(&start, NODE, Arc::new(Mutex::new(frozen)), tx)?;
     // Real time: writers that never wait on a reader that stopped acknowledging, and
     // best-effort readers, so a dead peer cannot hold this node back (docs/fail_safe.md,
@@ -102,44 +111,15 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let frame = node.namespace.trim_start_matches('/').to_string();
     let node = Arc::new(node);
     let diag_node = node.clone();
+    let writers = SampleWriters {
+        friction: mu_pub,
+        suspension: geo_pub,
+        demand: demand_pub,
+        frame,
+    };
     let publisher = tokio::spawn(async move {
         while let Some(o) = out_rx.recv().await {
-            let x = match o {
-                DisturbanceOutput::Sample(x) => x,
-                DisturbanceOutput::Diagnostic(d) => {
-                    diag_node.diagnose(&d, brake_node::ros::wall_stamp()).await;
-                    continue;
-                }
-                DisturbanceOutput::Quarantine(q) => {
-                    diag_node.quarantiner().apply(&q);
-                    continue;
-                }
-            };
-            let header = Header {
-                stamp: Time::from_nanos(x.stamp_ns),
-                frame_id: frame.clone(),
-            };
-            if let Some(d) = x.demand {
-                let _ = demand_pub
-                    .async_publish(ForceDemand {
-                        header: header.clone(),
-                        force: d,
-                    })
-                    .await;
-            }
-            let _ = geo_pub
-                .async_publish(Suspension {
-                    header: header.clone(),
-                    suspension_travel: x.suspension_travel,
-                    arm_length_change: x.arm_length_change,
-                })
-                .await;
-            let _ = mu_pub
-                .async_publish(Friction {
-                    header,
-                    friction_coefficient: x.friction_coefficient,
-                })
-                .await;
+            writers.output(o, &diag_node).await;
         }
     });
     tracing::info!(scenario = %scenario.name, timing = ?cfg.mode, "disturbance generator running");
@@ -157,5 +137,151 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         at_end,
         |n| tracing::info!(samples = n, "disturbance generator finished"),
     )
+    .await
+}
+
+/// One unit's sample writers and the frame its samples are stamped with.
+struct SampleWriters {
+    friction: ros2_client::Publisher<Friction>,
+    suspension: ros2_client::Publisher<Suspension>,
+    demand: ros2_client::Publisher<ForceDemand>,
+    frame: String,
+}
+
+impl SampleWriters {
+    /// Publishes one output of a core: a sample on the unit's topics, a status on
+    /// `node`'s `/diagnostics`, a quarantine at its participant.
+    async fn output(&self, o: DisturbanceOutput, node: &RosNode) {
+        let x = match o {
+            DisturbanceOutput::Sample(x) => x,
+            DisturbanceOutput::Diagnostic(d) => {
+                node.diagnose(&d, brake_node::ros::wall_stamp()).await;
+                return;
+            }
+            DisturbanceOutput::Quarantine(q) => {
+                node.quarantiner().apply(&q);
+                return;
+            }
+        };
+        let header = Header {
+            stamp: Time::from_nanos(x.stamp_ns),
+            frame_id: self.frame.clone(),
+        };
+        if let Some(d) = x.demand {
+            let _ = self
+                .demand
+                .async_publish(ForceDemand {
+                    header: header.clone(),
+                    force: d,
+                })
+                .await;
+        }
+        let _ = self
+            .suspension
+            .async_publish(Suspension {
+                header: header.clone(),
+                suspension_travel: x.suspension_travel,
+                arm_length_change: x.arm_length_change,
+            })
+            .await;
+        let _ = self
+            .friction
+            .async_publish(Friction {
+                header,
+                friction_coefficient: x.friction_coefficient,
+            })
+            .await;
+    }
+}
+
+/// The generator of a container of units (`container.cars` > 0): one node per unit in its
+/// namespace on one participant, each unit's scenario reseeded with its index, one loop
+/// ([`crate::drive_units`]) sampling them all at `publish_rate` on the wall clock.
+async fn run_container(
+    start: brake_node::ros::Startup,
+    params: Arc<Mutex<brake_node::param_tree::ParamTree<DisturbanceNodeConfig>>>,
+    updates: tokio::sync::watch::Sender<DisturbanceNodeConfig>,
+    cfg: DisturbanceNodeConfig,
+    scenario: Scenario,
+    namespaces: Vec<String>,
+) -> anyhow::Result<()> {
+    let shared = brake_node::ros::SharedContext::new(&start)?;
+    let (wq, rq) = (writer_qos(cfg.mode), reader_qos(cfg.mode));
+    let silence = std::time::Duration::from_secs_f64(cfg.max_input_age);
+    let wheel_radius = brake_plant_sim::params::DiscParams::default().wheel_radius;
+    let (in_tx, in_rx) = tokio::sync::mpsc::channel::<(usize, DisturbanceInput)>(4096);
+    let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<(usize, DisturbanceOutput)>(4096);
+    let mut nodes = Vec::with_capacity(namespaces.len());
+    let mut units = Vec::with_capacity(namespaces.len());
+    for (u, ns) in namespaces.iter().enumerate() {
+        let mut node = RosNode::on_context(
+            &shared,
+            &start,
+            NODE,
+            Some(ns),
+            params.clone(),
+            updates.clone(),
+        )?;
+        units.push(SampleWriters {
+            friction: node.publisher::<Friction>("friction", &wq)?,
+            suspension: node.publisher::<Suspension>("suspension", &wq)?,
+            demand: node.publisher::<ForceDemand>("force_demand", &wq)?,
+            frame: ns.trim_start_matches('/').to_string(),
+        });
+        let state_sub = node.subscription::<BrakeState>("brake_state", &rq)?;
+        let check = node
+            .writer_check::<BrakeState>("brake_state", true, None)
+            .release_after_silence(silence);
+        // Each unit's inputs through a channel of its own, tagged on the way into the
+        // loop's (brake_state only sets the context of speed- and temperature-dependent
+        // mu: one more hand-off costs it nothing that matters).
+        let (unit_tx, mut unit_rx) = tokio::sync::mpsc::channel(64);
+        forward(
+            state_sub,
+            "brake_state",
+            check,
+            unit_tx,
+            move |m: BrakeState| DisturbanceInput::PlantState {
+                stamp_ns: m.header.stamp.as_nanos(),
+                speed: m.angular_velocity.abs() * wheel_radius,
+                temperature: m.disc_temperature,
+            },
+        );
+        let all = in_tx.clone();
+        tokio::spawn(async move {
+            while let Some(i) = unit_rx.recv().await {
+                if all.send((u, i)).await.is_err() {
+                    break;
+                }
+            }
+        });
+        nodes.push(Arc::new(node));
+    }
+    drop(in_tx);
+    let scenarios: Vec<Scenario> = (0..namespaces.len() as u64)
+        .map(|u| scenario.for_unit(u))
+        .collect();
+    let out_nodes = nodes.clone();
+    let publisher = tokio::spawn(async move {
+        while let Some((u, o)) = out_rx.recv().await {
+            if let (Some(w), Some(n)) = (units.get(u), out_nodes.get(u)) {
+                w.output(o, n).await;
+            }
+        }
+    });
+    tracing::info!(
+        scenario = %scenario.name,
+        units = namespaces.len(),
+        first = %namespaces.first().map(String::as_str).unwrap_or_default(),
+        rate_hz = cfg.publish_rate,
+        "disturbance generator running for a container"
+    );
+    let at_end = cfg.at_end;
+    let core = brake_node::driver::run_on_channels("disturbance", in_rx, out_tx, move |io| {
+        Ok(crate::drive_units(&cfg, &scenarios, io, wall_ns))
+    });
+    brake_node::ros::run_nodes_until_signal(NODE, nodes, vec![publisher], core, at_end, |n| {
+        tracing::info!(samples = n, "disturbance generator finished")
+    })
     .await
 }

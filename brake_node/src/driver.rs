@@ -142,6 +142,28 @@ pub async fn run_on_thread<R: Send + 'static>(
         .map_err(|_| anyhow::anyhow!("the {name} thread died"))?
 }
 
+/// One unit's outputs through the I/O of a loop that runs many (a container), for the
+/// code a single unit runs with (its rejection reports): emits go out tagged with `unit`;
+/// waiting is the container loop's, never a unit's, so `wait` and `poll` take nothing.
+pub struct UnitView<'a, 'b, I, O> {
+    pub io: &'a mut (dyn LoopIo<(usize, I), (usize, O)> + 'b),
+    pub unit: usize,
+}
+
+impl<I, O> LoopIo<I, O> for UnitView<'_, '_, I, O> {
+    fn wait(&mut self, _: Duration, _: &mut Vec<I>) -> bool {
+        true
+    }
+
+    fn poll(&mut self, _: &mut Vec<I>) -> bool {
+        true
+    }
+
+    fn emit(&mut self, o: O) -> bool {
+        self.io.emit((self.unit, o))
+    }
+}
+
 /// Notes a rejected input in `log` with the core's running counts and emits the status it
 /// is due (at most one per (topic, reason) per report interval) wrapped by `wrap`. `false`
 /// when the outputs closed.

@@ -7,6 +7,7 @@ pub mod driver;
 pub mod env;
 pub mod ingress;
 pub mod input_guard;
+pub mod layout;
 pub mod names;
 pub mod param_tree;
 pub mod polled_readers;

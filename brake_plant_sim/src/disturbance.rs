@@ -67,6 +67,33 @@ impl Default for Profile {
     }
 }
 
+impl Profile {
+    /// The same profile with every random walk's seed mixed with `salt`: the walk of
+    /// another unit, as deterministic as the first. Salt 0 keeps the profile as it is.
+    pub fn reseeded(&self, salt: u64) -> Profile {
+        match self {
+            _ if salt == 0 => self.clone(),
+            Profile::RandomWalk {
+                initial,
+                sigma,
+                sample_period,
+                min,
+                max,
+                seed,
+            } => Profile::RandomWalk {
+                initial: *initial,
+                sigma: *sigma,
+                sample_period: *sample_period,
+                min: *min,
+                max: *max,
+                seed: SplitMix64::new(seed ^ salt.rotate_left(32)).next_u64(),
+            },
+            Profile::Sum(parts) => Profile::Sum(parts.iter().map(|p| p.reseeded(salt)).collect()),
+            other => other.clone(),
+        }
+    }
+}
+
 /// What a profile may depend on besides time.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SampleContext {

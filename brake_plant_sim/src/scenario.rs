@@ -71,6 +71,20 @@ fn default_record_period() -> f64 {
     1e-3
 }
 
+impl Scenario {
+    /// The scenario of unit `index` of a container: friction, suspension travel and arm
+    /// length change with their random walks reseeded per unit (`Profile::reseeded`), the
+    /// demand and everything else the same. Unit 0 plays the scenario as written.
+    pub fn for_unit(&self, index: u64) -> Scenario {
+        Scenario {
+            friction: self.friction.reseeded(index),
+            suspension_travel: self.suspension_travel.reseeded(index),
+            arm_length_change: self.arm_length_change.reseeded(index),
+            ..self.clone()
+        }
+    }
+}
+
 impl Validate for Scenario {
     fn validate(&self) -> Result<(), ParamError> {
         if self.name.trim().is_empty() {
@@ -147,6 +161,51 @@ impl Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_unit_walks_its_own_seeded_path_and_unit_zero_the_written_one() {
+        let s = Scenario::from_yaml(
+            "
+name: walks
+duration: 1.0
+demand: {constant: {value: 1000.0}}
+friction:
+  sum:
+    - {random_walk: {initial: 0.38, sigma: 0.05, sample_period: 0.01, min: 0.3, max: 0.45, seed: 7}}
+    - {ramp: {start_time: 0.0, duration: 1.0, from: 0.0, to: 0.02}}
+suspension_travel: {random_walk: {initial: 0.0, sigma: 0.002, sample_period: 0.01, min: -0.005, max: 0.005, seed: 8}}
+",
+            "inline",
+        )
+        .unwrap();
+        let ctx = crate::disturbance::SampleContext {
+            speed: 0.0,
+            temperature: 293.15,
+        };
+        let trace = |sc: &Scenario| -> Vec<(f64, f64)> {
+            let (mut mu, mut dy) = (sc.friction.sampler(), sc.suspension_travel.sampler());
+            (0..100)
+                .map(|k| {
+                    let t = k as f64 * 0.01;
+                    (mu.sample(t, &ctx), dy.sample(t, &ctx))
+                })
+                .collect()
+        };
+        assert_eq!(s.for_unit(0), s, "unit 0 is the scenario as written");
+        let (a, b, a_again) = (
+            trace(&s.for_unit(1)),
+            trace(&s.for_unit(2)),
+            trace(&s.for_unit(1)),
+        );
+        assert_eq!(a, a_again, "deterministic per unit");
+        assert_ne!(a, b, "units walk different paths");
+        assert_ne!(a, trace(&s));
+        // Still within the walk's bounds plus the ramp, and the demand untouched.
+        assert!(a
+            .iter()
+            .all(|(m, d)| (0.3..=0.47).contains(m) && d.abs() <= 0.005));
+        assert_eq!(s.for_unit(5).demand, s.demand);
+    }
 
     const BASE: &str =
         "name: t\ndemand: {constant: {value: 1000.0}}\nfriction: {constant: {value: 0.38}}\n";

@@ -11,32 +11,10 @@ use crate::plant::{
     PlantSummary, IDLE,
 };
 use brake_node::diagnostics::{Diagnostic, Level};
-use brake_node::driver::{LoopIo, Pace, Period, Taken};
-use std::time::Duration;
+use brake_node::driver::{LoopIo, Pace, Period, Taken, UnitView};
 
 /// The loop's view of the units' I/O: inputs and outputs with the unit they belong to.
 pub type UnitsLoopIo<'a> = dyn LoopIo<(usize, PlantInput), (usize, PlantOutput)> + 'a;
-
-/// One unit's outputs through the container's I/O, for the code a single unit runs with
-/// (the rejection reports of `take`). Waiting is the container loop's, never a unit's.
-struct UnitView<'a, 'b> {
-    io: &'a mut UnitsLoopIo<'b>,
-    unit: usize,
-}
-
-impl LoopIo<PlantInput, PlantOutput> for UnitView<'_, '_> {
-    fn wait(&mut self, _: Duration, _: &mut Vec<PlantInput>) -> bool {
-        true
-    }
-
-    fn poll(&mut self, _: &mut Vec<PlantInput>) -> bool {
-        true
-    }
-
-    fn emit(&mut self, o: PlantOutput) -> bool {
-        self.io.emit((self.unit, o))
-    }
-}
 
 /// Runs `units` composed units of `cfg` and `valve` in real time on the wall clock until
 /// `node.duration` has passed (0: until the I/O closes): at each period, the inputs that

@@ -31,6 +31,7 @@ mod second_writer;
 mod sim_time;
 mod stop_and_continue;
 mod unit_container;
+mod unit_container_mu_ramp;
 mod unit_lockstep_over_dds;
 mod unit_matches_in_process;
 mod unit_realtime_step;
