@@ -11,9 +11,18 @@
 //! loops missed (from their timing lines at the end of the run). Every unit gets a demand
 //! of 50 bar of set pressure; there is no disturbance generator in either shape.
 //!
+//! A third shape, the train as the issue asks for it (`BRAKE_TRAIN_FULL`, default `64`):
+//! the container with the disturbance generator's container mode (the scenario's demand,
+//! 50 bar, and per unit a mu ramp from 0.34 to 0.42 over 20 s plus a random walk
+//! reseeded per unit, at `BRAKE_TRAIN_MU_RATE`, default 100 Hz) and the recorder on every
+//! unit's topics. It also counts
+//! the units whose F_S left 2 % of the demand in the window, and the samples the recorder
+//! dropped or missed.
+//!
 //! `cargo bench -p launch_scripts --bench train_scale`. Environment:
 //! `BRAKE_TRAIN_SECONDS` (window, default 10), `BRAKE_TRAIN_COMPOSED` (default
-//! `1,4,16,64,256`), `BRAKE_TRAIN_SPLIT` (default `1,4,16`), `BRAKE_TRAIN_PARAMS` (more
+//! `1,4,16,64,256`), `BRAKE_TRAIN_SPLIT` (default `1,4,16`), `BRAKE_TRAIN_FULL` (default
+//! `64`), `BRAKE_TRAIN_PARAMS` (more
 //! parameters for every unit process, space-separated `name:=value`, e.g.
 //! `integration.step:=0.001 integration.substeps:=20` for a 1 kHz exchange).
 
@@ -36,10 +45,23 @@ const DEMAND: f64 = 1570.8;
 enum Shape {
     Composed,
     Split,
+    /// Composed, with the container's disturbance generator and the recorder.
+    Full,
 }
 
-/// One received `brake_state`: unit, receipt and stamp [ns, wall], sequence number.
-type Seen = (usize, i64, i64, i64);
+const FULL_SCENARIO: &str = "
+name: train_mu_ramp
+duration: 3600.0
+demand: {constant: {value: 1570.8}}
+friction:
+  sum:
+    - {ramp: {start_time: 0.0, duration: 20.0, from: 0.34, to: 0.42}}
+    - {random_walk: {initial: 0.0, sigma: 0.02, sample_period: 0.01, min: -0.02, max: 0.02, seed: 11}}
+";
+
+/// One received `brake_state`: unit, receipt and stamp [ns, wall], sequence number, F_S
+/// [N].
+type Seen = (usize, i64, i64, i64, f64);
 
 struct Row {
     shape: &'static str,
@@ -54,6 +76,13 @@ struct Row {
     lost: i64,
     missed: u64,
     periods: u64,
+    /// Full shape: units whose F_S left 2 % of the demand in the window, and the samples
+    /// the recorder dropped or missed (`None`: not measured).
+    off_demand: Option<usize>,
+    recorder_lost: Option<u64>,
+    /// CPU of each process [% of one core]: the unit processes in start order, then the
+    /// recorder.
+    cpu_each: Vec<f64>,
 }
 
 fn env_list(name: &str, default: &str) -> Vec<usize> {
@@ -157,9 +186,38 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
     let warmup = Duration::from_secs(3);
     let layout = layout(n);
     let namespaces = match shape {
-        Shape::Composed => layout.namespaces(None).expect("a container layout"),
+        Shape::Composed | Shape::Full => layout.namespaces(None).expect("a container layout"),
         Shape::Split => (1..=n).map(|i| format!("/split/unit{i}")).collect(),
     };
+    let layout_args = [
+        "-p".to_string(),
+        format!("container.cars:={}", layout.cars),
+        "-p".into(),
+        format!("container.bogies_per_car:={}", layout.bogies_per_car),
+        "-p".into(),
+        format!("container.discs_per_bogie:={}", layout.discs_per_bogie),
+    ];
+    // Full: the recorder first, listening before any unit publishes.
+    let mut recorder = (shape == Shape::Full).then(|| {
+        let args = vec![
+            "--ros-args".to_string(),
+            "-p".into(),
+            format!("output:={}", dir.join("bag").display()),
+            "-p".into(),
+            format!("namespaces:={}", namespaces.join(",")),
+        ];
+        let log = dir.join("recorder.log");
+        let f = std::fs::File::create(&log).expect("recorder log");
+        let out = std::fs::File::create(dir.join("recorder.out")).expect("recorder stdout");
+        Command::new(&bin)
+            .args(["node", "brake_recorder"])
+            .args(&args)
+            .env("RUST_LOG", "info")
+            .stdout(out)
+            .stderr(f)
+            .spawn()
+            .expect("starting the recorder")
+    });
     let mut rt = vec!["-p".to_string(), "node.mode:=real_time".to_string()];
     for p in std::env::var("BRAKE_TRAIN_PARAMS")
         .unwrap_or_default()
@@ -205,6 +263,7 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
                             now,
                             m.header.stamp.as_nanos(),
                             info.sequence_number(),
+                            m.supporting_force,
                         ));
                     }
                 }
@@ -218,22 +277,33 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
         let mut children = Vec::new();
         let mut logs = Vec::new();
         match shape {
-            Shape::Composed => {
+            Shape::Composed | Shape::Full => {
                 let mut args = vec!["--ros-args".to_string()];
                 args.extend(rt.iter().cloned());
-                args.extend([
-                    "-p".into(),
-                    format!("container.cars:={}", layout.cars),
-                    "-p".into(),
-                    format!("container.bogies_per_car:={}", layout.bogies_per_car),
-                    "-p".into(),
-                    format!("container.discs_per_bogie:={}", layout.discs_per_bogie),
-                    "-p".into(),
-                    run_for.clone(),
-                ]);
+                args.extend(layout_args.iter().cloned());
+                args.extend(["-p".into(), run_for.clone()]);
                 let log = dir.join("container.log");
                 children.push(spawn(&bin, "brake_unit", &args, &log));
                 logs.push((log, "container loop timing"));
+                if shape == Shape::Full {
+                    let scenario = dir.join("scenario.yaml");
+                    std::fs::write(&scenario, FULL_SCENARIO).expect("scenario file");
+                    let mut args = vec![
+                        "--ros-args".to_string(),
+                        "-p".into(),
+                        format!("scenario:={}", scenario.display()),
+                        "-p".into(),
+                        "mode:=real_time".into(),
+                        "-p".into(),
+                        format!(
+                            "publish_rate:={}",
+                            std::env::var("BRAKE_TRAIN_MU_RATE").unwrap_or_else(|_| "100.0".into())
+                        ),
+                    ];
+                    args.extend(layout_args.iter().cloned());
+                    let log = dir.join("disturbance.log");
+                    children.push(spawn(&bin, "brake_disturbance", &args, &log));
+                }
             }
             Shape::Split => {
                 for (i, ns) in namespaces.iter().enumerate() {
@@ -250,9 +320,14 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
                 }
             }
         }
-        let pids: Vec<u32> = children.iter().map(Child::id).collect();
+        let mut pids: Vec<u32> = children.iter().map(Child::id).collect();
+        pids.extend(recorder.as_ref().map(Child::id));
         let procs = Procs::from(children);
         let send_demands = || {
+            // Full: the generator sends the scenario's demand.
+            if shape == Shape::Full {
+                return;
+            }
             for d in &demands {
                 let _ = d.publish(ForceDemand {
                     header: Header::default(),
@@ -275,7 +350,8 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
         tokio::time::sleep(warmup).await;
         send_demands();
         let hz = clock_ticks_per_s();
-        let cpu0: u64 = pids.iter().map(|p| usage(*p).0).sum();
+        let cpu0_each: Vec<u64> = pids.iter().map(|p| usage(*p).0).collect();
+        let cpu0: u64 = cpu0_each.iter().sum();
         let (t0, w0) = (Instant::now(), wall_ns());
         let mut next_demand = Instant::now() + Duration::from_secs(1);
         while t0.elapsed() < window {
@@ -285,11 +361,34 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
                 next_demand += Duration::from_secs(1);
             }
         }
-        let (cpu1, rss): (u64, u64) = pids
-            .iter()
-            .map(|p| usage(*p))
-            .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        let each: Vec<(u64, u64)> = pids.iter().map(|p| usage(*p)).collect();
+        let (cpu1, rss): (u64, u64) = each.iter().fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
         let (elapsed, w1) = (t0.elapsed().as_secs_f64(), wall_ns());
+        let cpu_each: Vec<f64> = each
+            .iter()
+            .zip(&cpu0_each)
+            .map(|(a, b)| (a.0 - b) as f64 / hz / elapsed * 100.0)
+            .collect();
+        // The recorder first, while every writer is still there to repair what it lacks.
+        let recorder_lost = recorder.as_mut().map(|r| {
+            brake_test_kit::nodes::interrupt(r, Duration::from_secs(30));
+            let out = std::fs::read_to_string(dir.join("recorder.out")).unwrap_or_default();
+            let v: serde_json::Value = out
+                .lines()
+                .rev()
+                .find_map(|l| serde_json::from_str(l).ok())
+                .unwrap_or_default();
+            let topics = v["topics"].as_object().cloned().unwrap_or_default();
+            assert!(
+                !topics.is_empty(),
+                "the recorder printed no summary; its log is in {}",
+                dir.path().display()
+            );
+            topics
+                .values()
+                .map(|c| c["dropped"].as_u64().unwrap_or(0) + c["missed"].as_u64().unwrap_or(0))
+                .sum::<u64>()
+        });
         // The loops' timing lines come when they end: stop them now.
         drop(procs);
         for t in tasks {
@@ -312,6 +411,16 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
                 lost += (window.as_secs_f64() * 100.0) as i64;
             }
         }
+        let off_demand = (shape == Shape::Full).then(|| {
+            (0..n)
+                .filter(|u| {
+                    samples
+                        .iter()
+                        .filter(|s| s.0 == *u)
+                        .any(|s| (s.4 - DEMAND).abs() > 0.02 * DEMAND)
+                })
+                .count()
+        });
         let (periods, missed) = logs
             .iter()
             .map(|(l, line)| missed_periods(l, line))
@@ -320,6 +429,7 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
             shape: match shape {
                 Shape::Composed => "composed (one container)",
                 Shape::Split => "split (plant + controller per unit)",
+                Shape::Full => "composed + generator + recorder",
             },
             units: n,
             processes: pids.len(),
@@ -332,6 +442,9 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
             lost,
             missed,
             periods,
+            off_demand,
+            recorder_lost,
+            cpu_each,
         }
     })
 }
@@ -351,11 +464,12 @@ fn main() {
             env_list("BRAKE_TRAIN_COMPOSED", "1,4,16,64,256"),
         ),
         (Shape::Split, env_list("BRAKE_TRAIN_SPLIT", "1,4,16")),
+        (Shape::Full, env_list("BRAKE_TRAIN_FULL", "64")),
     ] {
         for n in list {
             let r = measure(shape, n, window);
             println!(
-                "train_scale: {} x{}: cpu {:.1} % ({:.2} %/unit), rss {:.0} MB, discovery {:.2} s, age p50 {:.3} ms p99 {:.3} ms, {} received, {} lost, missed {} of {} periods",
+                "train_scale: {} x{}: cpu {:.1} % ({:.2} %/unit), rss {:.0} MB, discovery {:.2} s, age p50 {:.3} ms p99 {:.3} ms, {} received, {} lost, missed {} of {} periods, units off demand {:?}, recorder dropped+missed {:?}",
                 r.shape,
                 r.units,
                 r.cpu_percent,
@@ -367,14 +481,16 @@ fn main() {
                 r.received,
                 r.lost,
                 r.missed,
-                r.periods
+                r.periods,
+                r.off_demand,
+                r.recorder_lost
             );
             rows.push(r);
         }
     }
     println!("\n| shape | units | processes | CPU [% of one core] | CPU per unit [%] | RSS [MB] | RSS per unit [MB] | discovery [s] | brake_state age p50 / p99 [ms] | received | lost | deadlines missed |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
-    for r in &rows {
+    for r in rows.iter().filter(|r| r.off_demand.is_none()) {
         println!(
             "| {} | {} | {} | {:.1} | {:.2} | {:.0} | {:.2} | {:.2} | {:.3} / {:.3} | {} | {} | {} of {} ({:.2} %) |",
             r.shape,
@@ -393,5 +509,32 @@ fn main() {
             r.periods,
             100.0 * r.missed as f64 / r.periods.max(1) as f64
         );
+    }
+    let full: Vec<&Row> = rows.iter().filter(|r| r.off_demand.is_some()).collect();
+    if !full.is_empty() {
+        println!("\n| units | processes | CPU [% of one core]: unit container + generator + recorder | RSS [MB] | `brake_state` age p50 / p99 [ms] | lost at the probe | units off their demand (2 %) | recorder dropped + missed | deadlines missed |");
+        println!("|---|---|---|---|---|---|---|---|---|");
+        for r in &full {
+            println!(
+                "| {} | {} | {:.1}: {} | {:.0} | {:.3} / {:.3} | {} | {} | {} | {} of {} ({:.2} %) |",
+                r.units,
+                r.processes,
+                r.cpu_percent,
+                {
+                    // In the order of `pids`: container, generator, recorder.
+                    let at = |i: usize| r.cpu_each.get(i).copied().unwrap_or(f64::NAN);
+                    format!("{:.0} + {:.0} + {:.0}", at(0), at(1), at(2))
+                },
+                r.rss_mb,
+                r.age_p50_ms,
+                r.age_p99_ms,
+                r.lost,
+                r.off_demand.unwrap_or(0),
+                r.recorder_lost.unwrap_or(0),
+                r.missed,
+                r.periods,
+                100.0 * r.missed as f64 / r.periods.max(1) as f64
+            );
+        }
     }
 }

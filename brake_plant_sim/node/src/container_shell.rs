@@ -124,14 +124,19 @@ pub(crate) async fn run(
         step = cfg.integration.step,
         "container running: every unit's node and topics created"
     );
+    // Loops that ended: on a signal the nodes stop while the loops finish their last wait,
+    // and the process waits for them (their timing lines) before it exits.
+    let ended = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let loops = groups.into_iter().map(|mut io| {
-        let (cfg, valve, n) = (cfg.clone(), valve.clone(), io.units.len());
+        let (cfg, valve, n, ended) = (cfg.clone(), valve.clone(), io.units.len(), ended.clone());
         brake_node::driver::run_on_thread("units loop", stop.clone(), move || {
-            crate::container::drive_units(&cfg, &valve, n, &mut io, wall_ns)
+            let r = crate::container::drive_units(&cfg, &valve, n, &mut io, wall_ns);
+            ended.fetch_add(1, Ordering::Release);
+            r
         })
     });
     let at_end = cfg.node.at_end;
-    brake_node::ros::run_nodes_until_signal(
+    let run = brake_node::ros::run_nodes_until_signal(
         UNIT_NODE,
         nodes,
         publishers,
@@ -148,5 +153,10 @@ pub(crate) async fn run(
             );
         },
     )
-    .await
+    .await;
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(1);
+    while ended.load(Ordering::Acquire) < threads && std::time::Instant::now() < deadline {
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
+    run
 }

@@ -17,6 +17,7 @@ mod network_delay;
 mod network_faults;
 mod params_file_bounds;
 mod rclpy_faults;
+mod rclpy_train;
 mod realtime_closed_share;
 mod realtime_controller_restart;
 mod realtime_disturbance_loss;
