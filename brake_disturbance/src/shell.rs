@@ -93,20 +93,8 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
             stamp_ns: m.clock.as_nanos(),
         }
     });
-    let wheel_radius = brake_plant_sim::params::DiscParams::default().wheel_radius;
-    // NaN and inf pass through |omega| r unchanged and are rejected by `run`.
     let check = one_writer(node.writer_check::<BrakeState>("brake_state", true, None));
-    forward(
-        state_sub,
-        "brake_state",
-        check,
-        in_tx,
-        move |m: BrakeState| DisturbanceInput::PlantState {
-            stamp_ns: m.header.stamp.as_nanos(),
-            speed: m.angular_velocity.abs() * wheel_radius,
-            temperature: m.disc_temperature,
-        },
-    );
+    forward(state_sub, "brake_state", check, in_tx, plant_state);
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<DisturbanceOutput>(1024);
     let frame = node.namespace.trim_start_matches('/').to_string();
     let node = Arc::new(node);
@@ -208,7 +196,6 @@ async fn run_container(
     let shared = brake_node::ros::SharedContext::new(&start)?;
     let (wq, rq) = (writer_qos(cfg.mode), reader_qos(cfg.mode));
     let silence = std::time::Duration::from_secs_f64(cfg.max_input_age);
-    let wheel_radius = brake_plant_sim::params::DiscParams::default().wheel_radius;
     let (in_tx, in_rx) = tokio::sync::mpsc::channel::<(usize, DisturbanceInput)>(4096);
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<(usize, DisturbanceOutput)>(4096);
     let mut nodes = Vec::with_capacity(namespaces.len());
@@ -236,17 +223,7 @@ async fn run_container(
         // loop's (brake_state only sets the context of speed- and temperature-dependent
         // mu: one more hand-off costs it nothing that matters).
         let (unit_tx, mut unit_rx) = tokio::sync::mpsc::channel(64);
-        forward(
-            state_sub,
-            "brake_state",
-            check,
-            unit_tx,
-            move |m: BrakeState| DisturbanceInput::PlantState {
-                stamp_ns: m.header.stamp.as_nanos(),
-                speed: m.angular_velocity.abs() * wheel_radius,
-                temperature: m.disc_temperature,
-            },
-        );
+        forward(state_sub, "brake_state", check, unit_tx, plant_state);
         let all = in_tx.clone();
         tokio::spawn(async move {
             while let Some(i) = unit_rx.recv().await {
@@ -284,4 +261,15 @@ async fn run_container(
         tracing::info!(samples = n, "disturbance generator finished")
     })
     .await
+}
+
+/// The sampling context a plant's `brake_state` gives: vehicle speed |omega| r and disc
+/// temperature. NaN and inf pass through unchanged and are rejected by the core.
+fn plant_state(m: BrakeState) -> DisturbanceInput {
+    let wheel_radius = brake_plant_sim::params::DiscParams::default().wheel_radius;
+    DisturbanceInput::PlantState {
+        stamp_ns: m.header.stamp.as_nanos(),
+        speed: m.angular_velocity.abs() * wheel_radius,
+        temperature: m.disc_temperature,
+    }
 }

@@ -7,9 +7,9 @@
 //! participant.
 
 use super::lockstep_rig::log_tails;
-use brake_msgs::{BrakeState, ForceDemand, Header};
+use brake_msgs::{ForceDemand, Header};
 use brake_node::env::DiscoveryRange;
-use brake_node::ros::{realtime_reader_qos, reliable_qos};
+use brake_node::ros::reliable_qos;
 use brake_test_kit::dds::{runtime, test_node};
 use brake_test_kit::netns::rerun_test_in_netns;
 use brake_test_kit::nodes::{scratch, spawn_node, Procs};
@@ -37,7 +37,6 @@ fn a_container_steps_four_units_on_one_participant_each_to_its_own_demand() {
     let outcome = runtime().block_on(async {
         let (ctx, mut node) = test_node("unit_container_probe", DiscoveryRange::Subnet);
         let mut demands = Vec::new();
-        let mut subs = Vec::new();
         for (ns, _) in &units {
             let t = node
                 .create_topic(
@@ -47,15 +46,9 @@ fn a_container_steps_four_units_on_one_participant_each_to_its_own_demand() {
                 )
                 .unwrap();
             demands.push(node.create_publisher::<ForceDemand>(&t, None).unwrap());
-            let t = node
-                .create_topic(
-                    &Name::new(ns, "brake_state").unwrap(),
-                    MessageTypeName::new("brake_msgs", "BrakeState"),
-                    &realtime_reader_qos(),
-                )
-                .unwrap();
-            subs.push(node.create_subscription::<BrakeState>(&t, None).unwrap());
         }
+        let namespaces: Vec<String> = units.iter().map(|u| u.0.clone()).collect();
+        let subs = crate::common::brake_state_readers(&mut node, &namespaces);
         let mut streams: Vec<_> = subs.iter().map(|s| Box::pin(s.async_stream())).collect();
         let _procs = Procs::from(vec![spawn_node(
             "brake_unit",

@@ -7,14 +7,11 @@
 //! timed: the window is sought within 30 s of start.
 
 use super::lockstep_rig::log_tails;
-use brake_msgs::BrakeState;
 use brake_node::env::DiscoveryRange;
-use brake_node::ros::realtime_reader_qos;
 use brake_test_kit::dds::{runtime, test_node};
 use brake_test_kit::netns::rerun_test_in_netns;
 use brake_test_kit::nodes::{scratch, spawn_node, Procs};
 use futures::StreamExt;
-use ros2_client::{MessageTypeName, Name};
 use std::time::{Duration, Instant};
 
 const DEMAND: f64 = 1570.8;
@@ -55,17 +52,7 @@ fn each_unit_of_a_container_holds_its_demand_while_its_own_mu_ramps() {
         .collect();
     let outcome = runtime().block_on(async {
         let (_ctx, mut node) = test_node("unit_mu_probe", DiscoveryRange::Subnet);
-        let mut subs = Vec::new();
-        for ns in &namespaces {
-            let t = node
-                .create_topic(
-                    &Name::new(ns, "brake_state").unwrap(),
-                    MessageTypeName::new("brake_msgs", "BrakeState"),
-                    &realtime_reader_qos(),
-                )
-                .unwrap();
-            subs.push(node.create_subscription::<BrakeState>(&t, None).unwrap());
-        }
+        let subs = crate::common::brake_state_readers(&mut node, &namespaces);
         let mut streams: Vec<_> = subs.iter().map(|s| Box::pin(s.async_stream())).collect();
         let mut unit_args = vec!["--ros-args", "-p", "node.mode:=real_time"];
         unit_args.extend(LAYOUT);

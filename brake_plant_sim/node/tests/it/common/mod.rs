@@ -51,3 +51,23 @@ arm_length_change: {{ramp: {{start_time: 0.0, duration: 0.1, from: 0.0, to: 0.00
 "
     )
 }
+
+/// A `brake_state` reader (real-time QoS) on `node` for each unit namespace of `namespaces`.
+pub fn brake_state_readers(
+    node: &mut ros2_client::Node,
+    namespaces: &[String],
+) -> Vec<ros2_client::Subscription<brake_msgs::BrakeState>> {
+    namespaces
+        .iter()
+        .map(|ns| {
+            let t = node
+                .create_topic(
+                    &ros2_client::Name::new(ns, "brake_state").unwrap(),
+                    ros2_client::MessageTypeName::new("brake_msgs", "BrakeState"),
+                    &brake_node::ros::realtime_reader_qos(),
+                )
+                .unwrap();
+            node.create_subscription(&t, None).unwrap()
+        })
+        .collect()
+}
