@@ -40,7 +40,7 @@ pub fn unit_main(args: Vec<String>) -> std::process::ExitCode {
 pub const UNIT_USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
     name: UNIT_NODE,
     version: env!("CARGO_PKG_VERSION"),
-    about: "a composed brake unit: plant and hydromechanical valve in one node, the loop closed in-process at the model's step; time master in lockstep",
+    about: "a composed brake unit: plant and hydromechanical valve in one node, the loop closed in-process at the model's step; time master in lockstep. Unlike the plant's, node.wait_for_subscribers defaults to 0 and, in lockstep, node.wait_for_disturbance to true",
     topics: "in:  force_demand (brake_msgs/ForceDemand), friction (brake_msgs/Friction),\n     suspension (brake_msgs/Suspension)\nout: supporting_force (brake_msgs/SupportingForce), pressure (sensor_msgs/FluidPressure),\n     brake_state (brake_msgs/BrakeState), every unit.publish_rate; /clock\n     (rosgraph_msgs/Clock, lockstep), /diagnostics (diagnostic_msgs/DiagnosticArray)",
 };
 
@@ -76,7 +76,9 @@ async fn main_inner(args: Vec<String>, composed: bool) -> anyhow::Result<()> {
 
 /// [`configure`] for the composed unit: its parameters (the plant's, the controller's law
 /// and `unit.*`), frozen while it runs as the plant's are. A unit waits for no reader of
-/// `supporting_force` unless `node.wait_for_subscribers` is given: nothing in it needs one.
+/// `supporting_force` unless `node.wait_for_subscribers` is given (nothing in it needs
+/// one), and in lockstep for each step's `friction` and `suspension` unless
+/// `node.wait_for_disturbance` is given.
 pub(crate) fn load_unit(
     args: Vec<String>,
 ) -> anyhow::Result<(
@@ -92,6 +94,11 @@ pub(crate) fn load_unit(
     let mut cfg = unit.plant_config();
     if !brake_node::ros::param_given(&start, UNIT_NODE, "node.wait_for_subscribers")? {
         cfg.node.wait_for_subscribers = 0;
+    }
+    // Lockstep waits for each step's disturbance unless told otherwise: with nothing to
+    // wait for, the time master would run as fast as it can, for ever with duration 0.
+    if !brake_node::ros::param_given(&start, UNIT_NODE, "node.wait_for_disturbance")? {
+        cfg.node.wait_for_disturbance = cfg.node.mode == TimingMode::Lockstep;
     }
     tracing::info!(
         publish_every = unit.publish_every(),
