@@ -572,6 +572,8 @@ impl PlantCore {
     /// A composed unit: the plant of `cfg` with `valve` stepped in-process.
     pub fn composed(cfg: &PlantNodeConfig, valve: InProcessValve) -> Result<Self, ParamError> {
         let mut core = Self::new(cfg)?;
+        // A demand is bounded by what this unit's own pilot can set.
+        core.inputs.max_demand = valve.law.max_demand();
         core.composed = Some(Composed {
             lp: brake_controller::closed_loop::BrakeLoop::new(cfg.plant_params(), valve.law)?,
             spool: Default::default(),
@@ -1444,6 +1446,30 @@ mod core_tests {
         assert!(e.is_err(), "{e:?}");
         let s = core.summary();
         assert_eq!((s.steps, s.accepted, s.rejected), (1, 1, 1));
+    }
+
+    #[test]
+    fn a_composed_unit_refuses_a_demand_beyond_its_own_pilot_by_name() {
+        let cfg = PlantNodeConfig::default();
+        let mut law = brake_controller::valve::ControllerParams::default();
+        law.spool.max_set_pressure = 50e5;
+        let max = law.max_demand();
+        let valve = InProcessValve {
+            law,
+            wait_for_demand: false,
+            publish_every: 1,
+        };
+        let mut core = PlantCore::composed(&cfg, valve).unwrap();
+        let demand = |force| PlantInput::Demand {
+            writer: WriterId([3; 16]),
+            stamp_ns: 0,
+            force,
+        };
+        core.accept(demand(0.99 * max), Some(0)).unwrap();
+        let e = core
+            .accept(demand(1.01 * max), Some(0))
+            .expect_err("refused");
+        assert!(e.to_string().contains("force"), "{e}");
     }
 
     fn nanos(cfg: &PlantNodeConfig) -> i64 {
