@@ -68,6 +68,15 @@ impl Default for Profile {
 }
 
 impl Profile {
+    /// Whether the profile depends on the plant's state (speed, temperature) besides time.
+    pub fn uses_context(&self) -> bool {
+        match self {
+            Profile::SpeedTemperature { .. } => true,
+            Profile::Sum(parts) => parts.iter().any(Profile::uses_context),
+            _ => false,
+        }
+    }
+
     /// The same profile with every random walk's seed mixed with `salt`: the walk of
     /// another unit, as deterministic as the first. Salt 0 keeps the profile as it is.
     pub fn reseeded(&self, salt: u64) -> Profile {

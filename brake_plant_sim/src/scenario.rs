@@ -72,6 +72,19 @@ fn default_record_period() -> f64 {
 }
 
 impl Scenario {
+    /// Whether any of its profiles depends on the plant's state (speed, disc
+    /// temperature), which a generator then reads from `brake_state`.
+    pub fn uses_plant_state(&self) -> bool {
+        [
+            &self.demand,
+            &self.friction,
+            &self.suspension_travel,
+            &self.arm_length_change,
+        ]
+        .iter()
+        .any(|p| p.uses_context())
+    }
+
     /// The scenario of unit `index` of a container: friction, suspension travel and arm
     /// length change with their random walks reseeded per unit (`Profile::reseeded`), the
     /// demand and everything else the same. Unit 0 plays the scenario as written.

@@ -7,8 +7,8 @@
 //! fault must not take the train's other brakes with it).
 
 use crate::plant::{
-    end_ns, take, InProcessValve, PlantCore, PlantInput, PlantLoopIo, PlantNodeConfig, PlantOutput,
-    PlantSummary, IDLE,
+    catch_up, end_ns, take, InProcessValve, PlantCore, PlantInput, PlantLoopIo, PlantNodeConfig,
+    PlantOutput, PlantSummary, IDLE,
 };
 use brake_node::diagnostics::{Diagnostic, Level};
 use brake_node::driver::{LoopIo, Pace, Period, Taken, UnitView};
@@ -18,7 +18,8 @@ pub type UnitsLoopIo<'a> = dyn LoopIo<(usize, PlantInput), (usize, PlantOutput)>
 
 /// Runs `units` composed units of `cfg` and `valve` in real time on the wall clock until
 /// `node.duration` has passed (0: until the I/O closes): at each period, the inputs that
-/// arrived go to their units, then every unit publishes (when due) and steps. Returns the
+/// arrived go to their units, then every unit publishes (when due) and steps, by as many
+/// periods as passed since the last tick. Returns the
 /// units' summaries, in order.
 pub fn drive_units(
     cfg: &PlantNodeConfig,
@@ -37,7 +38,8 @@ pub fn drive_units(
     let mut buf = Vec::with_capacity(64);
     let t0 = wall_clock();
     let mut failed = None;
-    loop {
+    // Every way out passes the timing line: a stop comes mostly while the loop emits.
+    'run: loop {
         if end.is_some_and(|e| wall_clock() - t0 >= e) {
             break;
         }
@@ -54,12 +56,17 @@ pub fn drive_units(
                 }
             }
         });
+        // The periods a late tick skipped are integrated with the next (the units' valves
+        // are in-process): every unit's sim time keeps wall time on a loaded host.
         let (t_ns, periods) = match period {
             Period::Closed => break,
             Period::NotYet => continue,
             Period::Due {
-                now_ns, periods, ..
-            } => (now_ns, periods.clamp(1, 10_000)),
+                now_ns,
+                periods,
+                missed,
+                ..
+            } => (now_ns, periods.max(1) + catch_up(missed)),
         };
         for (u, core) in cores.iter_mut().enumerate() {
             if stopped[u] {
@@ -67,7 +74,7 @@ pub fn drive_units(
             }
             let published = core.publish(t_ns)?;
             if core.publish_due() && !io.emit((u, published)) {
-                return Ok(summaries(&cores));
+                break 'run;
             }
             if let Err(e) = core.step(periods) {
                 stopped[u] = true;
@@ -77,13 +84,10 @@ pub fn drive_units(
                     u,
                     PlantOutput::Diagnostic(Diagnostic::new(Level::Error, message)),
                 )) {
-                    return Ok(summaries(&cores));
+                    break 'run;
                 }
             }
         }
-    }
-    if let Some(e) = failed {
-        return Err(e);
     }
     tracing::info!(
         units,
@@ -91,6 +95,9 @@ pub fn drive_units(
         missed_periods = pace.wall_missed(),
         "real-time container loop timing"
     );
+    if let Some(e) = failed {
+        return Err(e);
+    }
     Ok(summaries(&cores))
 }
 

@@ -24,6 +24,11 @@ pub struct PlantNodeSettings {
     pub wait_for_disturbance: bool,
     /// Friction coefficient until the first `friction` sample [1].
     pub initial_friction_coefficient: f64,
+    /// How `friction` and `suspension` samples are held between arrivals (real time):
+    /// `zero_order` (each sample until the next) or `first_order` (a ramp from the
+    /// previous sample to the latest, one sample interval late), for disturbances sent at
+    /// a rate far below the loop's.
+    pub input_hold: InputHold,
     /// Stop after this much simulated time [s]; 0 runs until shut down.
     pub duration: f64,
     /// Warn when a lockstep input is awaited longer than this [s].
@@ -80,6 +85,56 @@ pub struct PlantNodeSettings {
     pub summary_file: String,
 }
 
+/// How a disturbance sample is held until the next (`node.input_hold`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InputHold {
+    /// The latest sample, unchanged until the next: a step at each arrival.
+    #[default]
+    ZeroOrder,
+    /// From the previous sample's value to the latest's over the interval between their
+    /// stamps, starting at the latest's stamp, then held: continuous, never outside the
+    /// two samples, one sample interval late. A mu ramp sent at 20 Hz reaches a 2 kHz
+    /// loop as a ramp instead of 20 steps a second (each a transient of F_S).
+    FirstOrder,
+}
+
+/// One held input: the latest sample and the one before it, with their stamps [ns].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Held<const N: usize> {
+    at: i64,
+    value: [f64; N],
+    before: Option<(i64, [f64; N])>,
+}
+
+impl<const N: usize> Held<N> {
+    fn new(value: [f64; N]) -> Self {
+        Self {
+            at: i64::MIN,
+            value,
+            before: None,
+        }
+    }
+
+    fn record(&mut self, at: i64, value: [f64; N]) {
+        // Before the first sample the initial value is no sample to ramp from.
+        self.before = (self.at != i64::MIN).then_some((self.at, self.value));
+        self.at = at;
+        self.value = value;
+    }
+
+    /// The value at `t_ns` under `hold`.
+    fn at(&self, t_ns: i64, hold: InputHold) -> [f64; N] {
+        match (hold, self.before) {
+            (InputHold::FirstOrder, Some((t0, v0))) if self.at > t0 => {
+                let w = ((t_ns - self.at) as f64 / (self.at - t0) as f64).clamp(0.0, 1.0);
+                std::array::from_fn(|i| v0[i] + w * (self.value[i] - v0[i]))
+            }
+            _ => self.value,
+        }
+    }
+}
+
 /// Default lead a stamp may have over the receiving node's clock [s]: 20 periods of the
 /// default 50 us step, above the jitter of stamps taken on one host.
 pub const DEFAULT_MAX_FUTURE_STAMP: f64 = 1e-3;
@@ -108,6 +163,7 @@ impl Default for PlantNodeSettings {
             mode: TimingMode::Lockstep,
             wait_for_disturbance: false,
             initial_friction_coefficient: 0.38,
+            input_hold: InputHold::ZeroOrder,
             duration: 0.0,
             input_timeout: 2.0,
             lockstep_resend: DEFAULT_LOCKSTEP_RESEND,
@@ -159,6 +215,15 @@ impl PlantNodeConfig {
             self.node.initial_friction_coefficient,
             Rule::Within(0.0, 1.0),
         )?;
+        if self.node.input_hold == InputHold::FirstOrder && self.node.mode == TimingMode::Lockstep {
+            // In lockstep each step has its own sample: a ramp to it would be one step late.
+            return Err(ParamError::Inconsistent {
+                field: "node.input_hold".into(),
+                message: "first_order is for real time; lockstep applies each step's own \
+                          sample"
+                    .into(),
+            });
+        }
         check("node.duration", self.node.duration, Rule::NonNegative)?;
         check(
             "node.input_timeout",
@@ -285,6 +350,11 @@ pub struct PlantSummary {
     /// (and, for the command, `supporting_force`, `pressure`, `brake_state`) once more.
     pub resends_for_disturbance: u64,
     pub resends_for_command: u64,
+    /// Distinct states sent (each on `brake_state`, `supporting_force` and `pressure`): a
+    /// composed unit's every `unit.publish_rate`, the split plant's every step. What a
+    /// recorder's count of `brake_state` is judged against.
+    #[serde(default)]
+    pub states_published: u64,
     /// Outputs of the last step taken.
     pub last: PlantOutputs,
 }
@@ -316,8 +386,10 @@ struct Inputs {
     /// for a demand stamped zero (a composed unit in lockstep waits on it).
     demand_stamp: i64,
     max_demand: f64,
-    mu: (i64, f64),
-    geometry: (i64, f64, f64),
+    hold: InputHold,
+    mu: Held<1>,
+    /// Suspension travel dy and arm length change dx [m].
+    geometry: Held<2>,
     log: RejectionLog,
     quarantine: brake_node::ingress::Quarantine,
 }
@@ -348,8 +420,9 @@ impl Inputs {
                 cfg.node.initial_friction_coefficient,
             )
             .max_demand(),
-            mu: (i64::MIN, cfg.node.initial_friction_coefficient),
-            geometry: (i64::MIN, 0.0, 0.0),
+            hold: cfg.node.input_hold,
+            mu: Held::new([cfg.node.initial_friction_coefficient]),
+            geometry: Held::new([0.0, 0.0]),
             log: RejectionLog::new(std::time::Duration::from_secs_f64(cfg.node.report_interval)),
             quarantine: brake_node::ingress::Quarantine::new(cfg.node.quarantine),
         }
@@ -391,7 +464,7 @@ impl Inputs {
                         .value("friction_coefficient", friction_coefficient, 0.0, 1.0)
                 });
                 let mu = self.friction.record_from(w, StampUse::Stamped(s), r)?;
-                self.mu = (stamp_ns, mu);
+                self.mu.record(stamp_ns, [mu]);
             }
             PlantInput::Suspension {
                 stamp_ns,
@@ -415,7 +488,7 @@ impl Inputs {
                             .map(|dx| (dy, dx))
                     });
                 let (dy, dx) = self.suspension.record_from(w, StampUse::Stamped(s), r)?;
-                self.geometry = (stamp_ns, dy, dx);
+                self.geometry.record(stamp_ns, [dy, dx]);
             }
             PlantInput::Demand {
                 writer,
@@ -505,6 +578,8 @@ pub struct PlantCore {
     /// Lockstep: times a step's outputs were sent again, waiting for the disturbance and
     /// for the command.
     resends: (u64, u64),
+    /// States [`PlantCore::publish_due`] let out.
+    published: u64,
     /// A composed unit's valve, stepped with the plant; `None`: the split plant, whose
     /// spool position comes on `valve_command`.
     composed: Option<Composed>,
@@ -551,6 +626,7 @@ impl PlantCore {
             inputs: Inputs::new(cfg),
             k: 0,
             resends: (0, 0),
+            published: 0,
             last: PlantOutputs::default(),
             held: None,
             watchdog: crate::fallback::CommandWatchdog::new(
@@ -611,9 +687,11 @@ impl PlantCore {
     pub fn publish_due(&mut self) -> bool {
         let k = self.k;
         match self.composed.as_mut() {
+            // (counted in `publish`, which lockstep's resends do not call again)
             None => true,
             Some(c) if k >= c.next_publish => {
                 c.next_publish = (k / c.publish_every + 1) * c.publish_every;
+                self.published += 1;
                 true
             }
             Some(_) => false,
@@ -665,7 +743,7 @@ impl PlantCore {
 
     /// Whether the `friction` and `suspension` samples of the step at `t_ns` arrived.
     pub fn has_disturbance_of(&self, t_ns: i64) -> bool {
-        self.inputs.mu.0 >= t_ns && self.inputs.geometry.0 >= t_ns
+        self.inputs.mu.at >= t_ns && self.inputs.geometry.at >= t_ns
     }
 
     /// Whether the controller's `valve_command` of the step at `t_ns` arrived and, once
@@ -692,7 +770,9 @@ impl PlantCore {
     /// held for the next [`PlantCore::step`]. A linkage pose out of range is logged and
     /// the neutral pose used.
     pub fn publish(&mut self, t_ns: i64) -> Result<PlantOutput, LinkageError> {
-        let (dy, dx) = (self.inputs.geometry.1, self.inputs.geometry.2);
+        let hold = self.inputs.hold;
+        let [dy, dx] = self.inputs.geometry.at(t_ns, hold);
+        let [mu] = self.inputs.mu.at(t_ns, hold);
         let mut in_range = true;
         let pose = match self.plant.pose(dy, dx) {
             Ok(p) => p,
@@ -715,13 +795,16 @@ impl PlantCore {
         };
         let u = PlantInputs {
             spool_position,
-            friction_coefficient: self.inputs.mu.1,
+            friction_coefficient: mu,
             suspension_travel: dy,
             arm_length_change: dx,
             drive_torque: 0.0,
         };
         let outputs = self.plant.outputs(&self.state, &u, &pose);
         self.last = outputs;
+        if self.composed.is_none() {
+            self.published += 1;
+        }
         self.held = Some((u, pose));
         Ok(PlantOutput::State {
             stamp_ns: t_ns,
@@ -798,6 +881,7 @@ impl PlantCore {
             command_losses: self.watchdog.entries,
             resends_for_disturbance: self.resends.0,
             resends_for_command: self.resends.1,
+            states_published: self.published,
             last: self.last,
         }
     }
@@ -1304,6 +1388,15 @@ fn real_time(
         let (t_ns, periods) = match period {
             Period::Closed => break,
             Period::NotYet => continue,
+            // A composed unit integrates the periods a late tick skipped, so its sim time
+            // keeps wall time (its valve is in-process); the split plant skips them, as
+            // each of its steps needs the controller's command.
+            Period::Due {
+                now_ns,
+                periods,
+                missed,
+                ..
+            } if core.is_composed() && !use_sim_time => (now_ns, periods + catch_up(missed)),
             Period::Due {
                 now_ns, periods, ..
             } => (now_ns, periods),
@@ -1337,6 +1430,16 @@ fn real_time(
         );
     }
     Ok(())
+}
+
+/// Most skipped periods a composed unit integrates at one late tick: 50 ms at the default
+/// 2 kHz. A tick later than that (a host that stalled) loses the rest, so a loop that is
+/// behind never spends a whole tick catching up and falls further behind.
+pub const MAX_CATCH_UP: u64 = 100;
+
+/// The skipped periods to integrate at a tick that skipped `missed`.
+pub fn catch_up(missed: u64) -> i64 {
+    missed.min(MAX_CATCH_UP) as i64
 }
 
 impl brake_node::ros::MalformedInput for PlantInput {
@@ -1470,6 +1573,60 @@ mod core_tests {
             .accept(demand(1.01 * max), Some(0))
             .expect_err("refused");
         assert!(e.to_string().contains("force"), "{e}");
+    }
+
+    /// The friction coefficient a real-time plant at `hold` applies at each of `at_ms`,
+    /// given mu samples `(stamp [ms], mu)` as they arrive.
+    fn mu_applied(hold: InputHold, samples: &[(i64, f64)], at_ms: &[i64]) -> Vec<f64> {
+        let mut cfg = PlantNodeConfig::default();
+        cfg.node.mode = TimingMode::RealTime;
+        cfg.node.input_hold = hold;
+        cfg.validate().unwrap();
+        let mut core = PlantCore::new(&cfg).unwrap();
+        let ms = 1_000_000;
+        let mut next = samples.iter().peekable();
+        at_ms
+            .iter()
+            .map(|&t| {
+                while let Some(&&(stamp, mu)) = next.peek().filter(|s| s.0 <= t) {
+                    let input = PlantInput::Friction {
+                        stamp_ns: stamp * ms,
+                        friction_coefficient: mu,
+                    };
+                    core.accept(input, Some(t * ms)).unwrap();
+                    next.next();
+                }
+                match core.publish(t * ms).unwrap() {
+                    PlantOutput::State { inputs, .. } => inputs.friction_coefficient,
+                    other => panic!("{other:?}"),
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_first_order_hold_ramps_between_samples_one_interval_late() {
+        // mu 0.38 at 0 ms, 0.28 at 50 ms (a 20 Hz stream), then nothing new.
+        let samples = [(0, 0.38), (50, 0.28)];
+        let at = [10, 50, 75, 100, 140];
+        let zoh = mu_applied(InputHold::ZeroOrder, &samples, &at);
+        assert_eq!(zoh, [0.38, 0.28, 0.28, 0.28, 0.28], "a step at the arrival");
+        let foh = mu_applied(InputHold::FirstOrder, &samples, &at);
+        let want = [0.38, 0.38, 0.33, 0.28, 0.28];
+        for (got, want) in foh.iter().zip(want) {
+            assert!((got - want).abs() < 1e-12, "{foh:?}");
+        }
+        // The initial coefficient is no sample: the first one applies as it comes.
+        let first = mu_applied(InputHold::FirstOrder, &[(20, 0.3)], &[20, 30]);
+        assert_eq!(first, [0.3, 0.3]);
+    }
+
+    #[test]
+    fn a_first_order_hold_is_refused_in_lockstep_by_name() {
+        let mut cfg = PlantNodeConfig::default();
+        cfg.node.input_hold = InputHold::FirstOrder;
+        let e = cfg.validate().expect_err("lockstep");
+        assert!(e.to_string().contains("node.input_hold"), "{e}");
     }
 
     fn nanos(cfg: &PlantNodeConfig) -> i64 {
