@@ -49,7 +49,8 @@ pub struct DisturbanceNodeConfig {
     /// Drive a container of units (`cars` > 0, real time): the same layout as the
     /// `brake_unit` container's, one sample stream per unit in its namespace, each unit's
     /// random walks reseeded with its index (`Scenario::for_unit`); `threads` is unused
-    /// (one loop thread publishes for all).
+    /// (one loop thread publishes for all). It reads the units' `brake_state` only for a
+    /// scenario with a speed- or temperature-dependent profile.
     pub container: brake_node::layout::ContainerLayout,
 }
 

@@ -184,7 +184,8 @@ impl SampleWriters {
 
 /// The generator of a container of units (`container.cars` > 0): one node per unit in its
 /// namespace on one participant, each unit's scenario reseeded with its index, one loop
-/// ([`crate::drive_units`]) sampling them all at `publish_rate` on the wall clock.
+/// ([`crate::drive_units`]) sampling them all at `publish_rate` on the wall clock. It
+/// reads each unit's `brake_state` only when a profile depends on speed or temperature.
 async fn run_container(
     start: brake_node::ros::Startup,
     params: Arc<Mutex<brake_node::param_tree::ParamTree<DisturbanceNodeConfig>>>,
@@ -200,6 +201,11 @@ async fn run_container(
     let (out_tx, mut out_rx) = tokio::sync::mpsc::channel::<(usize, DisturbanceOutput)>(4096);
     let mut nodes = Vec::with_capacity(namespaces.len());
     let mut units = Vec::with_capacity(namespaces.len());
+    let context = scenario.uses_plant_state();
+    tracing::info!(
+        reads_brake_state = context,
+        "brake_state is read only for profiles of speed or temperature"
+    );
     for (u, ns) in namespaces.iter().enumerate() {
         let mut node = RosNode::on_context(
             &shared,
@@ -215,26 +221,48 @@ async fn run_container(
             demand: node.publisher::<ForceDemand>("force_demand", &wq)?,
             frame: ns.trim_start_matches('/').to_string(),
         });
-        let state_sub = node.subscription::<BrakeState>("brake_state", &rq)?;
-        let check = node
-            .writer_check::<BrakeState>("brake_state", true, None)
-            .release_after_silence(silence);
-        // Each unit's inputs through a channel of its own, tagged on the way into the
-        // loop's (brake_state only sets the context of speed- and temperature-dependent
-        // mu: one more hand-off costs it nothing that matters).
-        let (unit_tx, mut unit_rx) = tokio::sync::mpsc::channel(64);
-        forward(state_sub, "brake_state", check, unit_tx, plant_state);
-        let all = in_tx.clone();
-        tokio::spawn(async move {
-            while let Some(i) = unit_rx.recv().await {
-                if all.send((u, i)).await.is_err() {
-                    break;
+        // brake_state only gives the context of speed- and temperature-dependent
+        // profiles: without one, reading 100 states a second per unit would cost the
+        // generator more than all it sends.
+        if context {
+            let state_sub = node.subscription::<BrakeState>("brake_state", &rq)?;
+            let check = node
+                .writer_check::<BrakeState>("brake_state", true, None)
+                .release_after_silence(silence);
+            // Each unit's inputs through a channel of its own, tagged on the way into the
+            // loop's (one more hand-off costs nothing that matters at these rates).
+            let (unit_tx, mut unit_rx) = tokio::sync::mpsc::channel(64);
+            forward(state_sub, "brake_state", check, unit_tx, plant_state);
+            let all = in_tx.clone();
+            tokio::spawn(async move {
+                while let Some(i) = unit_rx.recv().await {
+                    if all.send((u, i)).await.is_err() {
+                        break;
+                    }
                 }
-            }
-        });
+            });
+        }
         nodes.push(Arc::new(node));
     }
+    // Without brake_state readers nothing else holds the loop's inputs open, and a loop
+    // whose inputs closed ends.
+    let _inputs_open = (!context).then(|| in_tx.clone());
     drop(in_tx);
+    // Every unit's topics get their readers (`min_readers_per_topic`) before any sample.
+    let every = cfg.min_readers_per_topic as usize;
+    if every > 0 {
+        let mut topics = vec!["friction", "suspension"];
+        if cfg.publish_demand {
+            topics.push("force_demand");
+        }
+        let wanted: Vec<(String, usize)> = namespaces
+            .iter()
+            .flat_map(|ns| topics.iter().map(move |t| (format!("rt{ns}/{t}"), every)))
+            .collect();
+        if !brake_node::ros::wait_for_discovered_readers(shared.context(), &wanted).await {
+            return Ok(());
+        }
+    }
     let scenarios: Vec<Scenario> = (0..namespaces.len() as u64)
         .map(|u| scenario.for_unit(u))
         .collect();

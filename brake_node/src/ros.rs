@@ -1385,6 +1385,49 @@ pub async fn wait_for_readers(wanted: Vec<Wanted<'_>>) -> bool {
     }
 }
 
+/// [`wait_for_readers`] for the nodes of a container, which share one participant:
+/// until every DDS topic of `wanted` (`rt/car1/bogie1/disc1/brake_state`, readers
+/// wanted) has that many readers discovered on the participant of `ctx`; false if a
+/// signal came first. ros2-client's own count and wait see only the matches its node's
+/// spinner took from the participant's one status channel, which the other nodes'
+/// spinners take from too: in a container they miss most matches, and the wait never
+/// ends. The participant's discovery database sees them all.
+pub async fn wait_for_discovered_readers(ctx: &Context, wanted: &[(String, usize)]) -> bool {
+    if wanted.is_empty() {
+        return true;
+    }
+    let dp = ctx.domain_participant();
+    tracing::info!(topics = wanted.len(), "waiting for readers (discovery)");
+    let mut polls = 0u32;
+    loop {
+        let mut readers: std::collections::HashMap<String, usize> = Default::default();
+        for r in dp.discovered_readers() {
+            *readers
+                .entry(r.subscription_topic_data.topic_name().clone())
+                .or_default() += 1;
+        }
+        let short: Vec<String> = wanted
+            .iter()
+            .filter_map(|(t, w)| {
+                let h = readers.get(t).copied().unwrap_or(0);
+                (h < *w).then(|| format!("{t} {h}/{w}"))
+            })
+            .collect();
+        if short.is_empty() {
+            tracing::info!(topics = wanted.len(), "readers discovered");
+            return true;
+        }
+        if polls % 40 == 0 {
+            tracing::info!(short = short.len(), first = %short[0], "waiting for readers (discovery)");
+        }
+        polls += 1;
+        tokio::select! {
+            _ = tokio::time::sleep(std::time::Duration::from_millis(50)) => {}
+            _ = shutdown_signal() => return false,
+        }
+    }
+}
+
 #[cfg(test)]
 mod qos_tests {
     use super::*;

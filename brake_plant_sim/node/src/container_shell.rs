@@ -5,7 +5,9 @@
 //! units' readers on one poll and writes their outputs itself, as a single unit's does.
 
 use crate::plant::{PlantInput, PlantNodeConfig, PlantOutput, PlantSummary};
-use crate::plant_shell::{add_inputs, frozen_unit_params, open_topics, Writers, UNIT_NODE};
+use crate::plant_shell::{
+    add_inputs, frozen_unit_params, open_topics, write_summary, Writers, UNIT_NODE,
+};
 use crate::unit::UnitNodeConfig;
 use brake_node::diagnostics::Diagnostic;
 use brake_node::param_tree::ParamTree;
@@ -116,6 +118,17 @@ pub(crate) async fn run(
         });
         nodes.push(node);
     }
+    // Readers each unit's state waits for (`unit.wait_for_state_readers`).
+    let state_readers = unit.unit.wait_for_state_readers as usize;
+    if state_readers > 0 {
+        let wanted: Vec<(String, usize)> = namespaces
+            .iter()
+            .map(|ns| (format!("rt{ns}/brake_state"), state_readers))
+            .collect();
+        if !brake_node::ros::wait_for_discovered_readers(shared.context(), &wanted).await {
+            return Ok(());
+        }
+    }
     tracing::info!(
         units = namespaces.len(),
         threads,
@@ -136,6 +149,7 @@ pub(crate) async fn run(
         })
     });
     let at_end = cfg.node.at_end;
+    let summary_file = cfg.node.summary_file.clone();
     let run = brake_node::ros::run_nodes_until_signal(
         UNIT_NODE,
         nodes,
@@ -151,6 +165,11 @@ pub(crate) async fn run(
                 rejected = all.iter().map(|s| s.rejected).sum::<u64>(),
                 "container finished"
             );
+            // After the log line: a launcher reads it once the file appears.
+            write_summary(
+                &summary_file,
+                &ContainerSummary::of(&namespaces, threads, groups),
+            );
         },
     )
     .await;
@@ -159,4 +178,27 @@ pub(crate) async fn run(
         tokio::time::sleep(std::time::Duration::from_millis(10)).await;
     }
     run
+}
+
+/// How a container's run ended (the JSON of its `node.summary_file`): each unit's summary
+/// by namespace.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ContainerSummary {
+    pub units: std::collections::BTreeMap<String, PlantSummary>,
+}
+
+impl ContainerSummary {
+    /// From the loops' summaries: unit `i` of `namespaces` ran as unit `i / threads` of
+    /// loop `i % threads`.
+    fn of(namespaces: &[String], threads: usize, groups: &[Vec<PlantSummary>]) -> Self {
+        let units = namespaces
+            .iter()
+            .enumerate()
+            .filter_map(|(i, ns)| {
+                let s = groups.get(i % threads)?.get(i / threads)?;
+                Some((ns.clone(), s.clone()))
+            })
+            .collect();
+        Self { units }
+    }
 }

@@ -53,20 +53,25 @@ pub const USAGE: brake_node::cli::NodeUsage = brake_node::cli::NodeUsage {
 };
 
 async fn main_inner(args: Vec<String>, composed: bool) -> anyhow::Result<()> {
-    let (mut node, cfg, valve, use_sim_time) = if composed {
+    let (mut node, cfg, valve, use_sim_time, state_readers) = if composed {
         let (start, tree, cfg) = load_unit(args)?;
         let base = start.ros_args.namespace.as_deref();
         if let Some(namespaces) = tree.config().container.namespaces(base) {
             return crate::container_shell::run(start, tree, cfg, namespaces).await;
         }
+        let state_readers = tree.config().unit.wait_for_state_readers as usize;
         let (node, valve, sim) = unit_node(&start, tree)?;
-        (node, cfg, Some(valve), sim)
+        (node, cfg, Some(valve), sim, state_readers)
     } else {
         let (node, cfg, sim) = configure(args)?;
-        (node, cfg, None, sim)
+        (node, cfg, None, sim, 0)
     };
     let (writers, readers) = open_topics(&mut node, &cfg, composed)?;
-    if !wait_for_readers(writers.wanted(&cfg, &node.node)).await {
+    let mut wanted = writers.wanted(&cfg, &node.node);
+    if state_readers > 0 {
+        wanted.push(writers.state_readers(state_readers, &node.node));
+    }
+    if !wait_for_readers(wanted).await {
         return Ok(());
     }
     let follow_clock = use_sim_time && cfg.node.mode == TimingMode::RealTime;
@@ -252,6 +257,15 @@ impl Writers {
             w.push(wanted("/clock", every, c, n));
         }
         w.into_iter().filter(|(_, w, _, _)| *w > 0).collect()
+    }
+
+    /// `readers` readers of `brake_state` (`unit.wait_for_state_readers`).
+    pub(crate) fn state_readers<'a>(
+        &'a self,
+        readers: usize,
+        n: &'a ros2_client::Node,
+    ) -> Wanted<'a> {
+        wanted("brake_state", readers, &self.state, n)
     }
 
     /// Publishes one output of the core from the loop thread; a status goes to `diagnostics`
@@ -542,7 +556,7 @@ async fn run(
 /// Writes `summary` as JSON to `path` (nothing if empty): to a temporary file first, then
 /// renamed, so that a reader never sees half of it. A failure is logged, not fatal: the
 /// run itself succeeded.
-fn write_summary(path: &str, summary: &crate::plant::PlantSummary) {
+pub(crate) fn write_summary(path: &str, summary: &impl serde::Serialize) {
     if path.is_empty() {
         return;
     }

@@ -24,6 +24,11 @@ pub struct UnitSettings {
     /// Lockstep: before each step, wait for a `force_demand` stamped with it (what the
     /// disturbance generator sends with `publish_demand`). Off: the latest demand holds.
     pub wait_for_demand: bool,
+    /// Before the first step, wait until `brake_state` has this many readers (a recorder,
+    /// bogie software), in a container for every unit; 0: do not wait. The vehicle-network
+    /// topic of a unit: `brake_launch --train` records it and makes the units wait for
+    /// the recorder, so every unit's bag starts at its first state.
+    pub wait_for_state_readers: u32,
 }
 
 impl Default for UnitSettings {
@@ -31,6 +36,7 @@ impl Default for UnitSettings {
         Self {
             publish_rate: DEFAULT_PUBLISH_RATE,
             wait_for_demand: false,
+            wait_for_state_readers: 0,
         }
     }
 }
@@ -197,5 +203,26 @@ mod tests {
         c.spool.moving_mass = -1.0;
         let e = c.validate().expect_err("refused").to_string();
         assert!(e.contains("spool.moving_mass"), "{e}");
+    }
+
+    #[test]
+    fn the_shipped_train_unit_file_loads_and_changes_only_the_unit_settings() {
+        let text = include_str!("../../../launch_scripts/params/brake_unit.yaml");
+        let c: UnitNodeConfig =
+            brake_params::load_ros_parameters(text, "brake_unit", "brake_unit.yaml").unwrap();
+        assert_eq!(c.node.mode, brake_node::timing::TimingMode::RealTime);
+        assert_eq!(c.node.input_hold, crate::plant::InputHold::FirstOrder);
+        // The model and the law are the built-in defaults the split nodes' files list.
+        let d = UnitNodeConfig::default();
+        assert_eq!(
+            c.plant_config().plant_params(),
+            d.plant_config().plant_params()
+        );
+        assert_eq!(c.law_params(), d.law_params());
+        assert_eq!(c.unit, d.unit);
+        let mut stepped = c.clone();
+        stepped.integration.step = 0.5e-3;
+        stepped.integration.substeps = 10;
+        stepped.validate().unwrap();
     }
 }

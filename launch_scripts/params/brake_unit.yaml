@@ -1,0 +1,12 @@
+# The composed brake unit (brake_unit) as `brake_launch --train` runs it: plant and
+# hydromechanical valve in one node, one container of units per core. Its model and law
+# parameters take the names brake_plant_sim.yaml and brake_controller.yaml give them
+# (caliper.pad_stiffness, spool.moving_mass, ...); those not set here are the built-in
+# defaults that those two files list.
+brake_unit:
+  ros__parameters:
+    node:
+      mode: real_time
+      input_hold: first_order              # mu, dy, dx sent at 20 Hz reach the loop as ramps
+    unit:
+      publish_rate: 100.0                  # brake_state, supporting_force, pressure [Hz]
