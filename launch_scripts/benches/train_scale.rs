@@ -11,11 +11,12 @@
 //! loops missed (from their timing lines at the end of the run). Every unit gets a demand
 //! of 50 bar of set pressure; there is no disturbance generator in either shape.
 //!
-//! A third shape, the train as the issue asks for it (`BRAKE_TRAIN_FULL`, default `64`):
-//! the container with the disturbance generator's container mode (the scenario's demand,
-//! 50 bar, and per unit a mu ramp from 0.34 to 0.42 over 20 s plus a random walk
-//! reseeded per unit, at `BRAKE_TRAIN_MU_RATE`, default 100 Hz) and the recorder on every
-//! unit's topics. It also counts
+//! A third shape, the train (`BRAKE_TRAIN_FULL`, default `64`): the container with the
+//! disturbance generator's container mode (the scenario's demand, 50 bar, and per unit a
+//! mu ramp from 0.34 to 0.42 over 20 s plus a random walk, steps of sigma 0.004 every
+//! 50 ms within +-0.02, reseeded per unit, at `BRAKE_TRAIN_MU_RATE`, default 20 Hz, which the units ramp
+//! between: `node.input_hold: first_order`) and the recorder on every unit's
+//! `brake_state` and `force_demand`, as `brake_launch --train` runs them. It also counts
 //! the units whose F_S left 2 % of the demand in the window, and the samples the recorder
 //! dropped or missed.
 //!
@@ -56,7 +57,7 @@ demand: {constant: {value: 1570.8}}
 friction:
   sum:
     - {ramp: {start_time: 0.0, duration: 20.0, from: 0.34, to: 0.42}}
-    - {random_walk: {initial: 0.0, sigma: 0.02, sample_period: 0.01, min: -0.02, max: 0.02, seed: 11}}
+    - {random_walk: {initial: 0.0, sigma: 0.004, sample_period: 0.05, min: -0.02, max: 0.02, seed: 11}}
 ";
 
 /// One received `brake_state`: unit, receipt and stamp [ns, wall], sequence number, F_S
@@ -83,6 +84,18 @@ struct Row {
     /// CPU of each process [% of one core]: the unit processes in start order, then the
     /// recorder.
     cpu_each: Vec<f64>,
+}
+
+/// `brake_launch --train`'s recorded topics (the launcher is a binary, not a library).
+const TRAIN_RECORD_REGEX: &str = "/(brake_state|force_demand)$|^/diagnostics$";
+
+/// The full shape's disturbance rate [Hz] (`BRAKE_TRAIN_MU_RATE`, default 20: what
+/// `brake_launch --train` sends).
+fn mu_rate() -> f64 {
+    std::env::var("BRAKE_TRAIN_MU_RATE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20.0)
 }
 
 fn env_list(name: &str, default: &str) -> Vec<usize> {
@@ -205,6 +218,9 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
             format!("output:={}", dir.join("bag").display()),
             "-p".into(),
             format!("namespaces:={}", namespaces.join(",")),
+            // What `brake_launch --train` records: every unit's state and demand.
+            "-p".into(),
+            format!("include_regex:={TRAIN_RECORD_REGEX}"),
         ];
         let log = dir.join("recorder.log");
         let f = std::fs::File::create(&log).expect("recorder log");
@@ -282,6 +298,10 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
                 args.extend(rt.iter().cloned());
                 args.extend(layout_args.iter().cloned());
                 args.extend(["-p".into(), run_for.clone()]);
+                if shape == Shape::Full {
+                    // As the train runs: the units ramp between disturbance samples.
+                    args.extend(["-p".into(), "node.input_hold:=first_order".into()]);
+                }
                 let log = dir.join("container.log");
                 children.push(spawn(&bin, "brake_unit", &args, &log));
                 logs.push((log, "container loop timing"));
@@ -295,10 +315,7 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
                         "-p".into(),
                         "mode:=real_time".into(),
                         "-p".into(),
-                        format!(
-                            "publish_rate:={}",
-                            std::env::var("BRAKE_TRAIN_MU_RATE").unwrap_or_else(|_| "100.0".into())
-                        ),
+                        format!("publish_rate:={}", mu_rate()),
                     ];
                     args.extend(layout_args.iter().cloned());
                     let log = dir.join("disturbance.log");

@@ -10,8 +10,12 @@ use std::path::{Path, PathBuf};
 
 /// Directory of the shipped files, relative to a checkout's root.
 pub const SHARE: &str = "launch_scripts";
-/// The two parameter files every launch needs.
-pub const PARAM_FILES: [&str; 2] = ["brake_plant_sim.yaml", "brake_controller.yaml"];
+/// The parameter files a launch needs: the split nodes' and the composed unit's (a train).
+pub const PARAM_FILES: [&str; 3] = [
+    "brake_plant_sim.yaml",
+    "brake_controller.yaml",
+    "brake_unit.yaml",
+];
 
 /// The first `launch_scripts/` directory with `params/` and `scenarios/` found in `start`
 /// or one of its ancestors, for each start in order.
@@ -79,7 +83,8 @@ pub fn scenario_path(arg: &str, share: Option<&Path>) -> anyhow::Result<PathBuf>
     )
 }
 
-/// The parameter directory: `--params-dir`, else `<share>/params`; both files must exist.
+/// The parameter directory: `--params-dir`, else `<share>/params`; every file of
+/// [`PARAM_FILES`] must exist.
 pub fn params_dir(arg: Option<&Path>, share: Option<&Path>) -> anyhow::Result<PathBuf> {
     let dir = match (arg, share) {
         (Some(d), _) => d.to_path_buf(),

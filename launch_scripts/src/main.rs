@@ -15,6 +15,7 @@ mod locate;
 mod plan;
 mod report;
 mod supervise;
+mod train_report;
 
 use anyhow::Context;
 use brake_plant_sim::scenario::Scenario;
@@ -35,12 +36,33 @@ use std::time::Duration;
                   brake_controller, brake_disturbance, brake_recorder), as the launcher does."
 )]
 pub struct Args {
-    /// Scenario name (a file stem in launch_scripts/scenarios/, `paper` = paper_steps) or a path.
-    #[arg(long, default_value = "paper")]
-    scenario: String,
+    /// Scenario name (a file stem in launch_scripts/scenarios/, `paper` = paper_steps) or a
+    /// path [default: paper; with --train: train_brake_step].
+    #[arg(long)]
+    scenario: Option<String>,
     /// Number of brake units, each with its own plant, controller and disturbance generator.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=64))]
     units: u32,
+    /// A train of CARS cars, eight composed brake units each (`/car<c>/bogie<b>/disc<d>`:
+    /// plant and valve in one node, as on the vehicle), in real time: containers of
+    /// units (one process and DDS participant each), their disturbance generators (which
+    /// also play the scenario's demand to every unit: the train's brake command) and the
+    /// recorder of every unit's brake_state and force_demand.
+    #[arg(long, value_name = "CARS", conflicts_with_all = ["units", "secure"],
+          value_parser = clap::value_parser!(u32).range(1..=64))]
+    train: Option<u32>,
+    /// With --train: containers to share the cars among [default: one per core, at most
+    /// one per car].
+    #[arg(long, requires = "train", value_parser = clap::value_parser!(u32).range(1..=64))]
+    containers: Option<u32>,
+    /// With --train: samples per second of each unit's mu, dy, dx and demand [Hz]; the
+    /// units ramp between samples (node.input_hold: first_order).
+    #[arg(long, default_value_t = 20.0, requires = "train", value_parser = rate)]
+    disturbance_rate: f64,
+    /// With --train: the generators send no demand; bogie software (or `ros2 topic pub`)
+    /// commands each unit's force_demand.
+    #[arg(long, requires = "train")]
+    external_demand: bool,
     /// Discovery range when ROS_AUTOMATIC_DISCOVERY_RANGE is not set: localhost or subnet.
     #[arg(long, default_value = "localhost", value_parser = ["localhost", "subnet"])]
     discovery: String,
@@ -82,10 +104,27 @@ fn seconds(s: &str) -> Result<f64, String> {
     }
 }
 
+/// A sample rate within 0.1 Hz to 10 kHz (the generator's `publish_rate` range and a 2 kHz
+/// loop's sense).
+fn rate(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && (0.1..=10_000.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{s} Hz is not between 0.1 and 10000 Hz"))
+    }
+}
+
 /// Finds the files and reads the scenario: everything [`plan::plan`] needs from outside.
 fn resolve(args: &Args) -> anyhow::Result<(plan::Resolved, Scenario)> {
     let share = locate::find_share_dir(&locate::search_starts());
-    let scenario_path = locate::scenario_path(&args.scenario, share.as_deref())?;
+    let default = if args.train.is_some() {
+        "train_brake_step"
+    } else {
+        "paper"
+    };
+    let name = args.scenario.as_deref().unwrap_or(default);
+    let scenario_path = locate::scenario_path(name, share.as_deref())?;
     let text = brake_params::read_file(&scenario_path)?;
     let scenario = Scenario::from_yaml(&text, &scenario_path.display().to_string())?;
     let params_dir = locate::params_dir(args.params_dir.as_deref(), share.as_deref())?;
@@ -100,6 +139,8 @@ fn resolve(args: &Args) -> anyhow::Result<(plan::Resolved, Scenario)> {
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_secs())
             .unwrap_or(0),
+        cores: std::thread::available_parallelism().map_or(1, |n| n.get() as u32),
+        uses_plant_state: scenario.uses_plant_state(),
     };
     Ok((resolved, scenario))
 }
@@ -152,7 +193,7 @@ fn report_run(
     finished: &supervise::Finished,
 ) -> anyhow::Result<()> {
     let mut summary = report::RecorderSummary::read(&rec.summary, &rec.process.log)?;
-    let tails = summary.count_missing_tails(&finished.steps);
+    let tails = summary.count_missing_tails(&finished.expected);
     if let Some(e) = &summary.error {
         anyhow::bail!(
             "the recorder stopped early: {e}; the bag {} keeps what it wrote before",
@@ -171,12 +212,15 @@ fn report_run(
              recorder (counted as lost in transport)"
         );
     }
-    for (ns, lacking) in summary.incomplete_units(&finished.steps) {
+    for (ns, lacking) in summary.incomplete_units(&finished.expected) {
+        let published = finished.expected[&format!("{ns}/brake_state")];
         eprintln!(
-            "brake_launch: warning: the bag lacks {lacking} of {ns}'s {} steps: samples of its \
-             plant did not reach the recorder",
-            finished.steps[&ns]
+            "brake_launch: warning: the bag lacks {lacking} of {ns}'s {published} states: \
+             samples of its brake_state did not reach the recorder"
         );
+    }
+    if let Some(namespaces) = &plan.train {
+        return report_train(plan, rec, namespaces);
     }
     for unit in &plan.units {
         let ns = &unit.namespace;
@@ -206,6 +250,25 @@ fn report_run(
             out.join("report.md").display()
         );
     }
+    Ok(())
+}
+
+/// After a recorded train run: how closely each unit's F_S held its demand, from the bag
+/// (`train_report.json` in the run directory, the worst units printed).
+fn report_train(
+    plan: &plan::Plan,
+    rec: &plan::RecorderPlan,
+    namespaces: &[String],
+) -> anyhow::Result<()> {
+    let report = train_report::TrainReport::from_bag(&rec.bag, namespaces)?;
+    let path = plan.run_dir.join("train_report.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    println!("brake_launch: {}", report.headline());
+    for u in report.worst(3) {
+        println!("brake_launch:   {}", u.line());
+    }
+    println!("brake_launch: train report {}", path.display());
     Ok(())
 }
 

@@ -29,6 +29,11 @@ pub struct Resolved {
     pub discovery_env: Option<String>,
     /// Wall-clock time [s since the epoch], for the default run directory's name.
     pub unix_time_s: u64,
+    /// Cores of this host (a train gets at most one container per core by default).
+    pub cores: u32,
+    /// The scenario has a profile of the plant's speed or temperature: a container's
+    /// generator then reads every unit's `brake_state`.
+    pub uses_plant_state: bool,
 }
 
 /// Which node a process runs; the supervisor treats plants (the time masters) specially.
@@ -38,6 +43,9 @@ pub enum Role {
     Controller,
     Disturbance,
     Plant,
+    /// A train's container of composed units (`brake_unit` with `container.*`): like a
+    /// plant, it ends the scenario and writes an end summary.
+    Container,
 }
 
 impl Role {
@@ -48,7 +56,13 @@ impl Role {
             Role::Controller => "brake_controller",
             Role::Disturbance => "brake_disturbance",
             Role::Plant => "brake_plant_sim",
+            Role::Container => "brake_unit",
         }
+    }
+
+    /// Whether the process ends the scenario (a plant or a container: the time masters).
+    pub fn ends_scenario(self) -> bool {
+        matches!(self, Role::Plant | Role::Container)
     }
 }
 
@@ -88,7 +102,9 @@ pub struct RecorderPlan {
     pub progress: PathBuf,
 }
 
-/// One brake unit: controller, disturbance generator and plant, in start order.
+/// One brake unit: controller, disturbance generator and plant, in start order; or, in
+/// a train, one container of units (`namespace` then names its cars, `/car1..car4`) with
+/// its disturbance generator.
 #[derive(Debug, Clone, PartialEq)]
 pub struct UnitPlan {
     pub namespace: String,
@@ -109,6 +125,9 @@ pub struct Plan {
     /// The keystore of a `--secure` run (every process gets `ROS_SECURITY_*` and its
     /// enclave).
     pub keystore: Option<PathBuf>,
+    /// A `--train` run: every unit's namespace, in train order (its `units` are then the
+    /// containers).
+    pub train: Option<Vec<String>>,
 }
 
 impl Plan {
@@ -149,6 +168,9 @@ fn file_stem(namespace: &str) -> String {
 
 /// The full plan for `args`, given the files and environment found beforehand.
 pub fn plan(args: &Args, r: &Resolved) -> Plan {
+    if let Some(cars) = args.train {
+        return train_plan(args, r, cars);
+    }
     let run_dir = args.run_dir.clone().unwrap_or_else(|| {
         Path::new("out/runs").join(format!("{}-{}", r.scenario_name, r.unix_time_s))
     });
@@ -327,6 +349,166 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
         recorder,
         units,
         keystore,
+        train: None,
+    }
+}
+
+/// Recorded topics of a train: each unit's state (its vehicle-network output, which holds
+/// F_S, p, mu, spool travel...) and demand, and `/diagnostics`.
+pub const TRAIN_RECORD_REGEX: &str = "/(brake_state|force_demand)$|^/diagnostics$";
+
+/// Each container's cars: `cars` split into `containers` runs of consecutive cars, as
+/// even as they go (the first ones one car longer): `(first car, cars)`.
+pub fn car_ranges(cars: u32, containers: u32) -> Vec<(u32, u32)> {
+    let k = containers.clamp(1, cars.max(1));
+    let (each, extra) = (cars / k, cars % k);
+    let mut first = 1;
+    (0..k)
+        .map(|i| {
+            let n = each + u32::from(i < extra);
+            let r = (first, n);
+            first += n;
+            r
+        })
+        .collect()
+}
+
+/// A train of `cars` cars, eight composed units each (`/car<c>/bogie<b>/disc<d>`), in
+/// real time: per container (one per core unless `--containers` says) a `brake_unit`
+/// container of its cars and a disturbance generator for them, which plays the
+/// scenario's demand to every unit (the train-level brake command) and per unit its own
+/// reseeded mu, dy and dx at `--disturbance-rate`; the recorder takes every unit's
+/// `brake_state` and `force_demand` into one bag.
+fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
+    let run_dir = args.run_dir.clone().unwrap_or_else(|| {
+        Path::new("out/runs").join(format!("train{cars}-{}-{}", r.scenario_name, r.unix_time_s))
+    });
+    let log_dir = args.log_dir.clone().unwrap_or_else(|| run_dir.join("logs"));
+    let discovery_range = r
+        .discovery_env
+        .clone()
+        .unwrap_or_else(|| args.discovery.to_uppercase());
+    let env = vec![(
+        "ROS_AUTOMATIC_DISCOVERY_RANGE".to_string(),
+        discovery_range.clone(),
+    )];
+    let record = !args.no_record;
+    let containers = car_ranges(cars, args.containers.unwrap_or(r.cores.max(1)));
+    // Loop threads per container: the cores shared out, at least one each.
+    let threads = (r.cores / containers.len() as u32).max(1);
+    let layout = |first: u32, n: u32| brake_node::layout::ContainerLayout {
+        cars: n,
+        first_car: first,
+        ..Default::default()
+    };
+    let namespaces: Vec<String> = layout(1, cars).namespaces(None).unwrap_or_default();
+    let proc = |label: String, role: Role, args: Vec<String>, stdout| {
+        let stem = label.trim_start_matches('/').replace('/', "_");
+        let mut a = vec!["node".to_string(), role.node().to_string()];
+        a.extend(args);
+        ProcessPlan {
+            log: log_dir.join(format!("{stem}.log")),
+            label,
+            role,
+            program: r.exe.clone(),
+            args: a,
+            env: env.clone(),
+            stdout,
+            end_summary: None,
+            nice: 0,
+            enclave: None,
+        }
+    };
+    let p = |kv: String| ["-p".to_string(), kv];
+    let recorder = record.then(|| {
+        let bag = run_dir.join("bag");
+        let summary = run_dir.join("recorder_summary.json");
+        let progress = run_dir.join("recorder_progress.json");
+        let mut a: Vec<String> = vec!["--ros-args".into(), "-r".into(), "__ns:=/".into()];
+        a.extend(p(format!("output:={}", bag.display())));
+        a.extend(p(format!("progress_file:={}", progress.display())));
+        a.extend(p(format!("namespaces:={}", namespaces.join(","))));
+        a.extend(p(format!("include_regex:={TRAIN_RECORD_REGEX}")));
+        // At the loops' priority: at niceness 10 beside 64 real-time units it fell
+        // behind, and whole topics of units never reached it.
+        RecorderPlan {
+            process: proc(
+                "brake_recorder".into(),
+                Role::Recorder,
+                a,
+                Some(summary.clone()),
+            ),
+            bag,
+            summary,
+            progress,
+        }
+    });
+    let unit_params = r.params_dir.join("brake_unit.yaml");
+    let units = containers
+        .iter()
+        .map(|&(first, n)| {
+            let last = first + n - 1;
+            let name = if n == 1 {
+                format!("/car{first}")
+            } else {
+                format!("/car{first}..car{last}")
+            };
+            let cars_args = [
+                p(format!("container.cars:={n}")),
+                p(format!("container.first_car:={first}")),
+            ]
+            .concat();
+            let mut d = vec!["--ros-args".to_string()];
+            d.extend(p(format!("scenario:={}", r.scenario_path.display())));
+            d.extend(p("mode:=real_time".into()));
+            d.extend(p(format!("publish_rate:={}", args.disturbance_rate)));
+            d.extend(p(format!("at_end:={STAY_UNTIL_SIGNAL}")));
+            // Each unit's friction, suspension and demand have its unit's reader.
+            d.extend(p("min_readers_per_topic:=1".into()));
+            if args.external_demand {
+                d.extend(p("publish_demand:=false".into()));
+            }
+            d.extend(cars_args.iter().cloned());
+            let disturbance = proc(
+                format!("{name}/brake_disturbance"),
+                Role::Disturbance,
+                d,
+                None,
+            );
+            let summary = log_dir.join(format!(
+                "{}_brake_unit.summary.json",
+                name.trim_start_matches('/')
+            ));
+            let mut u = vec!["--ros-args".to_string()];
+            u.extend(["--params-file".into(), unit_params.display().to_string()]);
+            u.extend(p("node.mode:=real_time".into()));
+            u.extend(p(format!("node.duration:={}", r.duration)));
+            u.extend(p(format!("node.at_end:={STAY_UNTIL_SIGNAL}")));
+            u.extend(p(format!("node.summary_file:={}", summary.display())));
+            // The recorder reads each unit's state, and so does the generator for a
+            // scenario of speed or temperature.
+            let readers = u32::from(record) + u32::from(r.uses_plant_state);
+            u.extend(p(format!("unit.wait_for_state_readers:={readers}")));
+            u.extend(p(format!("container.threads:={threads}")));
+            u.extend(cars_args);
+            let mut container = proc(format!("{name}/brake_unit"), Role::Container, u, None);
+            container.end_summary = Some(summary);
+            UnitPlan {
+                namespace: name,
+                processes: vec![disturbance, container],
+            }
+        })
+        .collect();
+    Plan {
+        scenario_name: r.scenario_name.clone(),
+        duration: r.duration,
+        run_dir,
+        log_dir,
+        discovery_range,
+        recorder,
+        units,
+        keystore: None,
+        train: Some(namespaces),
     }
 }
 
@@ -345,6 +527,8 @@ mod tests {
             params_dir: "/srv/params".into(),
             discovery_env: None,
             unix_time_s: 1_700_000_000,
+            cores: 2,
+            uses_plant_state: false,
         }
     }
 
@@ -414,6 +598,96 @@ mod tests {
         assert!(plain
             .processes()
             .all(|p| p.enclave.is_none() && !p.args.iter().any(|a| a == "--enclave")));
+    }
+
+    #[test]
+    fn cars_are_shared_among_containers_in_runs_of_consecutive_cars() {
+        assert_eq!(car_ranges(8, 2), [(1, 4), (5, 4)]);
+        assert_eq!(car_ranges(3, 2), [(1, 2), (3, 1)]);
+        assert_eq!(
+            car_ranges(1, 2),
+            [(1, 1)],
+            "never more containers than cars"
+        );
+        assert_eq!(car_ranges(5, 0), [(1, 5)], "at least one");
+    }
+
+    #[test]
+    fn a_train_runs_a_container_and_a_generator_per_core_and_records_the_train_topics() {
+        let p = plan_for(&["--train", "3", "--run-dir", "/tmp/t"]);
+        let ns = p.train.clone().expect("a train");
+        assert_eq!(ns.len(), 24);
+        assert_eq!(ns[0], "/car1/bogie1/disc1");
+        assert_eq!(ns[23], "/car3/bogie2/disc4");
+        // Two cores: two containers (cars 1-2 and 3), one loop thread each.
+        assert_eq!(p.units.len(), 2);
+        assert_eq!(p.units[0].namespace, "/car1..car2");
+        assert_eq!(p.units[1].namespace, "/car3");
+        for (u, (first, cars)) in p.units.iter().zip([(1, 2), (3, 1)]) {
+            let roles: Vec<Role> = u.processes.iter().map(|p| p.role).collect();
+            assert_eq!(roles, [Role::Disturbance, Role::Container]);
+            for proc in &u.processes {
+                let a = &proc.args;
+                assert_eq!(param(a, "container.cars"), Some(cars.to_string().as_str()));
+                assert_eq!(
+                    param(a, "container.first_car"),
+                    Some(first.to_string().as_str())
+                );
+            }
+            let (gen, unit) = (&u.processes[0].args, &u.processes[1]);
+            assert_eq!(param(gen, "mode"), Some("real_time"));
+            assert_eq!(param(gen, "publish_rate"), Some("20"));
+            assert_eq!(param(&unit.args, "node.mode"), Some("real_time"));
+            assert_eq!(param(&unit.args, "container.threads"), Some("1"));
+            assert_eq!(param(&unit.args, "unit.wait_for_state_readers"), Some("1"));
+            assert_eq!(param(&unit.args, "node.duration"), Some("0.2"));
+            assert!(unit
+                .args
+                .contains(&"/srv/params/brake_unit.yaml".to_string()));
+            let summary = unit.end_summary.as_deref().unwrap();
+            assert_eq!(param(&unit.args, "node.summary_file"), summary.to_str());
+            assert!(summary.starts_with("/tmp/t/logs"));
+        }
+        let rec = p.recorder.as_ref().unwrap();
+        assert_eq!(
+            param(&rec.process.args, "namespaces")
+                .unwrap()
+                .split(',')
+                .count(),
+            24
+        );
+        assert_eq!(
+            param(&rec.process.args, "include_regex"),
+            Some(TRAIN_RECORD_REGEX)
+        );
+        assert_eq!(param(&p.units[0].processes[0].args, "publish_demand"), None);
+        let external = plan_for(&["--train", "1", "--external-demand"]);
+        let gen = &external.units[0].processes[0].args;
+        assert_eq!(param(gen, "publish_demand"), Some("false"));
+        let one = plan_for(&["--train", "2", "--containers", "1", "--no-record"]);
+        assert_eq!(one.units.len(), 1);
+        assert!(one.recorder.is_none());
+        let unit = &one.units[0].processes[1].args;
+        assert_eq!(param(unit, "container.threads"), Some("2"));
+        assert_eq!(param(unit, "unit.wait_for_state_readers"), Some("0"));
+        let r = Resolved {
+            uses_plant_state: true,
+            ..resolved()
+        };
+        let args = Args::try_parse_from(["brake_launch", "--train", "1"]).unwrap();
+        let context = plan(&args, &r);
+        let unit = &context.units[0].processes[1].args;
+        assert_eq!(param(unit, "unit.wait_for_state_readers"), Some("2"));
+        for bad in [
+            &["--train", "2", "--units", "2"][..],
+            &["--train", "2", "--secure"],
+            &["--containers", "2"],
+            &["--train", "0"],
+            &["--train", "2", "--disturbance-rate", "0"],
+        ] {
+            let cli = std::iter::once("brake_launch").chain(bad.iter().copied());
+            assert!(Args::try_parse_from(cli).is_err(), "{bad:?}");
+        }
     }
 
     #[test]

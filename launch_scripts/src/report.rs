@@ -50,37 +50,32 @@ impl RecorderSummary {
         })
     }
 
-    /// Units whose `brake_state` the recorder wrote fewer times than their plant stepped
-    /// (`steps` by namespace; the plant publishes it once per step), with how many lack.
-    pub fn incomplete_units(&self, steps: &BTreeMap<String, u64>) -> Vec<(String, u64)> {
-        steps
+    /// Units whose `brake_state` the recorder wrote fewer times than it was published
+    /// (`expected` samples by topic, [`Expected`]), with how many lack.
+    pub fn incomplete_units(&self, expected: &Expected) -> Vec<(String, u64)> {
+        expected
             .iter()
-            .filter_map(|(ns, &n)| {
-                let written = self
-                    .topics
-                    .get(&format!("{ns}/brake_state"))
-                    .map_or(0, |c| c.written);
-                (written < n).then(|| (ns.clone(), n - written))
+            .filter_map(|(topic, &n)| {
+                let ns = topic.strip_suffix("/brake_state")?;
+                let written = self.topics.get(topic).map_or(0, |c| c.written);
+                (written < n).then(|| (ns.to_string(), n - written))
             })
             .collect()
     }
 
-    /// Counts the missing tail of every per-step topic as missed: the plant published
-    /// `steps` samples of each (sequence numbers 1 to `steps`), so whatever is neither
+    /// Counts the missing tail of every topic of `expected` as missed: its writer
+    /// published that many samples (sequence numbers 1 to n), so whatever is neither
     /// received nor already counted as a gap never arrived after the last one that did.
     /// Sequence gaps only show a loss followed by a later sample; a lost end has none.
     /// Returns the tails added, by topic.
-    pub fn count_missing_tails(&mut self, steps: &BTreeMap<String, u64>) -> Vec<(String, u64)> {
+    pub fn count_missing_tails(&mut self, expected: &Expected) -> Vec<(String, u64)> {
         let mut tails = Vec::new();
-        for (ns, &n) in steps {
-            for t in PER_STEP_TOPICS {
-                let name = format!("{ns}/{t}");
-                let c = self.topics.entry(name.clone()).or_default();
-                let tail = n.saturating_sub(c.received + c.missed);
-                if tail > 0 {
-                    c.missed += tail;
-                    tails.push((name, tail));
-                }
+        for (name, &n) in expected {
+            let c = self.topics.entry(name.clone()).or_default();
+            let tail = n.saturating_sub(c.received + c.missed);
+            if tail > 0 {
+                c.missed += tail;
+                tails.push((name.clone(), tail));
             }
         }
         tails
@@ -96,6 +91,40 @@ impl RecorderSummary {
 
 /// Topics a plant publishes once per step: the bag must hold `steps` of each per unit.
 pub const PER_STEP_TOPICS: [&str; 3] = ["supporting_force", "pressure", "brake_state"];
+
+/// Samples the recorder must account for, by topic: what the units published of each
+/// recorded topic, from their end summaries.
+pub type Expected = BTreeMap<String, u64>;
+
+/// What a split unit's plant in `ns` published in `steps` steps: each per-step topic once
+/// per step.
+pub fn expected_of_plant(ns: &str, steps: u64) -> impl Iterator<Item = (String, u64)> + '_ {
+    PER_STEP_TOPICS
+        .iter()
+        .map(move |t| (format!("{ns}/{t}"), steps))
+}
+
+/// One unit of a train container's end summary (`node.summary_file` of `brake_unit` with
+/// `container.*`): the fields the launcher reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub struct ContainerUnitEnd {
+    pub steps: u64,
+    pub states_published: u64,
+}
+
+/// A train container's end summary: each unit's end by namespace.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+pub struct ContainerEnd {
+    pub units: BTreeMap<String, ContainerUnitEnd>,
+}
+
+impl ContainerEnd {
+    pub fn read(path: &Path) -> anyhow::Result<Self> {
+        let text = brake_params::read_text_capped(path, brake_params::TEXT_FILE_CAP)?;
+        serde_json::from_str(text.trim())
+            .with_context(|| format!("the container summary {} does not parse", path.display()))
+    }
+}
 
 /// The recorder's live counts (`progress_file`), per topic: received, missed, repeated.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize)]
@@ -124,18 +153,15 @@ impl RecorderProgress {
         serde_json::from_str(text.trim()).ok()
     }
 
-    /// Per unit (`steps` by namespace), the per-step topics whose samples the recorder has
-    /// neither received nor given up on (missed) yet: `(topic, accounted, steps)`.
-    pub fn outstanding(&self, steps: &BTreeMap<String, u64>) -> Vec<(String, u64, u64)> {
+    /// The topics of `expected` whose samples the recorder has neither received nor given
+    /// up on (missed) yet: `(topic, accounted, expected)`.
+    pub fn outstanding(&self, expected: &Expected) -> Vec<(String, u64, u64)> {
         let mut out = Vec::new();
-        for (ns, &n) in steps {
-            for t in PER_STEP_TOPICS {
-                let name = format!("{ns}/{t}");
-                let c = self.topics.get(&name).copied().unwrap_or_default();
-                let accounted = (c.received + c.missed).saturating_sub(c.repeated);
-                if accounted < n {
-                    out.push((name, accounted, n));
-                }
+        for (name, &n) in expected {
+            let c = self.topics.get(name).copied().unwrap_or_default();
+            let accounted = (c.received + c.missed).saturating_sub(c.repeated);
+            if accounted < n {
+                out.push((name.clone(), accounted, n));
             }
         }
         out
@@ -209,7 +235,7 @@ mod tests {
         assert_eq!(s.topics.len(), 2);
         assert_eq!(s.totals(), (7, 1, 2));
         assert_eq!(s.error, None);
-        let steps = |n: u64| BTreeMap::from([("/brake".to_string(), n)]);
+        let steps = |n: u64| -> Expected { expected_of_plant("/brake", n).collect() };
         std::fs::write(
             &p,
             r#"{"bag":"b","topics":{"/brake/brake_state":{"received":9,"written":9,"dropped":0}}}"#,
@@ -218,7 +244,7 @@ mod tests {
         let s = RecorderSummary::read(&p, Path::new("rec.log")).unwrap();
         assert_eq!(s.incomplete_units(&steps(9)), []);
         assert_eq!(s.incomplete_units(&steps(12)), [("/brake".to_string(), 3)]);
-        let other = BTreeMap::from([("/car1/bogie1/disc1".to_string(), 4)]);
+        let other: Expected = expected_of_plant("/car1/bogie1/disc1", 4).collect();
         assert_eq!(
             s.incomplete_units(&other),
             [("/car1/bogie1/disc1".to_string(), 4)],
@@ -245,7 +271,9 @@ mod tests {
     fn a_lost_tail_is_outstanding_then_counted_as_missed() {
         let tmp = tempfile::tempdir().unwrap();
         let p = tmp.path().join("progress.json");
-        let steps = BTreeMap::from([("/u1".to_string(), 10), ("/u2".to_string(), 10)]);
+        let steps: Expected = expected_of_plant("/u1", 10)
+            .chain(expected_of_plant("/u2", 10))
+            .collect();
         assert_eq!(RecorderProgress::read(&p), None, "no file yet");
         std::fs::write(&p, r#"{"topics":{"/u1/supporting_force":{"recei"#).unwrap();
         assert_eq!(RecorderProgress::read(&p), None, "half a file");
@@ -268,8 +296,8 @@ mod tests {
             pr.outstanding(&steps),
             [
                 ("/u1/brake_state".to_string(), 9, 10),
-                ("/u2/supporting_force".to_string(), 7, 10),
-                ("/u2/brake_state".to_string(), 0, 10)
+                ("/u2/brake_state".to_string(), 0, 10),
+                ("/u2/supporting_force".to_string(), 7, 10)
             ]
         );
         let mut s = RecorderSummary {
@@ -295,12 +323,12 @@ mod tests {
             ]),
             error: None,
         };
-        let one = BTreeMap::from([("/u2".to_string(), 10)]);
+        let one: Expected = expected_of_plant("/u2", 10).collect();
         assert_eq!(
             s.count_missing_tails(&one),
             [
-                ("/u2/supporting_force".to_string(), 3),
-                ("/u2/brake_state".to_string(), 10)
+                ("/u2/brake_state".to_string(), 10),
+                ("/u2/supporting_force".to_string(), 3)
             ]
         );
         assert_eq!(s.topics["/u2/supporting_force"].missed, 4);

@@ -4,7 +4,7 @@
 //! or the launcher gets SIGINT/SIGTERM, all are stopped and the launch fails naming why.
 
 use crate::plan::{Plan, ProcessPlan, Role};
-use crate::report::plant_report;
+use crate::report::{expected_of_plant, plant_report, ContainerEnd, Expected};
 use anyhow::{bail, Context};
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
@@ -166,6 +166,15 @@ pub struct Finished {
     pub took: Duration,
     /// Steps each unit's plant reported taking, by namespace (absent if its log said not).
     pub steps: BTreeMap<String, u64>,
+    /// Samples the units published of each recorded topic: what the bag must account for.
+    pub expected: Expected,
+}
+
+/// What the ended units reported, as they end.
+#[derive(Debug, Default)]
+struct Ends {
+    steps: BTreeMap<String, u64>,
+    expected: Expected,
 }
 
 /// Runs `plan` to the end of the scenario, in the directories [`create_dirs`] made.
@@ -174,21 +183,32 @@ pub fn supervise(
     stop: &AtomicBool,
     stop_timeout: Duration,
 ) -> anyhow::Result<Finished> {
+    let what = match &plan.train {
+        Some(units) => format!(
+            "a train of {} units in {} container(s)",
+            units.len(),
+            plan.units.len()
+        ),
+        None => format!("{} unit(s)", plan.units.len()),
+    };
     println!(
-        "brake_launch: scenario `{}` ({} s sim time), {} unit(s) ({} processes), discovery {}, \
+        "brake_launch: scenario `{}` ({} s sim time), {what} ({} processes), discovery {}, \
          run directory {}, logs in {}",
         plan.scenario_name,
         plan.duration,
-        plan.units.len(),
         plan.processes().count(),
         plan.discovery_range,
         plan.run_dir.display(),
         plan.log_dir.display()
     );
     let mut procs: Vec<Proc> = Vec::new();
-    let mut steps = BTreeMap::new();
-    let result = start_and_watch(plan, stop, stop_timeout, &mut procs, &mut steps)
-        .map(|took| Finished { took, steps });
+    let mut ends = Ends::default();
+    let result =
+        start_and_watch(plan, stop, stop_timeout, &mut procs, &mut ends).map(|took| Finished {
+            took,
+            steps: ends.steps,
+            expected: ends.expected,
+        });
     // Whatever happened, nothing outlives the launcher.
     stop_all(&mut procs, stop_timeout);
     result
@@ -199,7 +219,7 @@ fn start_and_watch<'a>(
     stop: &AtomicBool,
     stop_timeout: Duration,
     procs: &mut Vec<Proc<'a>>,
-    steps: &mut BTreeMap<String, u64>,
+    ends: &mut Ends,
 ) -> anyhow::Result<Duration> {
     let interrupted = || -> anyhow::Result<()> {
         if stop.load(Ordering::SeqCst) {
@@ -225,7 +245,7 @@ fn start_and_watch<'a>(
         let end = Instant::now() + RECORDER_HEAD_START;
         while Instant::now() < end {
             interrupted()?;
-            check_exits(procs, plan, steps)?;
+            check_exits(procs, plan, ends)?;
             std::thread::sleep(POLL);
         }
     }
@@ -253,18 +273,23 @@ fn start_and_watch<'a>(
     let plants = plan.units.len();
     loop {
         interrupted()?;
-        check_exits(procs, plan, steps)?;
-        check_ends(procs, plan, steps);
+        check_exits(procs, plan, ends)?;
+        check_ends(procs, plan, ends);
         let done = procs.iter().filter(|p| p.finished).count();
         if done == plants {
             if let Some(rec) = &plan.recorder {
-                await_recorder(&rec.progress, steps, stop)?;
+                await_recorder(&rec.progress, ends, stop)?;
             }
             stop_recorder(procs, stop_timeout);
             stop_all(procs, stop_timeout);
             let took = started.elapsed();
+            let what = if plan.train.is_some() {
+                "container(s)"
+            } else {
+                "unit(s)"
+            };
             println!(
-                "brake_launch: all {plants} unit(s) done in {:.1} s",
+                "brake_launch: all {plants} {what} done in {:.1} s",
                 took.as_secs_f64()
             );
             return Ok(took);
@@ -289,11 +314,7 @@ const RECORDER_CATCH_UP: Duration = Duration::from_secs(10);
 /// unit (received or known missing) or [`RECORDER_CATCH_UP`] passed, and says which. The
 /// plants stay up meanwhile (`node.at_end: stay_until_signal`), so their writers can
 /// still repair what the recorder lacks.
-fn await_recorder(
-    progress: &Path,
-    steps: &BTreeMap<String, u64>,
-    stop: &AtomicBool,
-) -> anyhow::Result<()> {
+fn await_recorder(progress: &Path, ends: &Ends, stop: &AtomicBool) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let mut outstanding = Vec::new();
     while t0.elapsed() < RECORDER_CATCH_UP {
@@ -302,11 +323,11 @@ fn await_recorder(
             bail!("interrupted");
         }
         if let Some(p) = crate::report::RecorderProgress::read(progress) {
-            outstanding = p.outstanding(steps);
+            outstanding = p.outstanding(&ends.expected);
             if outstanding.is_empty() {
                 println!(
                     "brake_launch: the recorder has every step of {} unit(s) ({:.1} s after the last plant ended)",
-                    steps.len(),
+                    ends.steps.len(),
                     t0.elapsed().as_secs_f64()
                 );
                 return Ok(());
@@ -332,11 +353,7 @@ fn await_recorder(
 
 /// Marks exited processes done. A plant that exits with success has finished its scenario
 /// (reported, if its end summary was not seen first); any other exit is a failure.
-fn check_exits(
-    procs: &mut [Proc],
-    plan: &Plan,
-    steps: &mut BTreeMap<String, u64>,
-) -> anyhow::Result<()> {
+fn check_exits(procs: &mut [Proc], plan: &Plan, ends: &mut Ends) -> anyhow::Result<()> {
     for p in procs.iter_mut().filter(|p| !p.done) {
         let Some(status) = p
             .child
@@ -346,7 +363,7 @@ fn check_exits(
             continue;
         };
         p.done = true;
-        if !(status.success() && p.plan.role == Role::Plant) {
+        if !(status.success() && p.plan.role.ends_scenario()) {
             bail!(
                 "{} exited with {status}; see its log {} (all logs in {})",
                 p.plan.label,
@@ -354,16 +371,16 @@ fn check_exits(
                 plan.log_dir.display()
             );
         }
-        finish(p, plan, steps);
+        finish(p, plan, ends);
     }
     Ok(())
 }
 
 /// Marks the plants whose end summary appeared as finished.
-fn check_ends(procs: &mut [Proc], plan: &Plan, steps: &mut BTreeMap<String, u64>) {
+fn check_ends(procs: &mut [Proc], plan: &Plan, ends: &mut Ends) {
     for p in procs.iter_mut().filter(|p| !p.finished) {
         if p.plan.end_summary.as_deref().is_some_and(Path::exists) {
-            finish(p, plan, steps);
+            finish(p, plan, ends);
         }
     }
 }
@@ -372,17 +389,21 @@ fn check_ends(procs: &mut [Proc], plan: &Plan, steps: &mut BTreeMap<String, u64>
 /// run; a log far larger is a node stuck in an error loop, not worth loading.
 const LOG_READ_CAP: u64 = 64 << 20;
 
-/// Reports a plant's end once: its steps (for the bag's completeness check) and the
-/// summary line of its log.
-fn finish(p: &mut Proc, plan: &Plan, steps: &mut BTreeMap<String, u64>) {
+/// Reports a plant's or container's end once: its steps and what it published (for the
+/// bag's completeness check) and the summary line of its log.
+fn finish(p: &mut Proc, plan: &Plan, ends: &mut Ends) {
     if std::mem::replace(&mut p.finished, true) {
         return;
+    }
+    if p.plan.role == Role::Container {
+        return finish_container(p, ends);
     }
     // A log past the cap is skipped like a missing one: the report then lacks the step count.
     let log = brake_params::read_text_capped(&p.plan.log, LOG_READ_CAP).unwrap_or_default();
     let r = plant_report(&log);
     if let (Some(n), Some(ns)) = (r.steps, p.plan.label.strip_suffix("/brake_plant_sim")) {
-        steps.insert(ns.to_string(), n);
+        ends.steps.insert(ns.to_string(), n);
+        ends.expected.extend(expected_of_plant(ns, n));
     }
     let reached = r
         .sim_time()
@@ -393,4 +414,32 @@ fn finish(p: &mut Proc, plan: &Plan, steps: &mut BTreeMap<String, u64>) {
         p.plan.label,
         r.finished.as_deref().unwrap_or("(no summary in its log)")
     );
+}
+
+/// A train container's end: its units' steps and the states each published (the
+/// recorder takes `brake_state` of every unit), from its end summary.
+fn finish_container(p: &Proc, ends: &mut Ends) {
+    let Some(path) = p.plan.end_summary.as_deref() else {
+        return;
+    };
+    match ContainerEnd::read(path) {
+        Ok(end) => {
+            let steps = end.units.values().map(|u| u.steps).max().unwrap_or(0);
+            let states: u64 = end.units.values().map(|u| u.states_published).sum();
+            for (ns, u) in &end.units {
+                ends.steps.insert(ns.clone(), u.steps);
+                ends.expected
+                    .insert(format!("{ns}/brake_state"), u.states_published);
+            }
+            println!(
+                "brake_launch: {} finished: {} units, {steps} steps, {states} states published",
+                p.plan.label,
+                end.units.len()
+            );
+        }
+        Err(e) => eprintln!(
+            "brake_launch: warning: {}: {e:#} (the bag's completeness is not checked for its units)",
+            p.plan.label
+        ),
+    }
 }

@@ -16,7 +16,11 @@ fn a_failing_node_stops_the_launch_and_is_named() {
     let dir = scratch("node_fails");
     let params = dir.join("params");
     std::fs::create_dir_all(&params).unwrap();
-    for f in ["brake_plant_sim.yaml", "brake_controller.yaml"] {
+    for f in [
+        "brake_plant_sim.yaml",
+        "brake_controller.yaml",
+        "brake_unit.yaml",
+    ] {
         std::fs::copy(params_dir().join(f), params.join(f)).unwrap();
     }
     let ctl = std::fs::read_to_string(params.join("brake_controller.yaml")).unwrap();

@@ -10,5 +10,6 @@ mod launch_secure;
 mod launch_secure_attacks;
 mod launch_stops_all_when_a_node_fails;
 mod launch_stops_on_sigint;
+mod launch_train;
 mod launch_two_units;
 mod usage_errors;

@@ -32,14 +32,23 @@ pub fn launch(cwd: &Path, extra: &[&str]) -> Output {
 
 /// [`launch`] with the parameter files in `params`.
 pub fn launch_with_params(cwd: &Path, params: &Path, extra: &[&str]) -> Output {
+    run_launcher(cwd, &scenario(), params, extra)
+}
+
+/// [`launch`] on the scenario file `scenario`.
+pub fn launch_scenario(cwd: &Path, scenario: &Path, extra: &[&str]) -> Output {
+    run_launcher(cwd, scenario, &params_dir(), extra)
+}
+
+fn run_launcher(cwd: &Path, scenario: &Path, params: &Path, extra: &[&str]) -> Output {
     // A launch that hangs fails its test (exit 124) instead of hanging the suite; the
-    // short scenario takes seconds.
+    // short scenarios take seconds.
     Command::new("timeout")
         .args(["-k", "5", "120"])
         .arg(env!("CARGO_BIN_EXE_brake_launch"))
         .current_dir(cwd)
         .arg("--scenario")
-        .arg(scenario())
+        .arg(scenario)
         .arg("--params-dir")
         .arg(params)
         .args(extra)

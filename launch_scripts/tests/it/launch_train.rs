@@ -1,0 +1,108 @@
+//! `brake_launch --train 1` runs a car of eight composed brake units beside bogie software
+//! (inside a private network namespace): a container of the units, its disturbance
+//! generator playing the train's brake step with each unit's own mu, and the recorder of
+//! every unit's `brake_state` and `force_demand` into one bag. Every unit's F_S holds its
+//! demand within 2 % once settled while its own mu falls by a fifth, and the bag accounts
+//! for every state each unit published (or the launcher names what it lacks).
+//!
+//! The composed unit integrates the model in sim time whatever the host's load (a missed
+//! deadline only batches steps), so the 2 % holds on a loaded CI host too; what load can
+//! change is when each mu sample arrives, and mu moves at most 0.004 per 50 ms.
+
+use crate::common::*;
+use brake_test_kit::netns::rerun_test_in_netns;
+
+#[test]
+fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "a_car_of_units_holds_its_brake_force_while_each_mu_falls",
+    ) {
+        return;
+    }
+    let dir = scratch("train");
+    let run = dir.join("run");
+    let scenario = manifest_dir().join("tests/fixtures/train_short.yaml");
+    let out = launch_scenario(
+        &dir,
+        &scenario,
+        &["--train", "1", "--run-dir", run.to_str().unwrap()],
+    );
+    assert_success(&out, &run.join("logs"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!("{stdout}\n{stderr}");
+    assert!(
+        stdout.contains("/car1/brake_unit finished: 8 units"),
+        "{stdout}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("train_report.json")).unwrap())
+            .unwrap();
+    let units = report["units"].as_array().unwrap();
+    assert_eq!(units.len(), 8);
+    let mut lowest_mu = Vec::new();
+    for u in units {
+        let ns = u["namespace"].as_str().unwrap();
+        assert!(u["error"].is_null(), "{ns}: {u}");
+        let off = u["max_off_demand"].as_f64().unwrap();
+        assert!(off <= 0.02, "{ns}: F_S {:.2} % off its demand", 100.0 * off);
+        // Settled: from 0.6 s (0.3 s after the step) to the end, at 100 Hz.
+        assert!(u["settled_samples"].as_u64().unwrap() >= 200, "{ns}: {u}");
+        let mu = u["friction_coefficient"].as_array().unwrap();
+        let (lo, hi) = (mu[0].as_f64().unwrap(), mu[1].as_f64().unwrap());
+        assert!(hi - lo >= 0.06, "{ns}: mu moved only {lo}..{hi}");
+        lowest_mu.push(lo);
+    }
+    lowest_mu.sort_by(f64::total_cmp);
+    lowest_mu.dedup();
+    assert_eq!(lowest_mu.len(), 8, "each unit has a mu of its own");
+    // Completeness: what each unit published is in the bag, or the launcher says what is
+    // not.
+    let end: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run.join("logs/car1_brake_unit.summary.json")).unwrap(),
+    )
+    .unwrap();
+    let counts = message_counts(&run.join("bag"));
+    for (ns, u) in end["units"].as_object().unwrap() {
+        // The units integrate the periods a late tick skipped: sim time keeps wall time
+        // (3 s at 2 kHz), losing only ticks over 50 ms late.
+        let steps = u["steps"].as_u64().unwrap();
+        assert!(steps >= 5400, "{ns}: {steps} steps in 3 s");
+        let published = u["states_published"].as_u64().unwrap() as usize;
+        assert!(
+            published >= 280,
+            "{ns}: {published} states in 3 s at 100 Hz"
+        );
+        let in_bag = counts
+            .get(&format!("{ns}/brake_state"))
+            .copied()
+            .unwrap_or(0);
+        assert!(in_bag <= published, "{ns}: {in_bag} of {published}");
+        if in_bag < published {
+            let named = format!(
+                "the bag lacks {} of {ns}'s {published} states",
+                published - in_bag
+            );
+            assert!(
+                stderr.contains(&named),
+                "{ns}: {in_bag} of {published}, not named:\n{stderr}"
+            );
+        }
+        assert!(
+            counts
+                .get(&format!("{ns}/force_demand"))
+                .copied()
+                .unwrap_or(0)
+                > 0
+        );
+    }
+    assert!(
+        !counts.keys().any(|t| t.ends_with("/supporting_force")),
+        "only the train topics"
+    );
+    assert!(
+        !dir.join("out").exists(),
+        "nothing outside the run directory"
+    );
+}
