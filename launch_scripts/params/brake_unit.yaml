@@ -5,8 +5,13 @@
 # defaults that those two files list.
 brake_unit:
   ros__parameters:
+    integration:
+      step: 1.0e-3                         # exchange period [s]: inputs sampled, states due
+      substeps: 20                         # the loop itself: RK4 at 50 us, as in lockstep
     node:
       mode: real_time
       input_hold: first_order              # mu, dy, dx sent at 20 Hz reach the loop as ramps
     unit:
       publish_rate: 100.0                  # brake_state, supporting_force, pressure [Hz]
+      realtime:
+        fifo_priority: 20                  # SCHED_FIFO loop threads (a warning if refused)

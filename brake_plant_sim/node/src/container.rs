@@ -19,7 +19,8 @@ pub type UnitsLoopIo<'a> = dyn LoopIo<(usize, PlantInput), (usize, PlantOutput)>
 /// Runs `units` composed units of `cfg` and `valve` in real time on the wall clock until
 /// `node.duration` has passed (0: until the I/O closes): at each period, the inputs that
 /// arrived go to their units, then every unit publishes (when due) and steps, by as many
-/// periods as passed since the last tick. Returns the
+/// periods as passed since the last tick. The ticker spins the last `spin_ns` before each
+/// deadline. Returns the
 /// units' summaries, in order.
 pub fn drive_units(
     cfg: &PlantNodeConfig,
@@ -27,6 +28,7 @@ pub fn drive_units(
     units: usize,
     io: &mut UnitsLoopIo<'_>,
     wall_clock: fn() -> i64,
+    spin_ns: i64,
 ) -> anyhow::Result<Vec<PlantSummary>> {
     let mut cores = (0..units)
         .map(|_| PlantCore::composed(cfg, valve.clone()))
@@ -34,7 +36,7 @@ pub fn drive_units(
     let mut stopped = vec![false; units];
     let dt_ns = brake_node::timing::nanos_of_secs(cfg.integration.step);
     let end = end_ns(cfg);
-    let mut pace = Pace::new(dt_ns, 0, false);
+    let mut pace = Pace::new(dt_ns, spin_ns, false);
     let mut buf = Vec::with_capacity(64);
     let t0 = wall_clock();
     let mut failed = None;

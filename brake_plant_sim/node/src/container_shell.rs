@@ -140,10 +140,15 @@ pub(crate) async fn run(
     // Loops that ended: on a signal the nodes stop while the loops finish their last wait,
     // and the process waits for them (their timing lines) before it exits.
     let ended = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let realtime = unit.unit.realtime.clone();
     let loops = groups.into_iter().map(|mut io| {
         let (cfg, valve, n, ended) = (cfg.clone(), valve.clone(), io.units.len(), ended.clone());
+        let realtime = realtime.clone();
         brake_node::driver::run_on_thread("units loop", stop.clone(), move || {
-            let r = crate::container::drive_units(&cfg, &valve, n, &mut io, wall_ns);
+            let scheduling = realtime.apply_to_current_thread();
+            tracing::info!(units = n, %scheduling, "container loop thread");
+            let spin_ns = brake_node::timing::nanos_of_secs(realtime.spin);
+            let r = crate::container::drive_units(&cfg, &valve, n, &mut io, wall_ns, spin_ns);
             ended.fetch_add(1, Ordering::Release);
             r
         })

@@ -29,6 +29,11 @@ pub struct UnitSettings {
     /// topic of a unit: `brake_launch --train` records it and makes the units wait for
     /// the recorder, so every unit's bag starts at its first state.
     pub wait_for_state_readers: u32,
+    /// Scheduling of a container's loop threads (`container.cars` > 0): `SCHED_FIFO` at
+    /// `fifo_priority` (and the DDS threads one below), a spin before each deadline. Beside
+    /// a recorder and generators on two cores the normal scheduler lets a loop thread wait
+    /// behind them for whole periods.
+    pub realtime: brake_node::rt::RealTimeSettings,
 }
 
 impl Default for UnitSettings {
@@ -37,6 +42,7 @@ impl Default for UnitSettings {
             publish_rate: DEFAULT_PUBLISH_RATE,
             wait_for_demand: false,
             wait_for_state_readers: 0,
+            realtime: Default::default(),
         }
     }
 }
@@ -131,6 +137,13 @@ impl UnitNodeConfig {
             self.unit.publish_rate,
             Rule::Within(0.0, 1e6),
         )?;
+        self.unit
+            .realtime
+            .validate("unit.realtime")
+            .map_err(|message| ParamError::Inconsistent {
+                field: "unit.realtime".into(),
+                message,
+            })?;
         self.container.validate(self.node.mode)
     }
 
@@ -206,23 +219,23 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_train_unit_file_loads_and_changes_only_the_unit_settings() {
+    fn the_shipped_train_unit_file_keeps_the_model_and_sets_the_train_settings() {
         let text = include_str!("../../../launch_scripts/params/brake_unit.yaml");
         let c: UnitNodeConfig =
             brake_params::load_ros_parameters(text, "brake_unit", "brake_unit.yaml").unwrap();
         assert_eq!(c.node.mode, brake_node::timing::TimingMode::RealTime);
         assert_eq!(c.node.input_hold, crate::plant::InputHold::FirstOrder);
-        // The model and the law are the built-in defaults the split nodes' files list.
+        assert_eq!(c.unit.realtime.fifo_priority, 20);
+        c.validate().unwrap();
+        // The loop integrates at the default RK4 step (1 ms in 20 substeps = 50 us).
         let d = UnitNodeConfig::default();
-        assert_eq!(
-            c.plant_config().plant_params(),
-            d.plant_config().plant_params()
-        );
+        let rk4 = |c: &UnitNodeConfig| c.integration.step / f64::from(c.integration.substeps);
+        assert!((rk4(&c) - rk4(&d)).abs() < 1e-15, "{}", rk4(&c));
+        // The model and the law are the built-in defaults the split nodes' files list.
+        let mut model = c.plant_config().plant_params();
+        model.integration = d.integration.clone();
+        assert_eq!(model, d.plant_config().plant_params());
         assert_eq!(c.law_params(), d.law_params());
-        assert_eq!(c.unit, d.unit);
-        let mut stepped = c.clone();
-        stepped.integration.step = 0.5e-3;
-        stepped.integration.substeps = 10;
-        stepped.validate().unwrap();
+        assert_eq!(c.unit.publish_rate, d.unit.publish_rate);
     }
 }

@@ -22,10 +22,23 @@ fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
     }
     let dir = scratch("train");
     let run = dir.join("run");
+    // The shipped parameters but the normal scheduler: SCHED_FIFO loop threads of a debug
+    // build on a shared CI host could take the cores from everything else there.
+    let params = dir.join("params");
+    std::fs::create_dir_all(&params).unwrap();
+    for e in std::fs::read_dir(params_dir()).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), params.join(e.file_name())).unwrap();
+    }
+    let unit = std::fs::read_to_string(params.join("brake_unit.yaml")).unwrap();
+    let normal = unit.replacen("fifo_priority: 20", "fifo_priority: 0", 1);
+    assert_ne!(normal, unit, "the fixture edit applies");
+    std::fs::write(params.join("brake_unit.yaml"), normal).unwrap();
     let scenario = manifest_dir().join("tests/fixtures/train_short.yaml");
     let out = launch_scenario(
         &dir,
         &scenario,
+        &params,
         &["--train", "1", "--run-dir", run.to_str().unwrap()],
     );
     assert_success(&out, &run.join("logs"));
@@ -66,9 +79,9 @@ fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
     let counts = message_counts(&run.join("bag"));
     for (ns, u) in end["units"].as_object().unwrap() {
         // The units integrate the periods a late tick skipped: sim time keeps wall time
-        // (3 s at 2 kHz), losing only ticks over 50 ms late.
+        // (3 s at the train's 1 kHz exchange), losing only ticks over 100 periods late.
         let steps = u["steps"].as_u64().unwrap();
-        assert!(steps >= 5400, "{ns}: {steps} steps in 3 s");
+        assert!(steps >= 2700, "{ns}: {steps} steps in 3 s");
         let published = u["states_published"].as_u64().unwrap() as usize;
         assert!(
             published >= 280,

@@ -35,9 +35,9 @@ pub fn launch_with_params(cwd: &Path, params: &Path, extra: &[&str]) -> Output {
     run_launcher(cwd, &scenario(), params, extra)
 }
 
-/// [`launch`] on the scenario file `scenario`.
-pub fn launch_scenario(cwd: &Path, scenario: &Path, extra: &[&str]) -> Output {
-    run_launcher(cwd, scenario, &params_dir(), extra)
+/// [`launch`] on the scenario file `scenario` with the parameter files in `params`.
+pub fn launch_scenario(cwd: &Path, scenario: &Path, params: &Path, extra: &[&str]) -> Output {
+    run_launcher(cwd, scenario, params, extra)
 }
 
 fn run_launcher(cwd: &Path, scenario: &Path, params: &Path, extra: &[&str]) -> Output {
