@@ -25,7 +25,9 @@
 //! `1,4,16,64,256`), `BRAKE_TRAIN_SPLIT` (default `1,4,16`), `BRAKE_TRAIN_FULL` (default
 //! `64`), `BRAKE_TRAIN_PARAMS` (more
 //! parameters for every unit process, space-separated `name:=value`, e.g.
-//! `integration.step:=0.001 integration.substeps:=20` for a 1 kHz exchange).
+//! `integration.step:=0.001 integration.substeps:=20` for a 1 kHz exchange),
+//! `BRAKE_TRAIN_RCLPY=1` (an rclpy subscriber of every unit's `brake_state` beside the
+//! window, as bogie software: its ages and stamp gaps, in a table of their own).
 
 use brake_msgs::{BrakeState, ForceDemand, Header};
 use brake_node::env::DiscoveryRange;
@@ -84,6 +86,41 @@ struct Row {
     /// CPU of each process [% of one core]: the unit processes in start order, then the
     /// recorder.
     cpu_each: Vec<f64>,
+    /// With `BRAKE_TRAIN_RCLPY=1`: what an rclpy subscriber of every unit's `brake_state`
+    /// saw over the window (`tests/interop/rclpy_age.py`'s JSON line).
+    rclpy: Option<serde_json::Value>,
+}
+
+/// Whether an rclpy reader of every unit's `brake_state` runs beside the window
+/// (`BRAKE_TRAIN_RCLPY=1`): its own load shares the cores, so its rows are a run of their
+/// own.
+fn with_rclpy() -> bool {
+    std::env::var("BRAKE_TRAIN_RCLPY").is_ok_and(|v| v == "1")
+}
+
+/// Starts the rclpy reader of `namespaces`: `warmup` s for its discovery, then `window` s
+/// of ages.
+fn spawn_rclpy(
+    dir: &std::path::Path,
+    namespaces: &[String],
+    warmup: Duration,
+    window: Duration,
+) -> Child {
+    let list = dir.join("namespaces.txt");
+    std::fs::write(&list, namespaces.join("\n")).expect("namespace list");
+    Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            ". ./.ros2_env/env.sh && exec timeout 300 python tests/interop/rclpy_age.py {} {} {}",
+            list.display(),
+            warmup.as_secs_f64(),
+            window.as_secs_f64()
+        ))
+        .current_dir(brake_test_kit::ros2_env::repo_root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::fs::File::create(dir.join("rclpy.log")).expect("rclpy log"))
+        .spawn()
+        .expect("starting the rclpy reader")
 }
 
 /// `brake_launch --train`'s recorded topics (the launcher is a binary, not a library).
@@ -364,6 +401,7 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
                 break None;
             }
         };
+        let rclpy = with_rclpy().then(|| spawn_rclpy(dir.path(), &namespaces, warmup, window));
         tokio::time::sleep(warmup).await;
         send_demands();
         let hz = clock_ticks_per_s();
@@ -386,6 +424,19 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
             .zip(&cpu0_each)
             .map(|(a, b)| (a.0 - b) as f64 / hz / elapsed * 100.0)
             .collect();
+        // The rclpy reader ends its window about when ours ends.
+        let rclpy = rclpy.map(|c| {
+            let out = c.wait_with_output().expect("the rclpy reader");
+            let text = String::from_utf8_lossy(&out.stdout).to_string();
+            text.lines()
+                .find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+                .unwrap_or_else(|| {
+                    panic!(
+                        "the rclpy reader printed no result: {text}; its log is in {}",
+                        dir.path().display()
+                    )
+                })
+        });
         // The recorder first, while every writer is still there to repair what it lacks.
         let recorder_lost = recorder.as_mut().map(|r| {
             brake_test_kit::nodes::interrupt(r, Duration::from_secs(30));
@@ -462,12 +513,16 @@ fn measure(shape: Shape, n: usize, window: Duration) -> Row {
             off_demand,
             recorder_lost,
             cpu_each,
+            rclpy,
         }
     })
 }
 
 fn main() {
     brake_test_kit::netns::rerun_bench_in_netns(|| {});
+    if with_rclpy() {
+        brake_test_kit::ros2_env::ensure().unwrap_or_else(|e| panic!("{e}"));
+    }
     let window = Duration::from_secs(
         std::env::var("BRAKE_TRAIN_SECONDS")
             .ok()
@@ -526,6 +581,24 @@ fn main() {
             r.periods,
             100.0 * r.missed as f64 / r.periods.max(1) as f64
         );
+    }
+    if with_rclpy() {
+        println!("\n| shape | units | samples at rclpy | units heard | `brake_state` age at rclpy p50 / p99 [ms] | stamp gaps over 30 ms |");
+        println!("|---|---|---|---|---|---|");
+        for r in &rows {
+            let Some(v) = &r.rclpy else { continue };
+            let ms = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "| {} | {} | {} | {} | {:.3} / {:.3} | {} |",
+                r.shape,
+                r.units,
+                v["samples"],
+                v["units_heard"],
+                ms("age_p50_ms"),
+                ms("age_p99_ms"),
+                v["gaps_over_30ms"]
+            );
+        }
     }
     let full: Vec<&Row> = rows.iter().filter(|r| r.off_demand.is_some()).collect();
     if !full.is_empty() {
