@@ -1847,50 +1847,68 @@ impl Discovery {
   }
 
   fn add_local_writer(&self, guid: GUID) {
-    // Get writer data from db
-    let db = discovery_db_read(&self.discovery_db);
-    let writer_data = match db.get_local_topic_writer(guid) {
-      Some(d) => d,
-      None => {
-        warn!("Did not find a local writer {guid:?}");
-        return;
-      }
+    // Patched (brake suite, PATCHES.md): the notifications are sent after the
+    // database lock is released. The channel to the event loop holds 32; sending a
+    // 33rd blocks until the event loop drains it, and the event loop, to drain it,
+    // takes this lock for reading, which waits behind any writer queued for it (an
+    // application thread creating an endpoint): a deadlock, seen when a process
+    // created its 50th of 64 nodes on a topic with many readers.
+    let notifications: Vec<DiscoveryNotificationType> = {
+      // Get writer data from db
+      let db = discovery_db_read(&self.discovery_db);
+      let writer_data = match db.get_local_topic_writer(guid) {
+        Some(d) => d,
+        None => {
+          warn!("Did not find a local writer {guid:?}");
+          return;
+        }
+      };
+
+      // Publish it to SEDP (if needed)
+      self.sedp_publish_single_user_writer(writer_data);
+
+      // The ReaderUpdated notification on any existing readers on the writer's
+      // topic will result in matching the endpoints if possible
+      db.readers_on_topic(writer_data.publication_topic_data.topic_name())
+        .into_iter()
+        .map(|reader| DiscoveryNotificationType::ReaderUpdated {
+          discovered_reader_data: reader.clone(),
+        })
+        .collect()
     };
-
-    // Publish it to SEDP (if needed)
-    self.sedp_publish_single_user_writer(writer_data);
-
-    // Send the ReaderUpdated notification on any existing readers on the writer's
-    // topic This will result in matching the endpoints if possible
-    let existing_readers = db.readers_on_topic(writer_data.publication_topic_data.topic_name());
-    for reader in existing_readers {
-      self.send_discovery_notification(DiscoveryNotificationType::ReaderUpdated {
-        discovered_reader_data: reader.clone(),
-      });
+    for n in notifications {
+      self.send_discovery_notification(n);
     }
   }
 
   fn add_local_reader(&self, guid: GUID) {
-    // Get reader data from db
-    let db = discovery_db_read(&self.discovery_db);
-    let reader_data = match db.get_local_topic_reader(guid) {
-      Some(d) => d,
-      None => {
-        warn!("Did not find a local reader {guid:?}");
-        return;
-      }
+    // Patched (brake suite, PATCHES.md): sent after the lock is released, as in
+    // `add_local_writer`.
+    let notifications: Vec<DiscoveryNotificationType> = {
+      // Get reader data from db
+      let db = discovery_db_read(&self.discovery_db);
+      let reader_data = match db.get_local_topic_reader(guid) {
+        Some(d) => d,
+        None => {
+          warn!("Did not find a local reader {guid:?}");
+          return;
+        }
+      };
+
+      // Publish it to SEDP (if needed)
+      self.sedp_publish_single_user_reader(reader_data);
+
+      // The WriterUpdated notification on any existing writers on the readers's
+      // topic will result in matching the endpoints if possible
+      db.writers_on_topic(reader_data.subscription_topic_data.topic_name())
+        .into_iter()
+        .map(|writer| DiscoveryNotificationType::WriterUpdated {
+          discovered_writer_data: writer.clone(),
+        })
+        .collect()
     };
-
-    // Publish it to SEDP (if needed)
-    self.sedp_publish_single_user_reader(reader_data);
-
-    // Send the WriterUpdated notification on any existing writers on the readers's
-    // topic This will result in matching the endpoints if possible
-    let existing_writers = db.writers_on_topic(reader_data.subscription_topic_data.topic_name());
-    for writer in existing_writers {
-      self.send_discovery_notification(DiscoveryNotificationType::WriterUpdated {
-        discovered_writer_data: writer.clone(),
-      });
+    for n in notifications {
+      self.send_discovery_notification(n);
     }
   }
 
