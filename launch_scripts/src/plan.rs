@@ -166,19 +166,27 @@ fn file_stem(namespace: &str) -> String {
     namespace.trim_start_matches('/').replace('/', "_")
 }
 
-/// The full plan for `args`, given the files and environment found beforehand.
-pub fn plan(args: &Args, r: &Resolved) -> Plan {
-    if let Some(cars) = args.train {
-        return train_plan(args, r, cars);
-    }
-    let run_dir = args.run_dir.clone().unwrap_or_else(|| {
-        Path::new("out/runs").join(format!("{}-{}", r.scenario_name, r.unix_time_s))
-    });
+/// The run directory (`--run-dir`, else `out/runs/<stem>-<unix time>`), the log directory
+/// and the discovery range every node gets.
+fn dirs_and_discovery(args: &Args, r: &Resolved, stem: &str) -> (PathBuf, PathBuf, String) {
+    let run_dir = args
+        .run_dir
+        .clone()
+        .unwrap_or_else(|| Path::new("out/runs").join(format!("{stem}-{}", r.unix_time_s)));
     let log_dir = args.log_dir.clone().unwrap_or_else(|| run_dir.join("logs"));
     let discovery_range = r
         .discovery_env
         .clone()
         .unwrap_or_else(|| args.discovery.to_uppercase());
+    (run_dir, log_dir, discovery_range)
+}
+
+/// The full plan for `args`, given the files and environment found beforehand.
+pub fn plan(args: &Args, r: &Resolved) -> Plan {
+    if let Some(cars) = args.train {
+        return train_plan(args, r, cars);
+    }
+    let (run_dir, log_dir, discovery_range) = dirs_and_discovery(args, r, &r.scenario_name);
     let mut env = vec![(
         "ROS_AUTOMATIC_DISCOVERY_RANGE".to_string(),
         discovery_range.clone(),
@@ -380,14 +388,8 @@ pub fn car_ranges(cars: u32, containers: u32) -> Vec<(u32, u32)> {
 /// reseeded mu, dy and dx at `--disturbance-rate`; the recorder takes every unit's
 /// `brake_state` and `force_demand` into one bag.
 fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
-    let run_dir = args.run_dir.clone().unwrap_or_else(|| {
-        Path::new("out/runs").join(format!("train{cars}-{}-{}", r.scenario_name, r.unix_time_s))
-    });
-    let log_dir = args.log_dir.clone().unwrap_or_else(|| run_dir.join("logs"));
-    let discovery_range = r
-        .discovery_env
-        .clone()
-        .unwrap_or_else(|| args.discovery.to_uppercase());
+    let stem = format!("train{cars}-{}", r.scenario_name);
+    let (run_dir, log_dir, discovery_range) = dirs_and_discovery(args, r, &stem);
     let env = vec![(
         "ROS_AUTOMATIC_DISCOVERY_RANGE".to_string(),
         discovery_range.clone(),
