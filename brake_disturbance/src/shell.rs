@@ -63,19 +63,13 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     let state_sub = node.subscription::<BrakeState>("brake_state", &rq)?;
     let every = cfg.min_readers_per_topic as usize;
     let mut wanted = vec![
-        brake_node::ros::wanted("friction", every, &mu_pub, &node.node),
-        brake_node::ros::wanted("suspension", every, &geo_pub, &node.node),
+        brake_node::ros::wanted("friction", every, &mu_pub),
+        brake_node::ros::wanted("suspension", every, &geo_pub),
     ];
     if cfg.publish_demand {
-        wanted.push(brake_node::ros::wanted(
-            "force_demand",
-            every,
-            &demand_pub,
-            &node.node,
-        ));
+        wanted.push(brake_node::ros::wanted("force_demand", every, &demand_pub));
     }
-    wanted.retain(|(_, w, _, _)| *w > 0);
-    if !brake_node::ros::wait_for_readers(wanted).await {
+    if !brake_node::ros::wait_for_readers(&node.participant(), &wanted).await {
         return Ok(());
     }
     let (in_tx, in_rx) = tokio::sync::mpsc::channel(1024);
@@ -250,18 +244,28 @@ async fn run_container(
     drop(in_tx);
     // Every unit's topics get their readers (`min_readers_per_topic`) before any sample.
     let every = cfg.min_readers_per_topic as usize;
-    if every > 0 {
-        let mut topics = vec!["friction", "suspension"];
+    let mut wanted = Vec::new();
+    for (ns, w) in namespaces.iter().zip(&units) {
+        wanted.push(brake_node::ros::wanted(
+            format!("{ns}/friction"),
+            every,
+            &w.friction,
+        ));
+        wanted.push(brake_node::ros::wanted(
+            format!("{ns}/suspension"),
+            every,
+            &w.suspension,
+        ));
         if cfg.publish_demand {
-            topics.push("force_demand");
+            wanted.push(brake_node::ros::wanted(
+                format!("{ns}/force_demand"),
+                every,
+                &w.demand,
+            ));
         }
-        let wanted: Vec<(String, usize)> = namespaces
-            .iter()
-            .flat_map(|ns| topics.iter().map(move |t| (format!("rt{ns}/{t}"), every)))
-            .collect();
-        if !brake_node::ros::wait_for_discovered_readers(shared.context(), &wanted).await {
-            return Ok(());
-        }
+    }
+    if !brake_node::ros::wait_for_readers(&shared.context().domain_participant(), &wanted).await {
+        return Ok(());
     }
     let scenarios: Vec<Scenario> = (0..namespaces.len() as u64)
         .map(|u| scenario.for_unit(u))

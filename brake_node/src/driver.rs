@@ -120,21 +120,34 @@ where
         .map_err(|e| anyhow::anyhow!("{name} loop thread: {e}"))?
 }
 
+/// What a loop thread hands back: the loop's result and its I/O, kept by the caller until
+/// the node shuts down (see [`run_on_thread`]).
+pub struct LoopEnded<R, T> {
+    pub result: R,
+    pub io: T,
+}
+
 /// Runs the synchronous loop `f` on a thread of its own named `name` (a loop thread that
 /// takes from its DDS readers itself, [`crate::polled_readers`]) and awaits its result.
 /// Dropping the returned future (a signal) sets `stop`, which the loop's I/O checks at
 /// every wait, so that it ends within one wait.
-pub async fn run_on_thread<R: Send + 'static>(
+///
+/// The loop's I/O `io` comes back with the result ([`LoopEnded`]): its DDS writers must
+/// outlive the loop, since RustDDS stops sending and repairing a writer's samples when the
+/// writer is dropped, so samples a reader has not acknowledged yet would be lost with it.
+pub async fn run_on_thread<T: Send + 'static, R: Send + 'static>(
     name: &'static str,
     stop: Arc<AtomicBool>,
-    f: impl FnOnce() -> anyhow::Result<R> + Send + 'static,
-) -> anyhow::Result<R> {
+    mut io: T,
+    f: impl FnOnce(&mut T) -> anyhow::Result<R> + Send + 'static,
+) -> anyhow::Result<LoopEnded<R, T>> {
     let _stop_on_drop = StopOnDrop(stop);
     let (done_tx, done_rx) = tokio::sync::oneshot::channel();
     std::thread::Builder::new()
         .name(name.into())
         .spawn(move || {
-            let _ = done_tx.send(f());
+            let ended = f(&mut io).map(|result| LoopEnded { result, io });
+            let _ = done_tx.send(ended);
         })
         .map_err(|e| anyhow::anyhow!("starting the {name} thread: {e}"))?;
     done_rx
@@ -514,5 +527,28 @@ mod tests {
             Some(None),
             "the loop ended and dropped its sender"
         );
+    }
+
+    /// Counts its drops: stands for a loop's I/O and its DDS writers.
+    struct Writers(Arc<std::sync::atomic::AtomicUsize>);
+
+    impl Drop for Writers {
+        fn drop(&mut self) {
+            self.0.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        }
+    }
+
+    #[tokio::test]
+    async fn a_finished_loop_hands_its_io_back_undropped() {
+        let drops = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let stop = Arc::new(AtomicBool::new(false));
+        let ended = run_on_thread("test", stop, Writers(drops.clone()), |_io| Ok(7))
+            .await
+            .unwrap();
+        assert_eq!(ended.result, 7);
+        // The writers outlive the loop: their last samples can still be repaired.
+        assert_eq!(drops.load(std::sync::atomic::Ordering::SeqCst), 0);
+        drop(ended);
+        assert_eq!(drops.load(std::sync::atomic::Ordering::SeqCst), 1);
     }
 }

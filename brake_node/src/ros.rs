@@ -706,6 +706,11 @@ impl SharedContext {
 }
 
 impl RosNode {
+    /// The node's DDS participant (shared by the nodes of a container).
+    pub fn participant(&self) -> ros2_client::dds::rustdds::DomainParticipant {
+        self._ctx.domain_participant()
+    }
+
     /// Creates the node `default_name` (renamed by `__node`, placed by `__ns`, default
     /// namespace `/brake`) with the parameters of `params`, served for `ros2 param`. Every
     /// accepted `ros2 param set` is sent on `updates` as the whole new config.
@@ -1096,11 +1101,6 @@ pub async fn run_nodes_until_signal<S>(
         r = core => Some(r),
         _ = shutdown_signal() => None,
     };
-    let _ = tokio::time::timeout(
-        Duration::from_secs(1),
-        futures::future::join_all(publishers),
-    )
-    .await;
     match result {
         Some(Ok(s)) => {
             // Registered before the report, which may tell a supervisor to stop us.
@@ -1108,18 +1108,28 @@ pub async fn run_nodes_until_signal<S>(
             report(&s);
             match at_end {
                 // The last samples are written but perhaps not yet sent, or sent and not
-                // yet acknowledged: RustDDS sends and repairs them from its own threads,
-                // which stop with the node.
+                // yet acknowledged: RustDDS sends and repairs them from its own threads
+                // while their writers live, which `s` keeps (a loop thread's writers
+                // come back in its result, `driver::LoopEnded`).
                 AtEnd::Exit => tokio::time::sleep(FINAL_DELIVERY).await,
                 AtEnd::StayUntilSignal => {
                     tracing::info!("{name}: run ended; staying up until SIGINT or SIGTERM");
                     stop.await;
                 }
             }
+            // The loop's readers and writers leave the participant while it still runs.
+            drop(s);
         }
         Some(Err(e)) => return Err(e),
         None => tracing::info!("{name} stopped by signal"),
     }
+    // The publishing tasks end once the loop's I/O, which holds their senders, is gone (on
+    // a signal the loop thread drops it within one wait).
+    let _ = tokio::time::timeout(
+        Duration::from_secs(1),
+        futures::future::join_all(publishers),
+    )
+    .await;
     // The publisher tasks held the other references; once they have ended the nodes are
     // ours.
     for node in nodes {
@@ -1305,120 +1315,63 @@ where
     })
 }
 
-/// One published topic a node waits for before its first sample: name, readers wanted, their count now, and
-/// a new wait for the writer's first match.
-pub type Wanted<'a> = (
-    &'static str,
-    usize,
-    Box<dyn Fn() -> usize + 'a>,
-    Box<dyn Fn() -> futures::future::BoxFuture<'a, ()> + 'a>,
-);
+/// One published topic a node waits for before its first sample: a name for the log,
+/// the readers wanted, and the writer's GUID.
+pub type Wanted = (String, usize, ros2_client::dds::rustdds::GUID);
 
 /// The [`Wanted`] entry for `publisher` on `topic`: `readers` readers.
-pub fn wanted<'a, M: serde::Serialize>(
-    topic: &'static str,
+pub fn wanted<M: serde::Serialize>(
+    topic: impl Into<String>,
     readers: usize,
-    publisher: &'a ros2_client::Publisher<M>,
-    node: &'a ros2_client::Node,
-) -> Wanted<'a> {
-    (
-        topic,
-        readers,
-        Box::new(move || publisher.get_subscription_count(node)),
-        Box::new(move || Box::pin(publisher.wait_for_subscription(node))),
-    )
+    publisher: &ros2_client::Publisher<M>,
+) -> Wanted {
+    (topic.into(), readers, publisher.guid())
 }
 
-/// Waits until every topic of `wanted` has its readers; false if a signal came first.
-/// Each writer's first match is awaited before counting: until then ros2-client has no
-/// count for it (and logs an error when asked). ros2-client 0.12.1's wait can miss the
-/// match for good (it looks again only when a subscription is declared, and the
-/// declaration can come before the match is recorded: a lockstep plant then waited for
-/// ever, seen in the flood bench and a network-fault test), so the wait is made anew
-/// every 250 ms; a new one resolves at once when the match is there.
-pub async fn wait_for_readers(wanted: Vec<Wanted<'_>>) -> bool {
+/// Whether a writer matched as `m` is ready for its first sample with `readers` readers
+/// wanted: that many matched, and every reliable one has answered the writer (its first
+/// ACKNACK). A reader only discovered, or matched by the writer but not yet matching
+/// the writer itself, would lose the first samples for good (volatile topics).
+pub fn readers_ready(m: &ros2_client::dds::rustdds::WriterMatches, readers: usize) -> bool {
+    m.matched >= readers && m.reliable_heard == m.reliable
+}
+
+/// Waits until every writer of `wanted` (local writers of `participant`, one node's or
+/// the many of a container that share it) is ready ([`readers_ready`]); false if a
+/// signal came first. The counts are the writers' own, from the participant (patched
+/// RustDDS, `local_writer_matches`): ros2-client's count comes from the participant's
+/// one status channel, which in a container every node's spinner takes from, and its
+/// wait can miss a match for good; the participant's discovery database knows a reader
+/// before the writer has matched it.
+pub async fn wait_for_readers(
+    participant: &ros2_client::dds::rustdds::DomainParticipant,
+    wanted: &[Wanted],
+) -> bool {
+    let wanted: Vec<&Wanted> = wanted.iter().filter(|(_, w, _)| *w > 0).collect();
     if wanted.is_empty() {
         return true;
     }
-    let shown: Vec<(&str, usize)> = wanted.iter().map(|(t, w, _, _)| (*t, *w)).collect();
-    tracing::info!(wanted = ?shown, "waiting for readers");
-    let (counts, first): (Vec<_>, Vec<_>) = wanted
-        .into_iter()
-        .map(|(t, w, count, first)| ((t, w, count), first))
-        .unzip();
-    let mut rounds = 0u32;
-    loop {
-        let all = futures::future::join_all(first.iter().map(|f| f()));
-        tokio::select! {
-            r = tokio::time::timeout(std::time::Duration::from_millis(250), all) => {
-                if r.is_ok() {
-                    break;
-                }
-            }
-            _ = shutdown_signal() => return false,
-        }
-        rounds += 1;
-        if rounds % 8 == 0 {
-            tracing::info!(wanted = ?shown, "waiting for readers: no match yet");
-        }
-    }
+    tracing::info!(writers = wanted.len(), first = %wanted[0].0, "waiting for readers");
     let mut polls = 0u32;
     loop {
-        let short: Vec<String> = counts
-            .iter()
-            .map(|(t, w, count)| (t, w, count()))
-            .filter(|(_, w, h)| h < w)
-            .map(|(t, w, h)| format!("{t} {h}/{w}"))
-            .collect();
-        if short.is_empty() {
-            tracing::info!(wanted = ?shown, "readers matched");
-            return true;
-        }
-        if polls % 40 == 0 {
-            tracing::info!(short = ?short, "waiting for readers");
-        }
-        polls += 1;
-        tokio::select! {
-            _ = tokio::time::sleep(std::time::Duration::from_millis(50)) => {}
-            _ = shutdown_signal() => return false,
-        }
-    }
-}
-
-/// [`wait_for_readers`] for the nodes of a container, which share one participant:
-/// until every DDS topic of `wanted` (`rt/car1/bogie1/disc1/brake_state`, readers
-/// wanted) has that many readers discovered on the participant of `ctx`; false if a
-/// signal came first. ros2-client's own count and wait see only the matches its node's
-/// spinner took from the participant's one status channel, which the other nodes'
-/// spinners take from too: in a container they miss most matches, and the wait never
-/// ends. The participant's discovery database sees them all.
-pub async fn wait_for_discovered_readers(ctx: &Context, wanted: &[(String, usize)]) -> bool {
-    if wanted.is_empty() {
-        return true;
-    }
-    let dp = ctx.domain_participant();
-    tracing::info!(topics = wanted.len(), "waiting for readers (discovery)");
-    let mut polls = 0u32;
-    loop {
-        let mut readers: std::collections::HashMap<String, usize> = Default::default();
-        for r in dp.discovered_readers() {
-            *readers
-                .entry(r.subscription_topic_data.topic_name().clone())
-                .or_default() += 1;
-        }
         let short: Vec<String> = wanted
             .iter()
-            .filter_map(|(t, w)| {
-                let h = readers.get(t).copied().unwrap_or(0);
-                (h < *w).then(|| format!("{t} {h}/{w}"))
+            .filter_map(|(t, w, guid)| {
+                let m = participant.local_writer_matches(*guid).unwrap_or_default();
+                (!readers_ready(&m, *w)).then(|| {
+                    format!(
+                        "{t}: {}/{w} matched, {}/{} reliable answered",
+                        m.matched, m.reliable_heard, m.reliable
+                    )
+                })
             })
             .collect();
         if short.is_empty() {
-            tracing::info!(topics = wanted.len(), "readers discovered");
+            tracing::info!(writers = wanted.len(), "readers matched");
             return true;
         }
         if polls % 40 == 0 {
-            tracing::info!(short = short.len(), first = %short[0], "waiting for readers (discovery)");
+            tracing::info!(short = short.len(), first = %short[0], "waiting for readers");
         }
         polls += 1;
         tokio::select! {

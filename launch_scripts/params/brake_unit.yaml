@@ -11,6 +11,11 @@ brake_unit:
     node:
       mode: real_time
       input_hold: first_order              # mu, dy, dx sent at 20 Hz reach the loop as ramps
+      # Demand, mu, dy, dx older than this are stale [s]: four periods of the 20 Hz
+      # exchange. The loop is closed in-process, so these inputs carry no delay margin;
+      # at 50 ms (the split loop's default) the last-created units of a container
+      # rejected the train's brake step for up to 0.4 s while the container started.
+      max_input_age: 0.2
     unit:
       publish_rate: 100.0                  # brake_state, supporting_force, pressure [Hz]
       realtime:

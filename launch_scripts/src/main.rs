@@ -208,8 +208,9 @@ fn report_run(
     );
     for (topic, tail) in &tails {
         eprintln!(
-            "brake_launch: warning: the last {tail} samples of {topic} never reached the \
-             recorder (counted as lost in transport)"
+            "brake_launch: warning: {tail} samples of {topic} never reached the recorder, \
+             at the start or the end of the topic (no gap between those it has; counted as \
+             lost in transport)"
         );
     }
     for (ns, lacking) in summary.incomplete_units(&finished.expected) {

@@ -63,11 +63,12 @@ impl RecorderSummary {
             .collect()
     }
 
-    /// Counts the missing tail of every topic of `expected` as missed: its writer
-    /// published that many samples (sequence numbers 1 to n), so whatever is neither
-    /// received nor already counted as a gap never arrived after the last one that did.
-    /// Sequence gaps only show a loss followed by a later sample; a lost end has none.
-    /// Returns the tails added, by topic.
+    /// Counts what is missing at either end of every topic of `expected` as missed: its
+    /// writer published that many samples (sequence numbers 1 to n), so whatever is
+    /// neither received nor already counted as a gap came before the first sample that
+    /// arrived or after the last. Sequence gaps only show a loss with samples on both
+    /// sides; a lost start (the recorder matched late) or end has none. Returns the
+    /// counts added, by topic.
     pub fn count_missing_tails(&mut self, expected: &Expected) -> Vec<(String, u64)> {
         let mut tails = Vec::new();
         for (name, &n) in expected {

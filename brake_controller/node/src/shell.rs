@@ -167,22 +167,11 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
         TimingMode::RealTime => (None, None),
     };
     let every = cfg.node.min_readers_per_topic as usize;
-    let mut wanted = vec![brake_node::ros::wanted(
-        "valve_command",
-        every,
-        &cmd_pub,
-        &node.node,
-    )];
+    let mut wanted = vec![brake_node::ros::wanted("valve_command", every, &cmd_pub)];
     if let Some(p) = &state_pub {
-        wanted.push(brake_node::ros::wanted(
-            "controller_state",
-            every,
-            p,
-            &node.node,
-        ));
+        wanted.push(brake_node::ros::wanted("controller_state", every, p));
     }
-    wanted.retain(|(_, w, _, _)| *w > 0);
-    if !brake_node::ros::wait_for_readers(wanted).await {
+    if !brake_node::ros::wait_for_readers(&node.participant(), &wanted).await {
         return Ok(());
     }
     // Demands may come from several writers; every loop topic and /clock from one.
@@ -248,7 +237,7 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     })?;
     let (diag_tx, mut diag_rx) = tokio::sync::mpsc::channel::<ControllerOutput>(256);
     let stop = Arc::new(AtomicBool::new(false));
-    let mut io = DdsIo {
+    let io = DdsIo {
         readers,
         cmd_pub,
         state_pub,
@@ -271,15 +260,15 @@ async fn main_inner(args: Vec<String>) -> anyhow::Result<()> {
     tracing::info!(law = ?cfg.mode, timing = ?cfg.node.mode, use_sim_time, loop_qos = ?cfg.node.loop_qos, "controller running");
     // The loop thread owns its readers; on a signal (the core future is dropped) it is told
     // to stop and ends within one wait (at most 100 ms).
-    let core = brake_node::driver::run_on_thread("controller loop", stop, move || {
-        let (summary, stats) =
-            run_loop_with(cfg, margins, &mut io, updates, wall_ns, use_sim_time)?;
+    let core = brake_node::driver::run_on_thread("controller loop", stop, io, move |io| {
+        let (summary, stats) = run_loop_with(cfg, margins, io, updates, wall_ns, use_sim_time)?;
         if stats.ticks > 0 {
             tracing::info!(values = ?stats.values(), "real-time loop timing");
         }
         Ok(summary)
     });
-    brake_node::ros::run_until_signal(NODE, node, publisher, core, AtEnd::Exit, |s| {
+    brake_node::ros::run_until_signal(NODE, node, publisher, core, AtEnd::Exit, |ended| {
+        let s = &ended.result;
         tracing::info!(
             steps = s.steps,
             accepted = s.accepted,

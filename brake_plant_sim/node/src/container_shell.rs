@@ -81,6 +81,9 @@ pub(crate) async fn run(
     }
     let mut nodes = Vec::with_capacity(namespaces.len());
     let mut publishers = Vec::with_capacity(namespaces.len());
+    // Readers each unit's state waits for (`unit.wait_for_state_readers`).
+    let state_readers = unit.unit.wait_for_state_readers as usize;
+    let mut wanted = Vec::new();
     for (i, ns) in namespaces.iter().enumerate() {
         let mut node = RosNode::on_context(
             &shared,
@@ -91,6 +94,7 @@ pub(crate) async fn run(
             updates.clone(),
         )?;
         let (writers, readers) = open_topics(&mut node, &cfg, true)?;
+        wanted.push(writers.state_readers(state_readers, ns));
         let group = &mut groups[i % threads];
         let local = group.units.len();
         add_inputs(
@@ -118,16 +122,8 @@ pub(crate) async fn run(
         });
         nodes.push(node);
     }
-    // Readers each unit's state waits for (`unit.wait_for_state_readers`).
-    let state_readers = unit.unit.wait_for_state_readers as usize;
-    if state_readers > 0 {
-        let wanted: Vec<(String, usize)> = namespaces
-            .iter()
-            .map(|ns| (format!("rt{ns}/brake_state"), state_readers))
-            .collect();
-        if !brake_node::ros::wait_for_discovered_readers(shared.context(), &wanted).await {
-            return Ok(());
-        }
+    if !brake_node::ros::wait_for_readers(&shared.context().domain_participant(), &wanted).await {
+        return Ok(());
     }
     tracing::info!(
         units = namespaces.len(),
@@ -141,14 +137,14 @@ pub(crate) async fn run(
     // and the process waits for them (their timing lines) before it exits.
     let ended = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let realtime = unit.unit.realtime.clone();
-    let loops = groups.into_iter().map(|mut io| {
+    let loops = groups.into_iter().map(|io| {
         let (cfg, valve, n, ended) = (cfg.clone(), valve.clone(), io.units.len(), ended.clone());
         let realtime = realtime.clone();
-        brake_node::driver::run_on_thread("units loop", stop.clone(), move || {
+        brake_node::driver::run_on_thread("units loop", stop.clone(), io, move |io| {
             let scheduling = realtime.apply_to_current_thread();
             tracing::info!(units = n, %scheduling, "container loop thread");
             let spin_ns = brake_node::timing::nanos_of_secs(realtime.spin);
-            let r = crate::container::drive_units(&cfg, &valve, n, &mut io, wall_ns, spin_ns);
+            let r = crate::container::drive_units(&cfg, &valve, n, io, wall_ns, spin_ns);
             ended.fetch_add(1, Ordering::Release);
             r
         })
@@ -161,8 +157,9 @@ pub(crate) async fn run(
         publishers,
         futures::future::try_join_all(loops),
         at_end,
-        |groups: &Vec<Vec<PlantSummary>>| {
-            let all: Vec<&PlantSummary> = groups.iter().flatten().collect();
+        |ended: &Vec<brake_node::driver::LoopEnded<Vec<PlantSummary>, ContainerIo>>| {
+            let groups: Vec<&Vec<PlantSummary>> = ended.iter().map(|e| &e.result).collect();
+            let all: Vec<&PlantSummary> = groups.iter().copied().flatten().collect();
             tracing::info!(
                 units = all.len(),
                 steps = all.iter().map(|s| s.steps).max().unwrap_or(0),
@@ -173,7 +170,7 @@ pub(crate) async fn run(
             // After the log line: a launcher reads it once the file appears.
             write_summary(
                 &summary_file,
-                &ContainerSummary::of(&namespaces, threads, groups),
+                &ContainerSummary::of(&namespaces, threads, &groups),
             );
         },
     )
@@ -195,7 +192,7 @@ pub struct ContainerSummary {
 impl ContainerSummary {
     /// From the loops' summaries: unit `i` of `namespaces` ran as unit `i / threads` of
     /// loop `i % threads`.
-    fn of(namespaces: &[String], threads: usize, groups: &[Vec<PlantSummary>]) -> Self {
+    fn of(namespaces: &[String], threads: usize, groups: &[&Vec<PlantSummary>]) -> Self {
         let units = namespaces
             .iter()
             .enumerate()

@@ -67,11 +67,11 @@ async fn main_inner(args: Vec<String>, composed: bool) -> anyhow::Result<()> {
         (node, cfg, None, sim, 0)
     };
     let (writers, readers) = open_topics(&mut node, &cfg, composed)?;
-    let mut wanted = writers.wanted(&cfg, &node.node);
+    let mut wanted = writers.wanted(&cfg);
     if state_readers > 0 {
-        wanted.push(writers.state_readers(state_readers, &node.node));
+        wanted.push(writers.state_readers(state_readers, &node.namespace));
     }
-    if !wait_for_readers(wanted).await {
+    if !wait_for_readers(&node.participant(), &wanted).await {
         return Ok(());
     }
     let follow_clock = use_sim_time && cfg.node.mode == TimingMode::RealTime;
@@ -245,27 +245,24 @@ pub(crate) fn open_topics(
 impl Writers {
     /// Readers wanted before the first step, per published topic; topics nobody waits for
     /// are left out, so they are never counted.
-    fn wanted<'a>(&'a self, cfg: &PlantNodeConfig, n: &'a ros2_client::Node) -> Vec<Wanted<'a>> {
+    fn wanted(&self, cfg: &PlantNodeConfig) -> Vec<Wanted> {
         let every = cfg.node.min_readers_per_topic as usize;
         let first = (cfg.node.wait_for_subscribers as usize).max(every);
         let mut w = vec![
-            wanted("supporting_force", first, &self.force, n),
-            wanted("pressure", every, &self.pressure, n),
-            wanted("brake_state", every, &self.state, n),
+            wanted("supporting_force", first, &self.force),
+            wanted("pressure", every, &self.pressure),
+            wanted("brake_state", every, &self.state),
         ];
         if let Some(c) = &self.clock {
-            w.push(wanted("/clock", every, c, n));
+            w.push(wanted("/clock", every, c));
         }
-        w.into_iter().filter(|(_, w, _, _)| *w > 0).collect()
+        w.into_iter().filter(|(_, w, _)| *w > 0).collect()
     }
 
-    /// `readers` readers of `brake_state` (`unit.wait_for_state_readers`).
-    pub(crate) fn state_readers<'a>(
-        &'a self,
-        readers: usize,
-        n: &'a ros2_client::Node,
-    ) -> Wanted<'a> {
-        wanted("brake_state", readers, &self.state, n)
+    /// `readers` readers of `brake_state` (`unit.wait_for_state_readers`), for the unit
+    /// in `namespace`.
+    pub(crate) fn state_readers(&self, readers: usize, namespace: &str) -> Wanted {
+        wanted(format!("{namespace}/brake_state"), readers, &self.state)
     }
 
     /// Publishes one output of the core from the loop thread; a status goes to `diagnostics`
@@ -507,7 +504,7 @@ async fn run(
     let writers_of = Some(node.writer_lookup());
     let (diag_tx, mut diag_rx) = tokio::sync::mpsc::channel(256);
     let stop = Arc::new(AtomicBool::new(false));
-    let mut io = DdsIo {
+    let io = DdsIo {
         readers,
         writers,
         frame,
@@ -530,11 +527,12 @@ async fn run(
         name,
         node,
         publisher,
-        brake_node::driver::run_on_thread("plant loop", stop, move || {
-            crate::plant::drive_with(cfg, valve, &mut io, wall_ns, use_sim_time, writers_of)
+        brake_node::driver::run_on_thread("plant loop", stop, io, move |io| {
+            crate::plant::drive_with(cfg, valve, io, wall_ns, use_sim_time, writers_of)
         }),
         at_end,
-        |s| {
+        |ended| {
+            let s = &ended.result;
             tracing::info!(
                 steps = s.steps,
                 accepted = s.accepted,

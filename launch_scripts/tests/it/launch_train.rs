@@ -2,8 +2,8 @@
 //! (inside a private network namespace): a container of the units, its disturbance
 //! generator playing the train's brake step with each unit's own mu, and the recorder of
 //! every unit's `brake_state` and `force_demand` into one bag. Every unit's F_S holds its
-//! demand within 2 % once settled while its own mu falls by a fifth, and the bag accounts
-//! for every state each unit published (or the launcher names what it lacks).
+//! demand within 2 % once settled while its own mu falls by a fifth, and the bag holds
+//! every state each unit published.
 //!
 //! The composed unit integrates the model in sim time whatever the host's load (a missed
 //! deadline only batches steps), so the 2 % holds on a loaded CI host too; what load can
@@ -70,8 +70,7 @@ fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
     lowest_mu.sort_by(f64::total_cmp);
     lowest_mu.dedup();
     assert_eq!(lowest_mu.len(), 8, "each unit has a mu of its own");
-    // Completeness: what each unit published is in the bag, or the launcher says what is
-    // not.
+    // Completeness: what each unit published is in the bag.
     let end: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(run.join("logs/car1_brake_unit.summary.json")).unwrap(),
     )
@@ -91,17 +90,12 @@ fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
             .get(&format!("{ns}/brake_state"))
             .copied()
             .unwrap_or(0);
-        assert!(in_bag <= published, "{ns}: {in_bag} of {published}");
-        if in_bag < published {
-            let named = format!(
-                "the bag lacks {} of {ns}'s {published} states",
-                published - in_bag
-            );
-            assert!(
-                stderr.contains(&named),
-                "{ns}: {in_bag} of {published}, not named:\n{stderr}"
-            );
-        }
+        // Every state: a unit's writers outlive its loop, so its last states are repaired
+        // while the launcher waits for the recorder.
+        assert_eq!(
+            in_bag, published,
+            "{ns}: {in_bag} of {published} states in the bag\n{stderr}"
+        );
         assert!(
             counts
                 .get(&format!("{ns}/force_demand"))

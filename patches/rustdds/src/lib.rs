@@ -227,6 +227,8 @@ pub use dds::{
 /// Needed to specify serialized data representation in case it is other than
 /// CDR.
 pub use serialization::RepresentationIdentifier;
+/// Patched (brake suite, PATCHES.md): see [`DomainParticipant::local_writer_matches`].
+pub use rtps::writer_send_buffer::WriterMatches;
 #[doc(inline)]
 pub use serialization::{
   CDRDeserializerAdapter, CDRSerializerAdapter, CdrDeserializer, CdrSerializer,

@@ -650,6 +650,23 @@ impl DomainParticipant {
   /// Patched (brake suite, PATCHES.md): the samples of `writer` discarded in its latest
   /// quarantine, and whether that quarantine is still in force; `None` if it was never
   /// quarantined (or has been forgotten).
+  pub(crate) fn send_buffers(&self) -> Arc<crate::rtps::writer_send_buffer::SendBufferRegistry> {
+    self.dpi.lock().unwrap().send_buffers()
+  }
+
+  /// Patched (brake suite, PATCHES.md): the readers the local writer `writer` is
+  /// matched with, as its RTPS Writer counts them; `None` for a GUID that is not a
+  /// live local writer of this participant. Unlike [`Self::discovered_readers`] this
+  /// tells whether the writer itself has matched a reader (the event loop matches
+  /// after discovery), and whether each reliable reader has answered (its first
+  /// ACKNACK), so it will take samples from the first one on.
+  pub fn local_writer_matches(
+    &self,
+    writer: GUID,
+  ) -> Option<crate::rtps::writer_send_buffer::WriterMatches> {
+    self.send_buffers().matches(writer)
+  }
+
   pub fn writer_quarantine_status(&self, writer: GUID) -> Option<(u64, bool)> {
     self
       .dpi
@@ -1138,6 +1155,10 @@ impl DomainParticipantDisc {
     self.dpi.writer_quarantine()
   }
 
+  pub(crate) fn send_buffers(&self) -> Arc<crate::rtps::writer_send_buffer::SendBufferRegistry> {
+    self.dpi.send_buffers()
+  }
+
   pub(crate) fn dds_cache(&self) -> Arc<RwLock<DDSCache>> {
     self.dpi.dds_cache()
   }
@@ -1265,6 +1286,9 @@ pub(crate) struct DomainParticipantInner {
 
   // Patched (brake suite, PATCHES.md): writers whose samples are discarded on arrival.
   writer_quarantine: Arc<crate::rtps::writer_quarantine::WriterQuarantine>,
+
+  // Patched (brake suite, PATCHES.md): the local writers' send buffers by GUID.
+  send_buffers: Arc<crate::rtps::writer_send_buffer::SendBufferRegistry>,
 }
 
 impl Drop for DomainParticipantInner {
@@ -1546,11 +1570,16 @@ impl DomainParticipantInner {
       security_plugins_handle,
       only_networks,
       writer_quarantine,
+      send_buffers: Default::default(),
     })
   }
 
   pub(crate) fn writer_quarantine(&self) -> &crate::rtps::writer_quarantine::WriterQuarantine {
     &self.writer_quarantine
+  }
+
+  pub(crate) fn send_buffers(&self) -> Arc<crate::rtps::writer_send_buffer::SendBufferRegistry> {
+    self.send_buffers.clone()
   }
 
   pub fn dds_cache(&self) -> Arc<RwLock<DDSCache>> {

@@ -37,7 +37,7 @@ use crate::{
     rtps_reader_proxy::RtpsReaderProxy,
     timed_event::DpTimerEvent,
     transmit::{DefaultRouteSelector, InterfaceObservations, RouteKey},
-    writer_send_buffer::WriterSendBuffer,
+    writer_send_buffer::{WriterMatches, WriterSendBuffer},
     Message, MessageBuilder,
   },
   structure::{
@@ -1347,6 +1347,17 @@ impl Writer {
       .map(RtpsReaderProxy::acked_up_to_before)
       .min();
     self.send_buffer.set_acked_frontier(frontier);
+    // Patched (brake suite, PATCHES.md): the counts behind
+    // `DomainParticipant::local_writer_matches`. A proxy's frontier is 0 until the
+    // reader's first ACKNACK.
+    let reliable = self.readers.values().filter(|rp| rp.qos().is_reliable());
+    self.send_buffer.set_matches(WriterMatches {
+      matched: self.readers.len(),
+      reliable: reliable.clone().count(),
+      reliable_heard: reliable
+        .filter(|rp| rp.acked_up_to_before() > SequenceNumber::zero())
+        .count(),
+    });
   }
 
   // Send out missing data

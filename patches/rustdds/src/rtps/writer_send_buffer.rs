@@ -1,7 +1,7 @@
 use std::{
   cmp::max,
   collections::BTreeMap,
-  sync::{Arc, Condvar, Mutex},
+  sync::{Arc, Condvar, Mutex, Weak},
   time::{Duration as StdDuration, Instant},
 };
 use core::task::Waker;
@@ -73,6 +73,27 @@ struct Inner {
   // Wakers of async producers / ack-waiters parked because the window was full
   // or acknowledgements were still pending. Drained (woken) on any advance.
   wakers: Vec<Waker>,
+
+  // Patched (brake suite, PATCHES.md): the matched readers, as the Writer (event
+  // loop) last counted them.
+  matches: WriterMatches,
+}
+
+/// Patched (brake suite, PATCHES.md): the readers a local writer is matched with,
+/// as its RTPS Writer counts them. A reader discovered on the participant is matched
+/// by the writer only once the event loop has processed the discovery, and a reliable
+/// reader can take samples from the first one on only once it has matched the writer
+/// too, which the writer learns from the reader's first ACKNACK. A writer that waits
+/// for `reliable_heard == reliable` before its first sample loses none to a reader
+/// still joining.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WriterMatches {
+  /// Matched readers, best effort and reliable.
+  pub matched: usize,
+  /// Matched reliable readers.
+  pub reliable: usize,
+  /// Matched reliable readers that have sent at least one ACKNACK.
+  pub reliable_heard: usize,
 }
 
 struct Shared {
@@ -131,6 +152,7 @@ impl WriterSendBuffer {
           sent_frontier: SequenceNumber::new(0),
           max_retain: max_retain.max(1),
           wakers: Vec::new(),
+          matches: WriterMatches::default(),
         }),
         progress: Condvar::new(),
         writer_guid,
@@ -339,6 +361,15 @@ impl WriterSendBuffer {
     }
   }
 
+  /// Patched (brake suite, PATCHES.md): the Writer's count of its matched readers.
+  pub fn set_matches(&self, matches: WriterMatches) {
+    self.shared.inner.lock().unwrap().matches = matches;
+  }
+
+  pub fn matches(&self) -> WriterMatches {
+    self.shared.inner.lock().unwrap().matches
+  }
+
   /// nonblocking-transmit: advance the "actually transmitted" frontier. Called
   /// by the Writer as it puts samples on the wire. Wakes producers parked on a
   /// full unsent backlog when the frontier advances.
@@ -357,7 +388,8 @@ impl WriterSendBuffer {
   }
 
   /// Number of samples currently retained in the buffer. Test-only.
-  #[cfg(test)]
+  
+#[cfg(test)]
   pub fn retained_len(&self) -> usize {
     self.shared.inner.lock().unwrap().changes.len()
   }
@@ -438,6 +470,29 @@ fn register_waker(wakers: &mut Vec<Waker>, waker: &Waker) {
   }
 }
 
+/// Patched (brake suite, PATCHES.md): the send buffers of a participant's local
+/// writers by GUID, so that the participant can tell how many readers each is
+/// matched with ([`crate::DomainParticipant::local_writer_matches`]) to callers that
+/// hold only a writer's GUID. Weak: a dropped writer's entry goes with its buffer.
+#[derive(Default)]
+pub(crate) struct SendBufferRegistry {
+  buffers: Mutex<BTreeMap<GUID, Weak<Shared>>>,
+}
+
+impl SendBufferRegistry {
+  pub fn register(&self, buffer: &WriterSendBuffer) {
+    let mut buffers = self.buffers.lock().unwrap();
+    // Entries of dropped writers go when the next writer comes.
+    buffers.retain(|_, b| b.strong_count() > 0);
+    buffers.insert(buffer.shared.writer_guid, Arc::downgrade(&buffer.shared));
+  }
+
+  pub fn matches(&self, writer: GUID) -> Option<WriterMatches> {
+    let shared = self.buffers.lock().unwrap().get(&writer)?.upgrade()?;
+    Some(WriterSendBuffer { shared }.matches())
+  }
+}
+
 #[cfg(test)]
 mod tests {
   use std::time::Duration as StdDuration;
@@ -494,6 +549,37 @@ mod tests {
     // The reader's first ACKNACK acknowledges seq 1.
     buf.set_acked_frontier(Some(SequenceNumber::new(2)));
     assert!(admit_now(&buf, WriteOptions::default())); // seq 2
+  }
+
+  // Patched (brake suite, PATCHES.md): the participant tells a writer's matches by
+  // its GUID while the writer lives, and forgets it with the writer.
+  #[test]
+  fn registry_tells_a_live_writers_matches_by_guid() {
+    let guid = GUID::dummy_test_guid(crate::structure::guid::EntityKind::WRITER_NO_KEY_USER_DEFINED);
+    let buf = WriterSendBuffer::new(
+      guid,
+      "t".to_string(),
+      /* reliable_writer */ true,
+      /* is_builtin */ false,
+      /* volatile */ true,
+      /* window_limit */ 16,
+      /* backlog_limit */ 16,
+      /* max_retain */ 16,
+    );
+    let registry = SendBufferRegistry::default();
+    registry.register(&buf);
+    assert_eq!(registry.matches(guid), Some(WriterMatches::default()));
+    let joined = WriterMatches {
+      matched: 2,
+      reliable: 1,
+      reliable_heard: 0,
+    };
+    buf.set_matches(joined);
+    assert_eq!(buf.matches(), joined);
+    assert_eq!(registry.matches(guid), Some(joined));
+    assert_eq!(registry.matches(GUID::GUID_UNKNOWN), None);
+    drop(buf);
+    assert_eq!(registry.matches(guid), None, "a dropped writer is forgotten");
   }
 
   // nonblocking-transmit: a best-effort writer that opted in via
