@@ -11,6 +11,7 @@
 //! launcher stop everything cleanly. Discovery is restricted to localhost unless
 //! `ROS_AUTOMATIC_DISCOVERY_RANGE` is set or `--discovery subnet` is given.
 
+mod hosts;
 mod locate;
 mod plan;
 mod report;
@@ -63,6 +64,13 @@ pub struct Args {
     /// commands each unit's force_demand.
     #[arg(long, requires = "train")]
     external_demand: bool,
+    /// With --train (at least 2 cars): split the train over two simulated hosts, network
+    /// namespaces of the run's own joined by one veth link (like two cars' networks):
+    /// the first half of the containers on the first, the rest and the recorder on the
+    /// second, so every state of the first half crosses the link. Needs root (ip netns);
+    /// the nodes discover over the link (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET).
+    #[arg(long, requires = "train")]
+    two_hosts: bool,
     /// Discovery range when ROS_AUTOMATIC_DISCOVERY_RANGE is not set: localhost or subnet.
     #[arg(long, default_value = "localhost", value_parser = ["localhost", "subnet"])]
     discovery: String,
@@ -141,14 +149,24 @@ fn resolve(args: &Args) -> anyhow::Result<(plan::Resolved, Scenario)> {
             .unwrap_or(0),
         cores: std::thread::available_parallelism().map_or(1, |n| n.get() as u32),
         uses_plant_state: scenario.uses_plant_state(),
+        pid: std::process::id(),
     };
     Ok((resolved, scenario))
 }
 
 fn launch(args: Args) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        !args.two_hosts || args.train.is_some_and(|cars| cars >= 2),
+        "--two-hosts needs a train of at least 2 cars (one container on each host)"
+    );
     let (resolved, scenario) = resolve(&args)?;
     let plan = plan::plan(&args, &resolved);
     supervise::create_dirs(&plan)?;
+    // Removed when the launch ends, however it ends.
+    let hosts = hosts::Hosts::create(&plan.hosts)?;
+    if let Some(line) = hosts.describe() {
+        println!("brake_launch: {line}");
+    }
     if let Some(ks) = &plan.keystore {
         if args.keystore.is_none() {
             make_run_keystore(&plan, ks, resolved.unix_time_s as i64)?;

@@ -34,6 +34,8 @@ pub struct Resolved {
     /// The scenario has a profile of the plant's speed or temperature: a container's
     /// generator then reads every unit's `brake_state`.
     pub uses_plant_state: bool,
+    /// The launcher's process id: names the network namespaces of `--two-hosts`.
+    pub pid: u32,
 }
 
 /// Which node a process runs; the supervisor treats plants (the time masters) specially.
@@ -87,6 +89,9 @@ pub struct ProcessPlan {
     pub nice: i32,
     /// Its security enclave (`--enclave`) in a `--secure` run.
     pub enclave: Option<String>,
+    /// The simulated host (a named network namespace, [`Plan::hosts`]) it runs in; none:
+    /// the launcher's own network.
+    pub host: Option<String>,
 }
 
 /// The recorder of a recorded run.
@@ -128,6 +133,9 @@ pub struct Plan {
     /// A `--train` run: every unit's namespace, in train order (its `units` are then the
     /// containers).
     pub train: Option<Vec<String>>,
+    /// `--two-hosts`: the named network namespaces to make (`ip netns`), joined by one
+    /// veth link, that the processes run in (`ProcessPlan::host`); empty otherwise.
+    pub hosts: Vec<String>,
 }
 
 impl Plan {
@@ -245,6 +253,7 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
             // arrives).
             nice: if record && ns.is_some() { LOOP_NICE } else { 0 },
             enclave,
+            host: None,
         }
     };
     let recorder = record.then(|| {
@@ -358,6 +367,7 @@ pub fn plan(args: &Args, r: &Resolved) -> Plan {
         units,
         keystore,
         train: None,
+        hosts: Vec::new(),
     }
 }
 
@@ -389,13 +399,24 @@ pub fn car_ranges(cars: u32, containers: u32) -> Vec<(u32, u32)> {
 /// `brake_state` and `force_demand` into one bag.
 fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
     let stem = format!("train{cars}-{}", r.scenario_name);
-    let (run_dir, log_dir, discovery_range) = dirs_and_discovery(args, r, &stem);
+    let (run_dir, log_dir, mut discovery_range) = dirs_and_discovery(args, r, &stem);
+    // Two simulated hosts: each its own network, so discovery must reach the link.
+    let hosts: Vec<String> = if args.two_hosts {
+        discovery_range = "SUBNET".into();
+        (1..=2)
+            .map(|h| format!("brake_host{h}_{}", r.pid))
+            .collect()
+    } else {
+        Vec::new()
+    };
     let env = vec![(
         "ROS_AUTOMATIC_DISCOVERY_RANGE".to_string(),
         discovery_range.clone(),
     )];
     let record = !args.no_record;
-    let containers = car_ranges(cars, args.containers.unwrap_or(r.cores.max(1)));
+    // With two hosts, at least one container on each.
+    let min_containers = if hosts.is_empty() { 1 } else { 2 };
+    let containers = car_ranges(cars, args.containers.unwrap_or(r.cores).max(min_containers));
     // Loop threads per container: the cores shared out, at least one each.
     let threads = (r.cores / containers.len() as u32).max(1);
     let layout = |first: u32, n: u32| brake_node::layout::ContainerLayout {
@@ -404,7 +425,7 @@ fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
         ..Default::default()
     };
     let namespaces: Vec<String> = layout(1, cars).namespaces(None).unwrap_or_default();
-    let proc = |label: String, role: Role, args: Vec<String>, stdout| {
+    let proc = |label: String, role: Role, args: Vec<String>, stdout, host: Option<&String>| {
         let stem = label.trim_start_matches('/').replace('/', "_");
         let mut a = vec!["node".to_string(), role.node().to_string()];
         a.extend(args);
@@ -419,6 +440,7 @@ fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
             end_summary: None,
             nice: 0,
             enclave: None,
+            host: host.cloned(),
         }
     };
     let p = |kv: String| ["-p".to_string(), kv];
@@ -434,11 +456,13 @@ fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
         // At the loops' priority: at niceness 10 beside 64 real-time units it fell
         // behind, and whole topics of units never reached it.
         RecorderPlan {
+            // On the last host: the first host's states all cross the link to it.
             process: proc(
                 "brake_recorder".into(),
                 Role::Recorder,
                 a,
                 Some(summary.clone()),
+                hosts.last(),
             ),
             bag,
             summary,
@@ -448,7 +472,10 @@ fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
     let unit_params = r.params_dir.join("brake_unit.yaml");
     let units = containers
         .iter()
-        .map(|&(first, n)| {
+        .enumerate()
+        .map(|(i, &(first, n))| {
+            // The first half of the containers on the first host, the rest on the second.
+            let host = hosts.get(i * hosts.len() / containers.len());
             let last = first + n - 1;
             let name = if n == 1 {
                 format!("/car{first}")
@@ -476,6 +503,7 @@ fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
                 Role::Disturbance,
                 d,
                 None,
+                host,
             );
             let summary = log_dir.join(format!(
                 "{}_brake_unit.summary.json",
@@ -493,7 +521,7 @@ fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
             u.extend(p(format!("unit.wait_for_state_readers:={readers}")));
             u.extend(p(format!("container.threads:={threads}")));
             u.extend(cars_args);
-            let mut container = proc(format!("{name}/brake_unit"), Role::Container, u, None);
+            let mut container = proc(format!("{name}/brake_unit"), Role::Container, u, None, host);
             container.end_summary = Some(summary);
             UnitPlan {
                 namespace: name,
@@ -511,6 +539,7 @@ fn train_plan(args: &Args, r: &Resolved, cars: u32) -> Plan {
         units,
         keystore: None,
         train: Some(namespaces),
+        hosts,
     }
 }
 
@@ -531,6 +560,7 @@ mod tests {
             unix_time_s: 1_700_000_000,
             cores: 2,
             uses_plant_state: false,
+            pid: 4242,
         }
     }
 
@@ -832,6 +862,34 @@ mod tests {
             "more units than namespaces are planned for"
         );
         assert!(Args::try_parse_from(["brake_launch", "--units", "0"]).is_err());
+    }
+
+    #[test]
+    fn two_hosts_split_the_containers_and_put_the_recorder_on_the_second() {
+        let p = plan_for(&["--train", "4", "--two-hosts", "--containers", "1"]);
+        assert_eq!(p.hosts, ["brake_host1_4242", "brake_host2_4242"]);
+        // Discovery must cross the link; at least one container per host.
+        assert_eq!(p.discovery_range, "SUBNET");
+        assert!(p.processes().all(|q| q
+            .env
+            .contains(&("ROS_AUTOMATIC_DISCOVERY_RANGE".into(), "SUBNET".into()))));
+        assert_eq!(p.units.len(), 2);
+        let host_of = |u: usize| -> Vec<Option<&str>> {
+            p.units[u]
+                .processes
+                .iter()
+                .map(|q| q.host.as_deref())
+                .collect()
+        };
+        assert_eq!(p.units[0].namespace, "/car1..car2");
+        assert_eq!(host_of(0), [Some("brake_host1_4242"); 2]);
+        assert_eq!(host_of(1), [Some("brake_host2_4242"); 2]);
+        let rec = &p.recorder.as_ref().unwrap().process;
+        assert_eq!(rec.host.as_deref(), Some("brake_host2_4242"));
+        // Without the option every process stays in the launcher's network.
+        let one = plan_for(&["--train", "4"]);
+        assert!(one.hosts.is_empty() && one.processes().all(|q| q.host.is_none()));
+        assert!(Args::try_parse_from(["brake_launch", "--two-hosts"]).is_err());
     }
 
     #[test]

@@ -79,6 +79,31 @@ fn spawn(p: &ProcessPlan) -> anyhow::Result<Child> {
         .stdin(Stdio::null())
         .stdout(stdout)
         .stderr(file(&p.log)?);
+    if let Some(host) = &p.host {
+        let path = crate::hosts::netns_path(host);
+        let netns = std::fs::File::open(&path)
+            .with_context(|| format!("opening the network namespace {}", path.display()))?;
+        // SAFETY: setns is async-signal-safe and moves only the child into its host's
+        // network; the file stays open in the parent until the child has exec'd.
+        unsafe {
+            use std::os::fd::AsRawFd;
+            let fd = netns.as_raw_fd();
+            cmd.pre_exec(move || {
+                if libc::setns(fd, libc::CLONE_NEWNET) == 0 {
+                    Ok(())
+                } else {
+                    Err(std::io::Error::last_os_error())
+                }
+            });
+        }
+        return spawn_with(cmd, p, netns);
+    }
+    spawn_with(cmd, p, ())
+}
+
+/// Sets the niceness of `p` (between fork and exec) and spawns it; `_keep` (what the
+/// child still needs open at exec) lives until then.
+fn spawn_with<T>(mut cmd: Command, p: &ProcessPlan, _keep: T) -> anyhow::Result<Child> {
     if p.nice != 0 {
         let nice = p.nice;
         // SAFETY: setpriority is async-signal-safe and touches only the child's own

@@ -12,18 +12,10 @@
 use crate::common::*;
 use brake_test_kit::netns::rerun_test_in_netns;
 
-#[test]
-fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
-    if !rerun_test_in_netns(
-        module_path!(),
-        "a_car_of_units_holds_its_brake_force_while_each_mu_falls",
-    ) {
-        return;
-    }
-    let dir = scratch("train");
-    let run = dir.join("run");
-    // The shipped parameters but the normal scheduler: SCHED_FIFO loop threads of a debug
-    // build on a shared CI host could take the cores from everything else there.
+/// The shipped parameters, in `dir/params`, but the normal scheduler: SCHED_FIFO loop
+/// threads of a debug build on a shared CI host could take the cores from everything else
+/// there.
+fn normal_scheduler_params(dir: &std::path::Path) -> std::path::PathBuf {
     let params = dir.join("params");
     std::fs::create_dir_all(&params).unwrap();
     for e in std::fs::read_dir(params_dir()).unwrap() {
@@ -34,6 +26,20 @@ fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
     let normal = unit.replacen("fifo_priority: 20", "fifo_priority: 0", 1);
     assert_ne!(normal, unit, "the fixture edit applies");
     std::fs::write(params.join("brake_unit.yaml"), normal).unwrap();
+    params
+}
+
+#[test]
+fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "a_car_of_units_holds_its_brake_force_while_each_mu_falls",
+    ) {
+        return;
+    }
+    let dir = scratch("train");
+    let run = dir.join("run");
+    let params = normal_scheduler_params(&dir);
     let scenario = manifest_dir().join("tests/fixtures/train_short.yaml");
     let out = launch_scenario(
         &dir,
@@ -112,4 +118,85 @@ fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
         !dir.join("out").exists(),
         "nothing outside the run directory"
     );
+}
+
+/// `--two-hosts`: two cars on two simulated hosts (network namespaces of the launcher's own,
+/// loopback and one veth link), the recorder on the second. Every state of the first car
+/// reaches the bag across the link, and the hosts are gone when the launcher ends. (Each
+/// unit's tracking is the one-car test's; here a loaded debug host may delay a demand by a
+/// sample, which is not what this test is about.)
+#[test]
+fn a_train_split_over_two_hosts_records_every_state_across_the_link() {
+    if !rerun_test_in_netns(
+        module_path!(),
+        "a_train_split_over_two_hosts_records_every_state_across_the_link",
+    ) {
+        return;
+    }
+    let dir = scratch("train_two_hosts");
+    let run = dir.join("run");
+    let params = normal_scheduler_params(&dir);
+    let scenario = manifest_dir().join("tests/fixtures/train_short.yaml");
+    let out = launch_scenario(
+        &dir,
+        &scenario,
+        &params,
+        &[
+            "--train",
+            "2",
+            "--two-hosts",
+            "--run-dir",
+            run.to_str().unwrap(),
+        ],
+    );
+    assert_success(&out, &run.join("logs"));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    println!("{stdout}\n{stderr}");
+    let hosts: Vec<&str> = stdout
+        .split_whitespace()
+        .filter(|w| w.starts_with("brake_host"))
+        .collect();
+    assert_eq!(hosts.len(), 2, "the hosts are named:\n{stdout}");
+    assert!(stdout.contains("discovery SUBNET"), "{stdout}");
+    let counts = message_counts(&run.join("bag"));
+    let mut units = 0;
+    for car in ["car1", "car2"] {
+        let end: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(run.join(format!("logs/{car}_brake_unit.summary.json")))
+                .unwrap(),
+        )
+        .unwrap();
+        for (ns, u) in end["units"].as_object().unwrap() {
+            let published = u["states_published"].as_u64().unwrap() as usize;
+            assert!(
+                published >= 280,
+                "{ns}: {published} states in 3 s at 100 Hz"
+            );
+            let in_bag = counts
+                .get(&format!("{ns}/brake_state"))
+                .copied()
+                .unwrap_or(0);
+            assert_eq!(in_bag, published, "{ns}: {in_bag} of {published}\n{stderr}");
+            units += 1;
+        }
+    }
+    assert_eq!(units, 16);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("train_report.json")).unwrap())
+            .unwrap();
+    for u in report["units"].as_array().unwrap() {
+        assert!(
+            u["error"].is_null() && u["settled_samples"].as_u64() > Some(0),
+            "{u}"
+        );
+    }
+    let left = std::process::Command::new("ip")
+        .args(["netns", "list"])
+        .output()
+        .unwrap();
+    let left = String::from_utf8_lossy(&left.stdout);
+    for h in hosts {
+        assert!(!left.contains(h), "{h} was not removed:\n{left}");
+    }
 }
