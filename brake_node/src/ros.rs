@@ -1384,6 +1384,34 @@ pub async fn wait_for_readers(
 #[cfg(test)]
 mod qos_tests {
     use super::*;
+
+    /// Ready: the readers wanted are matched and every reliable one has answered; a
+    /// reliable reader matched by the writer but not yet matching it back holds it.
+    #[test]
+    fn a_writer_is_ready_once_its_reliable_readers_answered() {
+        use ros2_client::dds::rustdds::WriterMatches;
+        let m = |matched, reliable, reliable_heard| WriterMatches {
+            matched,
+            reliable,
+            reliable_heard,
+        };
+        assert!(readers_ready(&m(0, 0, 0), 0));
+        assert!(!readers_ready(&m(0, 0, 0), 1), "nobody matched yet");
+        assert!(
+            !readers_ready(&m(1, 1, 0), 1),
+            "the recorder has not answered"
+        );
+        assert!(readers_ready(&m(1, 1, 1), 1));
+        assert!(
+            readers_ready(&m(2, 0, 0), 2),
+            "best-effort readers never answer"
+        );
+        assert!(
+            !readers_ready(&m(2, 1, 0), 1),
+            "an extra reliable reader counts too"
+        );
+        assert!(readers_ready(&m(3, 1, 1), 2));
+    }
     use crate::timing::TimingMode;
 
     /// Real time: writers reliable but never waiting, readers best effort (not counted in
