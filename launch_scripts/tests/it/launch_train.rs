@@ -11,6 +11,7 @@
 
 use crate::common::*;
 use brake_test_kit::netns::rerun_test_in_netns;
+use std::path::{Path, PathBuf};
 
 /// The shipped parameters, in `dir/params`, but the normal scheduler: SCHED_FIFO loop
 /// threads of a debug build on a shared CI host could take the cores from everything else
@@ -29,6 +30,76 @@ fn normal_scheduler_params(dir: &std::path::Path) -> std::path::PathBuf {
     params
 }
 
+/// The launcher's output of the short train scenario (`tests/fixtures/train_short.yaml`)
+/// with `extra` arguments, run in the scratch directory `tag` with the normal scheduler;
+/// asserted successful. Returns the scratch directory, the run directory, stdout and
+/// stderr.
+fn launch_short_train(
+    tag: &str,
+    extra: &[&str],
+) -> (brake_test_kit::nodes::Scratch, PathBuf, String, String) {
+    let dir = scratch(tag);
+    let run = dir.join("run");
+    let params = normal_scheduler_params(&dir);
+    let scenario = manifest_dir().join("tests/fixtures/train_short.yaml");
+    let mut args = extra.to_vec();
+    args.extend(["--run-dir", run.to_str().unwrap()]);
+    let out = launch_scenario(&dir, &scenario, &params, &args);
+    assert_success(&out, &run.join("logs"));
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    println!("{stdout}\n{stderr}");
+    (dir, run, stdout, stderr)
+}
+
+/// Asserts that every state each unit of the containers `cars` (their end summaries)
+/// published is in the run's bag, and returns each unit's end summary by namespace.
+fn assert_every_state_in_the_bag(
+    run: &Path,
+    cars: &[&str],
+    stderr: &str,
+) -> Vec<(String, serde_json::Value)> {
+    let counts = message_counts(&run.join("bag"));
+    let mut units = Vec::new();
+    for car in cars {
+        let path = run.join(format!("logs/{car}_brake_unit.summary.json"));
+        let end: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        for (ns, u) in end["units"].as_object().unwrap() {
+            let published = u["states_published"].as_u64().unwrap() as usize;
+            assert!(
+                published >= 280,
+                "{ns}: {published} states in 3 s at 100 Hz"
+            );
+            let in_bag = counts
+                .get(&format!("{ns}/brake_state"))
+                .copied()
+                .unwrap_or(0);
+            // Every state: a unit's writers outlive its loop, so its last states are
+            // repaired while the launcher waits for the recorder, and it starts only
+            // once the recorder's reader has answered its writer.
+            assert_eq!(
+                in_bag, published,
+                "{ns}: {in_bag} of {published} states in the bag\n{stderr}"
+            );
+            assert!(
+                counts
+                    .get(&format!("{ns}/force_demand"))
+                    .copied()
+                    .unwrap_or(0)
+                    > 0,
+                "{ns}: no demand in the bag"
+            );
+            units.push((ns.clone(), u.clone()));
+        }
+    }
+    assert!(
+        !counts.keys().any(|t| t.ends_with("/supporting_force")),
+        "only the train topics"
+    );
+    units
+}
+
 #[test]
 fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
     if !rerun_test_in_netns(
@@ -37,20 +108,7 @@ fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
     ) {
         return;
     }
-    let dir = scratch("train");
-    let run = dir.join("run");
-    let params = normal_scheduler_params(&dir);
-    let scenario = manifest_dir().join("tests/fixtures/train_short.yaml");
-    let out = launch_scenario(
-        &dir,
-        &scenario,
-        &params,
-        &["--train", "1", "--run-dir", run.to_str().unwrap()],
-    );
-    assert_success(&out, &run.join("logs"));
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    println!("{stdout}\n{stderr}");
+    let (dir, run, stdout, stderr) = launch_short_train("train", &["--train", "1"]);
     assert!(
         stdout.contains("/car1/brake_unit finished: 8 units"),
         "{stdout}"
@@ -76,44 +134,12 @@ fn a_car_of_units_holds_its_brake_force_while_each_mu_falls() {
     lowest_mu.sort_by(f64::total_cmp);
     lowest_mu.dedup();
     assert_eq!(lowest_mu.len(), 8, "each unit has a mu of its own");
-    // Completeness: what each unit published is in the bag.
-    let end: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(run.join("logs/car1_brake_unit.summary.json")).unwrap(),
-    )
-    .unwrap();
-    let counts = message_counts(&run.join("bag"));
-    for (ns, u) in end["units"].as_object().unwrap() {
+    for (ns, u) in assert_every_state_in_the_bag(&run, &["car1"], &stderr) {
         // The units integrate the periods a late tick skipped: sim time keeps wall time
         // (3 s at the train's 1 kHz exchange), losing only ticks over 100 periods late.
         let steps = u["steps"].as_u64().unwrap();
         assert!(steps >= 2700, "{ns}: {steps} steps in 3 s");
-        let published = u["states_published"].as_u64().unwrap() as usize;
-        assert!(
-            published >= 280,
-            "{ns}: {published} states in 3 s at 100 Hz"
-        );
-        let in_bag = counts
-            .get(&format!("{ns}/brake_state"))
-            .copied()
-            .unwrap_or(0);
-        // Every state: a unit's writers outlive its loop, so its last states are repaired
-        // while the launcher waits for the recorder.
-        assert_eq!(
-            in_bag, published,
-            "{ns}: {in_bag} of {published} states in the bag\n{stderr}"
-        );
-        assert!(
-            counts
-                .get(&format!("{ns}/force_demand"))
-                .copied()
-                .unwrap_or(0)
-                > 0
-        );
     }
-    assert!(
-        !counts.keys().any(|t| t.ends_with("/supporting_force")),
-        "only the train topics"
-    );
     assert!(
         !dir.join("out").exists(),
         "nothing outside the run directory"
@@ -133,55 +159,16 @@ fn a_train_split_over_two_hosts_records_every_state_across_the_link() {
     ) {
         return;
     }
-    let dir = scratch("train_two_hosts");
-    let run = dir.join("run");
-    let params = normal_scheduler_params(&dir);
-    let scenario = manifest_dir().join("tests/fixtures/train_short.yaml");
-    let out = launch_scenario(
-        &dir,
-        &scenario,
-        &params,
-        &[
-            "--train",
-            "2",
-            "--two-hosts",
-            "--run-dir",
-            run.to_str().unwrap(),
-        ],
-    );
-    assert_success(&out, &run.join("logs"));
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    println!("{stdout}\n{stderr}");
+    let (_dir, run, stdout, stderr) =
+        launch_short_train("train_two_hosts", &["--train", "2", "--two-hosts"]);
     let hosts: Vec<&str> = stdout
         .split_whitespace()
         .filter(|w| w.starts_with("brake_host"))
         .collect();
     assert_eq!(hosts.len(), 2, "the hosts are named:\n{stdout}");
     assert!(stdout.contains("discovery SUBNET"), "{stdout}");
-    let counts = message_counts(&run.join("bag"));
-    let mut units = 0;
-    for car in ["car1", "car2"] {
-        let end: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(run.join(format!("logs/{car}_brake_unit.summary.json")))
-                .unwrap(),
-        )
-        .unwrap();
-        for (ns, u) in end["units"].as_object().unwrap() {
-            let published = u["states_published"].as_u64().unwrap() as usize;
-            assert!(
-                published >= 280,
-                "{ns}: {published} states in 3 s at 100 Hz"
-            );
-            let in_bag = counts
-                .get(&format!("{ns}/brake_state"))
-                .copied()
-                .unwrap_or(0);
-            assert_eq!(in_bag, published, "{ns}: {in_bag} of {published}\n{stderr}");
-            units += 1;
-        }
-    }
-    assert_eq!(units, 16);
+    let units = assert_every_state_in_the_bag(&run, &["car1", "car2"], &stderr);
+    assert_eq!(units.len(), 16);
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("train_report.json")).unwrap())
             .unwrap();
