@@ -157,10 +157,15 @@ impl BrakeLoop {
         Ok(pose)
     }
 
-    fn feedback_of(&self, z: &LoopVector, mu: f64, pose: &LinkagePose) -> Feedback {
+    fn feedback_of(&self, z: &LoopVector, u: &PlantInputs, pose: &LinkagePose) -> Feedback {
         let s = PlantVector::new(z[2], z[3], z[4], z[5], z[6]);
         Feedback {
-            supporting_force: self.plant.supporting_force(&s, mu, pose),
+            supporting_force: self.plant.supporting_force(
+                &s,
+                u.friction_coefficient,
+                u.drive_torque,
+                pose,
+            ),
             pressure: z[4] - self.plant.params().hydraulics.tank_pressure,
         }
     }
@@ -208,7 +213,7 @@ impl BrakeLoop {
         };
         let mut z = to_vector(state);
         let held = if self.delay_steps > 0 {
-            let now = self.feedback_of(&z, inputs.friction_coefficient, &pose);
+            let now = self.feedback_of(&z, &u, &pose);
             if self.delay_line.is_empty() {
                 // The line starts at rest: it has carried the first value forever.
                 self.delay_line

@@ -96,7 +96,7 @@ fn held_at(lp: &BrakeLoop, mu: f64, pose: &LinkagePose, p: f64) -> Option<Supply
     let y = 0.5 * (lo + hi);
     let x = static_piston_position(lp, p - pt);
     let state = PlantVector::new(x, 0.0, p, omega, temp);
-    let fs = lp.plant().supporting_force(&state, mu, pose);
+    let fs = lp.plant().supporting_force(&state, mu, 0.0, pose);
     let ff = lp.law().feedback_force(&Feedback {
         supporting_force: fs,
         pressure: p - pt,

@@ -97,9 +97,12 @@ pub fn operating_point(
     let solve = |lp: &BrakeLoop, p: f64| {
         let x = static_piston_position(lp, p - h.tank_pressure);
         let s = PlantVector::new(x, 0.0, p, omega, 293.15);
-        let fs = lp
-            .plant()
-            .supporting_force(&s, inputs.friction_coefficient, &pose);
+        let fs = lp.plant().supporting_force(
+            &s,
+            inputs.friction_coefficient,
+            inputs.drive_torque,
+            &pose,
+        );
         let ff = lp.law().feedback_force(&Feedback {
             supporting_force: fs,
             pressure: p - h.tank_pressure,
@@ -323,7 +326,8 @@ impl FullLinearisation {
             drive_torque: 0.0,
         };
         let plant_vec = |z: &SVector<f64, N_LIN>| PlantVector::new(z[2], z[3], z[4], omega, temp);
-        let fs = |z: &SVector<f64, N_LIN>| lp.plant().supporting_force(&plant_vec(z), mu, &pose);
+        let fs =
+            |z: &SVector<f64, N_LIN>| lp.plant().supporting_force(&plant_vec(z), mu, 0.0, &pose);
         let ffb = |z: &SVector<f64, N_LIN>| {
             lp.law().feedback_force(&Feedback {
                 supporting_force: fs(z),

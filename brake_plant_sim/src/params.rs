@@ -345,8 +345,12 @@ pub struct DiscParams {
     pub inertia: f64,
     /// Wheel radius, converts omega to vehicle speed for speed-dependent mu [m].
     pub wheel_radius: f64,
-    /// Speed below which the Coulomb friction sign is regularised [rad/s].
-    pub friction_sign_regularisation: f64,
+    /// Speed below which the pads stick to the disc instead of sliding [rad/s]
+    /// (docs/model.md, "Standstill").
+    pub stick_speed: f64,
+    /// Break-away (static) over sliding friction coefficient [1]: a stuck disc turns once
+    /// its drive torque exceeds `static_friction_ratio n mu F_N r_f`.
+    pub static_friction_ratio: f64,
     /// Lumped heat capacity of the disc [J/K].
     pub heat_capacity: f64,
     /// Heat transfer to ambient [W/K].
@@ -364,7 +368,8 @@ impl Default for DiscParams {
             initial_angular_velocity: 50.0,
             inertia: 60.0,
             wheel_radius: 0.46,
-            friction_sign_regularisation: 0.05,
+            stick_speed: 0.05,
+            static_friction_ratio: 1.1,
             heat_capacity: 36_800.0,
             heat_transfer: 40.0,
             ambient_temperature: 293.15,
@@ -385,10 +390,11 @@ impl DiscParams {
                 ),
                 ("inertia", self.inertia, Rule::Positive),
                 ("wheel_radius", self.wheel_radius, Rule::Positive),
+                ("stick_speed", self.stick_speed, Rule::Within(1e-4, 10.0)),
                 (
-                    "friction_sign_regularisation",
-                    self.friction_sign_regularisation,
-                    Rule::Positive,
+                    "static_friction_ratio",
+                    self.static_friction_ratio,
+                    Rule::Within(1.0, 3.0),
                 ),
                 ("heat_capacity", self.heat_capacity, Rule::Positive),
                 ("heat_transfer", self.heat_transfer, Rule::NonNegative),

@@ -14,6 +14,7 @@
 //! m_p x''  = A (p - p_t) - d_x x' - F_ret(x) - F_N(x, x') + F_stop(x, x') (eq. 1)
 //! F_N      = max(0, k_pad (x - s0) + d_pad x')     for x > s0
 //! F_R      = n mu F_N sgn(omega),  M_Br = F_R r_f,  F_S = alpha(dy, dx) F_R   (eq. 2)
+//!            near standstill the pads stick: F_R = M_drive / r_f, up to the break-away force
 //! J omega' = M_drive - M_Br        (inertia mode; constant-speed mode holds omega)
 //! C_th T'  = |M_Br omega| - h (T - T_amb)
 //! ```
@@ -76,7 +77,8 @@ pub struct PlantInputs {
     pub suspension_travel: f64,
     /// Support-arm length change dx [m].
     pub arm_length_change: f64,
-    /// Drive torque of the rig motor on the disc [N m] (inertia mode only).
+    /// Drive torque on the disc [N m]: the rig motor's (inertia mode), or the wheelset's
+    /// through the rail (constant-speed mode, where it matters only while the pads stick).
     pub drive_torque: f64,
 }
 
@@ -161,6 +163,7 @@ struct Constants {
     inertia_mode: bool,
     inv_inertia: f64,
     omega_eps: f64,
+    static_ratio: f64,
     inv_heat_capacity: f64,
     heat_transfer: f64,
     ambient: f64,
@@ -209,7 +212,8 @@ impl Plant {
             pads: k.pad_count,
             inertia_mode: d.mode == DiscMode::Inertia,
             inv_inertia: 1.0 / d.inertia,
-            omega_eps: d.friction_sign_regularisation,
+            omega_eps: d.stick_speed,
+            static_ratio: d.static_friction_ratio,
             inv_heat_capacity: 1.0 / d.heat_capacity,
             heat_transfer: d.heat_transfer,
             ambient: d.ambient_temperature,
@@ -272,23 +276,40 @@ impl Plant {
         }
     }
 
-    /// Smooth sign of the rotation: exact sign above 20 regularisation speeds, a cubic
-    /// blend below so friction is continuous through omega = 0 on the rig.
+    /// Friction force F_R [N] of the pads on the disc, signed like the torque it resists
+    /// (M_Br = F_R r_f; J omega' = M_drive - M_Br).
+    ///
+    /// Sliding (|omega| >= `disc.stick_speed`): Coulomb, `n mu F_N sgn(omega)`. Below that
+    /// speed the pads stick: they transmit the torque the drive (rig motor, or the wheelset
+    /// through the rail) puts on the disc, M_drive / r_f, plus `n mu F_N omega/stick_speed`,
+    /// which brings a slow disc to rest and joins the sliding force at the band's edge; both
+    /// together up to the break-away force `static_friction_ratio n mu F_N`. So a held disc
+    /// holds with no creep, and a drive above the break-away torque turns it.
     #[inline]
-    fn rotation_sign(&self, omega: f64) -> f64 {
-        let r = omega / self.c.omega_eps;
+    fn friction_force(&self, f_n: f64, mu: f64, omega: f64, drive_torque: f64, r_f: f64) -> f64 {
+        let c = &self.c;
+        let sliding = c.pads * mu * f_n;
+        let r = omega / c.omega_eps;
         if r.abs() >= 1.0 {
-            r.signum()
-        } else {
-            r * (1.5 - 0.5 * r * r)
+            return sliding * r.signum();
         }
+        let limit = c.static_ratio * sliding;
+        // max/min rather than clamp: a non-finite state must not panic here.
+        (drive_torque / r_f + sliding * r).max(-limit).min(limit)
     }
 
     /// Supporting force F_S [N] for a state and pose; the signal the controller feeds back.
+    /// `drive_torque` [N m] matters only while the disc sticks (see `friction_force`).
     #[inline]
-    pub fn supporting_force(&self, s: &PlantVector, mu: f64, pose: &LinkagePose) -> f64 {
+    pub fn supporting_force(
+        &self,
+        s: &PlantVector,
+        mu: f64,
+        drive_torque: f64,
+        pose: &LinkagePose,
+    ) -> f64 {
         let f_n = self.normal_force(s[0], s[1]);
-        pose.alpha * self.c.pads * mu * f_n * self.rotation_sign(s[3])
+        pose.alpha * self.friction_force(f_n, mu, s[3], drive_torque, pose.friction_radius)
     }
 
     /// Time derivative of the plant state for spool position `y` [m].
@@ -328,7 +349,13 @@ impl Plant {
         let f_ret = c.k_ret * x + c.f_pre;
         let dv = (c.area * (p - c.pt) - c.d_x * v - f_ret - f_n + f_stop) * c.inv_mass;
 
-        let friction = c.pads * u.friction_coefficient * f_n * self.rotation_sign(omega);
+        let friction = self.friction_force(
+            f_n,
+            u.friction_coefficient,
+            omega,
+            u.drive_torque,
+            pose.friction_radius,
+        );
         let torque = friction * pose.friction_radius;
         let domega = if c.inertia_mode {
             (u.drive_torque - torque) * c.inv_inertia
@@ -345,9 +372,14 @@ impl Plant {
 
     /// Observables for a state, inputs and pose.
     pub fn outputs(&self, s: &PlantState, u: &PlantInputs, pose: &LinkagePose) -> PlantOutputs {
-        let c = &self.c;
         let f_n = self.normal_force(s.piston_position, s.piston_velocity);
-        let f_r = c.pads * u.friction_coefficient * f_n * self.rotation_sign(s.angular_velocity);
+        let f_r = self.friction_force(
+            f_n,
+            u.friction_coefficient,
+            s.angular_velocity,
+            u.drive_torque,
+            pose.friction_radius,
+        );
         let q = self.flows(u.spool_position, s.pressure);
         PlantOutputs {
             pressure: s.pressure,

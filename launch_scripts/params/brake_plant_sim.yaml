@@ -41,7 +41,8 @@ brake_plant_sim:
       initial_angular_velocity: 50.0       # [rad/s]; < 0 backward travel
       inertia: 60.0                        # [kg m^2] (inertia mode)
       wheel_radius: 0.46                   # [m]
-      friction_sign_regularisation: 0.05   # [rad/s]
+      stick_speed: 0.05                    # [rad/s]; below it the pads stick
+      static_friction_ratio: 1.1           # [1] break-away over sliding mu
       heat_capacity: 36800.0               # [J/K]
       heat_transfer: 40.0                  # [W/K]
       ambient_temperature: 293.15          # [K]
