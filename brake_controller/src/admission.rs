@@ -3,13 +3,13 @@
 //! `--params-file` and every `ros2 param set` (docs/model.md, "Admission of parameters").
 //!
 //! 1. **RK4 stability of the spool**: the spool ODE m_v y'' + d y' + c y = 0 is integrated
-//!    with the controller's RK4 step h; both eigenvalues lambda, for the spring alone and
-//!    for spring plus end-stop contact (the stiffest it can meet), need |R(h lambda)| <= 1
+//!    with the controller's RK4 step h; both eigenvalues lambda need |R(h lambda)| <= 1
 //!    ([`rk4_amplification`]). Otherwise the spool state grows without bound within a few
-//!    steps, whatever the feedback.
-//! 2. **Output range**: the static spool position for the largest set force with no
-//!    feedback, and for zero set force (the release bias alone), must lie within what the
-//!    plant accepts as a `valve_command` ([`MAX_VALVE_COMMAND`]).
+//!    steps, whatever the feedback. (The end stops are rigid, applied after each step, so
+//!    they add no stiffness to integrate.)
+//! 2. **Output range**: the rigid stops keep the spool within +-`spool.stroke`, which
+//!    validation keeps within what the plant accepts as a `valve_command`
+//!    ([`MAX_VALVE_COMMAND`]).
 //! 3. **Pilot limit**: the largest demand cannot exceed the largest F_S the nominal plant
 //!    can produce at all (mu = 1, full supply pressure on the piston): a higher limit only
 //!    passes demands no brake can meet.
@@ -141,20 +141,12 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
     let sp = &params.spool;
     let h = s.rk4_step;
     // 1. RK4 stability of the spool's own ODE.
-    let cases = [
-        (
-            "spring alone",
-            "spool.moving_mass, spool.spring_stiffness, spool.damping",
-            sp.spring_stiffness,
-            sp.damping,
-        ),
-        (
-            "spring + end-stop contact",
-            "spool.moving_mass, spool.spring_stiffness, spool.damping, spool.end_stop_stiffness, spool.end_stop_damping",
-            sp.spring_stiffness + sp.end_stop_stiffness,
-            sp.damping + sp.end_stop_damping,
-        ),
-    ];
+    let cases = [(
+        "spring alone",
+        "spool.moving_mass, spool.spring_stiffness, spool.damping",
+        sp.spring_stiffness,
+        sp.damping,
+    )];
     let mut worst_r: f64 = 0.0;
     let mut headroom = f64::INFINITY;
     for (what, fields, k, d) in cases {
@@ -194,28 +186,9 @@ pub fn admit(params: &ControllerParams, s: &AdmissionSettings) -> Result<Admissi
     let max_set = sp.max_set_pressure * sp.set_area();
     let y_max = law.static_position(max_set, 0.0);
     let y_min = law.static_position(0.0, 0.0);
-    if !at_most(y_max.abs(), MAX_VALVE_COMMAND) {
-        return Err(ParamError::Inconsistent {
-            field: "spool.max_set_pressure".into(),
-            message: format!(
-                "spool.max_set_pressure = {} Pa on spool.set_piston_diameter = {} m is a set force \
-                 of {max_set:.4e} N; with no feedback the spool then rests at {y_max:.4e} m, beyond \
-                 the +-{MAX_VALVE_COMMAND} m the plant accepts as valve_command",
-                num(sp.max_set_pressure),
-                num(sp.set_piston_diameter)
-            ),
-        });
-    }
-    if !at_most(y_min.abs(), MAX_VALVE_COMMAND) {
-        return Err(ParamError::Inconsistent {
-            field: "spool.release_bias_force".into(),
-            message: format!(
-                "spool.release_bias_force = {} N moves the released spool to {y_min:.4e} m, \
-                 beyond the +-{MAX_VALVE_COMMAND} m the plant accepts as valve_command",
-                num(sp.release_bias_force)
-            ),
-        });
-    }
+    // The rigid stops keep every command within +-spool.stroke, which validation keeps
+    // within the MAX_VALVE_COMMAND the plant accepts: nothing to refuse here any more.
+    debug_assert!(y_max.abs() <= MAX_VALVE_COMMAND && y_min.abs() <= MAX_VALVE_COMMAND);
     // 3. The pilot cannot ask for more than any brake of the nominal plant can give.
     let nominal = PlantParams::default();
     let hyd = &nominal.hydraulics;
@@ -356,7 +329,7 @@ mod tests {
 
     #[test]
     fn eigenvalues_survive_extreme_values() {
-        // Default spool with the end stop: complex, -4932 +- 5580i.
+        // A stiff spring-mass (the default spool on a 2e7 N/m contact): complex, -4932 +- 5580i.
         let [a, b] = spring_mass_eigenvalues(0.37, 3650.0, 520e3 + 2e7);
         assert!((a.re + 3650.0 / 0.74).abs() < 1e-6 && a.im > 5500.0 && b.im == -a.im);
         let [a, b] = spring_mass_eigenvalues(1e-300, 1650.0, 520e3);
@@ -388,7 +361,7 @@ mod tests {
         with(|p| p.spool.damping = 1000.0).unwrap();
         with(|p| p.spool.max_set_pressure = 100e5).unwrap();
         // Ten times the damping (tests/interop/rclpy_closed_loop.py sets it live): a slow
-        // spool, RK4 still stable at 50 us (h lambda = -2.44 with the end stop).
+        // spool, RK4 still stable at 50 us.
         with(|p| p.spool.damping = 16_500.0).unwrap();
     }
 
@@ -412,7 +385,7 @@ mod tests {
         refused(
             |p| p.spool.max_set_pressure = 1e30,
             "spool.max_set_pressure",
-            "the plant accepts as valve_command",
+            "the nominal plant can produce at all",
         );
         refused(
             |p| p.spool.damping = 0.0,
@@ -426,7 +399,7 @@ mod tests {
                 p.spool.max_set_pressure = 1e30;
             },
             "spool.max_set_pressure",
-            "valve_command",
+            "the nominal plant can produce at all",
         );
         // A pilot limit no brake can meet (within the command range).
         refused(

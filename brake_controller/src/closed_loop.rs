@@ -229,6 +229,10 @@ impl BrakeLoop {
         let h = p.rk4_step();
         for _ in 0..p.substeps {
             z = rk4_step(&z, h, |z| self.derivative(z, set_force, &u, &pose, held));
+            let (mut y, mut v) = (z[0], z[1]);
+            self.law.keep_in_stroke(&mut y, &mut v);
+            z[0] = y;
+            z[1] = v;
         }
         let next = LoopState {
             time: (state.step_index + 1) as f64 * self.step_period(),

@@ -41,12 +41,9 @@ pub struct SpoolParams {
     pub spring_stiffness: f64,
     /// Viscous spool friction d [N s/m].
     pub damping: f64,
-    /// Stroke to the end stops, |y| <= stroke [m].
+    /// Stroke to the end stops, |y| <= stroke [m]. The stops are rigid and the impact
+    /// inelastic: a spool that reaches one stays on it until the force turns.
     pub stroke: f64,
-    /// End-stop contact stiffness [N/m].
-    pub end_stop_stiffness: f64,
-    /// End-stop contact damping [N s/m].
-    pub end_stop_damping: f64,
     /// Diameter of the set-pressure piston (A_valve) [m].
     pub set_piston_diameter: f64,
     /// Release-bias spring force towards the tank edge [N].
@@ -64,8 +61,6 @@ impl Default for SpoolParams {
             spring_stiffness: 520e3,
             damping: 1650.0,
             stroke: 0.5e-3,
-            end_stop_stiffness: 2e7,
-            end_stop_damping: 2000.0,
             set_piston_diameter: 0.020,
             release_bias_force: 10.0,
             bias_compensation: true,
@@ -83,12 +78,6 @@ impl SpoolParams {
                 ("spring_stiffness", self.spring_stiffness, Rule::Positive),
                 ("damping", self.damping, Rule::NonNegative),
                 ("stroke", self.stroke, Rule::Within(1e-6, 0.05)),
-                (
-                    "end_stop_stiffness",
-                    self.end_stop_stiffness,
-                    Rule::Positive,
-                ),
-                ("end_stop_damping", self.end_stop_damping, Rule::NonNegative),
                 (
                     "set_piston_diameter",
                     self.set_piston_diameter,
@@ -357,16 +346,21 @@ impl ControlLaw {
         }
     }
 
-    /// End-stop force on the spool [N] (acts only beyond the stroke, only to push back).
+    /// Puts a spool that an integration step carried past a stop back on it, and takes
+    /// away its outward velocity (the stop is rigid, the impact inelastic: the oil squeezed
+    /// out of the closing gap takes the energy). Inside the stroke it changes nothing.
+    /// A penalty spring here (2e7 N/m before) let the whole pilot force push the spool
+    /// 182 um past a 500 um stroke on a released -> 100 bar step; a spring stiff enough
+    /// to keep the stroke would put the spool's eigenvalue outside RK4's stability region.
     #[inline]
-    fn end_stop_force(&self, y: f64, v: f64) -> f64 {
-        let s = &self.params.spool;
-        if y > s.stroke {
-            (s.end_stop_stiffness * (y - s.stroke) + s.end_stop_damping * v).max(0.0)
-        } else if y < -s.stroke {
-            (s.end_stop_stiffness * (y + s.stroke) + s.end_stop_damping * v).min(0.0)
-        } else {
-            0.0
+    pub fn keep_in_stroke(&self, position: &mut f64, velocity: &mut f64) {
+        let stroke = self.params.spool.stroke;
+        if *position > stroke {
+            *position = stroke;
+            *velocity = velocity.min(0.0);
+        } else if *position < -stroke {
+            *position = -stroke;
+            *velocity = velocity.max(0.0);
         }
     }
 
@@ -374,28 +368,17 @@ impl ControlLaw {
     #[inline]
     pub fn spool_acceleration(&self, y: f64, v: f64, set_force: f64, feedback_force: f64) -> f64 {
         let s = &self.params.spool;
-        (set_force
-            - s.release_bias_force
-            - feedback_force
-            - s.spring_stiffness * y
-            - s.damping * v
-            - self.end_stop_force(y, v))
+        (set_force - s.release_bias_force - feedback_force - s.spring_stiffness * y - s.damping * v)
             * self.inv_mass
     }
 
-    /// Static spool position for a net force (spring and end stop in equilibrium) [m].
+    /// Static spool position for a net force (spring in equilibrium, or on a stop) [m].
     pub fn static_position(&self, set_force: f64, feedback_force: f64) -> f64 {
         let s = &self.params.spool;
         let net = set_force - s.release_bias_force - feedback_force;
         let y = net / s.spring_stiffness;
-        if y.abs() <= s.stroke {
-            y
-        } else {
-            // c_f y + k_es (|y| - stroke) = |net|
-            let mag = (net.abs() + s.end_stop_stiffness * s.stroke)
-                / (s.spring_stiffness + s.end_stop_stiffness);
-            mag.copysign(net)
-        }
+        // max/min rather than clamp: NaN must not panic.
+        y.max(-s.stroke).min(s.stroke)
     }
 }
 
@@ -447,6 +430,9 @@ impl ValveController {
             x = brake_plant_sim::integrator::rk4_step(&x, h, |x| {
                 nalgebra::Vector2::new(x[1], self.law.spool_acceleration(x[0], x[1], set, ff))
             });
+            let (mut y, mut v) = (x[0], x[1]);
+            self.law.keep_in_stroke(&mut y, &mut v);
+            x = nalgebra::Vector2::new(y, v);
         }
         self.state = SpoolState {
             position: x[0],
@@ -573,10 +559,55 @@ mod tests {
     }
 
     #[test]
-    fn end_stops_limit_the_stroke() {
+    fn end_stops_keep_the_stroke() {
         let l = law(ControlMode::Hydromechanical);
-        let y = l.static_position(5000.0, 0.0);
-        assert!(y > 0.5e-3 && y < 0.5e-3 + 5000.0 / 2e7, "{y}");
+        assert_eq!(l.static_position(5000.0, 0.0), 0.5e-3);
+        assert_eq!(l.static_position(0.0, 5000.0), -0.5e-3);
+        // The whole pilot force (150 bar set pressure, 4.7 kN) against no feedback: the
+        // spool runs onto the supply-side stop and stays on it, then leaves it once the
+        // feedback outweighs the set force.
+        let mut c = ValveController::new(ControllerParams::default()).unwrap();
+        let max = c.law().params().max_demand();
+        let none = Feedback {
+            supporting_force: 0.0,
+            pressure: 0.0,
+        };
+        let mut reached = None;
+        for k in 0..2_000 {
+            let s = c.step(max, &none, 50e-6, 1);
+            assert!(s.position <= 0.5e-3, "past the stop: {} m", s.position);
+            if s.position == 0.5e-3 && reached.is_none() {
+                reached = Some(k);
+            }
+        }
+        assert!(reached.is_some(), "never reached the stop");
+        assert_eq!(c.state().position, 0.5e-3);
+        assert_eq!(c.state().velocity, 0.0);
+        let pushing = Feedback {
+            supporting_force: 2.0 * max,
+            pressure: 0.0,
+        };
+        c.step(max, &pushing, 50e-6, 1);
+        assert!(c.state().position < 0.5e-3, "stuck on the stop");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// Whatever the demand and the feedback do, the spool stays within its stroke.
+        #[test]
+        fn the_spool_never_leaves_its_stroke(
+            seq in proptest::collection::vec((0.0f64..4_000.0, -6_000.0f64..6_000.0, 1u32..50), 1..40)
+        ) {
+            let mut c = ValveController::new(ControllerParams::default()).unwrap();
+            let stroke = c.law().params().spool.stroke;
+            for (demand, fs, periods) in seq {
+                let fb = Feedback { supporting_force: fs, pressure: 0.0 };
+                for _ in 0..periods {
+                    let s = c.step(demand, &fb, 50e-6, 1);
+                    proptest::prop_assert!(s.position.abs() <= stroke, "y = {}", s.position);
+                }
+            }
+        }
     }
 
     #[test]

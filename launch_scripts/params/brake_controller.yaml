@@ -8,8 +8,6 @@ brake_controller:
       spring_stiffness: 5.2e5              # c_f [N/m] (520 N/mm)
       damping: 1650.0                      # d [N s/m]
       stroke: 5.0e-4                       # end stops at +-stroke [m]
-      end_stop_stiffness: 2.0e7            # [N/m]
-      end_stop_damping: 2000.0             # [N s/m]
       set_piston_diameter: 0.02            # A_valve piston [m]
       release_bias_force: 10.0             # [N] towards the tank edge
       bias_compensation: true              # pilot adds the bias back for positive demands

@@ -7,7 +7,7 @@
 //!   edge can fill (or drain) the chamber. Between 10 % and 90 % of a step of size ΔF_S the
 //!   chamber takes up the volume 0.8 C_H ΔF_S / k_b (C_H the capacity incl. pad compliance,
 //!   k_b = dF_S/dp). The most the edge can pass is its flow with the spool on the end stop
-//!   (stroke plus the stop's give under the whole force error, plus the underlap) across
+//!   (the stroke, which the rigid stop keeps, plus the underlap) across
 //!   the largest pressure drop the step sees (rise: p_s - p_from; fall: p_from - p_t, plus
 //!   throttle and leakage). F_S carries the pad damping force d_pad x' as well, which can
 //!   lead the elastic part by at most 2 mu alpha d_pad Q_max / A; that lead is taken off the
@@ -59,7 +59,6 @@ fn step_dynamics_stay_inside_physical_bands() {
         let dfs = (op_to.supporting_force - op_from.supporting_force).abs();
         let volume = c_h * dfs / k_b;
         let rising = to > from;
-        let give = (d_to - d_from).abs() / spool.end_stop_stiffness;
         let (p_lo, p_hi) = (
             op_from.pressure.min(op_to.pressure),
             op_from.pressure.max(op_to.pressure),
@@ -68,7 +67,7 @@ fn step_dynamics_stay_inside_physical_bands() {
             let cd_w = e.discharge_coefficient * e.supply_edge_width;
             (
                 orifice(
-                    cd_w * (spool.stroke + give + e.supply_edge_underlap),
+                    cd_w * (spool.stroke + e.supply_edge_underlap),
                     h.supply_pressure - p_lo,
                 ),
                 orifice(
@@ -85,7 +84,7 @@ fn step_dynamics_stay_inside_physical_bands() {
                     + h.leakage_coefficient * (p - h.tank_pressure)
             };
             (
-                out(spool.stroke + give + e.tank_edge_underlap, p_hi),
+                out(spool.stroke + e.tank_edge_underlap, p_hi),
                 out(spool.stroke + e.tank_edge_underlap, p_lo),
             )
         };

@@ -1764,9 +1764,10 @@ mod output_check_tests {
             .collect()
     }
 
-    /// A spool state gone NaN (or beyond the plant's limit) is never published: the step
-    /// holds the feedforward position in MODE_SAFE_FALLBACK with an ERROR status, restarts
-    /// the spool there, and the next valid output closes the loop again.
+    /// A spool state gone NaN is never published: the step holds the feedforward position
+    /// in MODE_SAFE_FALLBACK with an ERROR status, restarts the spool there, and the next
+    /// valid output closes the loop again. (A finite state past the stroke cannot come out
+    /// of a step: the rigid stops put it back.)
     #[test]
     fn an_invalid_law_output_is_held_safe_reported_and_recovers() {
         let mut st = State::new(ControllerNodeConfig::default()).unwrap();
@@ -1779,12 +1780,11 @@ mod output_check_tests {
         let feedforward = latency::estimate(&st.cfg.law_params(), demand, 0.38)
             .unwrap()
             .feedforward_spool;
-        for (k, bad) in [f64::NAN, 1.0, f64::INFINITY].into_iter().enumerate() {
+        let bad_states = [(f64::NAN, 0.0), (0.0, f64::NAN), (0.0, f64::INFINITY)];
+        for (k, (position, velocity)) in bad_states.into_iter().enumerate() {
+            let bad = format!("y {position}, y' {velocity}");
             let t = 100_000 + 100_000 * k as i64;
-            st.valve.set_state(SpoolState {
-                position: bad,
-                velocity: 0.0,
-            });
+            st.valve.set_state(SpoolState { position, velocity });
             st.latest_force = (t, 1500.0);
             let (y, mode) = command(&st.step(t));
             assert_eq!(mode, ValveCommand::MODE_SAFE_FALLBACK, "{bad}");

@@ -29,7 +29,11 @@ fn unstable_spool_values_end_the_controller_naming_the_parameter() {
             "1e12",
             "outside RK4's stability region",
         ),
-        ("spool.max_set_pressure", "1e30", "valve_command"),
+        (
+            "spool.max_set_pressure",
+            "1e30",
+            "the nominal plant can produce at all",
+        ),
         ("spool.damping", "0.0", "the closed loop is unstable"),
     ];
     let dir = brake_test_kit::nodes::scratch("bad_params");
