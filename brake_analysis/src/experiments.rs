@@ -317,9 +317,12 @@ pub struct BodeSweep {
     /// Sine amplitude of the demand [N].
     pub amplitude_n: f64,
     pub points: Vec<BodePoint>,
-    /// Resonance of the nonlinear sweep [Hz] and its height [dB].
+    /// Highest gain of the nonlinear sweep: where [Hz] and how high [dB].
     pub peak_hz: f64,
     pub peak_db: f64,
+    /// Whether that is a resonance: inside the swept range and at least 0.1 dB above the
+    /// low-frequency gain. A large-amplitude sweep at high pressure has none.
+    pub has_peak: bool,
     /// First frequency above the peak where the gain is 3 dB below the low-frequency gain [Hz].
     pub bandwidth_hz: f64,
 }
@@ -354,6 +357,19 @@ pub fn peak_and_bandwidth(f: &[f64], db: &[f64]) -> (f64, f64, f64) {
     (peak_hz, peak_db, bandwidth_hz)
 }
 
+/// A sampled magnitude curve [dB] has a resonance if its maximum lies inside the range and
+/// stands at least 0.1 dB above the low-frequency gain.
+pub fn is_resonance(db: &[f64]) -> bool {
+    let Some(first) = db.first() else {
+        return false;
+    };
+    let i = db
+        .iter()
+        .enumerate()
+        .fold(0, |b, (i, v)| if *v > db[b] { i } else { b });
+    i > 0 && i + 1 < db.len() && db[i] > first + 0.1
+}
+
 /// Unwraps a phase curve [deg] along frequency so it runs continuously past -180.
 fn unwrap_deg(points: &mut [BodePoint], get: fn(&mut BodePoint) -> &mut f64) {
     let mut prev: Option<f64> = None;
@@ -379,12 +395,14 @@ pub fn bode_summary(p_set_bar: f64, amplitude_n: f64, mut points: Vec<BodePoint>
     let f: Vec<f64> = points.iter().map(|p| p.frequency_hz).collect();
     let db: Vec<f64> = points.iter().map(|p| p.nonlinear_db).collect();
     let (peak_hz, peak_db, bandwidth_hz) = peak_and_bandwidth(&f, &db);
+    let has_peak = is_resonance(&db);
     BodeSweep {
         p_set_bar,
         amplitude_n,
         points,
         peak_hz,
         peak_db,
+        has_peak,
         bandwidth_hz,
     }
 }
@@ -410,11 +428,25 @@ pub struct LinearRow {
     pub phase_margin_deg: f64,
     pub gain_margin_db: f64,
     pub static_gain: f64,
-    /// Resonance of the reduced model [Hz] (imaginary part of the dominant poles / 2 pi).
-    pub resonance_hz: f64,
+    /// Damped frequency of the reduced model's oscillating pole pair [Hz] (imaginary part /
+    /// 2 pi). Not the resonance: the Bode sweep's peak is that (57 Hz against 66 Hz here at
+    /// 10 bar, for instance).
+    pub dominant_pole_damped_hz: f64,
+    /// Natural frequency |lambda| / 2 pi of the same pole pair [Hz].
+    pub dominant_pole_natural_hz: f64,
+    /// Routh-Hurwitz ratio a2 a1 / (a3 a0) of the reduced model [1]: stable above 1.
+    pub routh_ratio: f64,
+    /// Delay margin of the full linearisation at the ends of [`MU_RANGE`] [ms]: the loop
+    /// gain grows with mu, so the margin is smallest at the high end.
+    pub delay_margin_ms_low_mu: f64,
+    pub delay_margin_ms_high_mu: f64,
     pub operating_pressure_bar: f64,
     pub operating_spool_um: f64,
 }
+
+/// The pads' friction coefficients the margins are also given at [1] (the stopping-distance
+/// range of docs/model.md, "Vehicle").
+pub const MU_RANGE: [f64; 2] = [0.28, 0.45];
 
 pub fn linear_row(setup: &Setup, p_set_bar: f64) -> Result<LinearRow, SimError> {
     let mut lp = setup.build(ControlMode::Hydromechanical)?;
@@ -422,12 +454,28 @@ pub fn linear_row(setup: &Setup, p_set_bar: f64) -> Result<LinearRow, SimError> 
         &mut lp,
         &LoopInputs::constant(setup.demand_for_bar(p_set_bar), setup.mu0),
     )?;
-    let resonance_hz = r
+    // The oscillating pair: the poles with the largest imaginary part.
+    let dominant = r
         .reduced_poles
         .iter()
-        .map(|p| p[1].abs())
-        .fold(0.0, f64::max)
-        / std::f64::consts::TAU;
+        .copied()
+        .fold([0.0f64, 0.0f64], |b, p| {
+            if p[1].abs() > b[1].abs() {
+                p
+            } else {
+                b
+            }
+        });
+    let tau = std::f64::consts::TAU;
+    let margin_at = |mu: f64| -> Result<f64, SimError> {
+        let mut lp = setup.build(ControlMode::Hydromechanical)?;
+        let at = analyse(
+            &mut lp,
+            &LoopInputs::constant(setup.demand_for_bar(p_set_bar), mu),
+        )?;
+        Ok(at.full_margins.delay_margin * 1e3)
+    };
+    let red = &r.reduced;
     Ok(LinearRow {
         p_set_bar,
         a3: r.reduced.a3,
@@ -442,10 +490,64 @@ pub fn linear_row(setup: &Setup, p_set_bar: f64) -> Result<LinearRow, SimError> 
         phase_margin_deg: r.full_margins.phase_margin_deg,
         gain_margin_db: r.full_margins.gain_margin_db,
         static_gain: r.reduced.static_gain(),
-        resonance_hz,
+        dominant_pole_damped_hz: dominant[1].abs() / tau,
+        dominant_pole_natural_hz: dominant[0].hypot(dominant[1]) / tau,
+        routh_ratio: red.a2 * red.a1 / (red.a3 * red.a0),
+        delay_margin_ms_low_mu: margin_at(MU_RANGE[0])?,
+        delay_margin_ms_high_mu: margin_at(MU_RANGE[1])?,
         operating_pressure_bar: r.operating_point.pressure / 1e5,
         operating_spool_um: r.operating_point.spool_position * 1e6,
     })
+}
+
+// ---------------------------------------------------------------- spool mass
+
+/// The loop at one spool moving mass.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SpoolMassRow {
+    /// Moving mass on the spool [kg].
+    pub moving_mass_kg: f64,
+    /// Routh-Hurwitz ratio a2 a1 / (a3 a0) of the reduced model [1]: stable above 1.
+    pub routh_ratio: f64,
+    /// Eigenvalue verdict on the full linearisation.
+    pub full_stable: bool,
+    /// Delay margin of the full linearisation [ms] (0 when unstable).
+    pub delay_margin_ms: f64,
+}
+
+/// Moving masses the sensitivity is computed for [kg]: the default spool, then a spool
+/// that carries part of the caliper (the paper's fig. 12 design moves it with the support
+/// arm).
+pub const SPOOL_MASSES_KG: [f64; 7] = [0.37, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0];
+
+/// How the loop at `p_set_bar` depends on the spool's moving mass.
+pub fn spool_mass_sensitivity(
+    setup: &Setup,
+    p_set_bar: f64,
+) -> Result<Vec<SpoolMassRow>, SimError> {
+    SPOOL_MASSES_KG
+        .iter()
+        .map(|&m| {
+            let mut s = setup.clone();
+            s.controller.spool.moving_mass = m;
+            let mut lp = s.build(ControlMode::Hydromechanical)?;
+            let r = analyse(
+                &mut lp,
+                &LoopInputs::constant(s.demand_for_bar(p_set_bar), s.mu0),
+            )?;
+            let red = &r.reduced;
+            Ok(SpoolMassRow {
+                moving_mass_kg: m,
+                routh_ratio: red.a2 * red.a1 / (red.a3 * red.a0),
+                full_stable: r.full_stable,
+                delay_margin_ms: if r.full_stable {
+                    r.full_margins.delay_margin * 1e3
+                } else {
+                    0.0
+                },
+            })
+        })
+        .collect()
 }
 
 // ---------------------------------------------------------------- delay margin check

@@ -102,6 +102,8 @@ pub struct BodeSummary {
     pub amplitude_n: f64,
     pub peak_hz: f64,
     pub peak_db: f64,
+    /// Whether the peak is a resonance (`experiments::is_resonance`).
+    pub has_peak: bool,
     pub bandwidth_hz: f64,
     /// Peak of the full linearisation on the same grid [Hz].
     pub linear_peak_hz: f64,
@@ -127,6 +129,8 @@ pub struct Results {
     pub bode: Vec<BodeSummary>,
     pub bode_large_amplitude: Vec<BodeSummary>,
     pub linear: Vec<LinearRow>,
+    /// The loop at 50 bar over the spool's moving mass.
+    pub spool_mass: Vec<SpoolMassRow>,
     pub delay_checks: Vec<DelayCheck>,
     pub test_rig: RigSummary,
     pub setup: Setup,
@@ -223,6 +227,7 @@ pub fn compute(
             amplitude_n: s.amplitude_n,
             peak_hz: s.peak_hz,
             peak_db: s.peak_db,
+            has_peak: s.has_peak,
             bandwidth_hz: s.bandwidth_hz,
             linear_peak_hz,
             max_linear_mismatch_pct,
@@ -279,6 +284,7 @@ pub fn compute(
         bode: small.iter().map(|s| bode_row(s)).collect(),
         bode_large_amplitude: large.iter().map(|s| bode_row(s)).collect(),
         linear,
+        spool_mass: spool_mass_sensitivity(setup, 50.0)?,
         delay_checks,
         test_rig: RigSummary {
             fs_over_torque_cv_pct: rig_run.fs_over_torque_cv_pct,
@@ -798,14 +804,18 @@ pub fn report(r: &Results) -> String {
         );
     }
     let _ = writeln!(s, "\n## Fig. 10: Bode of F_S / F_S,set\n\n![bode](fig10_bode.png)\n\n![bode amplitude](fig10_bode_amplitude.png)\n");
-    let _ = writeln!(s, "| p_set [bar] | sine amplitude [N] | peak [Hz] | peak [dB] | -3 dB bandwidth [Hz] | linear peak [Hz] | max nonlinear/linear gain mismatch [%] |\n|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| p_set [bar] | sine amplitude [N] | resonance peak [Hz] | peak [dB] | -3 dB bandwidth [Hz] | linear peak [Hz] | max nonlinear/linear gain mismatch [%] |\n|---|---|---|---|---|---|---|");
     for b in r.bode.iter().chain(&r.bode_large_amplitude) {
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {} | {} | {} |",
             b.p_set_bar,
             f2(b.amplitude_n),
-            f2(b.peak_hz),
+            if b.has_peak {
+                f2(b.peak_hz)
+            } else {
+                format!("none (max {} Hz)", f2(b.peak_hz))
+            },
             f2(b.peak_db),
             f2(b.bandwidth_hz),
             f2(b.linear_peak_hz),
@@ -814,9 +824,21 @@ pub fn report(r: &Results) -> String {
     }
     let _ = writeln!(s, "\n## Linear analysis and delay margin\n");
     let _ = writeln!(s, "Reduced model G(s) = K_Q k_b / (a3 s^3 + a2 s^2 + a1 s + a0) (eqs. 7-11 with sums, docs/model.md, Linear model); margins from the full Jacobian linearisation.\n");
-    let _ = writeln!(s, "| p_set [bar] | p [bar] | y [um] | a3 | a2 | a1 | a0 | Routh-Hurwitz | resonance [Hz] | crossover [Hz] | phase margin [deg] | gain margin [dB] | delay margin [ms] | delay margin, reduced [ms] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "| p_set [bar] | p [bar] | y [um] | a3 | a2 | a1 | a0 | Routh-Hurwitz (a2 a1 / a3 a0) | dominant poles, damped / natural [Hz] | crossover [Hz] | phase margin [deg] | gain margin [dB] | delay margin [ms] | delay margin at mu {} / {} [ms] | delay margin, reduced [ms] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|", MU_RANGE[0], MU_RANGE[1]);
     for l in &r.linear {
-        let _ = writeln!(s, "| {} | {} | {} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {} | {} | {} | {} | {} | {:.3} | {:.3} |", l.p_set_bar, f2(l.operating_pressure_bar), f2(l.operating_spool_um), l.a3, l.a2, l.a1, l.a0, if l.stable { "stable" } else { "unstable" }, f2(l.resonance_hz), f2(l.crossover_hz), f2(l.phase_margin_deg), f2(l.gain_margin_db), l.delay_margin_ms, l.reduced_delay_margin_ms);
+        let _ = writeln!(s, "| {} | {} | {} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {} ({}) | {} / {} | {} | {} | {} | {:.3} | {:.3} / {:.3} | {:.3} |", l.p_set_bar, f2(l.operating_pressure_bar), f2(l.operating_spool_um), l.a3, l.a2, l.a1, l.a0, if l.stable { "stable" } else { "unstable" }, f2(l.routh_ratio), f2(l.dominant_pole_damped_hz), f2(l.dominant_pole_natural_hz), f2(l.crossover_hz), f2(l.phase_margin_deg), f2(l.gain_margin_db), l.delay_margin_ms, l.delay_margin_ms_low_mu, l.delay_margin_ms_high_mu, l.reduced_delay_margin_ms);
+    }
+    let _ = writeln!(s, "\nThe loop at 50 bar over the spool's moving mass (a spool that carries part of the caliper, as in the paper's fig. 12 design):\n");
+    let _ = writeln!(s, "| moving mass [kg] | Routh-Hurwitz ratio a2 a1 / a3 a0 | full linearisation | delay margin [ms] |\n|---|---|---|---|");
+    for m in &r.spool_mass {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.3} |",
+            m.moving_mass_kg,
+            f2(m.routh_ratio),
+            if m.full_stable { "stable" } else { "unstable" },
+            m.delay_margin_ms
+        );
     }
     let _ = writeln!(s, "\nDelay margin checked on the nonlinear loop (transport delay in the F_S feedback, 1 N demand step, peak-to-peak F_S over the last 0.1 s of 0.6 s):\n");
     let _ = writeln!(s, "| p_set [bar] | delay [ms] | delay / margin | late peak-to-peak F_S [N] | nonlinear loop |\n|---|---|---|---|---|");

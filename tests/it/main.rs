@@ -11,6 +11,7 @@ mod rk4_step_convergence;
 mod routh_hurwitz_agrees_with_simulation;
 mod run_determinism;
 mod shipped_config_files;
+mod spool_mass_and_mu_margins;
 mod standstill_holding;
 mod steady_state_tracking;
 mod step_response_physics;
