@@ -282,14 +282,13 @@ pub fn run_stop(
         })?;
     let dt = brake.step_period();
     let theta = scenario.gradient.atan();
-    let veh = Vehicle {
+    let mut veh = Vehicle {
         p: vehicle,
         adhesion: Adhesion::new(vehicle.adhesion.clone(), scenario.rail),
         r,
         load: vehicle.mass * GRAVITY * theta.cos(),
         gravity_force: -vehicle.mass * GRAVITY * theta.sin(),
     };
-    let mut veh = veh;
     let slip_ref = vehicle.adhesion.slip_reference_speed;
 
     let mut m = Motion {
