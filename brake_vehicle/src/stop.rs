@@ -29,8 +29,10 @@ use crate::wheel_slide_protection::WheelSlideProtection;
 use brake_controller::closed_loop::{BrakeLoop, LoopInputs, SimError};
 use brake_controller::valve::ControllerParams;
 use brake_params::{check_all, ParamError, Rule};
+use brake_plant_sim::integrator::rk4_step;
 use brake_plant_sim::params::DiscMode;
 use brake_plant_sim::PlantParams;
+use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
 
 /// What a stop is asked to do.
@@ -234,20 +236,24 @@ impl Vehicle<'_> {
         }
     }
 
+    /// One RK4 step of the vehicle (the project's integrator) with the torque held.
     fn rk4(&self, m: &Motion, brake_torque: f64, h: f64) -> Motion {
-        let add = |a: &Motion, k: &Motion, s: f64| Motion {
-            v: a.v + s * k.v,
-            omega: a.omega + s * k.omega,
-            x: a.x + s * k.x,
-        };
-        let k1 = self.derivative(m, brake_torque);
-        let k2 = self.derivative(&add(m, &k1, h / 2.0), brake_torque);
-        let k3 = self.derivative(&add(m, &k2, h / 2.0), brake_torque);
-        let k4 = self.derivative(&add(m, &k3, h), brake_torque);
+        let x = SVector::<f64, 3>::new(m.v, m.omega, m.x);
+        let next = rk4_step(&x, h, |x| {
+            let d = self.derivative(
+                &Motion {
+                    v: x[0],
+                    omega: x[1],
+                    x: x[2],
+                },
+                brake_torque,
+            );
+            SVector::<f64, 3>::new(d.v, d.omega, d.x)
+        });
         Motion {
-            v: m.v + h / 6.0 * (k1.v + 2.0 * k2.v + 2.0 * k3.v + k4.v),
-            omega: m.omega + h / 6.0 * (k1.omega + 2.0 * k2.omega + 2.0 * k3.omega + k4.omega),
-            x: m.x + h / 6.0 * (k1.x + 2.0 * k2.x + 2.0 * k3.x + k4.x),
+            v: next[0],
+            omega: next[1],
+            x: next[2],
         }
     }
 
