@@ -240,11 +240,13 @@ impl SecureDiscovery {
     }
     info!("Completed setting local crypto tokens as remote tokens");
 
+    // Patched (brake suite, PATCHES.md): the plugins are released before the
+    // DiscoveryDB is locked, as in `validate_remote_participant_permissions`.
+    drop(plugins); // Drop plugins so that they can be moved to self
+
     // Set ourself as authenticated
     discovery_db_write(discovery_db)
       .update_authentication_status(participant_guid_prefix, AuthenticationStatus::Authenticated);
-
-    drop(plugins); // Drop plugins so that they can be moved to self
 
     Ok(Self {
       security_plugins,
@@ -2532,13 +2534,19 @@ impl SecureDiscovery {
     remote_guid_prefix: GuidPrefix,
     discovery_db: &Arc<RwLock<DiscoveryDB>>,
   ) -> SecurityResult<()> {
-    let mut sec_plugins = self.security_plugins.get_plugins();
-
-    // Get PermissionsToken
+    // Patched (brake suite, PATCHES.md): the PermissionsToken is read from the
+    // DiscoveryDB before the security plugins are locked. Read with the plugins held,
+    // it closed a cycle: the event loop holds the DB for reading in
+    // `update_participant` while its writers' first HEARTBEATs are encoded (they lock
+    // the plugins), and an application thread creating an endpoint queues for the DB
+    // for writing, which keeps this read out. No thread may ask for the DB while it
+    // holds the plugins.
     let permissions_token = discovery_db_read(discovery_db)
       .find_participant_proxy(remote_guid_prefix)
       .and_then(|data| data.permissions_token.clone())
       .ok_or_else(|| security_error("Could not get PermissionsToken from DiscoveryDB"))?;
+
+    let mut sec_plugins = self.security_plugins.get_plugins();
 
     // Get AuthenticatedPeerCredentialToken
     let auth_credential_token =
