@@ -10,6 +10,7 @@ use brake_controller::{BrakeLoop, ControllerParams, Trace};
 use brake_plant_sim::disturbance::Profile;
 use brake_plant_sim::params::{DiscMode, PlantParams};
 use brake_plant_sim::scenario::{Drive, Scenario};
+use brake_vehicle::VehicleParams;
 use serde::{Deserialize, Serialize};
 
 /// Parameters every experiment starts from.
@@ -19,6 +20,8 @@ pub struct Setup {
     pub controller: ControllerParams,
     /// Nominal friction coefficient [1].
     pub mu0: f64,
+    /// The vehicle around the unit, for the stops ([`crate::stopping`]).
+    pub vehicle: VehicleParams,
 }
 
 impl Default for Setup {
@@ -27,6 +30,7 @@ impl Default for Setup {
             plant: PlantParams::default(),
             controller: ControllerParams::default(),
             mu0: 0.38,
+            vehicle: VehicleParams::default(),
         }
     }
 }
@@ -468,12 +472,7 @@ pub fn linear_row(setup: &Setup, p_set_bar: f64) -> Result<LinearRow, SimError> 
         });
     let tau = std::f64::consts::TAU;
     let margin_at = |mu: f64| -> Result<f64, SimError> {
-        let mut lp = setup.build(ControlMode::Hydromechanical)?;
-        let at = analyse(
-            &mut lp,
-            &LoopInputs::constant(setup.demand_for_bar(p_set_bar), mu),
-        )?;
-        Ok(at.full_margins.delay_margin * 1e3)
+        Ok(delay_margin_at(setup, p_set_bar, mu)?.delay_margin_ms)
     };
     let red = &r.reduced;
     Ok(LinearRow {
@@ -497,6 +496,49 @@ pub fn linear_row(setup: &Setup, p_set_bar: f64) -> Result<LinearRow, SimError> 
         delay_margin_ms_high_mu: margin_at(MU_RANGE[1])?,
         operating_pressure_bar: r.operating_point.pressure / 1e5,
         operating_spool_um: r.operating_point.spool_position * 1e6,
+    })
+}
+
+// ---------------------------------------------------------------- delay margin map
+
+/// Set pressures of the delay-margin map [bar]: the valve's working range.
+pub const MAP_PRESSURES_BAR: [f64; 10] =
+    [10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0];
+/// Pads' friction coefficients of the map [1]: [`MU_RANGE`] with the nominal 0.38 inside.
+pub const MAP_MUS: [f64; 6] = [0.28, 0.32, 0.35, 0.38, 0.42, 0.45];
+
+/// The delay margin at one operating point of the envelope.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct DelayMarginPoint {
+    pub p_set_bar: f64,
+    /// Pads' friction coefficient [1].
+    pub mu: f64,
+    /// Delay margin of the full linearisation [ms]; 0 where the loop is unstable without
+    /// any delay.
+    pub delay_margin_ms: f64,
+}
+
+/// The delay margin of the full linearisation at set pressure `p_set_bar` and pad mu `mu`.
+/// The loop gain grows with mu (F_S = mu-proportional feedback of the pressure), so for a
+/// given pressure the margin shrinks as mu rises.
+pub fn delay_margin_at(
+    setup: &Setup,
+    p_set_bar: f64,
+    mu: f64,
+) -> Result<DelayMarginPoint, SimError> {
+    let mut lp = setup.build(ControlMode::Hydromechanical)?;
+    let at = analyse(
+        &mut lp,
+        &LoopInputs::constant(setup.demand_for_bar(p_set_bar), mu),
+    )?;
+    Ok(DelayMarginPoint {
+        p_set_bar,
+        mu,
+        delay_margin_ms: if at.full_stable {
+            at.full_margins.delay_margin * 1e3
+        } else {
+            0.0
+        },
     })
 }
 

@@ -4,10 +4,12 @@
 
 use crate::experiments::*;
 use crate::metrics::StepMetrics;
-use crate::plot::{draw, Figure, Panel, Series, PALETTE};
+use crate::plot::{draw, Figure, Legend, Panel, Series, PALETTE};
+use crate::stopping::{self, StopRun, StoppingRow, STOP_MUS, STOP_RAILS, STOP_SPEEDS_KMH};
 use anyhow::Context;
 use brake_controller::valve::ControlMode;
 use brake_controller::Trace;
+use brake_vehicle::params::RailCondition;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -39,6 +41,16 @@ enum Job {
         delay: f64,
         margin: f64,
     },
+    Margin {
+        p_set_bar: f64,
+        mu: f64,
+    },
+    Stop {
+        speed_kmh: f64,
+        rail: RailCondition,
+        mu: f64,
+        mode: ControlMode,
+    },
 }
 
 enum Done {
@@ -48,6 +60,8 @@ enum Done {
     MuRamp(MuRampRun),
     Bode(usize, BodePoint),
     Delay(DelayCheck),
+    Margin(DelayMarginPoint),
+    Stop(Box<StopRun>),
 }
 
 fn run_job(setup: &Setup, job: &Job) -> anyhow::Result<Done> {
@@ -73,6 +87,16 @@ fn run_job(setup: &Setup, job: &Job) -> anyhow::Result<Done> {
             delay,
             margin,
         } => Done::Delay(delay_check(setup, p_set_bar, delay, margin)?),
+        Job::Margin { p_set_bar, mu } => Done::Margin(
+            delay_margin_at(setup, p_set_bar, mu)
+                .with_context(|| format!("delay margin at {p_set_bar} bar, mu {mu}"))?,
+        ),
+        Job::Stop {
+            speed_kmh,
+            rail,
+            mu,
+            mode,
+        } => Done::Stop(Box::new(stopping::stop(setup, speed_kmh, rail, mu, mode)?)),
     })
 }
 
@@ -132,6 +156,10 @@ pub struct Results {
     /// The loop at 50 bar over the spool's moving mass.
     pub spool_mass: Vec<SpoolMassRow>,
     pub delay_checks: Vec<DelayCheck>,
+    /// Stops to standstill, closed against open loop, over speed, rail and pad mu.
+    pub stopping: Vec<StoppingRow>,
+    /// The delay margin over the operating envelope (set pressure x pad mu).
+    pub delay_margin_map: Vec<DelayMarginPoint>,
     pub test_rig: RigSummary,
     pub setup: Setup,
 }
@@ -179,6 +207,29 @@ pub fn compute(
             });
         }
     }
+    // The stops are the longest jobs (up to a minute of simulated time each): first, so
+    // the pool does not end on one of them.
+    let mut stops = Vec::new();
+    for &speed_kmh in &STOP_SPEEDS_KMH {
+        for &rail in &STOP_RAILS {
+            for &mu in &STOP_MUS {
+                for mode in [ControlMode::Hydromechanical, ControlMode::OpenLoop] {
+                    stops.push(Job::Stop {
+                        speed_kmh,
+                        rail,
+                        mu,
+                        mode,
+                    });
+                }
+            }
+        }
+    }
+    jobs.splice(0..0, stops);
+    for &p_set_bar in &MAP_PRESSURES_BAR {
+        for &mu in &MAP_MUS {
+            jobs.push(Job::Margin { p_set_bar, mu });
+        }
+    }
     on_total(jobs.len() as u64);
     let done: Vec<Done> = jobs
         .par_iter()
@@ -195,6 +246,8 @@ pub fn compute(
     let mut ramps = Vec::new();
     let mut points: Vec<Vec<BodePoint>> = vec![Vec::new(); sweeps.len()];
     let mut delay_checks = Vec::new();
+    let mut margin_map = Vec::new();
+    let mut stop_runs = Vec::new();
     for d in done {
         match d {
             Done::Alpha(a) => alpha = Some(a),
@@ -203,6 +256,8 @@ pub fn compute(
             Done::MuRamp(m) => ramps.push(m),
             Done::Bode(i, p) => points[i].push(p),
             Done::Delay(c) => delay_checks.push(c),
+            Done::Margin(m) => margin_map.push(m),
+            Done::Stop(r) => stop_runs.push(*r),
         }
     }
     let alpha = alpha.context("alpha map missing")?;
@@ -286,6 +341,8 @@ pub fn compute(
         linear,
         spool_mass: spool_mass_sensitivity(setup, 50.0)?,
         delay_checks,
+        stopping: stopping::rows(&stop_runs),
+        delay_margin_map: margin_map,
         test_rig: RigSummary {
             fs_over_torque_cv_pct: rig_run.fs_over_torque_cv_pct,
             fn_over_torque_cv_pct: rig_run.fn_over_torque_cv_pct,
@@ -303,6 +360,7 @@ pub fn compute(
             rig: rig_run,
             ramps,
             sweeps,
+            stops: stop_runs,
         },
     ))
 }
@@ -314,6 +372,7 @@ pub struct Artifacts {
     pub rig: RigRun,
     pub ramps: Vec<MuRampRun>,
     pub sweeps: Vec<BodeSweep>,
+    pub stops: Vec<StopRun>,
 }
 
 /// Writes columns as CSV; `{}` prints the shortest representation that round-trips.
@@ -359,6 +418,8 @@ pub fn write_outputs(out: &Path, results: &Results, a: &Artifacts) -> anyhow::Re
     write_fig09a(out, &csv, a)?;
     write_fig09b(out, &csv, a)?;
     write_fig10(out, &csv, a)?;
+    write_stopping(out, &csv, results, a)?;
+    write_delay_margin_map(out, &csv, results)?;
     let json = serde_json::to_string_pretty(results)?;
     std::fs::write(out.join("results.json"), json + "\n")?;
     std::fs::write(out.join("report.md"), report(results))?;
@@ -401,6 +462,7 @@ fn write_fig04(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
                 .into(),
             x_label: "dy or dx [mm]".into(),
             log_x: false,
+            legend: Legend::UpperRight,
             panels: vec![
                 Panel {
                     y_label: "alpha over dy [1]".into(),
@@ -472,6 +534,7 @@ fn write_fig05b(out: &Path, csv: &Path, results: &Results, a: &Artifacts) -> any
                 .into(),
             x_label: "time [s]".into(),
             log_x: false,
+            legend: Legend::UpperRight,
             panels: vec![
                 Panel {
                     y_label: "F_S / M_Br [1/m]".into(),
@@ -525,6 +588,7 @@ fn write_fig09a(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
                 .into(),
             x_label: "time [s]".into(),
             log_x: false,
+            legend: Legend::UpperRight,
             panels: vec![
                 Panel {
                     y_label: "force [kN]".into(),
@@ -625,6 +689,7 @@ fn write_fig09b(out: &Path, csv: &Path, a: &Artifacts) -> anyhow::Result<()> {
                 .into(),
             x_label: "time [s]".into(),
             log_x: false,
+            legend: Legend::UpperRight,
             panels: vec![
                 Panel {
                     y_label: "supporting force F_S [kN]".into(),
@@ -738,6 +803,7 @@ fn bode_figure(a: &Artifacts, title: &str, small_only: bool) -> Figure {
         title: title.into(),
         x_label: "frequency [Hz]".into(),
         log_x: true,
+        legend: Legend::UpperRight,
         panels: vec![
             Panel {
                 y_label: "|F_S / F_S,set| [dB]".into(),
@@ -749,6 +815,239 @@ fn bode_figure(a: &Artifacts, title: &str, small_only: bool) -> Figure {
             },
         ],
     }
+}
+
+fn rail_name(rail: RailCondition) -> &'static str {
+    match rail {
+        RailCondition::Dry => "dry",
+        RailCondition::Wet => "wet",
+        RailCondition::Leaves => "leaves",
+    }
+}
+
+/// Speed, mu and mode of the stops drawn over time: the ends of the mu range from the
+/// highest speed on dry rail.
+fn traced_stop(r: &StopRun) -> bool {
+    r.speed_kmh == STOP_SPEEDS_KMH[0]
+        && r.rail == RailCondition::Dry
+        && (r.mu == STOP_MUS[0] || r.mu == STOP_MUS[STOP_MUS.len() - 1])
+}
+
+/// Stopping distances over mu (CSV per rail, one figure) and the extreme stops over time.
+fn write_stopping(out: &Path, csv: &Path, results: &Results, a: &Artifacts) -> anyhow::Result<()> {
+    for &rail in &STOP_RAILS {
+        let rows: Vec<&StoppingRow> = results.stopping.iter().filter(|r| r.rail == rail).collect();
+        let col = |g: fn(&StoppingRow) -> f64| rows.iter().map(|r| g(r)).collect::<Vec<f64>>();
+        write_csv(
+            &csv.join(format!("stopping_{}.csv", rail_name(rail))),
+            &[
+                "speed_kmh",
+                "mu",
+                "closed_loop_distance_m",
+                "open_loop_distance_m",
+                "closed_loop_time_s",
+                "open_loop_time_s",
+            ],
+            &[
+                &col(|r| r.speed_kmh),
+                &col(|r| r.mu),
+                &col(|r| r.closed_loop_distance_m),
+                &col(|r| r.open_loop_distance_m),
+                &col(|r| r.closed_loop_time_s),
+                &col(|r| r.open_loop_time_s),
+            ],
+        )?;
+    }
+    // Relative to the stop at the nominal mu, so the two speeds and the rails share a
+    // scale. Wet rail is left out of the figure: at this demand it stops as dry rail does
+    // (the report's table).
+    let drawn_rails = [RailCondition::Dry, RailCondition::Leaves];
+    let panels = STOP_SPEEDS_KMH
+        .iter()
+        .map(|&v| {
+            let mut series = Vec::new();
+            for (i, &rail) in drawn_rails.iter().enumerate() {
+                let rows: Vec<&StoppingRow> = results
+                    .stopping
+                    .iter()
+                    .filter(|r| r.speed_kmh == v && r.rail == rail)
+                    .collect();
+                let nominal = rows.iter().find(|r| r.mu == results.setup.mu0);
+                let rel = |d: fn(&StoppingRow) -> f64| -> Vec<f64> {
+                    rows.iter()
+                        .map(|r| nominal.map_or(f64::NAN, |n| (d(r) / d(n) - 1.0) * 100.0))
+                        .collect()
+                };
+                let mu: Vec<f64> = rows.iter().map(|r| r.mu).collect();
+                series.push(Series::new(
+                    format!("{} rail, closed loop", rail_name(rail)),
+                    mu.clone(),
+                    rel(|r| r.closed_loop_distance_m),
+                    PALETTE[i],
+                ));
+                series.push(
+                    Series::new(
+                        format!("{} rail, open loop", rail_name(rail)),
+                        mu,
+                        rel(|r| r.open_loop_distance_m),
+                        PALETTE[i],
+                    )
+                    .dashed(),
+                );
+            }
+            Panel {
+                y_label: format!("from {v} km/h: change [%]"),
+                series,
+            }
+        })
+        .collect();
+    draw(
+        &out.join("stopping_distance.png"),
+        &Figure {
+            title: format!(
+                "Stopping distance against the one at mu {}: closed loop flat, open loop as 1/mu",
+                results.setup.mu0
+            ),
+            x_label: "pads' friction coefficient mu (cold, high speed) [1]".into(),
+            log_x: false,
+            legend: Legend::UpperRight,
+            panels,
+        },
+    )?;
+    let traced: Vec<&StopRun> = a.stops.iter().filter(|r| traced_stop(r)).collect();
+    for r in &traced {
+        let t = &r.result.trace;
+        write_csv(
+            &csv.join(format!(
+                "stop_{}kmh_{}_mu{}_{}.csv",
+                r.speed_kmh,
+                rail_name(r.rail),
+                r.mu,
+                mode_name(r.mode).replace(' ', "_")
+            )),
+            &[
+                "time_s",
+                "speed_m_s",
+                "wheel_speed_m_s",
+                "distance_m",
+                "demand_n",
+                "supporting_force_n",
+                "pressure_pa",
+                "pad_friction",
+                "adhesion_used",
+                "slip",
+                "disc_temperature_k",
+            ],
+            &[
+                &t.time,
+                &t.speed,
+                &t.wheel_speed,
+                &t.distance,
+                &t.demand,
+                &t.supporting_force,
+                &t.pressure,
+                &t.pad_friction,
+                &t.adhesion_used,
+                &t.slip,
+                &t.disc_temperature,
+            ],
+        )?;
+    }
+    // Every 10th trace sample (0.1 s) is plenty for a minute-long stop.
+    let every = |v: &Vec<f64>, k: f64| v.iter().step_by(10).map(|x| x * k).collect::<Vec<f64>>();
+    let series = |g: fn(&StopRun) -> &Vec<f64>, k: f64| {
+        traced
+            .iter()
+            .map(|r| {
+                let colour = if r.mu == STOP_MUS[0] {
+                    PALETTE[1]
+                } else {
+                    PALETTE[0]
+                };
+                let s = Series::new(
+                    format!("mu {}, {}", r.mu, mode_name(r.mode)),
+                    every(&r.result.trace.time, 1.0),
+                    every(g(r), k),
+                    colour,
+                );
+                if r.mode == ControlMode::OpenLoop {
+                    s.dashed()
+                } else {
+                    s
+                }
+            })
+            .collect::<Vec<Series>>()
+    };
+    draw(
+        &out.join("stopping_160kmh.png"),
+        &Figure {
+            title: format!(
+                "Stops from {} km/h, dry rail, mu {} and {}: the closed loops overlap, the open loops hold p",
+                STOP_SPEEDS_KMH[0],
+                STOP_MUS[0],
+                STOP_MUS[STOP_MUS.len() - 1]
+            ),
+            x_label: "time [s]".into(),
+            log_x: false,
+            legend: Legend::UpperRight,
+            panels: vec![
+                Panel {
+                    y_label: "vehicle speed [km/h]".into(),
+                    series: series(|r| &r.result.trace.speed, 3.6),
+                },
+                Panel {
+                    y_label: "supporting force F_S [kN]".into(),
+                    series: series(|r| &r.result.trace.supporting_force, 1e-3),
+                },
+                Panel {
+                    y_label: "brake pressure p [bar]".into(),
+                    series: series(|r| &r.result.trace.pressure, 1e-5),
+                },
+            ],
+        },
+    )
+}
+
+/// The delay margin over set pressure, one curve per pad mu (CSV and figure).
+fn write_delay_margin_map(out: &Path, csv: &Path, results: &Results) -> anyhow::Result<()> {
+    let m = &results.delay_margin_map;
+    write_csv(
+        &csv.join("delay_margin_map.csv"),
+        &["p_set_bar", "mu", "delay_margin_ms"],
+        &[
+            &m.iter().map(|p| p.p_set_bar).collect::<Vec<f64>>(),
+            &m.iter().map(|p| p.mu).collect::<Vec<f64>>(),
+            &m.iter().map(|p| p.delay_margin_ms).collect::<Vec<f64>>(),
+        ],
+    )?;
+    let series = MAP_MUS
+        .iter()
+        .enumerate()
+        .map(|(i, &mu)| {
+            let pts: Vec<&DelayMarginPoint> = m.iter().filter(|p| p.mu == mu).collect();
+            Series::new(
+                format!("mu {mu}"),
+                pts.iter().map(|p| p.p_set_bar).collect(),
+                pts.iter().map(|p| p.delay_margin_ms).collect(),
+                PALETTE[i % PALETTE.len()],
+            )
+        })
+        .collect();
+    draw(
+        &out.join("delay_margin_map.png"),
+        &Figure {
+            title:
+                "Delay margin of the F_S feedback over set pressure and pad mu (full linearisation)"
+                    .into(),
+            x_label: "set pressure p_set [bar]".into(),
+            log_x: false,
+            legend: Legend::UpperLeft,
+            panels: vec![Panel {
+                y_label: "delay margin [ms]".into(),
+                series,
+            }],
+        },
+    )
 }
 
 fn f2(v: f64) -> String {
@@ -840,6 +1139,41 @@ pub fn report(r: &Results) -> String {
             m.delay_margin_ms
         );
     }
+    let _ = writeln!(s, "\nThe delay margin over the operating envelope (rows: set pressure; columns: pads' mu; [ms]):\n\n![delay margin map](delay_margin_map.png)\n");
+    let _ = write!(s, "| p_set [bar] |");
+    for mu in MAP_MUS {
+        let _ = write!(s, " mu {mu} |");
+    }
+    let _ = write!(s, "\n|---|");
+    for _ in MAP_MUS {
+        let _ = write!(s, "---|");
+    }
+    let _ = writeln!(s);
+    for p in MAP_PRESSURES_BAR {
+        let _ = write!(s, "| {p} |");
+        for mu in MAP_MUS {
+            match r
+                .delay_margin_map
+                .iter()
+                .find(|m| m.p_set_bar == p && m.mu == mu)
+            {
+                Some(m) => {
+                    let _ = write!(s, " {:.3} |", m.delay_margin_ms);
+                }
+                None => {
+                    let _ = write!(s, " - |");
+                }
+            }
+        }
+        let _ = writeln!(s);
+    }
+    if let Some(min) = r
+        .delay_margin_map
+        .iter()
+        .min_by(|a, b| a.delay_margin_ms.total_cmp(&b.delay_margin_ms))
+    {
+        let _ = writeln!(s, "\nThe smallest margin of the envelope is {:.3} ms, at {} bar and mu {}: a feedback path over a network must stay below it wherever the brake operates, not only at the nominal mu.", min.delay_margin_ms, min.p_set_bar, min.mu);
+    }
     let _ = writeln!(s, "\nDelay margin checked on the nonlinear loop (transport delay in the F_S feedback, 1 N demand step, peak-to-peak F_S over the last 0.1 s of 0.6 s):\n");
     let _ = writeln!(s, "| p_set [bar] | delay [ms] | delay / margin | late peak-to-peak F_S [N] | nonlinear loop |\n|---|---|---|---|---|");
     for d in &r.delay_checks {
@@ -857,5 +1191,60 @@ pub fn report(r: &Results) -> String {
             }
         );
     }
+    stopping_report(&mut s, r);
     s
+}
+
+/// The report's stopping section.
+fn stopping_report(s: &mut String, r: &Results) {
+    let v = &r.setup.vehicle;
+    let _ = writeln!(s, "\n## Stopping distance\n\n![stopping distance](stopping_distance.png)\n\n![stops over time](stopping_160kmh.png)\n");
+    let _ = writeln!(s, "One brake unit on its wheel: {} kg of vehicle mass, a {} kg m^2 wheel, Davis running resistance, Curtius-Kniffler adhesion (wet rail x{}), wheel-slide protection on, pads whose mu rises at low speed and fades with disc temperature (docs/model.md, Vehicle). F_S,set = {:.1} N (set pressure 50 bar) from t = 0, the hydromechanical loop against the pressure-controlled brake (open loop) at the same set pressure, which gives F_S,set at mu {}; level track. After standstill the closed loop drives to full pressure (docs/model.md, Standstill); the distances do not depend on it.\n", v.mass, v.wheel_inertia, v.adhesion.wet_factor, r.setup.demand_for_bar(50.0), r.setup.mu0);
+    let _ = writeln!(s, "| from [km/h] | rail | pad mu | closed loop: distance [m] | open loop: distance [m] | closed loop: time [s] | open loop: time [s] |\n|---|---|---|---|---|---|---|");
+    for row in &r.stopping {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.1} | {:.1} | {} | {} |",
+            row.speed_kmh,
+            rail_name(row.rail),
+            row.mu,
+            row.closed_loop_distance_m,
+            row.open_loop_distance_m,
+            f2(row.closed_loop_time_s),
+            f2(row.open_loop_time_s)
+        );
+    }
+    let _ = writeln!(s, "\nLargest change of the stopping distance over pad mu {}..{}, against the distance at mu 0.38:\n", STOP_MUS[0], STOP_MUS[STOP_MUS.len() - 1]);
+    let _ = writeln!(
+        s,
+        "| from [km/h] | rail | closed loop [%] | open loop [%] |\n|---|---|---|---|"
+    );
+    for &speed in &STOP_SPEEDS_KMH {
+        for &rail in &STOP_RAILS {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} |",
+                speed,
+                rail_name(rail),
+                f2(stopping::spread_pct(&r.stopping, speed, rail, true)),
+                f2(stopping::spread_pct(&r.stopping, speed, rail, false))
+            );
+        }
+    }
+    let wet_dry = r
+        .stopping
+        .iter()
+        .filter(|w| w.rail == RailCondition::Wet)
+        .filter_map(|w| {
+            let d = r.stopping.iter().find(|d| {
+                d.rail == RailCondition::Dry && d.speed_kmh == w.speed_kmh && d.mu == w.mu
+            })?;
+            Some(
+                (w.closed_loop_distance_m - d.closed_loop_distance_m)
+                    .abs()
+                    .max((w.open_loop_distance_m - d.open_loop_distance_m).abs()),
+            )
+        })
+        .fold(0.0, f64::max);
+    let _ = writeln!(s, "\nWet rail stops within {wet_dry:.1} m of dry rail: at this demand the brake asks the rail for less adhesion than wet rail gives, so the wheel rolls. A leaf film gives less: the wheel slides, the wheel-slide protection vents the demand, and the rail, not the brake, sets the distance of both brakes alike.");
 }

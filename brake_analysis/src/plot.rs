@@ -43,7 +43,29 @@ pub struct Figure {
     pub title: String,
     pub x_label: String,
     pub log_x: bool,
+    /// The corner of every panel the legend sits in: one the curves leave free.
+    pub legend: Legend,
     pub panels: Vec<Panel>,
+}
+
+/// Corner of a panel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Legend {
+    UpperRight,
+    LowerRight,
+    UpperLeft,
+    LowerLeft,
+}
+
+impl Legend {
+    fn position(self) -> SeriesLabelPosition {
+        match self {
+            Legend::UpperRight => SeriesLabelPosition::UpperRight,
+            Legend::LowerRight => SeriesLabelPosition::LowerRight,
+            Legend::UpperLeft => SeriesLabelPosition::UpperLeft,
+            Legend::LowerLeft => SeriesLabelPosition::LowerLeft,
+        }
+    }
 }
 
 pub const PALETTE: [RGBColor; 6] = [
@@ -145,8 +167,13 @@ pub fn draw(path: &Path, fig: &Figure) -> anyhow::Result<()> {
                             chart.draw_series(LineSeries::new(seg, style))?
                         };
                         if k == 0 {
+                            // The legend's sample is dashed like its curve: two strokes
+                            // with a gap, or one unbroken.
+                            let gap = if s.dashed { (7, 13) } else { (10, 10) };
                             drawn.label(s.label.as_str()).legend(move |(x, y)| {
-                                PathElement::new(vec![(x, y), (x + 20, y)], style)
+                                EmptyElement::at((x, y))
+                                    + PathElement::new(vec![(0, 0), (gap.0, 0)], style)
+                                    + PathElement::new(vec![(gap.1, 0), (20, 0)], style)
                             });
                         }
                     }
@@ -156,7 +183,7 @@ pub fn draw(path: &Path, fig: &Figure) -> anyhow::Result<()> {
                     .background_style(WHITE.mix(0.85))
                     .border_style(BLACK)
                     .label_font(("sans-serif", 14))
-                    .position(SeriesLabelPosition::UpperRight)
+                    .position(fig.legend.position())
                     .draw()?;
             }};
         }

@@ -2,6 +2,7 @@
 //! behaviour, linked into one test binary.
 
 mod alpha_linearity;
+mod delay_margin_map;
 mod golden_results;
 mod invalid_inputs;
 mod linear_model_agreement;
@@ -15,5 +16,6 @@ mod spool_mass_and_mu_margins;
 mod standstill_holding;
 mod steady_state_tracking;
 mod step_response_physics;
+mod stopping_over_pad_mu;
 mod test_rig_ratios;
 mod travel_direction_symmetry;

@@ -3,7 +3,7 @@
 
 use super::{ModelComparison, RecordedAnalysis, RecordedRun};
 use crate::experiments::Setup;
-use crate::plot::{draw, Figure, Panel, Series, PALETTE};
+use crate::plot::{draw, Figure, Legend, Panel, Series, PALETTE};
 use anyhow::Context;
 use plotters::style::RGBColor;
 use serde::{Deserialize, Serialize};
@@ -167,6 +167,7 @@ pub fn write_report(
             title: format!("{name}: F_S follows F_S,set{mu_note}"),
             x_label: "time [s]".into(),
             log_x: false,
+            legend: Legend::UpperRight,
             panels: [
                 Some(Panel {
                     y_label: "force [kN]".into(),
@@ -224,6 +225,7 @@ pub fn write_report(
             title: format!("{name}: (F_S - F_S,set) / F_S,set in steady periods"),
             x_label: "time [s]".into(),
             log_x: false,
+            legend: Legend::UpperRight,
             panels,
         },
     )?;
@@ -278,6 +280,7 @@ pub fn write_report(
                 title: format!("{name}: Bode of F_S / F_S,set from the sine segments"),
                 x_label: "frequency [Hz]".into(),
                 log_x: true,
+                legend: Legend::UpperRight,
                 panels: vec![
                     Panel {
                         y_label: "|F_S / F_S,set| [dB]".into(),
