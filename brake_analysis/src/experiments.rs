@@ -122,7 +122,11 @@ pub fn alpha_map(setup: &Setup) -> Result<AlphaMap, SimError> {
 
 // ---------------------------------------------------------------- fig. 9a: steps
 
-/// The step schedule of fig. 9a: set pressures [bar] and the time each starts [s].
+/// The step schedule of fig. 9a: the time each set pressure starts [s] and the set
+/// pressure [bar]. Steps between applied levels get 0.25 s each; the zero demand before the
+/// step from released to 100 bar lasts 2.5 s, because a release takes about 2 s (the
+/// return spring's 0.2 bar drains the chamber: docs/model.md, "The laminar transition and
+/// the release time"), so that step starts from a fully released brake.
 pub const STEP_SCHEDULE_BAR: [(f64, f64); 9] = [
     (0.0, 0.0),
     (0.05, 10.0),
@@ -131,10 +135,10 @@ pub const STEP_SCHEDULE_BAR: [(f64, f64); 9] = [
     (0.80, 50.0),
     (1.05, 10.0),
     (1.30, 0.0),
-    (1.55, 100.0),
-    (1.80, 0.0),
+    (3.80, 100.0),
+    (4.05, 0.0),
 ];
-pub const STEP_END: f64 = 2.05;
+pub const STEP_END: f64 = 4.30;
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StepsResult {

@@ -232,7 +232,9 @@ mod tests {
                 * mu
                 * alpha
                 * cg
-                * (k.piston_area() * s.pressure - k.return_spring_stiffness * k.running_clearance);
+                * (k.piston_area() * s.pressure
+                    - k.return_spring_stiffness * k.running_clearance
+                    - k.return_spring_preload);
             assert!((f - s.supporting_force).abs() < 1e-6 * f, "{f} vs {s:?}");
         }
     }

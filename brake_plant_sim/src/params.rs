@@ -177,7 +177,9 @@ pub struct CaliperParams {
     pub running_clearance: f64,
     /// Return spring stiffness [N/m], pulls the piston back to x = 0.
     pub return_spring_stiffness: f64,
-    /// Return spring preload at x = 0 [N].
+    /// Return spring preload at x = 0 [N]: what still pushes the oil out when the piston
+    /// is almost back on its rear stop, so a release ends (docs/model.md, "The laminar
+    /// transition and the release time").
     pub return_spring_preload: f64,
     /// Stiffness of pads + disc + caliper once in contact [N/m].
     pub pad_stiffness: f64,
@@ -199,7 +201,7 @@ impl Default for CaliperParams {
             piston_friction: 2000.0,
             running_clearance: 0.5e-3,
             return_spring_stiffness: 200e3,
-            return_spring_preload: 0.0,
+            return_spring_preload: 200.0,
             pad_stiffness: 40e6,
             pad_damping: 15e3,
             stop_stiffness: 40e6,

@@ -25,7 +25,7 @@ brake_plant_sim:
       piston_friction: 2000.0              # d_x [N s/m]
       running_clearance: 5.0e-4            # [m]
       return_spring_stiffness: 2.0e5       # [N/m]
-      return_spring_preload: 0.0           # [N]
+      return_spring_preload: 200.0         # [N] at the rear stop (0.4 bar): a release ends in ~1.6 s
       pad_stiffness: 4.0e7                 # pads + disc [N/m] (40 kN/mm)
       pad_damping: 1.5e4                   # [N s/m]
       stop_stiffness: 4.0e7                # rear stop [N/m]

@@ -16,6 +16,7 @@ mod spool_mass_and_mu_margins;
 mod standstill_holding;
 mod steady_state_tracking;
 mod step_response_physics;
+mod steps_start_released;
 mod stopping_over_pad_mu;
 mod test_rig_ratios;
 mod travel_direction_symmetry;

@@ -28,12 +28,17 @@ fn closed_loop_holds_supporting_force_open_loop_loses_it() {
             "{:.3}",
             open.end_dev_pct
         );
-        // The closed loop compensates with pressure: p must rise by about 0.38/0.28 - 1 = 36 %.
+        // The closed loop compensates with pressure: the part of p that makes the normal
+        // force must rise by 0.38/0.28 - 1 = 36 %; the part that holds the return spring
+        // at the clearance, (k_ret s0 + F_pre) / A, stays.
         let p0 = closed.trace.pressure[closed.trace.time.iter().position(|&t| t >= 0.5).unwrap()];
-        let rise = closed.pressure_rise_bar * 1e5 / p0;
+        let k = &s.plant.caliper;
+        let p_spring = (k.return_spring_stiffness * k.running_clearance + k.return_spring_preload)
+            / k.piston_area();
+        let rise = closed.pressure_rise_bar * 1e5 / (p0 - p_spring);
         assert!(
             (rise - (0.38 / 0.28 - 1.0)).abs() < 0.03,
-            "{bar} bar pressure rose {:.3}",
+            "{bar} bar pressure rose {:.3} of its normal-force part",
             rise
         );
         assert!(

@@ -51,11 +51,27 @@ fn zero_demand_releases_the_brake() {
         &s,
         ControlMode::Hydromechanical,
         vec![[0.0, demand], [0.2, 0.0]],
-        0.6,
+        2.5,
     );
     let fs = mean_between(&tr.time, &tr.supporting_force, 0.5, 0.6);
     let p = mean_between(&tr.time, &tr.pressure, 0.5, 0.6);
     assert!(fs.abs() < 1e-6, "F_S {fs} N after release");
-    // Pressure falls to what the return spring holds in the clearance (k_ret x / A < 0.2 bar).
-    assert!(p < 0.25e5, "pressure {p} Pa after release");
+    // While the piston travels back, the pressure is what the return spring pushes with
+    // over the clearance: at most (k_ret s0 + F_pre) / A.
+    let k = &s.plant.caliper;
+    let p_spring = (k.return_spring_stiffness * k.running_clearance + k.return_spring_preload)
+        / k.piston_area();
+    assert!(
+        p < p_spring,
+        "pressure {p} Pa after release, spring {p_spring} Pa"
+    );
+    // The preload drives the last of the oil out: the piston reaches its rear stop, which
+    // then takes the spring, and the chamber goes to tank pressure.
+    let x_end = mean_between(&tr.time, &tr.piston_position, 2.4, 2.5);
+    let p_end = mean_between(&tr.time, &tr.pressure, 2.4, 2.5);
+    assert!(
+        x_end <= 0.0,
+        "piston {x_end} m from its rear stop 2.3 s after release"
+    );
+    assert!(p_end < 0.01e5, "pressure {p_end} Pa 2.3 s after release");
 }

@@ -33,10 +33,10 @@ fn noise_within_the_tolerance_keeps_the_steps() {
     for (got, want) in a.steps.iter().zip(&paper.steps) {
         let (g, w) = (&got.metrics, &want);
         // The levels are hold means: within 0.05 N / sqrt(n) of the clean demand. The
-        // percentages move by that over the demand (< 1e-3 %), the times not at all.
-        assert_eq!(
-            (g.rise_ms, g.settling_ms),
-            (w.rise_ms, w.settling_ms),
+        // percentages move by that over the demand (< 1e-3 %), the times not at all (but
+        // for the rounding of the sample times they are computed from, 1e-12 ms).
+        assert!(
+            (g.rise_ms - w.rise_ms).abs() < 1e-9 && (g.settling_ms - w.settling_ms).abs() < 1e-9,
             "{g:?} {w:?}"
         );
         assert!(

@@ -61,9 +61,11 @@ fn shipped_step_scenario_at_a_coarser_rate_matches_within_sampling() {
             "{m:?} vs {want:?}"
         );
         // The sampled peak misses the true one by at most the change over half a sample
-        // near the peak (slope ~0 there): a tenth of a percent of the step.
+        // near the peak (slope ~0 there). The sharpest is the overshoot from released to
+        // 10 bar, the chamber over-filled as the pads touch: half a 0.5 ms sample there
+        // moves it by 0.16 % of the step (measured), so a quarter of a percent.
         assert!(
-            (m.overshoot_pct - want.overshoot_pct).abs() < 0.1,
+            (m.overshoot_pct - want.overshoot_pct).abs() < 0.25,
             "{m:?} vs {want:?}"
         );
         // The final value is a mean over the last 10 % of the window on either grid.

@@ -407,7 +407,7 @@ mod tests {
         assert!(states.iter().all(|x| *x == LatencyState::Fallback));
     }
 
-    /// The margin follows the estimated mu: at 100 bar it shrinks from 4.73 ms at 0.38 to
+    /// The margin follows the estimated mu: at 100 bar it shrinks from 4.76 ms at 0.38 to
     /// 1.29 ms at 0.45, so a delay the nominal margin accepts falls back at mu 0.45.
     #[test]
     fn the_margin_follows_the_friction_estimate() {
@@ -416,11 +416,11 @@ mod tests {
         let at = |mu| estimate(&law, demand, mu).unwrap().delay_margin;
         let (m38, m45) = (at(0.38), at(0.45));
         println!("100 bar: margin {m38:e} s at mu 0.38, {m45:e} s at mu 0.45");
-        assert!((m38 - 4.73e-3).abs() < 0.01e-3, "{m38}");
+        assert!((m38 - 4.76e-3).abs() < 0.01e-3, "{m38}");
         assert!((m45 - 1.29e-3).abs() < 0.01e-3, "{m45}");
         let mut s = LatencySupervisor::new(law, limits(), 0.38);
         let period = 0.5e-3;
-        // 1.5 ms of age: 36 % of the nominal margin, 1.3 x the margin at mu 0.45.
+        // 1.5 ms of age: 32 % of the nominal margin, 1.2 x the margin at mu 0.45.
         for k in 0..400 {
             s.observe(1.5e-3, period, k * 500_000, demand, Some(0.38));
         }
@@ -440,9 +440,9 @@ mod tests {
 
     /// The reported share of the margin is what the state is judged on, also when the
     /// margin moved within the window: at 100 bar, a fault at mu 0.45 (margin 1.29 ms)
-    /// falls back; mu back to 0.38 (margin 4.73 ms) while the fault samples are still in
+    /// falls back; mu back to 0.38 (margin 4.76 ms) while the fault samples are still in
     /// the window: the state holds on the old ticks' shares, which `share_stats` reports
-    /// and the delay p99 over today's margin (the window's delays against 4.73 ms) hides.
+    /// and the delay p99 over today's margin (the window's delays against 4.76 ms) hides.
     #[test]
     fn the_reported_share_is_the_one_the_state_is_judged_on() {
         let l = limits();

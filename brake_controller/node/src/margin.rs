@@ -11,7 +11,7 @@
 //! state (the feedforward spool), and it lasts only until the solve arrives (a few ms,
 //! under 1 % of the supervisor's window at 1-2 kHz, so on its own it does not open the
 //! loop unless the delay is really near that bound). The nearest bucket's margin would be
-//! optimistic when mu rises (at 100 bar 4.73 ms at mu 0.38, 1.29 ms at 0.45). The bound
+//! optimistic when mu rises (at 100 bar 4.76 ms at mu 0.38, 1.29 ms at 0.45). The bound
 //! uses that the margin falls as mu rises at every demand: the smallest known margin at
 //! the miss's mu or above, near its demand ([`MarginCache::get`]); the start pre-solves
 //! the largest plausible mu (0.6) on a coarse demand grid, so there always is one. The
