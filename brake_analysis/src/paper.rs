@@ -397,6 +397,13 @@ pub fn write_trace(path: &Path, t: &Trace) -> anyhow::Result<()> {
     write_csv(path, &Trace::COLUMNS, &cols)
 }
 
+/// `v` over the mean of its finite values, minus one, in percent (non-finite values stay).
+fn relative_pct(v: &[f64]) -> Vec<f64> {
+    let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+    v.iter().map(|x| (x / mean - 1.0) * 100.0).collect()
+}
+
 fn scaled(v: &[f64], k: f64) -> Vec<f64> {
     v.iter().map(|x| x * k).collect()
 }
@@ -536,23 +543,25 @@ fn write_fig05b(out: &Path, csv: &Path, results: &Results, a: &Artifacts) -> any
             log_x: false,
             legend: Legend::UpperRight,
             panels: vec![
+                // Both ratios against their own mean while braking, on one axis: the point
+                // is how little the one varies next to the other (0.64 % against 7.6 % as
+                // coefficients of variation).
                 Panel {
-                    y_label: "F_S / M_Br [1/m]".into(),
-                    series: vec![Series::new(
-                        "F_S / M_Br",
-                        t.time.clone(),
-                        ratio(&t.supporting_force),
-                        PALETTE[0],
-                    )],
-                },
-                Panel {
-                    y_label: "F_N / M_Br [1/m]".into(),
-                    series: vec![Series::new(
-                        "F_N / M_Br",
-                        t.time.clone(),
-                        ratio(&t.normal_force),
-                        PALETTE[1],
-                    )],
+                    y_label: "ratio / its mean while braking - 1 [%]".into(),
+                    series: vec![
+                        Series::new(
+                            "F_S / M_Br",
+                            t.time.clone(),
+                            relative_pct(&ratio(&t.supporting_force)),
+                            PALETTE[0],
+                        ),
+                        Series::new(
+                            "F_N / M_Br",
+                            t.time.clone(),
+                            relative_pct(&ratio(&t.normal_force)),
+                            PALETTE[1],
+                        ),
+                    ],
                 },
                 Panel {
                     y_label: "speed [m/s], mu x 100 [1]".into(),

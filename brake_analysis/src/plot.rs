@@ -120,6 +120,27 @@ fn segments(s: &Series) -> Vec<Vec<(f64, f64)>> {
     out
 }
 
+/// Pixels of a panel that are not plotting area: its margins and the x label area.
+const PANEL_FRAME_PX: u32 = 2 * 12 + 45;
+/// Height of one legend row and of the legend box's frame [px] (14 px labels).
+const LEGEND_ROW_PX: f64 = 19.0;
+const LEGEND_FRAME_PX: f64 = 14.0;
+
+/// Widens the y range `(y0, y1)` so that a band along the legend's edge (top for an upper
+/// legend, bottom for a lower one) is free of data: a legend of `rows` entries in a panel
+/// `height_px` high then never covers a curve.
+fn legend_band((y0, y1): (f64, f64), rows: usize, height_px: u32, legend: Legend) -> (f64, f64) {
+    let plot_px = height_px.saturating_sub(PANEL_FRAME_PX).max(1) as f64;
+    let legend_px = rows as f64 * LEGEND_ROW_PX + LEGEND_FRAME_PX;
+    // At most half the panel for the legend; more would squash the data to nothing.
+    let share = (legend_px / plot_px).min(0.5);
+    let span = (y1 - y0) / (1.0 - share);
+    match legend {
+        Legend::UpperRight | Legend::UpperLeft => (y0, y0 + span),
+        Legend::LowerRight | Legend::LowerLeft => (y1 - span, y1),
+    }
+}
+
 /// Draws `fig` into a PNG at `path`.
 pub fn draw(path: &Path, fig: &Figure) -> anyhow::Result<()> {
     register_font();
@@ -128,20 +149,23 @@ pub fn draw(path: &Path, fig: &Figure) -> anyhow::Result<()> {
     root.fill(&WHITE)?;
     let root = root.titled(&fig.title, ("sans-serif", 24).into_font())?;
     let areas = root.split_evenly((fig.panels.len(), 1));
-    let x_all = || {
-        fig.panels
-            .iter()
-            .flat_map(|p| p.series.iter().flat_map(|s| s.x.iter().copied()))
-    };
-    let (x0, x1) = if fig.log_x {
-        let lo = x_all().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
-        let hi = x_all().fold(0.0f64, f64::max);
-        (lo, hi)
-    } else {
-        bounds(x_all())
-    };
     for (panel, area) in fig.panels.iter().zip(areas.iter()) {
-        let (y0, y1) = bounds(panel.series.iter().flat_map(|s| s.y.iter().copied()));
+        // Each panel spans its own data, so a panel of a shorter range (fig. 4's arm length
+        // beside its suspension travel) has no empty stretch.
+        let x_all = || panel.series.iter().flat_map(|s| s.x.iter().copied());
+        let (x0, x1) = if fig.log_x {
+            let lo = x_all().filter(|v| *v > 0.0).fold(f64::INFINITY, f64::min);
+            let hi = x_all().fold(0.0f64, f64::max);
+            (lo, hi)
+        } else {
+            bounds(x_all())
+        };
+        let (y0, y1) = legend_band(
+            bounds(panel.series.iter().flat_map(|s| s.y.iter().copied())),
+            panel.series.len(),
+            area.dim_in_pixel().1,
+            fig.legend,
+        );
         let mut builder = ChartBuilder::on(area);
         builder
             .margin(12)
