@@ -1223,7 +1223,7 @@ fn stopping_report(s: &mut String, r: &Results) {
             f2(row.open_loop_time_s)
         );
     }
-    let _ = writeln!(s, "\nLargest change of the stopping distance over pad mu {}..{}, against the distance at mu 0.38:\n", STOP_MUS[0], STOP_MUS[STOP_MUS.len() - 1]);
+    let _ = writeln!(s, "\nLargest change of the stopping distance over pad mu {}..{}, against the distance at mu {}:\n", STOP_MUS[0], STOP_MUS[STOP_MUS.len() - 1], r.setup.mu0);
     let _ = writeln!(
         s,
         "| from [km/h] | rail | closed loop [%] | open loop [%] |\n|---|---|---|---|"
@@ -1235,8 +1235,20 @@ fn stopping_report(s: &mut String, r: &Results) {
                 "| {} | {} | {} | {} |",
                 speed,
                 rail_name(rail),
-                f2(stopping::spread_pct(&r.stopping, speed, rail, true)),
-                f2(stopping::spread_pct(&r.stopping, speed, rail, false))
+                f2(stopping::spread_pct(
+                    &r.stopping,
+                    speed,
+                    rail,
+                    true,
+                    r.setup.mu0
+                )),
+                f2(stopping::spread_pct(
+                    &r.stopping,
+                    speed,
+                    rail,
+                    false,
+                    r.setup.mu0
+                ))
             );
         }
     }

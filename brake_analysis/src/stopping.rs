@@ -148,9 +148,16 @@ pub fn rows(runs: &[StopRun]) -> Vec<StoppingRow> {
     out
 }
 
-/// Largest relative deviation [%] of the distances over mu from their value at the nominal
-/// mu, per (speed, rail): how much mu moves the stop.
-pub fn spread_pct(rows: &[StoppingRow], speed_kmh: f64, rail: RailCondition, closed: bool) -> f64 {
+/// Largest relative deviation [%] of the distances over mu from their value at
+/// `nominal_mu`, per (speed, rail): how much mu moves the stop. NaN when no row has
+/// `nominal_mu` (a setup whose nominal mu is not one of [`STOP_MUS`]).
+pub fn spread_pct(
+    rows: &[StoppingRow],
+    speed_kmh: f64,
+    rail: RailCondition,
+    closed: bool,
+    nominal_mu: f64,
+) -> f64 {
     let d = |r: &StoppingRow| {
         if closed {
             r.closed_loop_distance_m
@@ -162,7 +169,7 @@ pub fn spread_pct(rows: &[StoppingRow], speed_kmh: f64, rail: RailCondition, clo
         .iter()
         .filter(|r| r.speed_kmh == speed_kmh && r.rail == rail)
         .collect();
-    let Some(nominal) = sel.iter().find(|r| r.mu == 0.38).map(|r| d(r)) else {
+    let Some(nominal) = sel.iter().find(|r| r.mu == nominal_mu).map(|r| d(r)) else {
         return f64::NAN;
     };
     sel.iter()
