@@ -124,9 +124,10 @@ pub fn alpha_map(setup: &Setup) -> Result<AlphaMap, SimError> {
 
 /// The step schedule of fig. 9a: the time each set pressure starts [s] and the set
 /// pressure [bar]. Steps between applied levels get 0.25 s each; the zero demand before the
-/// step from released to 100 bar lasts 2.5 s, because a release takes about 2 s (the
-/// return spring's 0.2 bar drains the chamber: docs/model.md, "The laminar transition and
-/// the release time"), so that step starts from a fully released brake.
+/// step from released to 100 bar lasts 2.5 s, because the piston is back on its rear stop
+/// only 1.6 s after a zero demand (the return spring's preload keeps 0.4 bar on the oil
+/// that drains through the barely open tank edge: docs/model.md, "The laminar transition
+/// and the release time"), so that step starts from a fully released brake.
 pub const STEP_SCHEDULE_BAR: [(f64, f64); 9] = [
     (0.0, 0.0),
     (0.05, 10.0),
@@ -523,8 +524,8 @@ pub struct DelayMarginPoint {
 }
 
 /// The delay margin of the full linearisation at set pressure `p_set_bar` and pad mu `mu`.
-/// The loop gain grows with mu (F_S = mu-proportional feedback of the pressure), so for a
-/// given pressure the margin shrinks as mu rises.
+/// The loop gain grows with mu (F_S = 2 mu alpha F_N: the pressure's path to the fed-back
+/// force is proportional to mu), so at a given set pressure the margin shrinks as mu rises.
 pub fn delay_margin_at(
     setup: &Setup,
     p_set_bar: f64,
